@@ -1,0 +1,8 @@
+"""affordhub: visual affordance prediction for guiding robot exploration.
+
+Importing the package registers its extensions with the ecosystem:
+- the `affordance` policy type with LeRobot's policy registry (so `make_policy` / `get_policy_class` resolve it),
+- the `affordhub/Panda*-v0` environments with gymnasium.
+"""
+
+__version__ = "0.1.0"

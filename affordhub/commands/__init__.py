@@ -1,0 +1,1 @@
+"""Subcommands of the `affordhub` CLI. Each module exposes `register(subparsers)`."""

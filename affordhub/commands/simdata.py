@@ -1,0 +1,5 @@
+"""`affordhub simdata`: placeholder until its issue lands."""
+
+
+def register(subparsers) -> None:
+    """Placeholder registration (replaced by the real command)."""

@@ -1,0 +1,85 @@
+"""The contract between a source reader and the shared dataset writer.
+
+A source module only knows how to find its work items and read one of them into `Episode`s.
+Everything else (resizing, LeRobot writing, sharding, parallel workers, resume, the error report)
+belongs to `dataset_builders.writer`. Adding a source is one new module that subclasses `Source`
+and decorates it with `@register_source`.
+"""
+
+from __future__ import annotations
+
+import abc
+import argparse
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+@dataclass
+class Episode:
+    """One episode as read from a source, at source resolution, before any resizing.
+
+    frames: (T, H, W, 3) uint8, RGB order.
+    state / action: (T, D) float32 or None when the source has none.
+    metadata: provenance kept per episode (source file or id, labels, outcome, ...); JSON-serialisable.
+    """
+
+    key: str
+    frames: np.ndarray
+    fps: float
+    task: str
+    state: np.ndarray | None = None
+    action: np.ndarray | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+class SourceError(Exception):
+    """Bad input in one work item: the writer records `path` and `reason` and goes on."""
+
+    def __init__(self, path: str | Path, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path = str(path)
+        self.reason = reason
+
+
+class Source(abc.ABC):
+    """A reader for one on-disk format.
+
+    Subclasses set `name`, `license` (an SPDX id or "other"), `citation`, and the per-frame
+    `state_names` / `action_names` they emit (empty tuple when none).
+    """
+
+    name: ClassVar[str]
+    license: ClassVar[str]
+    description: ClassVar[str] = ""
+    citation: ClassVar[str] = ""
+    state_names: ClassVar[tuple[str, ...]] = ()
+    action_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, src: Path, args: argparse.Namespace):
+        self.src = Path(src)
+        self.args = args
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """Add the source-specific CLI options (the shared ones are added by the CLI)."""
+
+    @abc.abstractmethod
+    def list_items(self) -> list[str]:
+        """Return the work items (a file path or a video id), stable and sorted; raise SourceError if SRC is unusable."""
+
+    @abc.abstractmethod
+    def read_item(self, item: str) -> Iterator[Episode]:
+        """Yield the episodes of one work item; raise SourceError for bad input."""
+
+
+SOURCES: dict[str, type[Source]] = {}
+
+
+def register_source(cls: type[Source]) -> type[Source]:
+    """Class decorator that makes a source available to `affordhub convert <name>`."""
+    SOURCES[cls.name] = cls
+    return cls
