@@ -1,0 +1,47 @@
+"""How the evaluator builds task environments and experts.
+
+The runner never imports `affordhub.sim` directly: it goes through an `EnvSuite`, a small picklable
+object that worker processes rebuild environments from. `PandaSuite` is the real MuJoCo Panda
+benchmark; tests substitute a cheap suite with the same contract.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+
+class EnvSuite(Protocol):
+    """What the runner needs from a family of goal-conditioned task environments."""
+
+    def task_names(self) -> tuple[str, ...]:
+        """Names of the tasks this suite can build (e.g. `("push", "pick_place", "stack")`)."""
+
+    def make_env(self, task: str, goal_index: int | None, image_size: int) -> Any:
+        """A gymnasium env for `task` at test goal `goal_index` (None: randomized goal), `render_mode="rgb_array"`."""
+
+    def make_expert(self, env: Any) -> Any:
+        """A scripted expert on privileged state for `env`: `expert.reset()`, `expert.act() -> action`."""
+
+
+@dataclass(frozen=True)
+class PandaSuite:
+    """The MuJoCo Franka Panda tasks registered by `affordhub.sim` (`affordhub/Panda*-v0`)."""
+
+    def task_names(self) -> tuple[str, ...]:
+        from affordhub.sim import TASK_NAMES
+
+        return tuple(TASK_NAMES)
+
+    def make_env(self, task: str, goal_index: int | None, image_size: int):
+        import gymnasium as gym
+
+        import affordhub.sim  # noqa: F401  (registers the gymnasium ids)
+        from affordhub.sim import env_id
+
+        return gym.make(env_id(task), goal_index=goal_index, image_size=image_size, render_mode="rgb_array")
+
+    def make_expert(self, env):
+        from affordhub.sim.experts import make_expert
+
+        return make_expert(env)

@@ -1,0 +1,244 @@
+"""Policies the evaluator can run: `scripted`, `random`, or any `from_pretrained` LeRobot policy.
+
+Every adapter has the same small interface, used by the episode loop:
+
+    policy.reset(env, seed)          # start of an episode (seeds any randomness of the policy)
+    action = policy.act(obs, task)   # obs: the env's raw dict (pixels / agent_pos / goal_image)
+
+`PolicySpec` is the picklable description a worker process rebuilds its policy from; parse it with
+`parse_policy_spec`, which fails fast with `PolicyLoadError` for anything that cannot be evaluated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from affordhub.evaluation.envs import EnvSuite
+
+BUILTIN_POLICIES = ("scripted", "random")
+DEFAULT_IMAGE_SIZE = 64
+ACTION_DIM = 4
+# Env observation key -> what it holds; the env's images are uint8 HWC, the state is float (4,).
+ENV_IMAGE_KEYS = ("pixels", "goal_image")
+ENV_STATE_KEY = "agent_pos"
+PREPROCESSOR_FILE = "policy_preprocessor.json"
+
+
+class PolicyLoadError(ValueError):
+    """A `--policy` that cannot be evaluated (missing, unreadable, or not fitting the environment)."""
+
+
+class ScriptedPolicy:
+    """The task's privileged-state scripted expert (`affordhub.sim.experts`): the benchmark's upper reference."""
+
+    def __init__(self, suite: EnvSuite):
+        self._suite = suite
+        self._expert = None
+
+    def reset(self, env, seed: int) -> None:
+        """Build a fresh expert for this episode's env (experts are deterministic given the state)."""
+        self._expert = self._suite.make_expert(env)
+        self._expert.reset()
+
+    def act(self, obs: dict, task: str) -> np.ndarray:
+        """The expert's next action; it reads the simulator state, not `obs`."""
+        return np.asarray(self._expert.act(), dtype=np.float32)
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^4, seeded per episode: the benchmark's lower reference."""
+
+    def __init__(self):
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, env, seed: int) -> None:
+        """Re-seed from the episode seed so the episode is repeatable."""
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: dict, task: str) -> np.ndarray:
+        """A uniformly random action."""
+        return self._rng.uniform(-1.0, 1.0, size=ACTION_DIM).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class FeatureMatch:
+    """How the env's observation feeds a LeRobot policy's `input_features`."""
+
+    sources: dict[str, str]  # policy feature key -> env observation key
+    image_size: int
+
+
+def match_policy_features(input_features: dict, output_features: dict, where: str) -> FeatureMatch:
+    """Map a policy's features onto the env's observation, or raise `PolicyLoadError` saying what does not fit.
+
+    VISUAL features whose key mentions "goal" read the goal image, the single other VISUAL feature reads
+    the overhead camera, `observation.state` reads `agent_pos` (ee x, y, z, gripper opening). The action
+    must be 4-D (dx, dy, dz, gripper). Images must be square; the env renders at their size.
+    """
+    sources: dict[str, str] = {}
+    image_sizes: set[int] = set()
+    camera_keys = []
+    for key, feature in input_features.items():
+        kind = getattr(feature.type, "name", str(feature.type))
+        shape = tuple(feature.shape)
+        if kind == "VISUAL":
+            if len(shape) != 3 or shape[0] != 3 or shape[1] != shape[2]:
+                raise PolicyLoadError(f"{where}: image feature {key!r} has shape {shape}; the env renders square RGB (3, S, S)")
+            image_sizes.add(shape[1])
+            if "goal" in key.split(".")[-1] or key.endswith("goal_image"):
+                sources[key] = "goal_image"
+            else:
+                camera_keys.append(key)
+                sources[key] = "pixels"
+        elif kind == "STATE":
+            if shape != (4,):
+                raise PolicyLoadError(f"{where}: state feature {key!r} has shape {shape}; the env's agent_pos is (4,) [ee x, y, z, gripper]")
+            sources[key] = ENV_STATE_KEY
+        else:
+            raise PolicyLoadError(f"{where}: input feature {key!r} ({kind}) is not provided by the Panda env "
+                                  "(it provides observation.image, observation.state, observation.goal_image)")
+    if len(camera_keys) > 1:
+        raise PolicyLoadError(f"{where}: the policy expects {len(camera_keys)} cameras {camera_keys}; the env has one overhead camera")
+    if len(image_sizes) > 1:
+        raise PolicyLoadError(f"{where}: image features have different sizes {sorted(image_sizes)}")
+    actions = [tuple(f.shape) for f in output_features.values() if getattr(f.type, "name", "") == "ACTION"]
+    if actions != [(ACTION_DIM,)]:
+        raise PolicyLoadError(f"{where}: the policy's action features {actions} do not match the env's 4-D action (dx, dy, dz, gripper)")
+    return FeatureMatch(sources=sources, image_size=image_sizes.pop() if image_sizes else DEFAULT_IMAGE_SIZE)
+
+
+def resolve_pretrained_dir(path_or_repo: str) -> Path:
+    """A local directory for `path_or_repo`: the directory itself, or a Hub snapshot (cache first, offline-safe)."""
+    local = Path(path_or_repo).expanduser()
+    if local.is_dir():
+        return local
+    if local.exists():
+        raise PolicyLoadError(f"--policy {path_or_repo}: is a file; pass the checkpoint directory (with config.json)")
+    from huggingface_hub import snapshot_download
+
+    try:
+        return Path(snapshot_download(repo_id=path_or_repo, allow_patterns=["*.json", "*.safetensors", "*.md"]))
+    except Exception as err:  # HFValidationError, offline mode, missing repo, network: all mean "cannot load"
+        raise PolicyLoadError(
+            f"--policy {path_or_repo}: not a local directory and not loadable from the Hugging Face Hub "
+            f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
+        ) from None
+
+
+def load_policy_config(directory: Path):
+    """Read `config.json` of a LeRobot checkpoint (its `type` must be registered, e.g. `affordance`)."""
+    import affordhub  # noqa: F401  (registers the affordance policy type with LeRobot)
+    from lerobot.configs.policies import PreTrainedConfig
+
+    if not (directory / "config.json").is_file():
+        raise PolicyLoadError(f"{directory}: no config.json; pass a `save_pretrained` directory (e.g. .../pretrained_model)")
+    try:
+        return PreTrainedConfig.from_pretrained(directory)
+    except Exception as err:
+        raise PolicyLoadError(f"{directory / 'config.json'}: cannot be read as a LeRobot policy config "
+                              f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+
+
+class PretrainedPolicy:
+    """A LeRobot `PreTrainedPolicy` loaded with `from_pretrained`, with its saved processors when present."""
+
+    def __init__(self, directory: Path, device: str = "cpu"):
+        import torch
+        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+        self._torch = torch
+        self.directory = directory
+        config = load_policy_config(directory)
+        config.device = device
+        self.match = match_policy_features(config.input_features, config.output_features, str(directory))
+        try:
+            self.policy = get_policy_class(config.type).from_pretrained(str(directory), config=config, strict=True)
+        except Exception as err:
+            raise PolicyLoadError(f"{directory}: cannot load the {config.type!r} policy weights "
+                                  f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+        self.policy.eval()
+        self.device = torch.device(device)
+        self.preprocessor = self.postprocessor = None
+        if (directory / PREPROCESSOR_FILE).is_file():
+            try:
+                self.preprocessor, self.postprocessor = make_pre_post_processors(
+                    config, pretrained_path=str(directory),
+                    preprocessor_overrides={"device_processor": {"device": device}})
+            except KeyError:  # pipelines saved without a device step: nothing to override
+                self.preprocessor, self.postprocessor = make_pre_post_processors(config, pretrained_path=str(directory))
+
+    def reset(self, env, seed: int) -> None:
+        """Clear the policy's action/observation queues and seed torch so sampling policies are repeatable."""
+        self._torch.manual_seed(seed)
+        self.policy.reset()
+
+    def act(self, obs: dict, task: str) -> np.ndarray:
+        """Run `select_action` on the observation mapped to the policy's features; returns a (4,) action."""
+        torch = self._torch
+        batch: dict[str, Any] = {}
+        for key, source in self.match.sources.items():
+            value = torch.from_numpy(np.ascontiguousarray(obs[source]))
+            if source in ENV_IMAGE_KEYS:
+                value = value.permute(2, 0, 1).float().div_(255.0)
+            batch[key] = value.float().unsqueeze(0).to(self.device)
+        batch["task"] = [task]
+        with torch.inference_mode():
+            if self.preprocessor is not None:
+                batch = self.preprocessor(batch)
+            action = self.policy.select_action(batch)
+            if self.postprocessor is not None:
+                action = self.postprocessor(action)
+        action = action.detach().to("cpu").float().numpy().reshape(-1)
+        if action.shape != (ACTION_DIM,):
+            raise ValueError(f"{self.directory}: select_action returned {action.size} values; the env needs {ACTION_DIM}")
+        return action
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """Picklable description of the policy to evaluate; `build()` makes the adapter (in each worker)."""
+
+    kind: str  # "scripted" | "random" | "pretrained"
+    source: str = ""  # what the user passed (a path or a Hub repo id) for "pretrained"
+    directory: str = ""  # the resolved local checkpoint directory for "pretrained"
+    device: str = "cpu"
+    image_size: int = DEFAULT_IMAGE_SIZE
+    label: str = field(default="")
+
+    def build(self, suite: EnvSuite):
+        """The policy adapter (`reset(env, seed)`, `act(obs, task)`)."""
+        if self.kind == "scripted":
+            return ScriptedPolicy(suite)
+        if self.kind == "random":
+            return RandomPolicy()
+        return PretrainedPolicy(Path(self.directory), self.device)
+
+
+def _label_for(source: str, directory: Path) -> str:
+    """A short row name for the results table: the run folder of a local checkpoint, or the repo id."""
+    if not Path(source).expanduser().is_dir():
+        return source
+    parts = directory.resolve().parts
+    # .../<run>/checkpoints/<step>/pretrained_model -> "<run>@<step>"
+    if len(parts) >= 4 and parts[-1] == "pretrained_model" and parts[-3] == "checkpoints":
+        return f"{parts[-4]}@{parts[-2]}"
+    return parts[-1]
+
+
+def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None) -> PolicySpec:
+    """Turn `--policy` into a `PolicySpec`, checking the checkpoint's config against the env (no weights loaded).
+
+    Raises `PolicyLoadError` with a one-line reason for a missing path, an unknown Hub repo, an unreadable
+    config, or features that do not fit the env. Weights are checked when the policy is built.
+    """
+    if policy in BUILTIN_POLICIES:
+        return PolicySpec(kind=policy, label=label or policy)
+    directory = resolve_pretrained_dir(policy)
+    config = load_policy_config(directory)
+    match = match_policy_features(config.input_features, config.output_features, str(directory))
+    return PolicySpec(kind="pretrained", source=policy, directory=str(directory), device=device,
+                      image_size=match.image_size, label=label or _label_for(policy, directory))

@@ -1,0 +1,333 @@
+"""The evaluation runner: test-goal episodes of a policy on the Panda tasks, in one or several processes.
+
+An evaluation is a fixed plan of episodes, one per (task, test goal, trial), each with a seed derived
+only from (--seed, task, goal, trial) (`stats.episode_seed`). Each episode resets the env with its seed
+and the policy with the same seed, so its result does not depend on the worker count, the worker that
+runs it, or what ran before it. Workers are `spawn`ed processes (MuJoCo's EGL context and torch do not
+survive `fork`), each building its envs and loading its policy lazily, once.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from affordhub.evaluation.envs import EnvSuite, PandaSuite
+from affordhub.evaluation.policies import PolicySpec, parse_policy_spec
+from affordhub.evaluation.stats import episode_seed
+
+
+class EvalError(ValueError):
+    """A user error in the evaluation request (unknown task, bad counts, existing results)."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One planned episode. `goal_index=None` means a randomized goal; `record` asks for a video."""
+
+    index: int
+    task: str
+    goal_index: int | None
+    trial: int
+    seed: int
+    record: bool = False
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode gave. `success` is the task predicate at the episode's last step (False if unstable)."""
+
+    index: int
+    task: str
+    goal_index: int | None
+    trial: int
+    seed: int
+    success: bool = False
+    ever_success: bool = False  # the predicate held at some step (lerobot-eval's "any" success)
+    sum_reward: float = 0.0
+    max_reward: float = 0.0
+    steps: int = 0
+    unstable: bool = False
+    unstable_reason: str = ""
+    error: str = ""  # an exception in the policy or env; the episode counts as a failure
+    video_path: str = ""
+    contact_sheet_path: str = ""
+
+    @property
+    def failed_to_run(self) -> bool:
+        """The episode did not produce an honest score (unstable simulation or an exception)."""
+        return self.unstable or bool(self.error)
+
+
+def plan_episodes(tasks: list[str], goals_per_task: dict[str, int], episodes: int, seed: int, videos: int,
+                  random_goals: bool = False) -> list[EpisodeSpec]:
+    """The ordered episode plan: per task, `episodes` trials of each test goal (or `episodes` random goals).
+
+    Videos go to the first `videos` episodes of each task taken trial-major (trial 0 of every goal first),
+    so two videos show the two test goals.
+    """
+    plan: list[EpisodeSpec] = []
+    for task in tasks:
+        goal_indices: list[int | None] = [None] if random_goals else list(range(goals_per_task[task]))
+        cells = [(goal, trial) for goal in goal_indices for trial in range(episodes)]
+        recorded = set(sorted(cells, key=lambda cell: (cell[1], -1 if cell[0] is None else cell[0]))[:videos])
+        for goal, trial in cells:
+            plan.append(EpisodeSpec(index=len(plan), task=task, goal_index=goal, trial=trial,
+                                    seed=episode_seed(seed, task, goal, trial), record=(goal, trial) in recorded))
+    return plan
+
+
+def episode_stem(spec: EpisodeSpec) -> str:
+    """File stem of an episode's video / contact sheet, e.g. `push_goal0_trial03`."""
+    goal = "random" if spec.goal_index is None else f"goal{spec.goal_index}"
+    return f"{spec.task}_{goal}_trial{spec.trial:02d}"
+
+
+class EpisodeRunner:
+    """Runs planned episodes in this process: builds envs per (task, goal) and the policy on first use."""
+
+    def __init__(self, policy_spec: PolicySpec, suite: EnvSuite, video_dir: Path | None, policy=None):
+        self.policy_spec = policy_spec
+        self.suite = suite
+        self.video_dir = video_dir
+        self._policy = policy
+        self._envs: dict[tuple[str, int | None], object] = {}
+
+    def env(self, task: str, goal_index: int | None):
+        """The cached env of (task, goal), built on first use."""
+        key = (task, goal_index)
+        if key not in self._envs:
+            self._envs[key] = self.suite.make_env(task, goal_index, self.policy_spec.image_size)
+        return self._envs[key]
+
+    def _drop_env(self, key: tuple[str, int | None]) -> None:
+        env = self._envs.pop(key, None)
+        if env is not None:
+            env.close()
+
+    def close(self) -> None:
+        """Close every env this runner built."""
+        for key in list(self._envs):
+            self._drop_env(key)
+
+    def run(self, spec: EpisodeSpec) -> EpisodeResult:
+        """Run one episode; exceptions and unstable simulations are reported in the result, not raised."""
+        result = EpisodeResult(index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial,
+                               seed=spec.seed)
+        try:
+            if self._policy is None:
+                self._policy = self.policy_spec.build(self.suite)
+            self._run(spec, self.env(spec.task, spec.goal_index), result)
+        except Exception as err:  # one broken episode must not lose the rest of the evaluation
+            result.success = False
+            result.error = f"{type(err).__name__}: {err}"
+        if result.failed_to_run:  # never reuse a simulation that blew up
+            self._drop_env((spec.task, spec.goal_index))
+        return result
+
+    def _run(self, spec: EpisodeSpec, env, result: EpisodeResult) -> None:
+        policy = self._policy
+        obs, info = env.reset(seed=spec.seed)
+        policy.reset(env, spec.seed)
+        max_steps = int(env.unwrapped.max_episode_steps)
+        observations, frames = [], []
+        if spec.record:
+            observations.append(obs["pixels"])
+            frames.append(self._frame(env, obs, 0, bool(info.get("is_success", False))))
+        rewards = []
+        success = bool(info.get("is_success", False))
+        ever_success = success
+        for step in range(1, max_steps + 1):
+            action = policy.act(obs, spec.task)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(float(reward))
+            success = bool(info.get("is_success", False))
+            ever_success |= success
+            result.steps = step
+            if spec.record:
+                observations.append(obs["pixels"])
+                frames.append(self._frame(env, obs, step, success))
+            if info.get("unstable", False):
+                result.unstable = True
+                result.unstable_reason = str(info.get("unstable_reason", "")) or "unstable simulation"
+                break
+            if terminated or truncated:
+                break
+        result.success = success and not result.unstable
+        result.ever_success = ever_success and not result.unstable
+        result.sum_reward = float(np.sum(rewards)) if rewards else 0.0
+        result.max_reward = float(np.max(rewards)) if rewards else 0.0
+        if spec.record and self.video_dir is not None:
+            from affordhub.evaluation.video import write_contact_sheet, write_mp4
+
+            stem = episode_stem(spec)
+            fps = int(env.metadata.get("render_fps", 10))
+            result.video_path = str(write_mp4(frames, self.video_dir / f"{stem}.mp4", fps))
+            result.contact_sheet_path = str(write_contact_sheet(observations, obs["goal_image"],
+                                                                self.video_dir / f"{stem}.png"))
+
+    def _frame(self, env, obs: dict, step: int, success: bool) -> np.ndarray:
+        from affordhub.evaluation.video import compose_frame
+
+        caption = f"step {step}" + ("  success" if success else "")
+        return compose_frame(obs["pixels"], obs["goal_image"], env.render(), caption)
+
+
+# ---- worker processes -------------------------------------------------------------------------------
+
+_WORKER: EpisodeRunner | None = None
+
+
+def _init_worker(policy_spec: PolicySpec, suite: EnvSuite, video_dir: Path | None) -> None:
+    global _WORKER
+    try:  # one math thread per worker: the workers are the parallelism
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    _WORKER = EpisodeRunner(policy_spec, suite, video_dir)
+
+
+def _run_in_worker(spec: EpisodeSpec) -> EpisodeResult:
+    return _WORKER.run(spec)
+
+
+def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -> Iterator[EpisodeResult]:
+    """Yield the result of every planned episode (in completion order) using `workers` processes.
+
+    With one worker the episodes run in this process on `runner`; with more, in spawned processes that
+    rebuild their own runner from its policy spec and suite. A dead worker fails only its episodes.
+    """
+    if workers <= 1:
+        for spec in plan:
+            yield runner.run(spec)
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
+                             initargs=(runner.policy_spec, runner.suite, runner.video_dir)) as pool:
+        futures = {pool.submit(_run_in_worker, spec): spec for spec in plan}
+        for future in as_completed(futures):
+            spec = futures[future]
+            try:
+                yield future.result()
+            except Exception as err:  # BrokenProcessPool and friends: the worker itself died
+                yield EpisodeResult(index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial,
+                                    seed=spec.seed, error=f"worker process failed: {type(err).__name__}: {err}")
+
+
+# ---- the public entry point -------------------------------------------------------------------------
+
+
+@dataclass
+class TaskSummary:
+    """Aggregate of one task: success in percent with its 95% Wilson interval, and what went wrong."""
+
+    task: str
+    n_episodes: int
+    n_successes: int
+    pc_success: float
+    ci95: tuple[float, float]
+    n_unstable: int
+    n_errors: int
+
+
+@dataclass
+class EvalResult:
+    """Everything an evaluation produced; the files it wrote are listed by path."""
+
+    policy: str
+    tasks: list[str]
+    per_task: dict[str, TaskSummary]
+    overall: TaskSummary
+    episodes: list[EpisodeResult]
+    eval_info_path: Path
+    results_md_path: Path
+    video_paths: list[Path] = field(default_factory=list)
+    contact_sheet_paths: list[Path] = field(default_factory=list)
+    eval_s: float = 0.0
+
+    @property
+    def pc_success(self) -> float:
+        """Overall success rate in percent, over every episode of every task."""
+        return self.overall.pc_success
+
+    @property
+    def problem_episodes(self) -> list[EpisodeResult]:
+        """Episodes that were unstable or raised; they count as failures."""
+        return [ep for ep in self.episodes if ep.failed_to_run]
+
+
+def validate_tasks(tasks: Iterable[str], suite: EnvSuite) -> list[str]:
+    """The requested task names, checked against the suite (raises `EvalError` naming the valid ones)."""
+    tasks = [t.strip() for t in tasks if t.strip()]
+    known = suite.task_names()
+    unknown = [t for t in tasks if t not in known]
+    if unknown:
+        raise EvalError(f"unknown task(s) {', '.join(unknown)}; valid tasks: {', '.join(known)}")
+    if not tasks:
+        raise EvalError(f"no task given; valid tasks: {', '.join(known)}")
+    if len(set(tasks)) != len(tasks):
+        raise EvalError(f"task listed twice in {','.join(tasks)}")
+    return tasks
+
+
+def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, seed: int, workers: int, out: Path,
+             videos: int = 2, progress: bool = True, *, device: str = "cpu", random_goals: bool = False,
+             label: str | None = None, overwrite: bool = False, suite: EnvSuite | None = None) -> EvalResult:
+    """Evaluate a policy on the test goals of `tasks` and write `out/eval_info.json`, `out/results.md`, videos.
+
+    `policy_spec`: "scripted", "random", a local `save_pretrained` directory or a Hub repo id (or a parsed
+    `PolicySpec`). `episodes` trials per test goal (the paper: 2 goals x 10); `random_goals` instead runs
+    `episodes` randomized goals per task. `videos` episodes per task get an mp4 and a PNG contact sheet.
+    Raises `EvalError` / `PolicyLoadError` before running anything for bad requests.
+    """
+    from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
+
+    suite = suite or PandaSuite()
+    tasks = validate_tasks(tasks, suite)
+    if episodes < 1 or workers < 1 or videos < 0:
+        raise EvalError(f"--episodes ({episodes}) and --workers ({workers}) must be >= 1 and --videos ({videos}) >= 0")
+    out = Path(out)
+    if (out / "eval_info.json").exists() and not overwrite:
+        raise EvalError(f"{out / 'eval_info.json'} exists; pick another --out or pass --overwrite")
+    spec = policy_spec if isinstance(policy_spec, PolicySpec) else parse_policy_spec(policy_spec, device, label)
+    policy = spec.build(suite)  # loads weights now: a broken checkpoint fails before any episode
+    video_dir = out / "videos"
+    runner = EpisodeRunner(spec, suite, video_dir, policy=policy if workers == 1 else None)
+    goals = {task: int(runner.env(task, 0).unwrapped.task.num_test_goals) for task in tasks}
+    plan = plan_episodes(tasks, goals, episodes, seed, videos, random_goals)
+
+    from tqdm import tqdm
+
+    started = time.perf_counter()
+    results: list[EpisodeResult] = []
+    bar = tqdm(total=len(plan), desc=f"eval {spec.label}", unit="ep", disable=not progress)
+    try:
+        for result in run_episodes(plan, runner, workers):
+            results.append(result)
+            bar.update()
+            bar.set_postfix(success=f"{100 * np.mean([r.success for r in results]):.0f}%")
+    finally:
+        bar.close()
+        runner.close()
+    eval_s = time.perf_counter() - started
+    results.sort(key=lambda r: r.index)
+
+    per_task, overall = summarize(results, tasks)
+    info = eval_info(spec, results, tasks, per_task, overall, goals, episodes=episodes, seed=seed, workers=workers,
+                     random_goals=random_goals, eval_s=eval_s)
+    out.mkdir(parents=True, exist_ok=True)
+    eval_info_path = write_eval_info(info, out / "eval_info.json")
+    results_md_path = write_results_md([info], out / "results.md")
+    return EvalResult(policy=spec.label, tasks=tasks, per_task=per_task, overall=overall, episodes=results,
+                      eval_info_path=eval_info_path, results_md_path=results_md_path,
+                      video_paths=[Path(r.video_path) for r in results if r.video_path],
+                      contact_sheet_paths=[Path(r.contact_sheet_path) for r in results if r.contact_sheet_path],
+                      eval_s=eval_s)
