@@ -1,0 +1,329 @@
+"""The table-top scene: a Franka Panda, a table and a few objects, assembled with `mujoco.MjSpec`.
+
+Coordinates: the robot base is at the origin, the table top at z = 0, +x points away from the robot.
+The object area is x in [0.42, 0.65], y in [-0.15, 0.15]; the arm reaches x in [0.30, 0.70],
+y in [-0.25, 0.25], z in [0.012, 0.30] with the gripper pointing down.
+
+Cameras:
+- `overhead` (the policy camera, like the paper's): straight down from 1.2 m above (0.53, 0), fovy 20°,
+  which spans about 0.42 m so a 4 cm block covers about 6×6 px at 64×64. Image up = +x (away from the robot).
+- `side`: a pitched camera looking back at the robot from the far side of the table, for videos.
+
+`TableTopSim` owns one compiled model, its data and renderers, and does the 10 Hz control step
+(damped-least-squares IK to ramped position-servo targets over 50 × 2 ms physics substeps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from affordhub.sim.control import EndEffectorIK
+from affordhub.sim.rendering import make_renderer, mujoco
+
+ASSET_DIR = Path(__file__).parent / "assets" / "franka_emika_panda"
+
+CONTROL_HZ = 10
+PHYSICS_TIMESTEP = 0.002
+SUBSTEPS = round(1 / (CONTROL_HZ * PHYSICS_TIMESTEP))  # 50
+MAX_EE_STEP = 0.04  # metres of end-effector displacement per control step at |action| = 1
+WORKSPACE_LOW = np.array([0.30, -0.25, 0.012])
+WORKSPACE_HIGH = np.array([0.70, 0.25, 0.30])
+OBJECT_AREA_LOW = np.array([0.42, -0.15])
+OBJECT_AREA_HIGH = np.array([0.65, 0.15])
+HOME_ARM_QPOS = np.array([0.0, 0.2, 0.0, -2.2, 0.0, 2.4, math.pi / 4])  # IK rest pose, gripper down
+START_EE_POSITION = np.array([0.36, 0.0, 0.20])  # retreated, so the overhead camera sees the objects at reset
+GRIPPER_OPEN_CTRL = 255.0
+FINGER_MAX_OPENING = 0.04  # per finger, metres
+TABLE_HALF_SIZE = (0.55, 0.6, 0.02)
+TABLE_CENTER = (0.35, 0.0, -0.02)
+OBJECT_MASS = 0.05
+
+COLORS: dict[str, tuple[float, float, float, float]] = {
+    "red": (0.92, 0.12, 0.10, 1.0),
+    "green": (0.10, 0.78, 0.22, 1.0),
+    "blue": (0.12, 0.32, 0.95, 1.0),
+    "yellow": (0.98, 0.86, 0.08, 1.0),
+    "orange": (1.00, 0.50, 0.05, 1.0),
+    "purple": (0.58, 0.20, 0.85, 1.0),
+    "cyan": (0.08, 0.85, 0.88, 1.0),
+}
+SHAPES = ("cube", "cylinder", "bar")
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One graspable object: its shape, colour and half-height (all shapes are 2 × half_size tall).
+
+    cube: a box with half-extents (s, s, s); cylinder: radius s, half-height s, upright;
+    bar: a box with half-extents (1.6 s, s, s), long along its own x axis.
+    """
+
+    shape: str
+    color: str
+    half_size: float = 0.02
+
+    def __post_init__(self):
+        if self.shape not in SHAPES:
+            raise ValueError(f"unknown object shape {self.shape!r}; choose one of {', '.join(SHAPES)}")
+        if self.color not in COLORS:
+            raise ValueError(f"unknown object colour {self.color!r}; choose one of {', '.join(COLORS)}")
+        if not 0.01 <= self.half_size <= 0.03:
+            raise ValueError(f"object half_size {self.half_size} m is outside [0.01, 0.03] (the gripper opens 8 cm)")
+
+    @property
+    def name(self) -> str:
+        """A readable identifier, e.g. `red_cube`."""
+        return f"{self.color}_{self.shape}"
+
+    @property
+    def description(self) -> str:
+        """Words for a task sentence, e.g. `red block`."""
+        noun = {"cube": "block", "cylinder": "cylinder", "bar": "bar"}[self.shape]
+        return f"{self.color} {noun}"
+
+    @classmethod
+    def from_name(cls, name: str) -> ObjectSpec:
+        """Parse `colour_shape` (e.g. `red_cube`), optionally with a size in cm: `red_cube_4.4`."""
+        parts = name.strip().split("_")
+        if len(parts) not in (2, 3):
+            raise ValueError(f"object name {name!r} is not colour_shape[_sizecm], e.g. red_cube or blue_bar_3.6")
+        half_size = float(parts[2]) / 200 if len(parts) == 3 else 0.02
+        return cls(shape=parts[1], color=parts[0], half_size=half_size)
+
+
+def _panda_spec() -> mujoco.MjSpec:
+    """The vendored Panda with its (absent) visual meshes removed and its collision geoms shown instead."""
+    panda = mujoco.MjSpec.from_file(str(ASSET_DIR / "panda.xml"))
+    for geom in list(panda.geoms):
+        if geom.classname.name == "visual":
+            panda.delete(geom)
+    used_meshes = {geom.meshname for geom in panda.geoms if geom.type == mujoco.mjtGeom.mjGEOM_MESH}
+    for mesh in list(panda.meshes):
+        mesh_name = mesh.name or Path(mesh.file).stem  # implicit mesh names are the file stem
+        if mesh_name not in used_meshes:
+            panda.delete(mesh)
+    for geom in panda.geoms:
+        geom.group = 2
+        is_finger = geom.parent.name in ("left_finger", "right_finger")
+        geom.rgba = (0.25, 0.25, 0.28, 1.0) if is_finger else (0.86, 0.87, 0.89, 1.0)
+        geom.material = ""
+    for element in [*panda.lights, *panda.keys]:
+        panda.delete(element)
+    for body in panda.bodies:
+        body.gravcomp = float(body.name != "world")
+    panda.body("hand").add_site(name="ee", pos=[0, 0, 0.1034], size=[0.005, 0, 0], group=4)
+    return panda
+
+
+def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (480, 640)) -> mujoco.MjModel:
+    """Compile the scene with `objects` (bodies `object0`, `object1`, ... on free joints) and hidden goal sites."""
+    spec = mujoco.MjSpec()
+    spec.option.timestep = PHYSICS_TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # not inherited through attach
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10
+    spec.visual.quality.offsamples = 0
+    spec.visual.global_.offheight = max(max_render_size[0], 64)
+    spec.visual.global_.offwidth = max(max_render_size[1], 64)
+    spec.visual.headlight.ambient = (0.3, 0.3, 0.3)
+    spec.visual.headlight.diffuse = (0.3, 0.3, 0.3)
+    spec.visual.headlight.specular = (0.0, 0.0, 0.0)
+    world = spec.worldbody
+    world.add_light(
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False, pos=(0.5, 0, 2.0), dir=(0, 0, -1),
+        diffuse=(0.45, 0.45, 0.45), specular=(0, 0, 0),
+    )
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(3, 3, 0.1), pos=(0, 0, -0.8),
+                   rgba=(0.3, 0.3, 0.32, 1))
+    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=TABLE_HALF_SIZE, pos=TABLE_CENTER,
+                   rgba=(0.42, 0.36, 0.30, 1), friction=(1, 0.005, 0.0001))
+    overhead = world.add_camera(name="overhead", pos=(0.56, 0, 1.2), fovy=22)
+    overhead.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    overhead.alt.xyaxes = (0, -1, 0, 1, 0, 0)
+    side = world.add_camera(name="side", pos=(1.05, 0, 0.8), fovy=45)
+    side.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    side.alt.xyaxes = (0, 1, 0, -0.8, 0, 0.6)
+    for index, obj in enumerate(objects):
+        body = world.add_body(name=f"object{index}", pos=(0.5, 0.0, obj.half_size))
+        body.add_freejoint(name=f"object{index}_joint")
+        s = obj.half_size
+        if obj.shape == "cylinder":
+            geom_type, size = mujoco.mjtGeom.mjGEOM_CYLINDER, (s, s, 0)
+        else:
+            geom_type = mujoco.mjtGeom.mjGEOM_BOX
+            size = (1.6 * s, s, s) if obj.shape == "bar" else (s, s, s)
+        body.add_geom(
+            name=f"object{index}_geom", type=geom_type, size=size, mass=OBJECT_MASS, rgba=COLORS[obj.color],
+            condim=4, friction=(1, 0.005, 0.0001), solref=(0.01, 1), solimp=(0.95, 0.99, 0.001, 0.5, 2),
+        )
+        world.add_site(name=f"goal{index}", pos=(0, 0, -1), size=(s, 0, 0), group=4,
+                       type=mujoco.mjtGeom.mjGEOM_SPHERE, rgba=(*COLORS[obj.color][:3], 0.35))
+    spec.attach(_panda_spec(), prefix="panda/", frame=world.add_frame())
+    return spec.compile()
+
+
+def yaw_quaternion(yaw: float) -> np.ndarray:
+    """The (w, x, y, z) quaternion of a rotation by `yaw` radians about world z."""
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+class TableTopSim:
+    """One compiled scene with its state, IK controller and offscreen renderers.
+
+    `step(action)` is one 10 Hz control step: action[:3] in [-1, 1] scales to an end-effector displacement of
+    at most `MAX_EE_STEP` m per axis from the *measured* end-effector position (clipped to the workspace);
+    action[3] is the gripper command, +1 closed, -1 open (linear in between).
+    """
+
+    def __init__(self, objects: list[ObjectSpec], max_render_size: tuple[int, int] = (480, 640)):
+        self.objects = list(objects)
+        self.model = build_model(self.objects, max_render_size)
+        self.data = mujoco.MjData(self.model)
+        model = self.model
+        arm_joints = [f"panda/joint{i}" for i in range(1, 8)]
+        self.arm_qpos_addresses = np.array([model.jnt_qposadr[model.joint(j).id] for j in arm_joints])
+        self.finger_qpos_addresses = np.array(
+            [model.jnt_qposadr[model.joint(f"panda/finger_joint{i}").id] for i in (1, 2)]
+        )
+        self.arm_actuators = np.array([model.actuator(f"panda/actuator{i}").id for i in range(1, 8)])
+        self.gripper_actuator = model.actuator("panda/actuator8").id
+        self.ee_site = model.site("panda/ee").id
+        self.object_qpos_addresses = np.array(
+            [model.jnt_qposadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
+        )
+        self.object_dof_addresses = np.array(
+            [model.jnt_dofadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
+        )
+        self.object_geoms = np.array([model.geom(f"object{i}_geom").id for i in range(len(self.objects))], dtype=int)
+        self.goal_sites = np.array([model.site(f"goal{i}").id for i in range(len(self.objects))], dtype=int)
+        finger_bodies = {model.body("panda/left_finger").id, model.body("panda/right_finger").id}
+        self.finger_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] in finger_bodies])
+        self.ik = EndEffectorIK(model, "panda/ee", arm_joints, HOME_ARM_QPOS)
+        self.start_arm_qpos = HOME_ARM_QPOS
+        self._set_start_pose(self.data)
+        mujoco.mj_forward(model, self.data)
+        self.down_quat = self.ik.site_quaternion(self.data)
+        self.start_arm_qpos = self.ik.solve(self.data.qpos, START_EE_POSITION, self.down_quat)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._scratch = mujoco.MjData(model)
+        self._goal_option = mujoco.MjvOption()
+        self._goal_option.sitegroup[4] = 1
+
+    def _set_start_pose(self, data: mujoco.MjData) -> None:
+        data.qpos[self.arm_qpos_addresses] = self.start_arm_qpos
+        data.qpos[self.finger_qpos_addresses] = FINGER_MAX_OPENING
+        data.ctrl[self.arm_actuators] = self.start_arm_qpos
+        data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
+
+    def _place_objects(self, data: mujoco.MjData, positions: np.ndarray, yaws: np.ndarray) -> None:
+        for address, position, yaw in zip(self.object_qpos_addresses, positions, yaws):
+            data.qpos[address : address + 3] = position
+            data.qpos[address + 3 : address + 7] = yaw_quaternion(float(yaw))
+
+    def reset(self, positions: np.ndarray, yaws: np.ndarray, settle_steps: int = 50) -> None:
+        """Put the arm at its start pose (gripper open, pointing down) and the objects at `positions` (n, 3) / `yaws`, then settle."""
+        mujoco.mj_resetData(self.model, self.data)
+        self._set_start_pose(self.data)
+        self._place_objects(self.data, np.asarray(positions, float), np.asarray(yaws, float))
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(settle_steps):
+            mujoco.mj_step(self.model, self.data)
+        self._bad_qacc_warnings = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+
+    def step(self, action: np.ndarray) -> None:
+        """One control step with an already validated and clipped (4,) action."""
+        target = np.clip(self.ee_position() + MAX_EE_STEP * action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
+        start = self.data.ctrl[self.arm_actuators].copy()
+        goal = self.ik.solve(self.data.qpos, target, self.down_quat)
+        self.data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL * (1.0 - float(action[3])) / 2.0
+        for substep in range(1, SUBSTEPS + 1):
+            self.data.ctrl[self.arm_actuators] = start + (goal - start) * (substep / SUBSTEPS)
+            mujoco.mj_step(self.model, self.data)
+
+    def ee_position(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """World position of the gripper's pad centre."""
+        return (data or self.data).site_xpos[self.ee_site].copy()
+
+    def gripper_opening(self) -> float:
+        """Distance between the two fingers in metres (0 closed, 0.08 fully open)."""
+        return float(self.data.qpos[self.finger_qpos_addresses].sum())
+
+    def object_positions(self) -> np.ndarray:
+        """(n, 3) world positions of the object centres."""
+        return np.stack([self.data.qpos[a : a + 3] for a in self.object_qpos_addresses]) if self.objects else np.zeros((0, 3))
+
+    def object_yaws(self) -> np.ndarray:
+        """(n,) yaw of each object about world z (meaningful while it rests upright)."""
+        yaws = []
+        for address in self.object_qpos_addresses:
+            w, x, y, z = self.data.qpos[address + 3 : address + 7]
+            yaws.append(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        return np.array(yaws)
+
+    def fingers_touch(self, object_index: int) -> bool:
+        """Whether any finger geom is in contact with the object."""
+        geom = self.object_geoms[object_index]
+        contacts = self.data.contact[: self.data.ncon]
+        pairs = np.stack([contacts.geom1, contacts.geom2], axis=1) if self.data.ncon else np.zeros((0, 2), int)
+        touching_object = (pairs == geom).any(axis=1)
+        touching_finger = np.isin(pairs, self.finger_geoms).any(axis=1)
+        return bool((touching_object & touching_finger).any())
+
+    def instability(self) -> str:
+        """A reason when the simulation went wrong (NaN state, bad accelerations, object through the table), else ''."""
+        data = self.data
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            return "NaN or inf in the simulation state"
+        if int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > self._bad_qacc_warnings:
+            return "MuJoCo reported unstable accelerations (the state was reset)"
+        table_x = (TABLE_CENTER[0] - TABLE_HALF_SIZE[0], TABLE_CENTER[0] + TABLE_HALF_SIZE[0])
+        table_y = (TABLE_CENTER[1] - TABLE_HALF_SIZE[1], TABLE_CENTER[1] + TABLE_HALF_SIZE[1])
+        for index, (x, y, z) in enumerate(self.object_positions()):
+            over_table = table_x[0] < x < table_x[1] and table_y[0] < y < table_y[1]
+            if over_table and z < 0.0:
+                return f"{self.objects[index].name} went through the table (z = {z:.3f} m)"
+            speed = float(np.linalg.norm(data.qvel[self.object_dof_addresses[index] : self.object_dof_addresses[index] + 3]))
+            if speed > 5.0:
+                return f"{self.objects[index].name} moves at {speed:.1f} m/s"
+        return ""
+
+    def configuration_data(
+        self, positions: np.ndarray, yaws: np.ndarray, ee_position: np.ndarray | None, gripper_opening: float
+    ) -> mujoco.MjData:
+        """A scratch `MjData` posed (kinematics only) with objects at `positions` and the gripper at `ee_position`.
+
+        `ee_position=None` leaves the arm at its start pose. Used to render goal images.
+        """
+        data = self._scratch
+        mujoco.mj_resetData(self.model, data)
+        self._set_start_pose(data)
+        if ee_position is not None:
+            data.qpos[self.arm_qpos_addresses] = self.ik.solve(data.qpos, np.asarray(ee_position), self.down_quat)
+        data.qpos[self.finger_qpos_addresses] = np.clip(gripper_opening / 2, 0.0, FINGER_MAX_OPENING)
+        self._place_objects(data, np.asarray(positions, float), np.asarray(yaws, float))
+        mujoco.mj_forward(self.model, data)
+        return data
+
+    def render(
+        self, camera: str, height: int, width: int, data: mujoco.MjData | None = None, show_goals: bool = False,
+        goal_positions: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """An (height, width, 3) uint8 RGB image from `camera`; `show_goals` draws the goal sites (videos only)."""
+        renderer = self._renderers.get((height, width))
+        if renderer is None:
+            renderer = self._renderers[(height, width)] = make_renderer(self.model, height, width)
+        if show_goals and goal_positions is not None:
+            for site, position in zip(self.goal_sites, goal_positions):
+                self.model.site_pos[site] = position
+        renderer.update_scene(data or self.data, camera=camera, scene_option=self._goal_option if show_goals else None)
+        return renderer.render().copy()
+
+    def close(self) -> None:
+        """Release the OpenGL contexts."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
