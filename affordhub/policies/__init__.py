@@ -1,0 +1,1 @@
+"""LeRobot policies shipped by affordhub (one sub-package per policy type)."""

@@ -1,0 +1,181 @@
+"""Configuration of the `affordance` policy: VQ-VAE + autoregressive prior + goal-conditioned action head.
+
+Two presets: `paper` follows the appendix of Bharadhwaj et al. (ICRA 2023) exactly, `small` is sized to train
+to sensible goals on a 2-core CPU in minutes. Image size and the number of downsampling steps are plain fields,
+so e.g. the official code's 128x128 input works by setting `image_size=128, vq_num_downsamples=2`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+
+STAGES = ("vqvae", "prior", "action")
+
+PRESETS: dict[str, dict] = {
+    # Appendix of the paper: 64x64x3 -> 32x32 codes, codebook 1024 x 256, EMA gamma 0.99, Adam 5e-4, batch 32;
+    # prior 16 layers, 4 heads, width 512, feed-forward 2048, vocab 1024, Adam 2e-4, batch 32;
+    # action MLP 2048 -> 256 -> 64 -> 4.
+    "paper": dict(
+        image_size=64,
+        vq_num_downsamples=1,
+        vq_hidden_channels=256,
+        vq_res_channels=256,
+        vq_num_res_blocks=2,
+        codebook_size=1024,
+        codebook_dim=256,
+        prior_n_layer=16,
+        prior_n_head=4,
+        prior_n_embd=512,
+        prior_ffn_dim=2048,
+        vqvae_lr=5e-4,
+        prior_lr=2e-4,
+        batch_size=32,
+        action_code_channels=1,
+        action_hidden_dims=[256, 64],
+    ),
+    # 64x64 -> 16x16 codes (cond + goal = 512 tokens), codebook 512 x 64, 4-layer width-256 prior.
+    "small": dict(
+        image_size=64,
+        vq_num_downsamples=2,
+        vq_hidden_channels=64,
+        vq_res_channels=32,
+        vq_num_res_blocks=2,
+        codebook_size=512,
+        codebook_dim=64,
+        prior_n_layer=4,
+        prior_n_head=4,
+        prior_n_embd=256,
+        prior_ffn_dim=1024,
+        vqvae_lr=1e-3,
+        prior_lr=5e-4,
+        batch_size=16,
+        action_code_channels=4,
+        action_hidden_dims=[256, 64],
+    ),
+}
+
+
+@PreTrainedConfig.register_subclass("affordance")
+@dataclass
+class AffordanceConfig(PreTrainedConfig):
+    """Hyper-parameters of the affordance model and its policy head.
+
+    Args:
+        stage: which part `forward` trains: "vqvae" (reconstruction), "prior" (p(z_goal | z_current)) or
+            "action" (the goal-conditioned MLP head). Also records how far a saved checkpoint was trained.
+        image_size: side of the square RGB input, in pixels.
+        vq_num_downsamples: stride-2 convolutions in the encoder; codes are image_size / 2**n on a side.
+        vq_hidden_channels / vq_res_channels / vq_num_res_blocks: encoder/decoder widths (van den Oord et al.).
+        codebook_size / codebook_dim: number and size of codebook vectors.
+        ema_decay, ema_epsilon: EMA codebook update (replaces the codebook loss) and its Laplace smoothing.
+        commitment_beta: weight of the commitment term ||E(o) - sg[e]||^2.
+        dead_code_threshold: codes whose EMA usage count falls below this are restarted from encoder outputs.
+        prior_*: decoder-only Transformer over [current codes ; goal codes] in raster order.
+        action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
+            MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 16x16 x 4 (small) the MLP input is 2048 wide.
+        action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
+        action_dim: size of the action (paper: delta xyz + gripper = 4).
+    """
+
+    stage: str = "vqvae"
+    preset: str = "small"
+    push_to_hub: bool = False  # lerobot's default (True) demands a repo_id; opt in explicitly
+
+    image_size: int = 64
+    vq_num_downsamples: int = 2
+    vq_hidden_channels: int = 64
+    vq_res_channels: int = 32
+    vq_num_res_blocks: int = 2
+    codebook_size: int = 512
+    codebook_dim: int = 64
+    ema_decay: float = 0.99
+    ema_epsilon: float = 1e-5
+    commitment_beta: float = 0.25
+    dead_code_threshold: float = 1.0
+
+    prior_n_layer: int = 4
+    prior_n_head: int = 4
+    prior_n_embd: int = 256
+    prior_ffn_dim: int = 1024
+    prior_dropout: float = 0.0
+
+    action_code_channels: int = 4
+    action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
+    action_dim: int = 4
+
+    vqvae_lr: float = 1e-3
+    prior_lr: float = 5e-4
+    action_lr: float = 1e-3
+    batch_size: int = 16
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.MIN_MAX,
+        }
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.stage not in STAGES:
+            raise ValueError(f"stage must be one of {STAGES}, got {self.stage!r}")
+        if self.image_size % (2**self.vq_num_downsamples) != 0:
+            raise ValueError(
+                f"image_size {self.image_size} is not divisible by 2**vq_num_downsamples = {2**self.vq_num_downsamples}"
+            )
+        if self.prior_n_embd % self.prior_n_head != 0:
+            raise ValueError(f"prior_n_embd {self.prior_n_embd} is not divisible by prior_n_head {self.prior_n_head}")
+
+    @classmethod
+    def from_preset(cls, preset: str, **overrides) -> AffordanceConfig:
+        """Build a config from a named preset ("paper" or "small"); keyword arguments override single fields."""
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+        return cls(**{"preset": preset, **PRESETS[preset], **overrides})
+
+    def with_prior_from(self, other: AffordanceConfig) -> AffordanceConfig:
+        """Return a copy of this config whose prior and action-head fields come from `other` (VQ-VAE fields kept)."""
+        taken = {f.name: getattr(other, f.name) for f in dataclasses.fields(self) if f.name.startswith(("prior_", "action_"))}
+        return dataclasses.replace(self, **taken, preset=other.preset, batch_size=other.batch_size)
+
+    @property
+    def latent_size(self) -> int:
+        """Side of the square grid of codes (image_size / 2**vq_num_downsamples)."""
+        return self.image_size // (2**self.vq_num_downsamples)
+
+    @property
+    def num_codes(self) -> int:
+        """Codes per image; the prior's sequence is twice this long (current codes, then goal codes)."""
+        return self.latent_size**2
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        lr = {"vqvae": self.vqvae_lr, "prior": self.prior_lr, "action": self.action_lr}[self.stage]
+        return AdamConfig(lr=lr, grad_clip_norm=1.0)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        for key, feature in self.image_features.items():
+            if tuple(feature.shape[-2:]) != (self.image_size, self.image_size):
+                raise ValueError(
+                    f"input feature {key} has shape {tuple(feature.shape)}, the model expects "
+                    f"{self.image_size}x{self.image_size} images (set image_size)"
+                )

@@ -1,0 +1,57 @@
+"""Render the Hub model card (README.md) of an affordance policy from `model_cards/policy_card.md`."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from huggingface_hub import ModelCard, ModelCardData
+
+HUB_REPO_ID = re.compile(r"^[\w.-]+/[\w.-]+$")
+TEMPLATE_PATH = Path(__file__).resolve().parents[3] / "model_cards" / "policy_card.md"
+
+
+def render_model_card(config, training_metadata: dict) -> ModelCard:
+    """Model card with Hub YAML (library_name lerobot, tags, datasets, metrics) and the trained numbers.
+
+    `training_metadata` holds what training recorded: `datasets` (names), `metrics` ({name: value}),
+    `training` (one dict per stage: stage, steps, batch_size, lr, seed), `repo_id`.
+    """
+    metrics = training_metadata.get("metrics", {})
+    card_data = ModelCardData(
+        license=config.license or "apache-2.0",
+        library_name="lerobot",
+        pipeline_tag="robotics",
+        tags=sorted(set(config.tags or []) | {"robotics", "lerobot", "affordance", "vq-vae", "affordhub"}),
+        # Hub YAML lists only real Hub dataset ids; local folders appear in the card body.
+        datasets=[d for d in training_metadata.get("datasets", []) if HUB_REPO_ID.match(d) and not d.startswith("local/")]
+        or None,
+        metrics=sorted(metrics) or None,
+        model_name=f"affordance-{config.preset}",
+    )
+    widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims]
+    template = TEMPLATE_PATH.read_text(encoding="utf-8")
+    return ModelCard.from_template(
+        card_data,
+        template_str=template,
+        preset=config.preset,
+        stage=config.stage,
+        image_size=config.image_size,
+        latent_size=config.latent_size,
+        codebook_size=config.codebook_size,
+        codebook_dim=config.codebook_dim,
+        ema_decay=config.ema_decay,
+        commitment_beta=config.commitment_beta,
+        sequence_length=2 * config.num_codes,
+        prior_n_layer=config.prior_n_layer,
+        prior_n_head=config.prior_n_head,
+        prior_n_embd=config.prior_n_embd,
+        prior_ffn_dim=config.prior_ffn_dim,
+        action_widths=" -> ".join(str(w) for w in widths),
+        action_dim=config.action_dim,
+        action_status="trained" if config.stage == "action" else "untrained: trained by the exploration stage",
+        repo_id=training_metadata.get("repo_id") or config.repo_id or "PATH_OR_REPO_ID",
+        datasets=training_metadata.get("datasets", []),
+        training=training_metadata.get("training", []),
+        metrics={k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in metrics.items()},
+    )

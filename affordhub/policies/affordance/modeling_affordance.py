@@ -1,0 +1,326 @@
+"""The `affordance` LeRobot policy: VQ-VAE + autoregressive prior + goal-conditioned action head.
+
+`sample_goals` imagines goal images for a scene (encode -> prior samples goal codes -> decode). `select_action`
+runs the paper's policy head on the codes of o_t and o_g (a given `observation.goal_image`, or one goal per
+episode sampled from the prior). `forward` trains whichever part `config.stage` names.
+
+Checkpoints are `config.json` + `model.safetensors` (+ processors, `training_metadata.json`, `README.md`).
+Loading validates every tensor name and shape and never unpickles anything.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from huggingface_hub import hf_hub_download
+from huggingface_hub.errors import EntryNotFoundError, LocalEntryNotFoundError
+from safetensors import SafetensorError, safe_open
+from torch import nn
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+
+from .configuration_affordance import AffordanceConfig
+from .prior import AffordancePrior, PriorConfig
+from .vqvae import VQVAE
+
+OBS_IMAGE = "observation.image"
+GOAL_IMAGE = "observation.goal_image"
+ACTION = "action"
+WEIGHTS_NAME = "model.safetensors"
+CONFIG_NAME = "config.json"
+METADATA_NAME = "training_metadata.json"
+PREPROCESSOR_NAME = "policy_preprocessor.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, corrupt, or does not match the model; the message names the file."""
+
+
+class ActionHead(nn.Module):
+    """Goal-conditioned policy head of the paper: latents of o_t and o_g -> MLP -> action.
+
+    Each code is represented by its (frozen) codebook vector, projected by a 1x1 convolution to
+    `action_code_channels`; the two flattened maps are concatenated (2 * h * w * channels = 2048 for both
+    presets) and go through ReLU MLP layers `action_hidden_dims` -> `action_dim`.
+    """
+
+    def __init__(self, config: AffordanceConfig):
+        super().__init__()
+        self.project = nn.Conv2d(config.codebook_dim, config.action_code_channels, 1)
+        widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims]
+        layers: list[nn.Module] = []
+        for width_in, width_out in zip(widths[:-1], widths[1:]):
+            layers += [nn.Linear(width_in, width_out), nn.ReLU()]
+        layers.append(nn.Linear(widths[-1], config.action_dim))
+        self.mlp = nn.Sequential(*layers)
+
+    def forward(self, current_vectors: torch.Tensor, goal_vectors: torch.Tensor) -> torch.Tensor:
+        """Codebook vectors (B, D, h, w) of o_t and o_g -> action (B, action_dim)."""
+        features = torch.cat([self.project(current_vectors).flatten(1), self.project(goal_vectors).flatten(1)], 1)
+        return self.mlp(features)
+
+
+class AffordancePolicy(PreTrainedPolicy):
+    """VQ-VAE + Transformer affordance model packaged as a LeRobot policy."""
+
+    config_class = AffordanceConfig
+    name = "affordance"
+
+    def __init__(self, config: AffordanceConfig, dataset_stats: dict | None = None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        self.vqvae = VQVAE(config)
+        self.prior = AffordancePrior(PriorConfig.from_affordance_config(config))
+        self.action_head = ActionHead(config)
+        self.dataset_stats = dataset_stats
+        # Training provenance rendered into the model card: datasets, metrics, steps (see save_pretrained).
+        self.training_metadata: dict = {}
+        self._processors = None  # (pre, post) pipelines loaded with the checkpoint, re-saved as they are
+        self._episode_goal_codes: torch.Tensor | None = None
+
+    # ---------------------------------------------------------------- images <-> codes
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def _check_images(self, images: torch.Tensor, what: str = "images") -> torch.Tensor:
+        if not torch.is_tensor(images) or images.ndim != 4 or images.shape[1] != 3:
+            raise ValueError(f"{what} must be a float tensor (B, 3, H, W), got {getattr(images, 'shape', type(images))}")
+        if not images.is_floating_point():
+            raise ValueError(f"{what} must be float in [0, 1], got dtype {images.dtype} (divide uint8 by 255)")
+        size = self.config.image_size
+        if tuple(images.shape[-2:]) != (size, size):
+            raise ValueError(f"{what} are {images.shape[-2]}x{images.shape[-1]}, this model takes {size}x{size}")
+        return images.to(self.device, torch.float32)
+
+    def _autocast(self):
+        enabled = self.config.use_amp and self.device.type == "cuda"
+        return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16, enabled=enabled)
+
+    @torch.no_grad()
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        """Images (B, 3, H, W) in [0, 1] -> code indices (B, h, w)."""
+        with self._autocast():
+            return self.vqvae.encode(self._check_images(images))
+
+    @torch.no_grad()
+    def decode(self, codes: torch.Tensor) -> torch.Tensor:
+        """Code indices (B, h, w) -> images (B, 3, H, W) in [0, 1]."""
+        with self._autocast():
+            return self.vqvae.decode(codes.to(self.device)).float()
+
+    @torch.no_grad()
+    def sample_goal_codes(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
+                          top_k: int | None = None, top_p: float | None = None,
+                          generator: torch.Generator | None = None) -> torch.Tensor:
+        """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w)."""
+        if self.config.stage == "vqvae":
+            raise RuntimeError("this checkpoint has no trained prior (stage 'vqvae'); train it with `affordhub train prior`")
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        codes = self.encode(images)
+        b, h, w = codes.shape
+        with self._autocast():
+            goals = self.prior.sample(codes.flatten(1), num_samples, temperature, top_k, top_p, generator)
+        return goals.view(b, num_samples, h, w)
+
+    @torch.no_grad()
+    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
+                     top_k: int | None = None, top_p: float | None = None,
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """Imagine `num_samples` goal images per input: (B, 3, H, W) in [0, 1] -> (B, num_samples, 3, H, W) in [0, 1].
+
+        Seeded through `generator` (sampling happens on the generator's device), so a fixed seed gives the
+        same goals for the same weights.
+        """
+        goals = self.sample_goal_codes(images, num_samples, temperature, top_k, top_p, generator)
+        b, n, h, w = goals.shape
+        decoded = self.decode(goals.view(b * n, h, w))
+        return decoded.view(b, n, *decoded.shape[1:])
+
+    # ---------------------------------------------------------------- LeRobot policy API
+
+    def get_optim_params(self):
+        """Parameters of the part that `config.stage` trains (the VQ codebook is EMA-updated, not optimised)."""
+        module = {"vqvae": self.vqvae, "prior": self.prior, "action": self.action_head}[self.config.stage]
+        return [p for p in module.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        """Forget the goal sampled for the current episode(s)."""
+        self._episode_goal_codes = None
+
+    @property
+    def episode_goal_images(self) -> torch.Tensor | None:
+        """The goals `select_action` is currently pursuing, decoded (B, 3, H, W), or None before the first call."""
+        return None if self._episode_goal_codes is None else self.decode(self._episode_goal_codes)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        """One action (B, action_dim) for the current observation.
+
+        Uses `observation.goal_image` when the batch has it; otherwise samples one goal per batch row from the
+        prior at the first call after `reset()` and keeps it for the rest of the episode.
+        """
+        current = self.encode(batch[OBS_IMAGE])
+        if GOAL_IMAGE in batch:
+            goal = self.encode(batch[GOAL_IMAGE])
+        else:
+            if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
+                self._episode_goal_codes = self.sample_goal_codes(batch[OBS_IMAGE], num_samples=1)[:, 0]
+            goal = self._episode_goal_codes
+        return self._action(current, goal)
+
+    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        """A chunk of one action: (B, 1, action_dim)."""
+        return self.select_action(batch)[:, None]
+
+    def _action(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
+        vectors = self.vqvae.code_vectors
+        return self.action_head(vectors(current_codes).detach(), vectors(goal_codes).detach())
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        """Training loss of the part that `config.stage` names, and logging-friendly metrics.
+
+        vqvae: reconstruction of `observation.image` (and `observation.goal_image` when present);
+        prior: NLL of the goal codes given the current codes (reported in bits per code);
+        action: MSE of the head's action against `action` (normalized by the preprocessor).
+        """
+        if self.config.stage == "vqvae":
+            images = self._check_images(batch[OBS_IMAGE], OBS_IMAGE)
+            if GOAL_IMAGE in batch:
+                images = torch.cat([images, self._check_images(batch[GOAL_IMAGE], GOAL_IMAGE)])
+            with self._autocast():
+                out = self.vqvae(images)
+            return out.loss, {
+                "reconstruction_loss": out.reconstruction_loss.item(),
+                "commitment_loss": out.commitment_loss.item(),
+                **out.stats,
+            }
+        current = self.encode(batch[OBS_IMAGE])
+        goal = self.encode(batch[GOAL_IMAGE])
+        if self.config.stage == "prior":
+            with self._autocast():
+                loss = self.prior.loss(current.flatten(1), goal.flatten(1))
+            return loss, {"bits_per_code": loss.item() / math.log(2)}
+        if ACTION not in batch:
+            raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
+        predicted = self._action(current, goal)
+        loss = F.mse_loss(predicted, batch[ACTION].to(predicted.dtype).view_as(predicted))
+        return loss, {"action_mse": loss.item()}
+
+    # ---------------------------------------------------------------- saving
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, torch.Tensor] | None = None) -> None:
+        """config.json + model.safetensors (LeRobot), then processors, training metadata and the model card."""
+        super()._save_pretrained(save_directory, state_dict=state_dict)
+        from .processor_affordance import make_affordance_pre_post_processors
+        from .model_card import render_model_card
+
+        preprocessor, postprocessor = self._processors or make_affordance_pre_post_processors(
+            self.config, dataset_stats=self.dataset_stats
+        )
+        preprocessor.save_pretrained(save_directory)
+        postprocessor.save_pretrained(save_directory)
+        (save_directory / METADATA_NAME).write_text(json.dumps(self.training_metadata, indent=2))
+        render_model_card(self.config, self.training_metadata).save(str(save_directory / "README.md"))
+
+    # ---------------------------------------------------------------- loading
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: AffordanceConfig | None = None,
+                        force_download: bool = False, resume_download: bool | None = None,
+                        proxies: dict | None = None, token: str | bool | None = None,
+                        cache_dir: str | Path | None = None, local_files_only: bool = False,
+                        revision: str | None = None, strict: bool = True, **kwargs) -> AffordancePolicy:
+        """Load a policy from a folder, the Hugging Face cache (works with HF_HUB_OFFLINE=1) or the Hub.
+
+        Every tensor of `model.safetensors` is checked against the model (names and shapes) before loading;
+        a mismatch, a corrupt file or an invalid config raises `CheckpointError` naming the file.
+        `strict=False` tolerates missing/unexpected tensor names (never wrong shapes).
+        """
+        hub_kwargs = dict(force_download=force_download, proxies=proxies, token=token, cache_dir=cache_dir,
+                          local_files_only=local_files_only, revision=revision)
+        source = str(pretrained_name_or_path)
+        config_path = _resolve_file(source, CONFIG_NAME, hub_kwargs, required=config is None)
+        weights_path = _resolve_file(source, WEIGHTS_NAME, hub_kwargs, required=True)
+        if config is None:
+            config = _load_config(config_path)
+        policy = cls(config, **kwargs)
+        _load_weights(policy, weights_path, strict)
+
+        metadata_path = _resolve_file(source, METADATA_NAME, hub_kwargs, required=False)
+        if metadata_path is not None:
+            try:
+                policy.training_metadata = json.loads(Path(metadata_path).read_text())
+            except json.JSONDecodeError as e:
+                raise CheckpointError(f"{metadata_path}: not valid JSON ({e})") from e
+        if _resolve_file(source, PREPROCESSOR_NAME, hub_kwargs, required=False) is not None:
+            from lerobot.policies.factory import make_pre_post_processors
+
+            policy._processors = make_pre_post_processors(
+                config, pretrained_path=source, pretrained_revision=revision,
+                preprocessor_overrides={"device_processor": {"device": config.device}},
+            )
+        policy.to(config.device)
+        policy.eval()
+        return policy
+
+
+def _resolve_file(source: str, filename: str, hub_kwargs: dict, required: bool) -> str | None:
+    """Local path of `filename` in a folder or a Hub repo (via the HF cache); None if absent and not required."""
+    if os.path.isdir(source):
+        path = os.path.join(source, filename)
+        if os.path.isfile(path):
+            return path
+        if required:
+            raise CheckpointError(f"{path}: file not found")
+        return None
+    try:
+        return hf_hub_download(repo_id=source, filename=filename, **hub_kwargs)
+    except (EntryNotFoundError, LocalEntryNotFoundError) as e:
+        if required:
+            raise CheckpointError(f"{source}/{filename}: not found locally, in the HF cache or on the Hub ({e})") from e
+        return None
+
+
+def _load_config(config_path: str) -> AffordanceConfig:
+    try:
+        raw = json.loads(Path(config_path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"{config_path}: not valid JSON ({e})") from e
+    if not isinstance(raw, dict) or raw.get("type") != "affordance":
+        found = raw.get("type") if isinstance(raw, dict) else type(raw).__name__
+        raise CheckpointError(f"{config_path}: not an affordance policy config (type {found!r})")
+    try:
+        return AffordanceConfig.from_pretrained(str(Path(config_path).parent))
+    except Exception as e:  # draccus reports unknown or ill-typed fields with its own exception types
+        raise CheckpointError(f"{config_path}: invalid affordance config: {e}") from e
+
+
+def _load_weights(policy: AffordancePolicy, weights_path: str, strict: bool) -> None:
+    """Check names and shapes of every tensor in `weights_path` against `policy`, then load them (no pickle)."""
+    expected = policy.state_dict()
+    try:
+        with safe_open(weights_path, framework="pt", device="cpu") as f:
+            tensors = {name: f.get_tensor(name) for name in f.keys()}
+    except (SafetensorError, OSError, ValueError) as e:
+        raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    if strict and (missing or unexpected):
+        raise CheckpointError(
+            f"{weights_path}: tensors do not match the model described by its config.json"
+            + (f"; missing: {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}" if missing else "")
+            + (f"; unexpected: {', '.join(unexpected[:5])}{' ...' if len(unexpected) > 5 else ''}" if unexpected else "")
+        )
+    for name, tensor in tensors.items():
+        if name in expected and tuple(tensor.shape) != tuple(expected[name].shape):
+            raise CheckpointError(
+                f"{weights_path}: tensor {name} has shape {tuple(tensor.shape)}, the model expects {tuple(expected[name].shape)}"
+            )
+    policy.load_state_dict({k: v for k, v in tensors.items() if k in expected}, strict=strict)

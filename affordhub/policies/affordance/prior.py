@@ -1,0 +1,222 @@
+"""Autoregressive prior p(z_goal | z_current): a decoder-only Transformer in the style of nanoGPT.
+
+The sequence is [current codes ; goal codes], both in raster order (2 * h * w tokens). Each token gets a
+token embedding, an embedding of its spatial position (shared by the two images, so "the same cell in the
+current image" is easy to attend to) and a segment embedding (current or goal). The loss covers the goal codes
+only. Sampling prefills the current codes once, then decodes the goal codes one at a time from a preallocated
+key/value cache; `num_samples` goals per image are drawn as one batch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+@dataclass
+class PriorConfig:
+    vocab_size: int
+    num_codes: int  # codes per image; the sequence is 2 * num_codes long
+    n_layer: int
+    n_head: int
+    n_embd: int
+    ffn_dim: int
+    dropout: float = 0.0
+
+    @classmethod
+    def from_affordance_config(cls, config) -> PriorConfig:
+        """The prior's part of an `AffordanceConfig`."""
+        return cls(config.codebook_size, config.num_codes, config.prior_n_layer, config.prior_n_head,
+                   config.prior_n_embd, config.prior_ffn_dim, config.prior_dropout)
+
+
+class KVCache:
+    """Preallocated keys/values for every layer: (n_layer, 2, B, n_head, max_len, head_dim)."""
+
+    def __init__(self, config: PriorConfig, batch_size: int, max_len: int, device, dtype):
+        head_dim = config.n_embd // config.n_head
+        self.data = torch.empty(config.n_layer, 2, batch_size, config.n_head, max_len, head_dim,
+                                device=device, dtype=dtype)
+        self.length = 0  # number of positions filled so far
+
+    def nbytes(self) -> int:
+        """Memory held by the cache."""
+        return self.data.numel() * self.data.element_size()
+
+
+class CausalSelfAttention(nn.Module):
+    def __init__(self, config: PriorConfig):
+        super().__init__()
+        self.n_head = config.n_head
+        self.qkv = nn.Linear(config.n_embd, 3 * config.n_embd)
+        self.proj = nn.Linear(config.n_embd, config.n_embd)
+        self.dropout = config.dropout
+        self.resid_dropout = nn.Dropout(config.dropout)
+
+    def forward(self, x: torch.Tensor, cache: torch.Tensor | None = None, start: int = 0) -> torch.Tensor:
+        """Self-attention of x (B, T, C) at positions start..start+T-1.
+
+        With `cache` (this layer's (2, B, H, max_len, hd) slice), keys/values are written at those positions and
+        queries attend to everything up to them; without it, plain causal attention over x.
+        """
+        b, t, c = x.shape
+        q, k, v = self.qkv(x).split(c, dim=2)
+        q, k, v = (z.view(b, t, self.n_head, c // self.n_head).transpose(1, 2) for z in (q, k, v))
+        dropout = self.dropout if self.training else 0.0
+        if cache is None:
+            y = F.scaled_dot_product_attention(q, k, v, dropout_p=dropout, is_causal=True)
+        else:
+            end = start + t
+            cache[0, :, :, start:end] = k
+            cache[1, :, :, start:end] = v
+            k, v = cache[0, :, :, :end], cache[1, :, :, :end]
+            if t == 1:
+                y = F.scaled_dot_product_attention(q, k, v)
+            else:
+                # queries at start..end-1 see keys 0..their own position
+                mask = torch.ones(t, end, dtype=torch.bool, device=x.device).tril(diagonal=start)
+                y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        y = y.transpose(1, 2).contiguous().view(b, t, c)
+        return self.resid_dropout(self.proj(y))
+
+
+class MLP(nn.Module):
+    def __init__(self, config: PriorConfig):
+        super().__init__()
+        self.fc = nn.Linear(config.n_embd, config.ffn_dim)
+        self.proj = nn.Linear(config.ffn_dim, config.n_embd)
+        self.dropout = nn.Dropout(config.dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.dropout(self.proj(F.gelu(self.fc(x))))
+
+
+class Block(nn.Module):
+    """Pre-LayerNorm Transformer block."""
+
+    def __init__(self, config: PriorConfig):
+        super().__init__()
+        self.ln_1 = nn.LayerNorm(config.n_embd)
+        self.attn = CausalSelfAttention(config)
+        self.ln_2 = nn.LayerNorm(config.n_embd)
+        self.mlp = MLP(config)
+
+    def forward(self, x: torch.Tensor, cache: torch.Tensor | None = None, start: int = 0) -> torch.Tensor:
+        x = x + self.attn(self.ln_1(x), cache, start)
+        return x + self.mlp(self.ln_2(x))
+
+
+class AffordancePrior(nn.Module):
+    """Decoder-only Transformer over [current codes ; goal codes]."""
+
+    def __init__(self, config: PriorConfig):
+        super().__init__()
+        self.config = config
+        self.token_embedding = nn.Embedding(config.vocab_size, config.n_embd)
+        self.position_embedding = nn.Embedding(config.num_codes, config.n_embd)
+        self.segment_embedding = nn.Embedding(2, config.n_embd)
+        self.drop = nn.Dropout(config.dropout)
+        self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
+        self.ln_f = nn.LayerNorm(config.n_embd)
+        self.head = nn.Linear(config.n_embd, config.vocab_size, bias=False)
+        self.apply(self._init_weights)
+        for name, parameter in self.named_parameters():
+            if name.endswith("proj.weight"):  # GPT-2 scaled init of residual projections
+                nn.init.normal_(parameter, mean=0.0, std=0.02 / math.sqrt(2 * config.n_layer))
+
+    @staticmethod
+    def _init_weights(module: nn.Module) -> None:
+        if isinstance(module, (nn.Linear, nn.Embedding)):
+            nn.init.normal_(module.weight, mean=0.0, std=0.02)
+            if isinstance(module, nn.Linear) and module.bias is not None:
+                nn.init.zeros_(module.bias)
+
+    @property
+    def sequence_length(self) -> int:
+        return 2 * self.config.num_codes
+
+    def forward(self, tokens: torch.Tensor, cache: KVCache | None = None) -> torch.Tensor:
+        """Logits (B, T, vocab) for `tokens` (B, T) of the flattened [current ; goal] sequence.
+
+        With a cache, `tokens` continue the sequence at position `cache.length` and the cache advances.
+        """
+        start = cache.length if cache is not None else 0
+        t = tokens.shape[1]
+        if start + t > self.sequence_length:
+            raise ValueError(f"sequence of {start + t} tokens exceeds the prior's {self.sequence_length}")
+        positions = torch.arange(start, start + t, device=tokens.device)
+        x = (
+            self.token_embedding(tokens)
+            + self.position_embedding(positions % self.config.num_codes)
+            + self.segment_embedding(positions // self.config.num_codes)
+        )
+        x = self.drop(x)
+        for layer, block in enumerate(self.blocks):
+            x = block(x, cache.data[layer] if cache is not None else None, start)
+        if cache is not None:
+            cache.length = start + t
+        return self.head(self.ln_f(x))
+
+    def loss(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
+        """Mean cross-entropy (nats per code) of the goal codes given the current codes; both (B, num_codes)."""
+        sequence = torch.cat([current_codes, goal_codes], dim=1)
+        logits = self(sequence[:, :-1])[:, self.config.num_codes - 1:]
+        return F.cross_entropy(logits.float().reshape(-1, logits.shape[-1]), goal_codes.reshape(-1))
+
+    @torch.no_grad()
+    def sample(self, current_codes: torch.Tensor, num_samples: int = 1, temperature: float = 1.0,
+               top_k: int | None = None, top_p: float | None = None,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+        """Sample `num_samples` goal code sequences per row of `current_codes` (B, num_codes) -> (B, N, num_codes).
+
+        Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache.
+        """
+        b, n = current_codes.shape[0], self.config.num_codes
+        if current_codes.shape[1] != n:
+            raise ValueError(f"expected {n} current codes per image, got {current_codes.shape[1]}")
+        prompt = current_codes.repeat_interleave(num_samples, dim=0)
+        dtype = next(self.parameters()).dtype
+        if torch.is_autocast_enabled(prompt.device.type):
+            dtype = torch.get_autocast_dtype(prompt.device.type)
+        cache = KVCache(self.config, prompt.shape[0], self.sequence_length - 1, prompt.device, dtype)
+        goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
+        logits = self(prompt, cache)[:, -1]
+        for i in range(n):
+            goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
+            if i + 1 < n:
+                logits = self(goal[:, i:i + 1], cache)[:, -1]
+        return goal.view(b, num_samples, n)
+
+
+def sample_from_logits(logits: torch.Tensor, temperature: float = 1.0, top_k: int | None = None,
+                       top_p: float | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
+    """One token per row of `logits` (B, V): temperature, then optional top-k and nucleus (top-p) filtering.
+
+    temperature 0 means greedy. A generator on another device than the logits is honoured by sampling there.
+    """
+    logits = logits.float()
+    if temperature == 0:
+        return logits.argmax(-1)
+    if temperature < 0:
+        raise ValueError(f"temperature must be >= 0, got {temperature}")
+    logits = logits / temperature
+    if top_k is not None:
+        if top_k < 1:
+            raise ValueError(f"top_k must be >= 1, got {top_k}")
+        kth = torch.topk(logits, min(top_k, logits.shape[-1]), dim=-1).values[:, -1:]
+        logits = logits.masked_fill(logits < kth, float("-inf"))
+    if top_p is not None:
+        if not 0 < top_p <= 1:
+            raise ValueError(f"top_p must be in (0, 1], got {top_p}")
+        sorted_logits, order = torch.sort(logits, descending=True, dim=-1)
+        cumulative = sorted_logits.softmax(-1).cumsum(-1)
+        remove = cumulative - sorted_logits.softmax(-1) >= top_p  # keep the smallest set reaching top_p
+        logits = logits.masked_fill(remove.scatter(1, order, remove), float("-inf"))
+    probs = logits.softmax(-1)
+    if generator is not None and generator.device != probs.device:
+        return torch.multinomial(probs.to(generator.device), 1, generator=generator).squeeze(1).to(probs.device)
+    return torch.multinomial(probs, 1, generator=generator).squeeze(1)

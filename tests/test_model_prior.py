@@ -1,0 +1,67 @@
+"""The prior's KV-cached decoding matches full recomputation, and sampling is seeded and well-formed."""
+
+import torch
+
+from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, sample_from_logits
+
+TINY = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128)
+
+
+def make_prior(seed=0):
+    torch.manual_seed(seed)
+    return AffordancePrior(TINY).eval()
+
+
+def test_cached_logits_equal_full_recomputation():
+    prior = make_prior()
+    tokens = torch.randint(0, TINY.vocab_size, (3, 2 * TINY.num_codes - 1))
+    full = prior(tokens)
+    cache = KVCache(TINY, 3, tokens.shape[1], "cpu", torch.float32)
+    pieces = [prior(tokens[:, : TINY.num_codes], cache)]  # prefill the current codes
+    pieces += [prior(tokens[:, i : i + 1], cache) for i in range(TINY.num_codes, tokens.shape[1])]
+    torch.testing.assert_close(torch.cat(pieces, 1), full, atol=1e-5, rtol=1e-5)
+    # a chunked prefill that starts mid-sequence uses the offset causal mask
+    cache = KVCache(TINY, 3, tokens.shape[1], "cpu", torch.float32)
+    chunked = torch.cat([prior(tokens[:, :5], cache), prior(tokens[:, 5:20], cache), prior(tokens[:, 20:], cache)], 1)
+    torch.testing.assert_close(chunked, full, atol=1e-5, rtol=1e-5)
+
+
+def test_sampled_codes_follow_the_cached_model_distribution():
+    """Greedy cached sampling must equal greedy decoding by full recomputation, token by token."""
+    prior = make_prior(1)
+    current = torch.randint(0, TINY.vocab_size, (2, TINY.num_codes))
+    sampled = prior.sample(current, num_samples=1, temperature=0)[:, 0]
+    sequence = current
+    for _ in range(TINY.num_codes):
+        sequence = torch.cat([sequence, prior(sequence)[:, -1].argmax(-1, keepdim=True)], 1)
+    assert torch.equal(sampled, sequence[:, TINY.num_codes :])
+
+
+def test_sampling_is_seeded_and_shaped():
+    prior = make_prior()
+    current = torch.randint(0, TINY.vocab_size, (2, TINY.num_codes))
+    a = prior.sample(current, 5, generator=torch.Generator().manual_seed(3))
+    b = prior.sample(current, 5, generator=torch.Generator().manual_seed(3))
+    c = prior.sample(current, 5, generator=torch.Generator().manual_seed(4))
+    assert a.shape == (2, 5, TINY.num_codes) and a.dtype == torch.long
+    assert torch.equal(a, b) and not torch.equal(a, c)
+    assert a.min() >= 0 and a.max() < TINY.vocab_size
+
+
+def test_top_k_and_top_p_restrict_the_support():
+    logits = torch.tensor([[4.0, 3.0, 2.0, 1.0, 0.0]]).repeat(2000, 1)
+    g = torch.Generator().manual_seed(0)
+    assert set(sample_from_logits(logits, top_k=2, generator=g).tolist()) == {0, 1}
+    # softmax of the logits: 0.636, 0.234, 0.086, ... -> top_p 0.8 keeps tokens 0 and 1
+    assert set(sample_from_logits(logits, top_p=0.8, generator=g).tolist()) == {0, 1}
+    assert set(sample_from_logits(logits, top_p=0.5, generator=g).tolist()) == {0}
+    assert sample_from_logits(logits, temperature=0).eq(0).all()
+
+
+def test_loss_covers_goal_codes_only():
+    prior = make_prior()
+    current = torch.randint(0, TINY.vocab_size, (2, TINY.num_codes))
+    goal = torch.randint(0, TINY.vocab_size, (2, TINY.num_codes))
+    logits = prior(torch.cat([current, goal], 1)[:, :-1])[:, TINY.num_codes - 1 :]
+    expected = torch.nn.functional.cross_entropy(logits.reshape(-1, TINY.vocab_size), goal.reshape(-1))
+    torch.testing.assert_close(prior.loss(current, goal), expected)
