@@ -6,4 +6,5 @@ Importing the package registers its extensions with the ecosystem:
 """
 
 __version__ = "0.1.0"
+import affordhub.sim.registration  # noqa: E402,F401  (gymnasium ids affordhub/Panda*-v0)
 import affordhub.policies.affordance  # noqa: E402,F401  (LeRobot policy type "affordance")
