@@ -11,6 +11,7 @@ Every adapter has the same small interface, used by the episode loop:
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -131,8 +132,13 @@ def resolve_pretrained_dir(path_or_repo: str) -> Path:
 
 def load_policy_config(directory: Path):
     """Read `config.json` of a LeRobot checkpoint (its `type` must be registered, e.g. `affordance`)."""
-    import affordhub  # noqa: F401  (registers the affordance policy type with LeRobot)
+    import lerobot.policies  # noqa: F401  (registers LeRobot's built-in policy types: act, diffusion, ...)
     from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    import affordhub  # noqa: F401  (registers the affordance policy type)
+
+    register_third_party_plugins()  # installed `lerobot_policy_*` packages, as lerobot-eval does
 
     if not (directory / "config.json").is_file():
         raise PolicyLoadError(f"{directory}: no config.json; pass a `save_pretrained` directory (e.g. .../pretrained_model)")
@@ -146,10 +152,12 @@ def load_policy_config(directory: Path):
 class PretrainedPolicy:
     """A LeRobot `PreTrainedPolicy` loaded with `from_pretrained`, with its saved processors when present."""
 
-    def __init__(self, directory: Path, device: str = "cpu"):
+    def __init__(self, directory: Path, device: str = "cpu", config_module: str = ""):
         import torch
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
+        if config_module:  # registers the policy type in a fresh (spawned) process, as it was in the parent
+            importlib.import_module(config_module)
         self._torch = torch
         self.directory = directory
         config = load_policy_config(directory)
@@ -208,6 +216,7 @@ class PolicySpec:
     device: str = "cpu"
     image_size: int = DEFAULT_IMAGE_SIZE
     label: str = field(default="")
+    config_module: str = ""  # module defining the policy's config class, imported again in each worker
 
     def build(self, suite: EnvSuite):
         """The policy adapter (`reset(env, seed)`, `act(obs, task)`)."""
@@ -215,7 +224,7 @@ class PolicySpec:
             return ScriptedPolicy(suite)
         if self.kind == "random":
             return RandomPolicy()
-        return PretrainedPolicy(Path(self.directory), self.device)
+        return PretrainedPolicy(Path(self.directory), self.device, self.config_module)
 
 
 def _label_for(source: str, directory: Path) -> str:
@@ -241,4 +250,5 @@ def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None
     config = load_policy_config(directory)
     match = match_policy_features(config.input_features, config.output_features, str(directory))
     return PolicySpec(kind="pretrained", source=policy, directory=str(directory), device=device,
-                      image_size=match.image_size, label=label or _label_for(policy, directory))
+                      image_size=match.image_size, label=label or _label_for(policy, directory),
+                      config_module=type(config).__module__)
