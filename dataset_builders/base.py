@@ -49,7 +49,10 @@ class Source(abc.ABC):
     """A reader for one on-disk format.
 
     Subclasses set `name`, `license` (an SPDX id or "other"), `citation`, and the per-frame
-    `state_names` / `action_names` they emit (empty tuple when none).
+    `state_names` / `action_names` they emit (empty tuple when none). `fps` is the nominal frame
+    rate of the source (None: the writer reads it from the first readable episode); `robot_type`
+    goes into the LeRobot metadata. A source must be picklable: `--workers N` sends it to worker
+    processes.
     """
 
     name: ClassVar[str]
@@ -58,6 +61,8 @@ class Source(abc.ABC):
     citation: ClassVar[str] = ""
     state_names: ClassVar[tuple[str, ...]] = ()
     action_names: ClassVar[tuple[str, ...]] = ()
+    fps: ClassVar[float | None] = None
+    robot_type: ClassVar[str | None] = None
 
     def __init__(self, src: Path, args: argparse.Namespace):
         self.src = Path(src)

@@ -1,5 +1,77 @@
-"""`affordhub convert`: placeholder until its issue lands."""
+"""`affordhub convert <source> SRC OUT` and `affordhub merge OUT DATASET...`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
 
 
 def register(subparsers) -> None:
-    """Placeholder registration (replaced by the real command)."""
+    """Add the `convert` (one sub-subcommand per registered source) and `merge` subcommands."""
+    import dataset_builders  # noqa: F401  (registers the built-in sources)
+    from dataset_builders.base import SOURCES
+    from dataset_builders.cli import add_common_arguments
+
+    convert = subparsers.add_parser(
+        "convert",
+        help="convert a source dataset (SSv2, Berkeley VAL, CoStar) into a LeRobot v3 dataset",
+        description="Convert a source dataset into a LeRobot v3 dataset of square RGB frames.",
+    )
+    sources = convert.add_subparsers(dest="source", metavar="SOURCE", required=True)
+    for name, source_cls in sorted(SOURCES.items()):
+        parser = sources.add_parser(name, help=source_cls.description.split(":")[0], description=source_cls.description)
+        parser.add_argument("src", type=Path, metavar="SRC", help="the source dataset folder")
+        parser.add_argument("out", type=Path, metavar="OUT", help="the LeRobot dataset folder to write")
+        source_cls.add_arguments(parser)
+        add_common_arguments(parser)
+        parser.set_defaults(func=run_convert, source_cls=source_cls)
+
+    merge = subparsers.add_parser(
+        "merge",
+        help="join converted datasets (e.g. shards) into one with lerobot's aggregate_datasets",
+        description="Join LeRobot datasets in the given order, e.g. the shards 0..K-1 of one conversion.",
+    )
+    merge.add_argument("out", type=Path, metavar="OUT", help="the merged dataset folder to write")
+    merge.add_argument("inputs", type=Path, nargs="+", metavar="DATASET", help="dataset folders, in order")
+    merge.add_argument("--repo-id", default=None, help="repo id of the merged dataset (default: local/<OUT name>)")
+    merge.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    merge.set_defaults(func=run_merge)
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return code
+
+
+def run_convert(args: argparse.Namespace) -> int:
+    """Run one conversion; 0 when episodes were written, 1 when nothing usable came out, 2 on bad arguments."""
+    from dataset_builders.cli import options_from_args, print_summary
+    from dataset_builders.hub import HubPushError
+    from dataset_builders.writer import ConversionError, convert
+
+    source = args.source_cls(args.src, args)
+    try:
+        report = convert(source, args.out, options_from_args(args))
+    except ConversionError as error:
+        return _fail(str(error), 2)
+    except HubPushError as error:
+        return _fail(f"{error} (the dataset itself is complete in {args.out})", 1)
+    print_summary(report)
+    if report.episodes_written == 0:
+        return _fail("no episode could be converted (see the skipped items above)", 1)
+    return 0
+
+
+def run_merge(args: argparse.Namespace) -> int:
+    """Merge datasets; 0 on success, 2 on bad input."""
+    from dataset_builders.cli import print_summary
+    from dataset_builders.merge import merge_datasets
+    from dataset_builders.writer import ConversionError
+
+    try:
+        report = merge_datasets(args.inputs, args.out, repo_id=args.repo_id, overwrite=args.overwrite)
+    except ConversionError as error:
+        return _fail(str(error), 2)
+    print_summary(report)
+    return 0

@@ -1,0 +1,273 @@
+"""`FramePairDataset`: (o_c, o_g) pairs from the same episode of one or more LeRobot datasets.
+
+The paper trains on "pairwise frames extracted from" SSv2, Berkeley and CoStar without saying how
+the pairs were cut; `PairGap` makes that choice explicit:
+- `PairGap.seconds(min_s, max_s)`: o_g is a later frame of the same episode, `min_s..max_s` seconds
+  after o_c (uniformly drawn each time an item is read); `max_s=None` reaches the episode's end.
+- `PairGap.last()`: o_g is the last frame of the episode (the hindsight relabelling the paper uses
+  for behaviour cloning, o_g = o_T).
+- `PairGap.first_last()`: one pair per episode, (first frame, last frame).
+`PairGap.paper_default()` is `seconds(1.0, None)`: a goal at least one second ahead, so the pair
+shows the result of an interaction, anywhere up to the end of the clip.
+
+Frames are read through lerobot: the metadata with `LeRobotDataset`, video frames with lerobot's
+PyAV decoder (`decode_video_frames`), PNG frames from its HF dataset. Whole episodes are decoded
+once and kept in an LRU cache (`cache_bytes`): a pair costs at most one sequential decode of its
+episode, and nothing once the episode is cached (64 px datasets of a few GB fit entirely).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+
+IMAGE_KEY = "observation.image"
+GOAL_KEY = "observation.goal_image"
+
+
+@dataclass(frozen=True)
+class PairGap:
+    """How the goal frame o_g is chosen for a current frame o_c (see the module docstring)."""
+
+    mode: Literal["seconds", "last", "first_last"] = "seconds"
+    min_seconds: float = 1.0
+    max_seconds: float | None = None
+
+    def __post_init__(self):
+        if self.mode not in ("seconds", "last", "first_last"):
+            raise ValueError(f"PairGap mode must be 'seconds', 'last' or 'first_last', got {self.mode!r}")
+        if self.mode == "seconds":
+            if self.min_seconds < 0:
+                raise ValueError(f"min_seconds must be >= 0, got {self.min_seconds}")
+            if self.max_seconds is not None and self.max_seconds < self.min_seconds:
+                raise ValueError(f"max_seconds ({self.max_seconds}) is below min_seconds ({self.min_seconds})")
+
+    @classmethod
+    def seconds(cls, min_seconds: float, max_seconds: float | None = None) -> PairGap:
+        """Goal `min_seconds..max_seconds` after the current frame (None: up to the episode's last frame)."""
+        return cls("seconds", min_seconds, max_seconds)
+
+    @classmethod
+    def last(cls) -> PairGap:
+        """Goal = the episode's last frame, for every earlier frame."""
+        return cls("last")
+
+    @classmethod
+    def first_last(cls) -> PairGap:
+        """One pair per episode: its first and its last frame."""
+        return cls("first_last")
+
+    @classmethod
+    def paper_default(cls) -> PairGap:
+        """The default of `FramePairDataset`: `seconds(1.0, None)`."""
+        return cls("seconds", 1.0, None)
+
+    def offsets(self, length: int, fps: float) -> tuple[int, int]:
+        """(smallest, largest) goal offset in frames for an episode of `length` frames (largest may be < smallest)."""
+        if self.mode != "seconds":
+            return (1, length - 1)
+        low = max(1, math.ceil(self.min_seconds * fps - 1e-6))
+        high = length - 1 if self.max_seconds is None else min(length - 1, math.floor(self.max_seconds * fps + 1e-6))
+        return low, high
+
+
+@dataclass
+class _Source:
+    """One opened dataset: its lerobot handle and per-episode bookkeeping."""
+
+    root: Path
+    dataset: object  # LeRobotDataset
+    fps: int
+    size: tuple[int, int]
+    episode_from: np.ndarray  # dataset index of each episode's first frame
+    episode_length: np.ndarray
+    episode_task: list[str]
+    is_video: bool
+
+
+class FramePairDataset(torch.utils.data.Dataset):
+    """(current, goal) pairs over one or more converted LeRobot datasets.
+
+    Item i -> {"observation.image": float32 (3, H, W) in [0, 1] (o_c), "observation.goal_image": same (o_g),
+    "episode_index", "dataset_index", "frame_index", "goal_frame_index": int, "task": str}.
+    Items are the current frames that have a valid goal under `gap`; episodes too short for it are
+    left out (`num_excluded_episodes`). `split` holds out whole episodes: `holdout_fraction` of each
+    dataset's episodes, chosen by a permutation seeded with (`seed`, dataset index).
+    """
+
+    def __init__(
+        self,
+        roots: Sequence[str | Path],
+        *,
+        gap: PairGap | None = None,
+        weights: Sequence[float] | None = None,
+        split: Literal["train", "holdout", "all"] = "all",
+        holdout_fraction: float = 0.1,
+        seed: int = 0,
+        image_size: int | None = None,
+        cache_bytes: int = 2 << 30,
+    ):
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        if isinstance(roots, str | Path):
+            roots = [roots]
+        if not roots:
+            raise ValueError("FramePairDataset needs at least one dataset root")
+        if split not in ("train", "holdout", "all"):
+            raise ValueError(f"split must be 'train', 'holdout' or 'all', got {split!r}")
+        if not 0.0 <= holdout_fraction < 1.0:
+            raise ValueError(f"holdout_fraction must be in [0, 1), got {holdout_fraction}")
+        if weights is not None:
+            if len(weights) != len(roots) or any(w < 0 for w in weights) or sum(weights) <= 0:
+                raise ValueError(f"weights must be {len(roots)} non-negative numbers with a positive sum, got {list(weights)}")
+        self.gap = gap or PairGap.paper_default()
+        self.split = split
+        self.weights = list(weights) if weights is not None else None
+        self.seed = seed
+        self.sources: list[_Source] = []
+        for root in roots:
+            root = Path(root)
+            if not (root / "meta" / "info.json").is_file():
+                raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
+            dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend="pyav")
+            feature = dataset.meta.features.get(IMAGE_KEY)
+            if feature is None:
+                raise ValueError(f"{root} has no {IMAGE_KEY!r} feature")
+            episodes = dataset.meta.episodes
+            self.sources.append(
+                _Source(
+                    root=root,
+                    dataset=dataset,
+                    fps=dataset.meta.fps,
+                    size=tuple(feature["shape"][:2]),
+                    episode_from=np.asarray(episodes["dataset_from_index"], np.int64),
+                    episode_length=np.asarray(episodes["length"], np.int64),
+                    episode_task=[tasks[0] for tasks in episodes["tasks"]],
+                    is_video=feature["dtype"] == "video",
+                )
+            )
+        sizes = {source.size for source in self.sources}
+        if image_size is None and len(sizes) > 1:
+            raise ValueError(f"the datasets have different image sizes {sorted(sizes)}: pass image_size")
+        self.image_size = image_size
+        self._build_index(holdout_fraction)
+        self._cache: OrderedDict[tuple[int, int], torch.Tensor] = OrderedDict()
+        self._cache_bytes, self._cached_bytes = cache_bytes, 0
+
+    # -- index ----------------------------------------------------------------------------------
+    def holdout_episodes(self, dataset_index: int, holdout_fraction: float) -> set[int]:
+        """The held-out episode indices of one dataset (deterministic in `seed`)."""
+        count = len(self.sources[dataset_index].episode_length)
+        if holdout_fraction <= 0 or count < 2:
+            return set()
+        permutation = np.random.default_rng([self.seed, dataset_index]).permutation(count)
+        return set(permutation[: max(1, round(holdout_fraction * count))].tolist())
+
+    def _build_index(self, holdout_fraction: float) -> None:
+        datasets, episodes, frames = [], [], []
+        self.num_excluded_episodes = 0
+        self.episodes_per_dataset = []
+        for d, source in enumerate(self.sources):
+            held_out = self.holdout_episodes(d, holdout_fraction)
+            kept = 0
+            for e, length in enumerate(source.episode_length.tolist()):
+                if (self.split == "train" and e in held_out) or (self.split == "holdout" and e not in held_out):
+                    continue
+                low, high = self.gap.offsets(length, source.fps)
+                if high < low:
+                    self.num_excluded_episodes += 1
+                    continue
+                anchors = [0] if self.gap.mode == "first_last" else range(length - low)
+                datasets.extend([d] * len(anchors))
+                episodes.extend([e] * len(anchors))
+                frames.extend(anchors)
+                kept += 1
+            self.episodes_per_dataset.append(kept)
+        self._item_dataset = np.asarray(datasets, np.int32)
+        self._item_episode = np.asarray(episodes, np.int64)
+        self._item_frame = np.asarray(frames, np.int64)
+
+    def __len__(self) -> int:
+        return len(self._item_frame)
+
+    # -- sampling -------------------------------------------------------------------------------
+    def make_sampler(self, num_samples: int, generator: torch.Generator | None = None) -> torch.utils.data.Sampler:
+        """A sampler drawing `num_samples` items with replacement; dataset d is drawn with probability
+        weights[d] / sum(weights) (uniform over items when `weights` is None)."""
+        if len(self) == 0:
+            raise ValueError("the dataset has no pairs to sample")
+        if self.weights is None:
+            return torch.utils.data.RandomSampler(self, replacement=True, num_samples=num_samples, generator=generator)
+        counts = np.bincount(self._item_dataset, minlength=len(self.sources)).astype(np.float64)
+        per_dataset = np.array(self.weights, np.float64)
+        per_dataset[counts == 0] = 0.0
+        if per_dataset.sum() <= 0:
+            raise ValueError("every dataset with a positive weight is empty")
+        item_weights = (per_dataset / np.maximum(counts, 1))[self._item_dataset]
+        return torch.utils.data.WeightedRandomSampler(torch.as_tensor(item_weights), num_samples, replacement=True, generator=generator)
+
+    # -- reading --------------------------------------------------------------------------------
+    def __getitem__(self, index: int) -> dict:
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} pairs")
+        d, e, t = int(self._item_dataset[index]), int(self._item_episode[index]), int(self._item_frame[index])
+        source = self.sources[d]
+        length = int(source.episode_length[e])
+        if self.gap.mode == "seconds":
+            low, high = self.gap.offsets(length, source.fps)
+            goal = t + int(torch.randint(low, min(high, length - 1 - t) + 1, ()).item())
+        else:
+            goal = length - 1
+        frames = self._episode_frames(d, e)
+        current_image, goal_image = self._to_float(frames[t]), self._to_float(frames[goal])
+        return {
+            IMAGE_KEY: current_image,
+            GOAL_KEY: goal_image,
+            "episode_index": e,
+            "dataset_index": d,
+            "frame_index": t,
+            "goal_frame_index": goal,
+            "task": source.episode_task[e],
+        }
+
+    def _to_float(self, frame: torch.Tensor) -> torch.Tensor:
+        image = frame.to(torch.float32) / 255.0
+        if self.image_size is not None and tuple(image.shape[1:]) != (self.image_size, self.image_size):
+            image = torch.nn.functional.interpolate(image[None], size=(self.image_size, self.image_size), mode="bilinear", antialias=True, align_corners=False)[0].clamp_(0, 1)
+        return image
+
+    def _episode_frames(self, d: int, e: int) -> torch.Tensor:
+        """All frames of episode e of dataset d as uint8 (T, 3, H, W), from the LRU cache or decoded once."""
+        key = (d, e)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        frames = self._decode_episode(self.sources[d], e)
+        self._cache[key] = frames
+        self._cached_bytes += frames.numel()
+        while self._cached_bytes > self._cache_bytes and len(self._cache) > 1:
+            _, evicted = self._cache.popitem(last=False)
+            self._cached_bytes -= evicted.numel()
+        return frames
+
+    @staticmethod
+    def _decode_episode(source: _Source, e: int) -> torch.Tensor:
+        dataset = source.dataset
+        start, length = int(source.episode_from[e]), int(source.episode_length[e])
+        if source.is_video:
+            from lerobot.datasets.video_utils import decode_video_frames
+
+            episode = dataset.meta.episodes[e]
+            offset = episode[f"videos/{IMAGE_KEY}/from_timestamp"]
+            timestamps = [offset + i / source.fps for i in range(length)]
+            path = dataset.root / dataset.meta.get_video_file_path(e, IMAGE_KEY)
+            return decode_video_frames(path, timestamps, dataset.tolerance_s, "pyav", return_uint8=True)
+        rows = dataset.hf_dataset[start : start + length][IMAGE_KEY]
+        return (torch.stack(list(rows)) * 255.0).round_().to(torch.uint8)

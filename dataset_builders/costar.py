@@ -1,0 +1,130 @@
+"""JHU CoSTAR Block Stacking Dataset v0.4 -> episodes: one `.h5f` attempt = one episode.
+
+Frames are JPEG bytes in `image` (a normal JPEG: decoded to RGB here), 10 Hz. The outcome is in the
+file name: `success` in the name is a success (as the official readers decide); `failure` also matches
+`error.failure` (safety stops and crashes, often 0 frames, which are skipped).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from dataset_builders.base import Episode, Source, SourceError, register_source
+
+NOMINAL_FPS = 10
+OUTCOMES = ("success", "failure", "all")
+
+
+def outcome_of(name: str) -> str:
+    """`success`, `error_failure`, `task_failure` or `unknown`, from a CoSTAR file name."""
+    if "success" in name:
+        return "success"
+    if "error.failure" in name:
+        return "error_failure"
+    if "failure" in name:
+        return "task_failure"
+    return "unknown"
+
+
+def decode_jpeg_rgb(data: bytes) -> np.ndarray:
+    """Decode JPEG bytes into (H, W, 3) uint8 RGB (cv2 decodes to BGR, so the channels are swapped back)."""
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("not a decodable JPEG")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _text(value) -> str:
+    return value.decode("utf-8", "replace") if isinstance(value, bytes | np.bytes_) else str(value)
+
+
+@register_source
+class CostarSource(Source):
+    """Reads CoSTAR `.h5f` files found recursively under SRC; work items are paths relative to SRC."""
+
+    name = "costar"
+    license = "cc-by-4.0"
+    description = (
+        "JHU CoSTAR Block Stacking Dataset v0.4: UR5 + Robotiq gripper stacking coloured blocks, "
+        "one Primesense RGB-D camera, 10 Hz (Hundt et al., 2019)."
+    )
+    citation = (
+        "@article{hundt2019costar, title={The CoSTAR Block Stacking Dataset: Learning with Workspace "
+        "Constraints}, author={Hundt, Andrew and others}, journal={IROS}, year={2019}}"
+    )
+    fps = NOMINAL_FPS
+    robot_type = "ur5"
+    state_names = ("x", "y", "z", "qx", "qy", "qz", "qw", "gripper")
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--outcome",
+            choices=OUTCOMES,
+            default="success",
+            help="attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
+        )
+
+    def list_items(self) -> list[str]:
+        if not self.src.is_dir():
+            raise SourceError(self.src, "not a folder")
+        wanted = getattr(self.args, "outcome", "success")
+        items = []
+        for path in self.src.rglob("*.h5f"):
+            if wanted == "all" or wanted in path.name:
+                items.append(str(path.relative_to(self.src)))
+        return sorted(items)
+
+    def read_item(self, item: str) -> Iterator[Episode]:
+        import h5py
+
+        path = self.src / item
+        try:
+            with h5py.File(path, "r") as data:
+                missing = [key for key in ("image", "pose", "gripper") if key not in data]
+                if missing:
+                    raise SourceError(path, f"missing HDF5 keys {missing}")
+                encoded = data["image"][()]
+                if len(encoded) == 0:
+                    raise SourceError(path, "0 frames")
+                pose = np.asarray(data["pose"][()], np.float32)
+                gripper = np.asarray(data["gripper"][()], np.float32).reshape(-1, 1)
+                action_labels = np.asarray(data["label"][()]).reshape(-1) if "label" in data else None
+                label_names = [_text(name) for name in data["labels_to_name"][()]] if "labels_to_name" in data else []
+        except SourceError:
+            raise
+        except (OSError, KeyError, ValueError) as error:
+            raise SourceError(path, f"unreadable HDF5 file ({type(error).__name__}: {error})") from error
+        num_frames = len(encoded)
+        if pose.shape != (num_frames, 7) or gripper.shape[0] != num_frames:
+            raise SourceError(path, f"pose {pose.shape} / gripper {gripper.shape} do not match {num_frames} frames")
+        try:
+            frames = np.stack([decode_jpeg_rgb(bytes(raw)) for raw in encoded])
+        except ValueError as error:
+            raise SourceError(path, f"frame cannot be decoded: {error}") from error
+        actions_seen = []
+        if action_labels is not None and label_names:
+            for label in dict.fromkeys(int(x) for x in action_labels):
+                if 0 <= label < len(label_names):
+                    actions_seen.append(label_names[label])
+        outcome = outcome_of(path.name)
+        yield Episode(
+            key=f"costar/{item}",
+            frames=frames,
+            fps=NOMINAL_FPS,
+            task="stack the coloured blocks" if outcome == "success" else f"stack the coloured blocks ({outcome.replace('_', ' ')})",
+            state=np.concatenate([pose, gripper], axis=1),
+            metadata={
+                "source": self.name,
+                "source_file": item,
+                "outcome": outcome,
+                "subset": path.parent.name,
+                "actions": actions_seen,
+            },
+        )

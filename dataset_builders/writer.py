@@ -1,0 +1,508 @@
+"""The one shared writer: any registered `Source` -> a LeRobot v3 dataset written by lerobot itself.
+
+How a conversion runs (and why it survives SIGKILL):
+1. The work items of the source (after `--limit` and `--num-shards/--shard-index`) are cut into fixed
+   contiguous *parts*. The plan is saved in `OUT/.affordhub_work/state.json` on the first run and
+   reused by `--resume`, so part boundaries never depend on timing or on `--workers`.
+2. Each part is written as a complete LeRobot dataset (`LeRobotDataset.create` / `add_frame` /
+   `save_episode` / `finalize`) in `parts/part-NNNNN.tmp/` and atomically renamed to `parts/part-NNNNN/`
+   when done. A killed run loses at most the parts in flight; `--resume` deletes their `.tmp` folders
+   and writes them again from scratch, so no episode is lost or written twice.
+   With `--workers N`, N parts are decoded, resized and written at the same time in worker processes.
+3. The finished parts are joined in part order with lerobot's `aggregate_datasets` into
+   `assembled.tmp/`, which also receives the provenance table, the conversion report and the dataset
+   card, and is renamed to `assembled/`; its entries are then moved into OUT and the work folder is
+   removed. Every step is either atomic or redone on resume.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from dataset_builders.base import Episode, Source, SourceError
+from dataset_builders.image import center_crop_resize, subsample_indices
+
+IMAGE_KEY = "observation.image"
+STATE_KEY = "observation.state"
+ACTION_KEY = "action"
+WORK_DIR = ".affordhub_work"
+REPORT_FILE = "conversion_report.json"
+PROVENANCE_FILE = "provenance.jsonl"
+
+
+class ConversionError(Exception):
+    """A conversion that cannot start or go on (bad options, unusable SRC, OUT in the way)."""
+
+
+@dataclass
+class ConvertOptions:
+    """Options of one conversion; the CLI builds them with `dataset_builders.cli.options_from_args`."""
+
+    repo_id: str | None = None
+    size: int = 64
+    fps: float | None = None
+    limit: int | None = None
+    workers: int = 1
+    resume: bool = False
+    overwrite: bool = False
+    image_format: Literal["video", "png"] = "video"
+    num_shards: int = 1
+    shard_index: int = 0
+    progress: bool = True
+    items_per_part: int = 200
+    push_to_hub: bool = False
+    private: bool = False
+
+    def validate(self) -> None:
+        """Raise ConversionError for values no conversion can use."""
+        problems = []
+        if self.size < 8:
+            problems.append(f"--size must be at least 8, got {self.size}")
+        if self.fps is not None and self.fps <= 0:
+            problems.append(f"--fps must be positive, got {self.fps}")
+        if self.limit is not None and self.limit < 1:
+            problems.append(f"--limit must be at least 1, got {self.limit}")
+        if self.workers < 1:
+            problems.append(f"--workers must be at least 1, got {self.workers}")
+        if self.image_format not in ("video", "png"):
+            problems.append(f"--image-format must be video or png, got {self.image_format!r}")
+        if self.num_shards < 1 or not 0 <= self.shard_index < self.num_shards:
+            problems.append(f"--shard-index must be in [0, {self.num_shards}), got {self.shard_index}")
+        if self.items_per_part < 1:
+            problems.append(f"items_per_part must be at least 1, got {self.items_per_part}")
+        if self.resume and self.overwrite:
+            problems.append("--resume and --overwrite exclude each other")
+        if problems:
+            raise ConversionError("; ".join(problems))
+
+
+@dataclass
+class ConversionReport:
+    """What a conversion produced; saved as `OUT/meta/conversion_report.json`."""
+
+    source: str
+    src: str
+    out: str
+    repo_id: str
+    fps: int | None = None
+    items_total: int = 0
+    episodes_written: int = 0
+    frames_written: int = 0
+    skipped: list[dict] = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+    source_options: dict = field(default_factory=dict)
+    parts: int = 0
+    resumed: bool = False
+    elapsed_s: float = 0.0
+    finished_at: str = ""
+
+    def to_dict(self) -> dict:
+        """The report as plain JSON-serialisable data."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ConversionReport:
+        """Rebuild a report saved by `save` (unknown keys are ignored)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    def save(self, path: Path) -> None:
+        """Write the report as JSON, atomically."""
+        _write_json_atomic(path, self.to_dict())
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default))
+    os.replace(tmp, path)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def source_option_values(source: Source) -> dict:
+    """The values of the source-specific CLI options (those its `add_arguments` declares)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    type(source).add_arguments(parser)
+    dests = [action.dest for action in parser._actions]
+    return {dest: getattr(source.args, dest, action.default) for dest, action in zip(dests, parser._actions, strict=True)}
+
+
+def dataset_features(source_cls: type[Source], size: int, image_format: str) -> dict:
+    """LeRobot feature spec: the square RGB image, plus state / action when the source declares them."""
+    features = {
+        IMAGE_KEY: {
+            "dtype": "video" if image_format == "video" else "image",
+            "shape": (size, size, 3),
+            "names": ["height", "width", "channels"],
+        }
+    }
+    if source_cls.state_names:
+        features[STATE_KEY] = {"dtype": "float32", "shape": (len(source_cls.state_names),), "names": list(source_cls.state_names)}
+    if source_cls.action_names:
+        features[ACTION_KEY] = {"dtype": "float32", "shape": (len(source_cls.action_names),), "names": list(source_cls.action_names)}
+    return features
+
+
+@dataclass
+class _PartSpec:
+    """Everything a worker needs to write one part."""
+
+    index: int
+    items: list[str]
+    directory: Path
+    repo_id: str
+    fps: int
+    size: int
+    image_format: str
+
+
+def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: int) -> Episode:
+    """Check an episode against its source's declared features, resample it to `fps` and resize its frames."""
+    frames = np.asarray(episode.frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
+        raise ValueError(f"frames must be (T, H, W, 3) uint8 with T > 0, got {frames.shape} {frames.dtype}")
+    arrays = {}
+    for key, names, value in (("state", source_cls.state_names, episode.state), ("action", source_cls.action_names, episode.action)):
+        if not names:
+            continue
+        if value is None:
+            raise ValueError(f"the source declares {key} names {list(names)} but the episode has no {key}")
+        value = np.asarray(value, np.float32)
+        if value.shape != (len(frames), len(names)):
+            raise ValueError(f"{key} has shape {value.shape}, expected {(len(frames), len(names))}")
+        if not np.isfinite(value).all():
+            raise ValueError(f"{key} has non-finite values")
+        arrays[key] = value
+    keep = subsample_indices(len(frames), episode.fps, fps) if abs(episode.fps - fps) > 1e-3 else np.arange(len(frames))
+    resized = np.stack([center_crop_resize(frames[i], size) for i in keep])
+    return dataclasses.replace(
+        episode,
+        frames=resized,
+        fps=float(fps),
+        state=arrays["state"][keep] if "state" in arrays else None,
+        action=arrays["action"][keep] if "action" in arrays else None,
+    )
+
+
+def _quiet_encoders() -> None:
+    # SVT-AV1 prints its configuration on every episode unless told otherwise.
+    os.environ.setdefault("SVT_LOG", "1")
+
+
+def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None) -> dict:
+    """Write the episodes of `spec.items` as one complete LeRobot dataset in `spec.directory` (atomically).
+
+    Returns the part summary also stored in `<part>/part.json`: provenance records, frames, skipped items.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    _quiet_encoders()
+    source_cls = type(source)
+    tmp = spec.directory.with_name(spec.directory.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    parent_pid = os.getppid()
+    dataset = None
+    records: list[dict] = []
+    skipped: list[dict] = []
+    frames_written = 0
+    for item in spec.items:
+        if os.getppid() != parent_pid:  # the conversion that started this worker is gone
+            raise SystemExit(1)
+        try:
+            # Read and check every episode of the item before writing any, so a bad item leaves nothing behind.
+            episodes = [prepare_episode(ep, source_cls, spec.fps, spec.size) for ep in source.read_item(item)]
+        except SourceError as error:
+            skipped.append({"item": item, "path": error.path, "reason": error.reason})
+            episodes = []
+        except Exception as error:  # a reader bug or an unforeseen corruption must not stop the conversion
+            skipped.append({"item": item, "path": item, "reason": f"{type(error).__name__}: {error}"})
+            episodes = []
+        for episode in episodes:
+            if dataset is None:
+                dataset = LeRobotDataset.create(
+                    repo_id=spec.repo_id,
+                    fps=spec.fps,
+                    features=dataset_features(source_cls, spec.size, spec.image_format),
+                    root=tmp / "dataset",
+                    robot_type=source_cls.robot_type,
+                    use_videos=spec.image_format == "video",
+                    streaming_encoding=spec.image_format == "video",
+                )
+            for t in range(len(episode.frames)):
+                frame = {IMAGE_KEY: episode.frames[t], "task": episode.task}
+                if episode.state is not None:
+                    frame[STATE_KEY] = episode.state[t]
+                if episode.action is not None:
+                    frame[ACTION_KEY] = episode.action[t]
+                dataset.add_frame(frame)
+            dataset.save_episode()
+            frames_written += len(episode.frames)
+            records.append({"key": episode.key, "task": episode.task, "length": len(episode.frames), **episode.metadata})
+        if on_item is not None:
+            on_item()
+    if dataset is not None:
+        dataset.finalize()
+    summary = {"index": spec.index, "items": len(spec.items), "records": records, "frames": frames_written, "skipped": skipped}
+    _write_json_atomic(tmp / "part.json", summary)
+    os.replace(tmp, spec.directory)
+    return summary
+
+
+# -- worker processes -----------------------------------------------------------------------------
+_worker_source: Source | None = None
+_worker_progress = None
+
+
+def _init_worker(source: Source, progress_queue) -> None:
+    global _worker_source, _worker_progress
+    _worker_source, _worker_progress = source, progress_queue
+
+
+def _write_part_in_worker(spec: _PartSpec) -> dict:
+    return write_part(_worker_source, spec, on_item=lambda: _worker_progress.put(1))
+
+
+# -- planning -------------------------------------------------------------------------------------
+def _shard(items: list[str], num_shards: int, shard_index: int) -> list[str]:
+    """Contiguous shard `shard_index` of `num_shards`: shards merged in order give the unsharded item order."""
+    bounds = [round(i * len(items) / num_shards) for i in range(num_shards + 1)]
+    return items[bounds[shard_index] : bounds[shard_index + 1]]
+
+
+def _part_bounds(num_items: int, items_per_part: int, workers: int) -> list[tuple[int, int]]:
+    # Small conversions are cut finer so every worker gets a part.
+    per_part = max(1, min(items_per_part, math.ceil(num_items / workers))) if num_items else 1
+    return [(start, min(start + per_part, num_items)) for start in range(0, num_items, per_part)]
+
+
+def _probe_fps(source: Source, items: Sequence[str]) -> float:
+    for item in items:
+        try:
+            for episode in source.read_item(item):
+                return float(episode.fps)
+        except SourceError:
+            continue
+    raise ConversionError("no readable episode to take the frame rate from; pass --fps")
+
+
+def _fingerprint(source: Source, options: ConvertOptions) -> dict:
+    """What determines the content of the output; a resume must match it exactly."""
+    return {
+        "source": type(source).name,
+        "src": str(Path(source.src).resolve()),
+        "source_options": source_option_values(source),
+        "size": options.size,
+        "fps": options.fps,
+        "limit": options.limit,
+        "image_format": options.image_format,
+        "num_shards": options.num_shards,
+        "shard_index": options.shard_index,
+    }
+
+
+def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
+    """Apply the OUT policy; returns the saved report when a resumed conversion is already complete."""
+    work = out / WORK_DIR
+    if not out.exists() or not any(out.iterdir()):
+        return None
+    if options.overwrite:
+        shutil.rmtree(out)
+        return None
+    if not options.resume:
+        raise ConversionError(f"{out} already exists: pass --resume to continue it or --overwrite to replace it")
+    if work.exists():
+        return None
+    report_path = out / "meta" / REPORT_FILE
+    if report_path.is_file() and (out / "meta" / "info.json").is_file():
+        return ConversionReport.from_dict(json.loads(report_path.read_text()))
+    raise ConversionError(f"{out} exists but holds no conversion to resume: pass --overwrite to replace it")
+
+
+def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> dict:
+    state_path = work / "state.json"
+    fingerprint = _fingerprint(source, options)
+    try:
+        items = list(source.list_items())
+    except SourceError as error:
+        raise ConversionError(f"cannot read the source: {error}") from error
+    if options.limit is not None:
+        items = items[: options.limit]
+    items_total = len(items)
+    items = _shard(items, options.num_shards, options.shard_index)
+    if state_path.is_file():
+        state = json.loads(state_path.read_text())
+        if state["fingerprint"] != fingerprint:
+            changed = sorted(k for k in fingerprint if state["fingerprint"].get(k) != fingerprint[k])
+            raise ConversionError(f"cannot resume: the interrupted conversion used different {', '.join(changed)}")
+        if state["items"] != items:
+            raise ConversionError("cannot resume: the source's files changed since the interrupted conversion")
+        return state
+    fps = options.fps if options.fps is not None else (type(source).fps or _probe_fps(source, items))
+    if abs(fps - round(fps)) > 1e-6:
+        raise ConversionError(f"the source runs at {fps:g} fps; LeRobot needs an integer rate: pass --fps")
+    state = {
+        "fingerprint": fingerprint,
+        "items": items,
+        "items_total": items_total,
+        "parts": _part_bounds(len(items), options.items_per_part, options.workers),
+        "fps": int(round(fps)),
+    }
+    _write_json_atomic(state_path, state)
+    return state
+
+
+# -- the conversion -------------------------------------------------------------------------------
+def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionReport:
+    """Convert every work item of `source` into a LeRobot v3 dataset at `out`.
+
+    Bad items are skipped and listed in the report; the report is saved in `out/meta/`.
+    Raises ConversionError when the conversion cannot start (bad options, unusable SRC, OUT exists).
+    """
+    options.validate()
+    out = Path(out)
+    started = time.time()
+    finished = _prepare_out(out, options)
+    if finished is not None:
+        return finished
+    work = out / WORK_DIR
+    resumed = work.exists()
+    repo_id = options.repo_id or f"local/{out.resolve().name}"
+    report = ConversionReport(
+        source=type(source).name,
+        src=str(source.src),
+        out=str(out),
+        repo_id=repo_id,
+        options={k: v for k, v in dataclasses.asdict(options).items() if k not in ("resume", "overwrite", "progress")},
+        source_options=source_option_values(source),
+        resumed=resumed,
+    )
+    if not (work / "assembled").is_dir():
+        work.mkdir(parents=True, exist_ok=True)
+        state = _load_or_create_plan(source, work, options)
+        report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
+        specs = [
+            _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)
+            for i, (a, b) in enumerate(state["parts"])
+        ]
+        summaries = _run_parts(source, specs, options)
+        _assemble(work, summaries, report, started)
+    _publish(work, out)
+    report = ConversionReport.from_dict(json.loads((out / "meta" / REPORT_FILE).read_text()))
+    if options.push_to_hub and report.episodes_written:
+        from dataset_builders.hub import push_dataset
+
+        push_dataset(out, report.repo_id, private=options.private)
+    return report
+
+
+def _run_parts(source: Source, specs: list[_PartSpec], options: ConvertOptions) -> list[dict]:
+    from tqdm import tqdm
+
+    summaries: dict[int, dict] = {}
+    todo = []
+    for spec in specs:
+        done_file = spec.directory / "part.json"
+        if done_file.is_file():
+            summaries[spec.index] = json.loads(done_file.read_text())
+        else:
+            todo.append(spec)
+    total = sum(len(s.items) for s in specs)
+    bar = tqdm(total=total, initial=total - sum(len(s.items) for s in todo), unit="item", desc=f"convert {type(source).name}", disable=not options.progress)
+    if options.workers == 1 or len(todo) <= 1:
+        for spec in todo:
+            summaries[spec.index] = write_part(source, spec, on_item=lambda: bar.update(1))
+    else:
+        summaries.update(_run_parts_in_workers(source, todo, options.workers, bar))
+    bar.close()
+    return [summaries[spec.index] for spec in specs]
+
+
+def _run_parts_in_workers(source: Source, todo: list[_PartSpec], workers: int, bar) -> dict[int, dict]:
+    import multiprocessing as mp
+    import queue
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn: the parent has torch/lerobot threads running, which fork does not copy safely.
+    context = mp.get_context("spawn")
+    with context.Manager() as manager:
+        progress = manager.Queue()
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(source, progress)) as pool:
+            pending = {pool.submit(_write_part_in_worker, spec) for spec in todo}
+            results = {}
+            while pending:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for future in done:
+                    summary = future.result()
+                    results[summary["index"]] = summary
+                try:
+                    while True:
+                        bar.update(progress.get_nowait())
+                except queue.Empty:
+                    pass
+    return results
+
+
+def _assemble(work: Path, summaries: list[dict], report: ConversionReport, started: float) -> None:
+    """Join the finished parts into `work/assembled` with its provenance, report and card."""
+    from dataset_builders.card import write_dataset_card
+
+    staging = work / "assembled.tmp"
+    shutil.rmtree(staging, ignore_errors=True)
+    written = [s for s in summaries if s["records"]]
+    report.skipped = [entry for s in summaries for entry in s["skipped"]]
+    report.episodes_written = sum(len(s["records"]) for s in written)
+    report.frames_written = sum(s["frames"] for s in written)
+    if len(written) == 1:
+        shutil.copytree(work / "parts" / f"part-{written[0]['index']:05d}" / "dataset", staging)
+    elif written:
+        from lerobot.datasets.aggregate import aggregate_datasets
+
+        roots = [work / "parts" / f"part-{s['index']:05d}" / "dataset" for s in written]
+        aggregate_datasets([report.repo_id] * len(roots), report.repo_id, roots=roots, aggr_root=staging)
+    else:
+        staging.mkdir(parents=True)
+    records = [record for s in written for record in s["records"]]
+    meta = staging / "meta"
+    meta.mkdir(exist_ok=True)
+    with (meta / PROVENANCE_FILE).open("w") as handle:
+        for episode_index, record in enumerate(records):
+            handle.write(json.dumps({"episode_index": episode_index, **record}, default=_json_default) + "\n")
+    report.elapsed_s = round(time.time() - started, 3)
+    report.finished_at = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    report.save(meta / REPORT_FILE)
+    if written:
+        write_dataset_card(staging, report)
+    os.replace(staging, work / "assembled")
+
+
+def _publish(work: Path, out: Path) -> None:
+    """Move the assembled dataset's entries into OUT (each move is atomic; a resume finishes the rest)."""
+    assembled = work / "assembled"
+    for entry in sorted(assembled.iterdir()):
+        target = out / entry.name
+        if target.exists():
+            shutil.rmtree(target) if target.is_dir() else target.unlink()
+        os.replace(entry, target)
+    shutil.rmtree(work)
