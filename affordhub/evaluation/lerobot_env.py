@@ -1,0 +1,123 @@
+"""The Panda tasks as a `lerobot-eval` environment: `--env.type=affordhub`.
+
+    lerobot-eval --env.discover_packages_path=affordhub.evaluation --env.type=affordhub \\
+        --env.task=push,pick_place,stack --policy.path=<ckpt>/pretrained_model --policy.device=cpu \\
+        --eval.n_episodes=10 --eval.batch_size=1 --output_dir=outputs/eval/aff
+
+`--env.discover_packages_path` makes lerobot import this package before parsing (so `affordhub` is a known
+env type, and the affordance policy type is registered by `import affordhub`). Each (task, test goal) becomes
+one lerobot "task" (`task_group` = task name, `task_id` = goal index, -1 with `random_goals`), so
+`eval_info.json` reports each test goal and each task, like `affordhub eval`. The episode seeds are lerobot's
+(`--seed` + episode index), not `affordhub eval`'s, so the two tools' numbers are comparable, not identical.
+
+Observation mapping (`lerobot.envs.utils.preprocess_observation` plus `GoalImageToPolicyFormat`):
+`pixels` -> `observation.image`, `agent_pos` -> `observation.state`, `goal_image` -> `observation.goal_image`
+(float32 (B, 3, H, W) in [0, 1], exactly as `affordhub eval` feeds a policy).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+
+import gymnasium as gym
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.processor import PolicyProcessorPipeline
+from lerobot.processor.pipeline import ObservationProcessorStep, ProcessorStepRegistry
+
+GOAL_KEY = "observation.goal_image"
+
+
+@dataclass
+@ProcessorStepRegistry.register(name="affordhub_goal_image_to_policy_format")
+class GoalImageToPolicyFormat(ObservationProcessorStep):
+    """`observation.goal_image` as lerobot-eval leaves it (float (B, H, W, 3) in 0..255) -> (B, 3, H, W) in [0, 1]."""
+
+    def observation(self, observation):
+        goal = observation.get(GOAL_KEY)
+        if goal is not None and goal.ndim == 4 and goal.shape[-1] == 3:
+            observation = dict(observation)
+            observation[GOAL_KEY] = goal.permute(0, 3, 1, 2).contiguous().float() / 255.0
+        return observation
+
+    def transform_features(self, features):
+        return features
+
+
+def make_task_env(task: str, goal_index: int | None, image_size: int) -> gym.Env:
+    """One Panda env (module level so async vector-env workers can unpickle it)."""
+    from affordhub.evaluation.envs import PandaSuite
+
+    return PandaSuite().make_env(task, goal_index, image_size)
+
+
+@EnvConfig.register_subclass("affordhub")
+@dataclass
+class AffordhubEnvConfig(EnvConfig):
+    """lerobot-eval config of the affordhub Panda tasks; `task` is one task or a comma-separated list."""
+
+    task: str | None = "push,pick_place,stack"
+    fps: int = 10
+    image_size: int = 64
+    random_goals: bool = False  # one randomized-goal env per task instead of one env per test goal
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=lambda: {
+        "action": "action", "pixels": "observation.image", "agent_pos": "observation.state",
+        "goal_image": GOAL_KEY})
+
+    def __post_init__(self):
+        image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+        self.features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,)), "pixels": image,
+                         "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)), "goal_image": image}
+
+    @property
+    def tasks(self) -> list[str]:
+        """The task names in `task`, validated against `affordhub.sim.TASK_NAMES`."""
+        from affordhub.sim import TASK_NAMES
+
+        tasks = [t.strip() for t in (self.task or "").split(",") if t.strip()]
+        unknown = [t for t in tasks if t not in TASK_NAMES]
+        if unknown or not tasks:
+            raise ValueError(f"--env.task={self.task!r}: unknown task(s) {unknown}; valid: {','.join(TASK_NAMES)}")
+        return tasks
+
+    @property
+    def package_name(self) -> str:
+        return "affordhub"
+
+    @property
+    def gym_id(self) -> str:
+        from affordhub.sim import env_id
+
+        return env_id(self.tasks[0])
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {"goal_index": None if self.random_goals else 0, "image_size": self.image_size,
+                "render_mode": "rgb_array"}
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """`{task: {goal_index: VectorEnv of n_envs}}` over the requested tasks and their test goals."""
+        from gymnasium.vector import AutoresetMode
+
+        env_cls = gym.vector.AsyncVectorEnv if (use_async_envs and n_envs > 1) else gym.vector.SyncVectorEnv
+        extra = {"context": "forkserver"} if env_cls is gym.vector.AsyncVectorEnv else {}
+        suites: dict[str, dict[int, gym.vector.VectorEnv]] = {}
+        for task in self.tasks:
+            if self.random_goals:
+                goals: list[int | None] = [None]
+            else:
+                probe = make_task_env(task, 0, self.image_size)
+                goals = list(range(int(probe.unwrapped.task.num_test_goals)))
+                probe.close()
+            suites[task] = {
+                -1 if goal is None else goal: env_cls([partial(make_task_env, task, goal, self.image_size)] * n_envs,
+                                                      autoreset_mode=AutoresetMode.SAME_STEP, **extra)
+                for goal in goals
+            }
+        return suites
+
+    def get_env_processors(self):
+        """Put the goal image in the policy's layout; actions pass through."""
+        return PolicyProcessorPipeline(steps=[GoalImageToPolicyFormat()]), PolicyProcessorPipeline(steps=[])
