@@ -1,5 +1,50 @@
-"""`affordhub simdata`: placeholder until its issue lands."""
+"""`affordhub simdata OUT --episodes N`: render simulated passive interaction data into a LeRobot dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
 
 
 def register(subparsers) -> None:
-    """Placeholder registration (replaced by the real command)."""
+    """Add the `simdata` subcommand (the shared writer options plus the simulation options)."""
+    from dataset_builders.cli import add_common_arguments
+    from dataset_builders.sim import SimSource
+
+    parser = subparsers.add_parser(
+        "simdata",
+        help="generate simulated Panda pushes/lifts/stacks as a LeRobot dataset (no download)",
+        description="Render scripted pushes, pick-and-places and stacks with randomized objects in the MuJoCo "
+        "Panda scene into a LeRobot v3 dataset with the builders' schema (observation.image, observation.state, "
+        "action, task).",
+    )
+    parser.add_argument("out", type=Path, metavar="OUT", help="the LeRobot dataset folder to write")
+    SimSource.add_arguments(parser)
+    add_common_arguments(parser)
+    parser.set_defaults(func=run_simdata)
+
+
+def run_simdata(args: argparse.Namespace) -> int:
+    """Generate the dataset; 0 when episodes were written, 1 when none could be, 2 on bad arguments."""
+    import time
+
+    from dataset_builders.cli import options_from_args, print_summary
+    from dataset_builders.sim import SimSource
+    from dataset_builders.writer import ConversionError, convert
+
+    try:
+        source = SimSource(SimSource.default_src(), args)
+        started = time.perf_counter()
+        report = convert(source, args.out, options_from_args(args))
+    except (ConversionError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    elapsed = time.perf_counter() - started
+    print_summary(report)
+    if report.episodes_written == 0:
+        print("error: no episode could be generated (see the skipped items above)", file=sys.stderr)
+        return 1
+    if not report.resumed:
+        print(f"{report.episodes_written / max(elapsed, 1e-9):.2f} episodes/s with {args.workers} worker(s)")
+    return 0

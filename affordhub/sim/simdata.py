@@ -1,0 +1,196 @@
+"""Simulated passive interaction data: scripted pushes, lifts and stacks with randomized objects.
+
+Each episode is drawn from `numpy.random.default_rng([seed, index])`, so episode `index` of a given seed is
+always the same, whatever the number of workers or a resume. An episode:
+- 2 to 4 objects from the object pool (shape x colour, half-size 1.7-2.3 cm, yaw within ±20°), placed
+  at least 8 cm apart in the object area; the first is acted on, the others are distractors (for a stack the
+  first goes on the second);
+- a behaviour (push to a random spot 8-20 cm away, pick and place on the table or up to 12 cm in the air, or
+  stack) run by the scripted expert until it succeeds, then a few frames of retreat so the last frame shows the
+  result; at most `MAX_STEPS` steps;
+- frames from the same overhead camera as the evaluation envs, at 10 Hz, with the state (ee xyz, gripper
+  opening) and the executed action per frame.
+
+`exclude_eval_objects` removes the (shape, colour) pairs of the evaluation scenes (red and blue cubes), so a
+model trained on the data can be tested on scenes with unseen objects.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from affordhub.sim.scene import COLORS, SHAPES, ObjectSpec
+
+BEHAVIOURS = ("push", "pick_place", "stack")
+MAX_STEPS = 60
+RETREAT_STEPS = 4
+PUSH_DONE_DISTANCE = 0.02  # closer than the push task's 5 cm, so the data shows completed pushes
+PLACE_DONE_DISTANCE = 0.012
+
+
+def eval_object_pairs() -> set[tuple[str, str]]:
+    """The (shape, colour) pairs used in the evaluation scenes of all tasks."""
+    from affordhub.sim.tasks import TASKS
+
+    pairs = set()
+    for task in TASKS.values():
+        for name in task.default_objects:
+            spec = ObjectSpec.from_name(name)
+            pairs.add((spec.shape, spec.color))
+    return pairs
+
+
+def object_pool(selection: list[str] | None = None, exclude_eval_objects: bool = True) -> list[tuple[str, str]]:
+    """The (shape, colour) pairs episodes draw from.
+
+    `selection` entries may be shapes (`cube`), colours (`green`) or pairs (`green_cube`); None = all.
+    Raises ValueError for an unknown entry or an empty pool.
+    """
+    everything = [(shape, color) for shape in SHAPES for color in COLORS]
+    if selection:
+        chosen = set()
+        for entry in selection:
+            entry = entry.strip()
+            if entry in SHAPES:
+                chosen |= {pair for pair in everything if pair[0] == entry}
+            elif entry in COLORS:
+                chosen |= {pair for pair in everything if pair[1] == entry}
+            else:
+                try:
+                    spec = ObjectSpec.from_name(entry)
+                except ValueError as error:
+                    raise ValueError(f"--objects entry {entry!r}: use a shape ({', '.join(SHAPES)}), a colour "
+                                     f"({', '.join(COLORS)}) or colour_shape") from error
+                chosen.add((spec.shape, spec.color))
+        everything = [pair for pair in everything if pair in chosen]
+    if exclude_eval_objects:
+        excluded = eval_object_pairs()
+        everything = [pair for pair in everything if pair not in excluded]
+    if len(everything) < 2:
+        raise ValueError(f"the object pool has {len(everything)} (shape, colour) pairs; episodes need at least 2")
+    return everything
+
+
+@dataclass
+class SimulatedEpisode:
+    """One generated episode (frames (T, S, S, 3) uint8, state/action (T, 4) float32)."""
+
+    frames: np.ndarray
+    state: np.ndarray
+    action: np.ndarray
+    task: str
+    metadata: dict
+
+
+class UnstableEpisodeError(RuntimeError):
+    """The simulation went wrong during an episode (NaN state, object through the table)."""
+
+
+def simulate_episode(
+    seed: int, index: int, image_size: int = 64, pool: list[tuple[str, str]] | None = None,
+    behaviours: tuple[str, ...] = BEHAVIOURS,
+) -> SimulatedEpisode:
+    """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
+    from affordhub.sim.experts import OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
+    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, TableTopSim
+    from affordhub.sim.tasks import StackTask, on_table, sample_free_positions
+
+    pool = pool if pool is not None else object_pool()
+    rng = np.random.default_rng([seed, index])
+    behaviour = behaviours[int(rng.integers(len(behaviours)))]
+    count = int(rng.integers(2, 5))
+    chosen = rng.choice(len(pool), size=min(count, len(pool)), replace=False)
+    objects = [ObjectSpec(pool[i][0], pool[i][1], half_size=round(float(rng.uniform(0.017, 0.023)), 4)) for i in chosen]
+    xy = sample_free_positions(rng, len(objects), [])
+    positions = np.array([on_table(p, obj) for p, obj in zip(xy, objects)])
+    yaws = rng.uniform(-np.radians(20), np.radians(20), len(objects))
+
+    sim = TableTopSim(objects, max_render_size=(image_size, image_size))
+    try:
+        sim.reset(positions, yaws)
+        target = objects[0]
+        if behaviour == "push":
+            while True:
+                goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
+                if 0.08 <= np.linalg.norm(goal - xy[0]) <= 0.20:
+                    break
+            expert = PushExpert(sim, 0, goal)
+            task = f"push the {target.description}"
+            done = lambda: np.linalg.norm(sim.object_positions()[0, :2] - goal) < PUSH_DONE_DISTANCE  # noqa: E731
+        elif behaviour == "pick_place":
+            goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
+            lift = float(rng.choice([0.0, rng.uniform(0.03, 0.12)]))
+            goal = np.array([*goal_xy, target.half_size + lift])
+            expert = PickPlaceExpert(sim, 0, goal, release=lift == 0.0)
+            task = f"pick up the {target.description} and " + ("put it down" if lift == 0.0 else "lift it")
+            done = lambda: np.linalg.norm(sim.object_positions()[0] - goal) < PLACE_DONE_DISTANCE and (  # noqa: E731
+                lift > 0.0 or not sim.fingers_touch(0))
+        else:
+            expert = StackExpert(sim, 0, 1)
+            task = f"stack the {target.description} on the {objects[1].description}"
+            stack = StackTask()
+            done = lambda: stack.is_success(sim, None)  # noqa: E731
+
+        frames, states, actions = [], [], []
+        succeeded_at = None
+        for step in range(MAX_STEPS):
+            frames.append(sim.render("overhead", image_size, image_size))
+            states.append([*sim.ee_position(), sim.gripper_opening()])
+            if succeeded_at is None:
+                action = expert.act()
+            elif behaviour == "push":
+                action = move_toward(sim, [*sim.ee_position()[:2], 0.15], 1.0)
+            elif behaviour == "pick_place" and expert.release is False:
+                action = move_toward(sim, sim.ee_position(), 1.0)  # keep holding it up
+            else:
+                action = expert.act() if expert.phase == "retreat" else move_toward(sim, [*sim.ee_position()[:2], 0.15], OPEN)
+            actions.append(action)
+            sim.step(action)
+            reason = sim.instability()
+            if reason:
+                raise UnstableEpisodeError(reason)
+            if succeeded_at is None and done():
+                succeeded_at = step
+            if succeeded_at is not None and step - succeeded_at >= RETREAT_STEPS:
+                break
+        metadata = {
+            "seed": int(seed),
+            "episode_index": int(index),
+            "behaviour": behaviour,
+            "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in objects],
+            "success": succeeded_at is not None,
+        }
+        return SimulatedEpisode(
+            frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
+            task=task, metadata=metadata,
+        )
+    finally:
+        sim.close()
+
+
+def generate(
+    out: str | Path, episodes: int, seed: int = 0, exclude_eval_objects: bool = True, workers: int = 1,
+    progress: bool = True, objects: list[str] | None = None, behaviours: tuple[str, ...] = BEHAVIOURS,
+    size: int = 64, resume: bool = False, overwrite: bool = False, image_format: str = "video",
+    repo_id: str | None = None,
+):
+    """Write `episodes` simulated episodes as a LeRobot v3 dataset at `out`; returns the ConversionReport.
+
+    Same schema as the dataset builders (`observation.image`, `observation.state`, `action`, `task`), written
+    by the shared writer (parallel workers, resume, report in `out/meta/conversion_report.json`).
+    """
+    from dataset_builders.sim import SimSource
+    from dataset_builders.writer import ConvertOptions, convert
+
+    args = argparse.Namespace(
+        episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
+        exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours), size=size,
+    )
+    source = SimSource(SimSource.default_src(), args)
+    options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
+                             progress=progress, image_format=image_format)
+    return convert(source, Path(out), options)
