@@ -1,0 +1,408 @@
+"""Training of the affordance model: `train_vqvae` (stage 1) and `train_prior` (stage 2).
+
+Both read frame pairs through `affordhub.data.FramePairDataset`, run on CPU or GPU (bf16 autocast when CUDA is
+present) and on several GPUs under `accelerate launch`, show a progress bar, evaluate on held-out episodes,
+write periodic checkpoints and resume exactly (model, optimizer, step, RNG state and position in the data).
+
+Run folder layout (`out_dir`):
+
+    policy/                      the complete policy folder (AffordancePolicy.from_pretrained(out_dir / "policy"))
+    checkpoints/step-000500/     pretrained_model/ (a policy folder) + training_state/ (optimizer, RNG, step)
+    checkpoints/latest           name of the newest complete checkpoint
+    metrics.jsonl                one JSON line per log / evaluation
+    summary.json                 final metrics, steps, timing
+    reconstructions.png          (vqvae) held-out frames over their reconstructions
+    samples.png                  (prior) held-out frames, then sampled goals
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+LATEST = "latest"
+
+
+class TrainingError(Exception):
+    """A user error (bad paths, missing checkpoint, unusable data): the CLI prints it as one line."""
+
+
+@dataclass
+class TrainOptions:
+    """Knobs shared by both stages; `None` means the preset's value."""
+
+    steps: int
+    out_dir: Path
+    seed: int = 0
+    batch_size: int | None = None
+    learning_rate: float | None = None
+    progress: bool = True
+    resume: bool = False
+    eval_every: int | None = None  # default: 4 evaluations per run
+    save_every: int | None = None  # default: 4 checkpoints per run
+    log_every: int = 10
+    max_eval_samples: int = 256
+    num_workers: int = 0
+    keep_checkpoints: int = 2
+    grad_clip_norm: float = 1.0
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced."""
+
+    stage: str
+    out_dir: Path
+    policy_dir: Path  # complete policy folder: AffordancePolicy.from_pretrained(policy_dir)
+    steps: int
+    metrics: dict  # final held-out metrics plus the last training loss
+    elapsed_s: float
+    history: list[dict] = field(default_factory=list)
+
+
+# ---------------------------------------------------------------------------------------------- data
+
+
+class ResumableBatchSampler(Sampler[list[int]]):
+    """Batches of indices from the dataset's (mixing-weighted) sampler, reproducible from (seed, step).
+
+    Indices come in blocks of `block` draws; block b uses a generator seeded with (seed, b), so the stream
+    can be restarted at any step without replaying it.
+    """
+
+    def __init__(self, make_sampler, batch_size: int, num_batches: int, seed: int, start_batch: int = 0,
+                 block: int = 4096):
+        self.make_sampler = make_sampler
+        self.batch_size = batch_size
+        self.num_batches = num_batches
+        self.seed = seed
+        self.start_batch = start_batch
+        self.block = block
+
+    def __len__(self) -> int:
+        return self.num_batches - self.start_batch
+
+    def _indices(self) -> Iterator[int]:
+        first = self.start_batch * self.batch_size
+        block = first // self.block
+        skip = first % self.block
+        while True:
+            generator = torch.Generator().manual_seed(self.seed * 1_000_003 + block)
+            indices = list(self.make_sampler(self.block, generator))
+            yield from indices[skip:]
+            skip = 0
+            block += 1
+
+    def __iter__(self) -> Iterator[list[int]]:
+        stream = self._indices()
+        for _ in range(len(self)):
+            yield [next(stream) for _ in range(self.batch_size)]
+
+
+def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size: int, dataset_kwargs: dict):
+    from affordhub.data import FramePairDataset
+
+    try:
+        return FramePairDataset([str(r) for r in roots], split=split, seed=seed, image_size=image_size,
+                                **dataset_kwargs)
+    except (FileNotFoundError, ValueError) as e:
+        raise TrainingError(f"cannot read the datasets {', '.join(map(str, roots))}: {e}") from e
+
+
+def _fixed_batches(dataset: Dataset, batch_size: int, limit: int) -> list[dict]:
+    """The first `limit` items of `dataset` as batches (a fixed held-out set, same at every evaluation)."""
+    count = min(len(dataset), limit)
+    if count == 0:
+        return []
+    loader = DataLoader(torch.utils.data.Subset(dataset, range(count)), batch_size=batch_size, shuffle=False)
+    return list(loader)
+
+
+# ---------------------------------------------------------------------------------------------- checkpoints
+
+
+def _checkpoint_dirs(out_dir: Path) -> list[Path]:
+    root = out_dir / "checkpoints"
+    return sorted(p for p in root.glob("step-*") if (p / "training_state" / "training_step.json").exists())
+
+
+def latest_checkpoint(out_dir: Path) -> Path | None:
+    """The newest complete checkpoint of a run folder, or None."""
+    pointer = out_dir / "checkpoints" / LATEST
+    if pointer.exists():
+        candidate = out_dir / "checkpoints" / pointer.read_text().strip()
+        if (candidate / "training_state" / "training_step.json").exists():
+            return candidate
+    found = _checkpoint_dirs(out_dir)
+    return found[-1] if found else None
+
+
+def _save_checkpoint(out_dir: Path, policy, optimizer, step: int, history: list[dict], keep: int) -> Path:
+    """Write checkpoints/step-N atomically (into a temporary folder, then rename) and prune old ones."""
+    from lerobot.optim import save_optimizer_state
+    from lerobot.utils.random_utils import save_rng_state
+
+    root = out_dir / "checkpoints"
+    final = root / f"step-{step:07d}"
+    tmp = root / f".tmp-step-{step:07d}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / "training_state").mkdir(parents=True)
+    policy.save_pretrained(tmp / "pretrained_model")
+    save_optimizer_state(optimizer, tmp / "training_state")
+    save_rng_state(tmp / "training_state")
+    (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step, "history": history}))
+    shutil.rmtree(final, ignore_errors=True)
+    tmp.rename(final)
+    (root / LATEST).write_text(final.name)
+    for old in _checkpoint_dirs(out_dir)[:-keep] if keep > 0 else []:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _load_training_state(checkpoint: Path, optimizer) -> tuple[int, list[dict]]:
+    from lerobot.optim import load_optimizer_state
+    from lerobot.utils.random_utils import load_rng_state
+
+    state_dir = checkpoint / "training_state"
+    try:
+        load_optimizer_state(optimizer, state_dir)
+        load_rng_state(state_dir)
+        state = json.loads((state_dir / "training_step.json").read_text())
+    except Exception as e:  # safetensors / json / shape errors all mean the same thing to the user
+        raise TrainingError(f"{state_dir}: cannot restore the training state ({e})") from e
+    return int(state["step"]), list(state.get("history", []))
+
+
+# ---------------------------------------------------------------------------------------------- the loop
+
+
+def _prepare_out_dir(out_dir: Path, resume: bool) -> Path | None:
+    checkpoint = latest_checkpoint(out_dir) if out_dir.exists() else None
+    if resume:
+        if checkpoint is None:
+            raise TrainingError(f"{out_dir}: --resume given but there is no checkpoint to resume from")
+        return checkpoint
+    if out_dir.exists() and (checkpoint is not None or (out_dir / "policy").exists()):
+        raise TrainingError(f"{out_dir} already holds a run; pass --resume to continue it or choose another --out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return None
+
+
+def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, datasets: list[str],
+         previous_metadata: dict) -> TrainResult:
+    """Shared loop of both stages. `policy.config.stage` must already be `stage`.
+
+    `previous_metadata` is the training metadata of the stage this run builds on (its metrics and training
+    rows are carried into this run's model card).
+    """
+    from accelerate import Accelerator
+    from tqdm.auto import tqdm
+
+    from affordhub.policies.affordance.modeling_affordance import AffordancePolicy
+
+    from .metrics import evaluate_prior, evaluate_vqvae
+
+    started = time.perf_counter()
+    out_dir = Path(options.out_dir)
+    checkpoint = _prepare_out_dir(out_dir, options.resume)
+    config = policy.config
+    batch_size = options.batch_size or config.batch_size
+    if checkpoint is not None:
+        policy = AffordancePolicy.from_pretrained(checkpoint / "pretrained_model")
+        config = policy.config
+        if config.stage != stage:
+            raise TrainingError(f"{checkpoint}: holds a '{config.stage}' run, not '{stage}'")
+
+    cuda = torch.cuda.is_available()
+    accelerator = Accelerator(cpu=not cuda, mixed_precision="bf16" if cuda else "no")
+    torch.manual_seed(options.seed)
+    config.use_amp = cuda
+    policy.train()
+    trained = {"vqvae": policy.vqvae, "prior": policy.prior}[stage]
+    for name, module in (("vqvae", policy.vqvae), ("prior", policy.prior), ("action", policy.action_head)):
+        module.requires_grad_(name == stage)
+        if name != stage:
+            module.eval()  # frozen parts: no EMA codebook updates, no dropout
+    optimizer_config = config.get_optimizer_preset()
+    if options.learning_rate is not None:
+        optimizer_config.lr = options.learning_rate
+    optimizer = optimizer_config.build(policy.get_optim_params())
+
+    start_step, history = 0, []
+    if checkpoint is not None:
+        start_step, history = _load_training_state(checkpoint, optimizer)
+    if start_step >= options.steps:
+        raise TrainingError(f"{checkpoint} is already at step {start_step} >= --steps {options.steps}")
+
+    if len(train_set) == 0:
+        raise TrainingError(f"no training pairs in {', '.join(datasets)}")
+    sampler = ResumableBatchSampler(train_set.make_sampler, batch_size, options.steps, options.seed, start_step)
+    loader = DataLoader(train_set, batch_sampler=sampler, num_workers=options.num_workers,
+                        persistent_workers=options.num_workers > 0)
+    model, optimizer, loader = accelerator.prepare(policy, optimizer, loader)
+    holdout = _fixed_batches(holdout_set, batch_size, options.max_eval_samples)
+    evaluate = evaluate_vqvae if stage == "vqvae" else evaluate_prior
+    eval_every = options.eval_every or max(options.steps // 4, 1)
+    save_every = options.save_every or max(options.steps // 4, 1)
+    metrics_log = (out_dir / "metrics.jsonl").open("a")
+    unwrapped = accelerator.unwrap_model(model)
+
+    def run_eval(step: int) -> dict:
+        if not holdout or not accelerator.is_main_process:
+            return {}
+        unwrapped.eval()
+        results = evaluate(unwrapped, holdout)
+        trained.train()
+        record = {"step": step, "split": "holdout", **results}
+        metrics_log.write(json.dumps(record) + "\n")
+        metrics_log.flush()
+        history.append(record)
+        return results
+
+    def record_training(step: int) -> None:
+        unwrapped.training_metadata = {
+            "datasets": datasets,
+            "metrics": {**previous_metadata.get("metrics", {}), **last_eval},
+            "training": [*previous_metadata.get("training", []), {"stage": stage, "steps": step, "batch_size": batch_size,
+                                              "lr": optimizer_config.lr, "seed": options.seed}],
+        }
+
+    bar = tqdm(total=options.steps, initial=start_step, desc=f"train {stage}", unit="step",
+               disable=not (options.progress and accelerator.is_main_process), dynamic_ncols=True)
+    last_eval: dict = {}
+    last_logs: dict = {}
+    step = start_step
+    for batch in loader:
+        with accelerator.autocast():
+            loss, logs = model(batch)
+        accelerator.backward(loss)
+        if options.grad_clip_norm:
+            accelerator.clip_grad_norm_(trained.parameters(), options.grad_clip_norm)
+        optimizer.step()
+        optimizer.zero_grad(set_to_none=True)
+        step += 1
+        if not math.isfinite(loss.item()):
+            raise TrainingError(f"the {stage} loss became {loss.item()} at step {step}; lower the learning rate")
+        last_logs = {"loss": loss.item(), **logs}
+        bar.update(1)
+        bar.set_postfix({k: f"{v:.4g}" for k, v in last_logs.items()}, refresh=False)
+        if step % options.log_every == 0 and accelerator.is_main_process:
+            metrics_log.write(json.dumps({"step": step, "split": "train", **last_logs}) + "\n")
+        if step % eval_every == 0 or step == options.steps:
+            last_eval = run_eval(step) or last_eval
+            if last_eval:
+                bar.write(f"step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in last_eval.items()))
+        if (step % save_every == 0 or step == options.steps) and accelerator.is_main_process:
+            record_training(step)
+            _save_checkpoint(out_dir, unwrapped, optimizer, step, history, options.keep_checkpoints)
+    bar.close()
+    metrics_log.close()
+
+    policy_dir = out_dir / "policy"
+    final_metrics = {**last_eval, **{f"train_{k}": v for k, v in last_logs.items()}}
+    if accelerator.is_main_process:
+        unwrapped.eval()
+        record_training(step)
+        shutil.rmtree(policy_dir, ignore_errors=True)
+        unwrapped.save_pretrained(policy_dir)
+        _write_preview(unwrapped, stage, holdout or [next(iter(DataLoader(train_set, batch_size=8)))], out_dir,
+                       options.seed)
+        summary = {"stage": stage, "steps": step, "elapsed_s": time.perf_counter() - started,
+                   "metrics": final_metrics, "policy_dir": str(policy_dir)}
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    accelerator.wait_for_everyone()
+    return TrainResult(stage, out_dir, policy_dir, step, final_metrics, time.perf_counter() - started, history)
+
+
+def _write_preview(policy, stage: str, batches: list[dict], out_dir: Path, seed: int) -> None:
+    """reconstructions.png (vqvae) or samples.png (prior) from up to 4 held-out frames."""
+    from .images import save_image_grid
+
+    images = batches[0]["observation.image"][:4].to(policy.device)
+    if stage == "vqvae":
+        rows = torch.stack([images.cpu(), policy.decode(policy.encode(images)).cpu()])
+        save_image_grid(rows, out_dir / "reconstructions.png")
+    else:
+        goals = policy.sample_goals(images, num_samples=4, generator=torch.Generator(policy.device).manual_seed(seed))
+        save_image_grid(torch.cat([images.cpu()[:, None], goals.cpu()], 1), out_dir / "samples.png")
+
+
+# ---------------------------------------------------------------------------------------------- public entry points
+
+
+def _resolve_vqvae_source(vqvae: str | Path) -> str:
+    """A VQ-VAE run folder (its `policy/`), a policy folder, or a Hub repo id."""
+    path = Path(vqvae)
+    if (path / "policy" / "config.json").exists():
+        return str(path / "policy")
+    if path.exists() and not (path / "config.json").exists():
+        raise TrainingError(f"{path}: neither a VQ-VAE run folder (with policy/) nor a policy folder (with config.json)")
+    return str(vqvae)
+
+
+def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, preset: str = "small", steps: int = 2000,
+                seed: int = 0, batch_size: int | None = None, progress: bool = True, resume: bool = False,
+                config_overrides: dict | None = None, dataset_kwargs: dict | None = None,
+                **options) -> TrainResult:
+    """Stage 1: train the VQ-VAE on the frames of `dataset_roots` (LeRobot datasets).
+
+    Each step reconstructs the current and the goal frame of `batch_size` pairs. Returns a `TrainResult` whose
+    `policy_dir` (`out_dir/policy`) holds a policy folder with a trained VQ-VAE (stage "vqvae"), the input of
+    `train_prior`. Extra keyword arguments are `TrainOptions` fields (eval_every, save_every, learning_rate, ...);
+    `dataset_kwargs` go to `FramePairDataset` (gap, weights, holdout_fraction).
+    """
+    from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+
+    try:
+        config = AffordanceConfig.from_preset(preset, stage="vqvae", **(config_overrides or {}))
+    except (ValueError, TypeError) as e:
+        raise TrainingError(str(e)) from e
+    dataset_kwargs = dataset_kwargs or {}
+    train_set = _pair_dataset(dataset_roots, "train", seed, config.image_size, dataset_kwargs)
+    holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
+    run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
+                               progress=progress, resume=resume, **options)
+    torch.manual_seed(seed)
+    return _run(AffordancePolicy(config), "vqvae", train_set, holdout_set, run_options,
+                [str(r) for r in dataset_roots], {})
+
+
+def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_dir: str | Path, preset: str = "small",
+                steps: int = 2000, seed: int = 0, batch_size: int | None = None, progress: bool = True,
+                resume: bool = False, config_overrides: dict | None = None, dataset_kwargs: dict | None = None,
+                **options) -> TrainResult:
+    """Stage 2: train the prior p(z_goal | z_current) on frame pairs, with the VQ-VAE of `vqvae` frozen.
+
+    `vqvae` is a `train_vqvae` run folder, a policy folder or a Hub repo id. The prior's size comes from
+    `preset`, the VQ-VAE's from the checkpoint. The complete policy (VQ-VAE + prior + untrained action head)
+    ends up in `out_dir/policy` (= `TrainResult.policy_dir`).
+    """
+    from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+    from affordhub.policies.affordance.modeling_affordance import CheckpointError
+
+    try:
+        vq_policy = AffordancePolicy.from_pretrained(_resolve_vqvae_source(vqvae))
+        prior_preset = AffordanceConfig.from_preset(preset, **(config_overrides or {}))
+    except (CheckpointError, ValueError, TypeError) as e:
+        raise TrainingError(str(e)) from e
+    config = vq_policy.config.with_prior_from(prior_preset)
+    config.stage = "prior"
+    policy = AffordancePolicy(config)
+    policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
+    dataset_kwargs = dataset_kwargs or {}
+    train_set = _pair_dataset(dataset_roots, "train", seed, config.image_size, dataset_kwargs)
+    holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
+    run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
+                               progress=progress, resume=resume, **options)
+    previous = vq_policy.training_metadata
+    datasets = list(dict.fromkeys([*previous.get("datasets", []), *map(str, dataset_roots)]))
+    torch.manual_seed(seed)
+    return _run(policy, "prior", train_set, holdout_set, run_options, datasets, previous)
