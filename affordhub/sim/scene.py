@@ -52,6 +52,12 @@ COLORS: dict[str, tuple[float, float, float, float]] = {
     "cyan": (0.08, 0.85, 0.88, 1.0),
 }
 SHAPES = ("cube", "cylinder", "bar")
+BAD_VALUE_WARNINGS = (  # MuJoCo resets the state silently after these; count them to report the episode
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
 
 
 @dataclass(frozen=True)
@@ -232,7 +238,10 @@ class TableTopSim:
         mujoco.mj_forward(self.model, self.data)
         for _ in range(settle_steps):
             mujoco.mj_step(self.model, self.data)
-        self._bad_qacc_warnings = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        self._bad_value_warnings = self._count_bad_value_warnings()
+
+    def _count_bad_value_warnings(self) -> int:
+        return sum(int(self.data.warning[w].number) for w in BAD_VALUE_WARNINGS)
 
     def step(self, action: np.ndarray) -> None:
         """One control step with an already validated and clipped (4,) action."""
@@ -278,8 +287,8 @@ class TableTopSim:
         data = self.data
         if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             return "NaN or inf in the simulation state"
-        if int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > self._bad_qacc_warnings:
-            return "MuJoCo reported unstable accelerations (the state was reset)"
+        if self._count_bad_value_warnings() > self._bad_value_warnings:
+            return "MuJoCo found NaN, inf or huge values in the state (it reset the simulation)"
         table_x = (TABLE_CENTER[0] - TABLE_HALF_SIZE[0], TABLE_CENTER[0] + TABLE_HALF_SIZE[0])
         table_y = (TABLE_CENTER[1] - TABLE_HALF_SIZE[1], TABLE_CENTER[1] + TABLE_HALF_SIZE[1])
         for index, (x, y, z) in enumerate(self.object_positions()):

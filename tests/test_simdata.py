@@ -1,0 +1,106 @@
+"""Simulated passive data: deterministic episodes, held-out eval objects, LeRobot output and frame pairs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from affordhub.sim.simdata import eval_object_pairs, generate, object_pool, simulate_episode
+
+
+@pytest.fixture(scope="module")
+def simdata_root(tmp_path_factory):
+    out = tmp_path_factory.mktemp("simdata") / "sim"
+    report = generate(out, episodes=4, seed=7, exclude_eval_objects=True, workers=1, progress=False)
+    assert report.episodes_written == 4 and not report.skipped
+    return out
+
+
+def test_episode_is_deterministic_and_well_formed():
+    first, second = simulate_episode(3, 5), simulate_episode(3, 5)
+    np.testing.assert_array_equal(first.frames, second.frames)
+    np.testing.assert_array_equal(first.action, second.action)
+    assert first.metadata == second.metadata
+    T = len(first.frames)
+    assert 10 <= T <= 60
+    assert first.frames.shape == (T, 64, 64, 3) and first.frames.dtype == np.uint8
+    assert first.state.shape == (T, 4) and first.action.shape == (T, 4)
+    assert np.all(np.abs(first.action) <= 1.0)
+    assert first.metadata["behaviour"] in ("push", "pick_place", "stack")
+    assert first.metadata["seed"] == 3 and first.metadata["episode_index"] == 5
+    other = simulate_episode(3, 6)
+    assert other.metadata["objects"] != first.metadata["objects"] or not np.array_equal(other.frames[0], first.frames[0])
+
+
+def test_scripted_interactions_mostly_succeed_and_move_objects():
+    episodes = [simulate_episode(0, i) for i in range(9)]
+    assert np.mean([e.metadata["success"] for e in episodes]) >= 0.8
+    assert {e.metadata["behaviour"] for e in episodes} == {"push", "pick_place", "stack"}
+    for episode in episodes:
+        assert np.abs(episode.frames[-1].astype(int) - episode.frames[0].astype(int)).sum() > 500
+
+
+def test_object_pool_selection_and_eval_exclusion():
+    assert eval_object_pairs() == {("cube", "red"), ("cube", "blue")}
+    pool = object_pool(exclude_eval_objects=True)
+    assert ("cube", "red") not in pool and ("cylinder", "red") in pool
+    assert ("cube", "red") in object_pool(exclude_eval_objects=False)
+    assert set(object_pool(["cylinder"], exclude_eval_objects=True)) == {("cylinder", c) for _, c in object_pool(["cylinder"])}
+    assert object_pool(["green_bar", "yellow"], exclude_eval_objects=False) == sorted(
+        {("bar", "green"), ("cube", "yellow"), ("cylinder", "yellow"), ("bar", "yellow")},
+        key=object_pool(exclude_eval_objects=False).index)
+    with pytest.raises(ValueError, match="--objects entry"):
+        object_pool(["sphere"])
+    with pytest.raises(ValueError, match="at least 2"):
+        object_pool(["red_cube", "blue_cube"], exclude_eval_objects=True)
+
+
+def test_output_loads_with_lerobot_and_excludes_eval_objects(simdata_root):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset("local/sim", root=simdata_root, video_backend="pyav")
+    assert dataset.meta.total_episodes == 4 and dataset.fps == 10
+    features = dataset.meta.features
+    assert features["observation.image"]["shape"] == (64, 64, 3)
+    assert features["observation.state"]["names"] == ["ee_x", "ee_y", "ee_z", "gripper_opening"]
+    assert features["action"]["shape"] == (4,)
+    item = dataset[0]
+    assert tuple(item["observation.image"].shape) == (3, 64, 64)
+    assert item["task"].split()[0] in ("push", "pick", "stack")
+    lines = [json.loads(line) for line in (simdata_root / "meta" / "provenance.jsonl").read_text().splitlines()]
+    assert len(lines) == 4
+    for record in lines:
+        for obj in record["objects"]:
+            assert (obj["shape"], obj["color"]) not in eval_object_pairs()
+
+
+def test_output_feeds_the_frame_pair_dataset(simdata_root):
+    from affordhub.data.pairs import FramePairDataset, PairGap
+
+    pairs = FramePairDataset([simdata_root], gap=PairGap.last())
+    assert len(pairs) > 40
+    item = pairs[0]
+    assert tuple(item["observation.image"].shape) == (3, 64, 64)
+    assert tuple(item["observation.goal_image"].shape) == (3, 64, 64)
+    assert float((item["observation.image"] - item["observation.goal_image"]).abs().sum()) > 1.0
+
+
+def test_cli_rejects_bad_arguments(tmp_path, capsys):
+    from affordhub.cli import main
+
+    assert main(["simdata", str(tmp_path / "a"), "--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    assert main(["simdata", str(tmp_path / "b"), "--episodes", "2", "--objects", "sphere"]) == 2
+    assert "sphere" in capsys.readouterr().err
+    assert main(["simdata", str(tmp_path / "c"), "--episodes", "2", "--behaviours", "juggle"]) == 2
+
+
+def test_cli_writes_and_resumes(tmp_path, capsys):
+    from affordhub.cli import main
+
+    out = tmp_path / "sim"
+    assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png"]) == 0
+    assert "2 episodes" in capsys.readouterr().out
+    assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png",
+                 "--resume"]) == 0
+    assert main(["simdata", str(out), "--episodes", "2", "--no-progress"]) == 2  # OUT exists, no --resume
