@@ -57,7 +57,7 @@ def _print_summary(result) -> None:
     from affordhub.evaluation.report import TASK_TITLES
 
     print(f"\n{result.policy}: {len(result.episodes)} episodes in {result.eval_s:.1f} s")
-    for task, summary in [*result.per_task.items(), ("overall", result.overall)]:
+    for task, summary in [*result.per_task.items(), ("Overall", result.overall)]:
         low, high = summary.ci95
         print(f"  {TASK_TITLES.get(task, task):<15} {summary.pc_success:5.1f}%  95% CI [{low:5.1f}, {high:5.1f}]"
               f"  ({summary.n_successes}/{summary.n_episodes})")

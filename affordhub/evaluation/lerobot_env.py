@@ -45,11 +45,26 @@ class GoalImageToPolicyFormat(ObservationProcessorStep):
         return features
 
 
+TASK_DESCRIPTIONS = {
+    "push": "push the object to where it is in the goal image",
+    "pick_place": "pick up the object and place it where it is in the goal image",
+    "stack": "stack the objects as in the goal image",
+}
+
+
+class TaskDescription(gym.Wrapper):
+    """Adds the `task_description` string lerobot-eval asks every env for (an async worker dies without it)."""
+
+    def __init__(self, env: gym.Env, description: str):
+        super().__init__(env)
+        self.task_description = description
+
+
 def make_task_env(task: str, goal_index: int | None, image_size: int) -> gym.Env:
-    """One Panda env (module level so async vector-env workers can unpickle it)."""
+    """One Panda env with a `task_description` (module level so async vector-env workers can unpickle it)."""
     from affordhub.evaluation.envs import PandaSuite
 
-    return PandaSuite().make_env(task, goal_index, image_size)
+    return TaskDescription(PandaSuite().make_env(task, goal_index, image_size), TASK_DESCRIPTIONS.get(task, task))
 
 
 @EnvConfig.register_subclass("affordhub")
