@@ -1,5 +1,82 @@
-"""`affordhub sample`: placeholder until its issue lands."""
+"""`affordhub sample`: imagine goal images for a scene with a trained affordance policy.
+
+    affordhub sample --model RUN2/policy --image scene.png --num 8 --seed 0 --out goals.png [--individual DIR]
+
+The grid shows the input first, then the goals. The image is resized to the model's input size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
 
 
 def register(subparsers) -> None:
-    """Placeholder registration (replaced by the real command)."""
+    """Add `affordhub sample`."""
+    parser = subparsers.add_parser("sample", help="sample goal images for a scene", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", required=True, help="policy folder or Hub repo id (HF cache used offline)")
+    parser.add_argument("--image", required=True, help="scene image (PNG/JPEG)")
+    parser.add_argument("--num", type=int, default=8, help="number of goals (default: 8)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--temperature", type=float, default=1.0)
+    parser.add_argument("--top-k", type=int)
+    parser.add_argument("--top-p", type=float)
+    parser.add_argument("--revision", help="Hub revision (branch, tag or commit)")
+    parser.add_argument("--out", required=True, help="output grid PNG")
+    parser.add_argument("--individual", metavar="DIR", help="also write each goal as DIR/goal_NN.png")
+    parser.set_defaults(func=run)
+
+
+def _load_image(path: Path, size: int):
+    import cv2
+    import numpy as np
+    import torch
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as image:
+            rgb = np.asarray(image.convert("RGB"))
+    except (FileNotFoundError, UnidentifiedImageError, OSError) as e:
+        raise ValueError(f"{path}: cannot read the image ({e})") from e
+    if rgb.shape[:2] != (size, size):
+        rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+    return torch.from_numpy(rgb).permute(2, 0, 1).float().div(255)[None]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Sample the goals and write the grid; returns the exit code."""
+    import time
+
+    import torch
+
+    from affordhub.policies.affordance import AffordancePolicy
+    from affordhub.policies.affordance.modeling_affordance import CheckpointError
+    from affordhub.training.images import save_image_grid, to_uint8
+
+    try:
+        if args.num < 1:
+            raise ValueError(f"--num must be >= 1, got {args.num}")
+        policy = AffordancePolicy.from_pretrained(args.model, revision=args.revision)
+        image = _load_image(Path(args.image), policy.config.image_size)
+        started = time.perf_counter()
+        generator = torch.Generator(policy.device).manual_seed(args.seed)
+        goals = policy.sample_goals(image, num_samples=args.num, temperature=args.temperature, top_k=args.top_k,
+                                    top_p=args.top_p, generator=generator)
+        elapsed = time.perf_counter() - started
+    except (CheckpointError, ValueError, RuntimeError, OSError) as e:
+        print(f"affordhub sample: error: {e}", file=sys.stderr)
+        return 2
+    grid = torch.cat([image.cpu(), goals[0].cpu()])[None]
+    save_image_grid(grid, args.out)
+    if args.individual:
+        from PIL import Image
+
+        folder = Path(args.individual)
+        folder.mkdir(parents=True, exist_ok=True)
+        for i, goal in enumerate(goals[0]):
+            Image.fromarray(to_uint8(goal)).save(folder / f"goal_{i:02d}.png")
+    print(f"sampled {args.num} goals in {elapsed:.1f} s -> {args.out}"
+          + (f" and {args.individual}/goal_*.png" if args.individual else ""))
+    return 0

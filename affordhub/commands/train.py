@@ -1,5 +1,74 @@
-"""`affordhub train`: placeholder until its issue lands."""
+"""`affordhub train vqvae|prior`: train the two stages of the affordance model.
+
+    affordhub train vqvae --dataset DIR [DIR...] --preset small --steps 1500 --out RUN
+    affordhub train prior --vqvae RUN --dataset DIR [DIR...] --preset small --steps 600 --out RUN2
+
+The prior run ends with the complete policy folder in RUN2/policy (AffordancePolicy.from_pretrained).
+Multi-GPU: `accelerate launch -m affordhub.cli train ...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _add_common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", nargs="+", required=True, metavar="DIR", help="LeRobot dataset folder(s)")
+    parser.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
+    parser.add_argument("--preset", choices=["small", "paper"], default="small", help="model size (default: small)")
+    parser.add_argument("--steps", type=int, required=True, help="total optimisation steps")
+    parser.add_argument("--out", required=True, help="run folder (checkpoints, metrics, policy/)")
+    parser.add_argument("--batch-size", type=int, help="pairs per step (default: the preset's)")
+    parser.add_argument("--lr", type=float, help="learning rate (default: the preset's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    parser.add_argument("--eval-every", type=int, help="held-out evaluation period in steps (default: steps/4)")
+    parser.add_argument("--save-every", type=int, help="checkpoint period in steps (default: steps/4)")
+    parser.add_argument("--holdout-fraction", type=float, default=0.1, help="fraction of episodes held out")
+    parser.add_argument("--min-gap", type=float, default=1.0, help="goal at least this many seconds after the frame")
+    parser.add_argument("--max-gap", type=float, help="goal at most this many seconds after the frame (default: episode end)")
+    parser.add_argument("--num-workers", type=int, default=0, help="data loader workers")
+    parser.add_argument("--image-size", type=int, help="override the preset's image size (e.g. 128)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def register(subparsers) -> None:
-    """Placeholder registration (replaced by the real command)."""
+    """Add `affordhub train vqvae` and `affordhub train prior`."""
+    parser = subparsers.add_parser("train", help="train the affordance model (vqvae, then prior)",
+                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    stages = parser.add_subparsers(dest="stage", metavar="STAGE", required=True)
+    vqvae = stages.add_parser("vqvae", help="stage 1: VQ-VAE on the dataset frames")
+    _add_common(vqvae)
+    vqvae.set_defaults(func=run)
+    prior = stages.add_parser("prior", help="stage 2: Transformer prior p(goal codes | current codes)")
+    prior.add_argument("--vqvae", required=True, help="VQ-VAE run folder, policy folder or Hub repo id")
+    _add_common(prior)
+    prior.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one training stage; returns the exit code."""
+    from affordhub.data import PairGap
+    from affordhub.training import TrainingError, train_prior, train_vqvae
+
+    overrides = {"image_size": args.image_size} if args.image_size else {}
+    try:
+        dataset_kwargs = {"gap": PairGap.seconds(args.min_gap, args.max_gap), "weights": args.weights,
+                          "holdout_fraction": args.holdout_fraction}
+        common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
+                      batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
+                      config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,
+                      eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers)
+        if args.stage == "vqvae":
+            result = train_vqvae(args.dataset, **common)
+        else:
+            result = train_prior(args.vqvae, args.dataset, **common)
+    except (TrainingError, ValueError, FileNotFoundError) as e:
+        print(f"affordhub train {args.stage}: error: {e}", file=sys.stderr)
+        return 2
+    metrics = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics.items() if not k.startswith("train_"))
+    print(f"trained {result.stage} for {result.steps} steps in {result.elapsed_s:.0f} s"
+          + (f"; held-out {metrics}" if metrics else ""))
+    print(f"policy folder: {result.policy_dir}")
+    return 0

@@ -71,11 +71,13 @@ class TrainResult:
 # ---------------------------------------------------------------------------------------------- data
 
 
-class ResumableBatchSampler(Sampler[list[int]]):
-    """Batches of indices from the dataset's (mixing-weighted) sampler, reproducible from (seed, step).
+class ResumableBatchSampler(Sampler[list[tuple[int, int]]]):
+    """Batches of (item index, item seed) from the dataset's (mixing-weighted) sampler, reproducible from (seed, step).
 
-    Indices come in blocks of `block` draws; block b uses a generator seeded with (seed, b), so the stream
-    can be restarted at any step without replaying it.
+    Indices come in blocks of `block` draws; block b uses a generator seeded with (seed, b), so the stream can be
+    restarted at any step without replaying it. Each draw also carries its own seed, with which `SeededItems`
+    reads the item: the data (including random goal offsets) is then a function of (seed, step) alone, whatever
+    the number of workers or the loader's prefetching, which makes `--resume` exact.
     """
 
     def __init__(self, make_sampler, batch_size: int, num_batches: int, seed: int, start_batch: int = 0,
@@ -90,21 +92,38 @@ class ResumableBatchSampler(Sampler[list[int]]):
     def __len__(self) -> int:
         return self.num_batches - self.start_batch
 
-    def _indices(self) -> Iterator[int]:
-        first = self.start_batch * self.batch_size
-        block = first // self.block
-        skip = first % self.block
+    def _draws(self) -> Iterator[tuple[int, int]]:
+        draw = self.start_batch * self.batch_size
+        block, skip = divmod(draw, self.block)
         while True:
             generator = torch.Generator().manual_seed(self.seed * 1_000_003 + block)
-            indices = list(self.make_sampler(self.block, generator))
-            yield from indices[skip:]
+            indices = list(self.make_sampler(self.block, generator))[skip:]
+            for index in indices:
+                yield int(index), self.seed * 1_000_000_007 + draw
+                draw += 1
             skip = 0
             block += 1
 
-    def __iter__(self) -> Iterator[list[int]]:
-        stream = self._indices()
+    def __iter__(self) -> Iterator[list[tuple[int, int]]]:
+        stream = self._draws()
         for _ in range(len(self)):
             yield [next(stream) for _ in range(self.batch_size)]
+
+
+class SeededItems(Dataset):
+    """Reads `dataset[index]` under `torch.manual_seed(item_seed)` for keys (index, item_seed)."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, key: tuple[int, int]) -> dict:
+        index, item_seed = key
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(item_seed)
+            return self.dataset[index]
 
 
 def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size: int, dataset_kwargs: dict):
@@ -245,7 +264,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     if len(train_set) == 0:
         raise TrainingError(f"no training pairs in {', '.join(datasets)}")
     sampler = ResumableBatchSampler(train_set.make_sampler, batch_size, options.steps, options.seed, start_step)
-    loader = DataLoader(train_set, batch_sampler=sampler, num_workers=options.num_workers,
+    loader = DataLoader(SeededItems(train_set), batch_sampler=sampler, num_workers=options.num_workers,
                         persistent_workers=options.num_workers > 0)
     model, optimizer, loader = accelerator.prepare(policy, optimizer, loader)
     holdout = _fixed_batches(holdout_set, batch_size, options.max_eval_samples)
@@ -338,6 +357,10 @@ def _write_preview(policy, stage: str, batches: list[dict], out_dir: Path, seed:
 # ---------------------------------------------------------------------------------------------- public entry points
 
 
+def _device() -> str:
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
 def _resolve_vqvae_source(vqvae: str | Path) -> str:
     """A VQ-VAE run folder (its `policy/`), a policy folder, or a Hub repo id."""
     path = Path(vqvae)
@@ -362,7 +385,7 @@ def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, pre
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
     try:
-        config = AffordanceConfig.from_preset(preset, stage="vqvae", **(config_overrides or {}))
+        config = AffordanceConfig.from_preset(preset, stage="vqvae", device=_device(), **(config_overrides or {}))
     except (ValueError, TypeError) as e:
         raise TrainingError(str(e)) from e
     dataset_kwargs = dataset_kwargs or {}
@@ -390,11 +413,11 @@ def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_d
 
     try:
         vq_policy = AffordancePolicy.from_pretrained(_resolve_vqvae_source(vqvae))
-        prior_preset = AffordanceConfig.from_preset(preset, **(config_overrides or {}))
+        prior_preset = AffordanceConfig.from_preset(preset, device=_device(), **(config_overrides or {}))
     except (CheckpointError, ValueError, TypeError) as e:
         raise TrainingError(str(e)) from e
     config = vq_policy.config.with_prior_from(prior_preset)
-    config.stage = "prior"
+    config.stage, config.device = "prior", _device()
     policy = AffordancePolicy(config)
     policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
     dataset_kwargs = dataset_kwargs or {}

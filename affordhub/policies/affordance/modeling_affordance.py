@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 from huggingface_hub import hf_hub_download
-from huggingface_hub.errors import EntryNotFoundError, LocalEntryNotFoundError
+from huggingface_hub.errors import EntryNotFoundError, HFValidationError, LocalEntryNotFoundError
 from safetensors import SafetensorError, safe_open
 from torch import nn
 
@@ -280,8 +280,12 @@ def _resolve_file(source: str, filename: str, hub_kwargs: dict, required: bool) 
         if required:
             raise CheckpointError(f"{path}: file not found")
         return None
+    if source.startswith((os.sep, ".", "~")) or os.path.exists(source):
+        raise CheckpointError(f"{source}: no such policy folder")
     try:
         return hf_hub_download(repo_id=source, filename=filename, **hub_kwargs)
+    except HFValidationError as e:
+        raise CheckpointError(f"{source}: neither a policy folder nor a valid Hub repo id ({e})") from e
     except (EntryNotFoundError, LocalEntryNotFoundError) as e:
         if required:
             raise CheckpointError(f"{source}/{filename}: not found locally, in the HF cache or on the Hub ({e})") from e

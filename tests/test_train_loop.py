@@ -1,0 +1,120 @@
+"""Training on a tiny LeRobot dataset of moving squares: losses fall, runs resume exactly, the CLI wraps it."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from affordhub.cli import main as cli_main
+from affordhub.data import PairGap
+from affordhub.policies.affordance import AffordancePolicy
+from affordhub.training import TrainingError, train_prior, train_vqvae
+
+# 32x32 inputs -> 8x8 codes; a 2-layer prior over 128 tokens
+TINY = dict(image_size=32, vq_hidden_channels=32, vq_res_channels=16, codebook_size=64, codebook_dim=16,
+            prior_n_layer=2, prior_n_embd=64, prior_n_head=4, prior_ffn_dim=128)
+DATA = {"gap": PairGap.seconds(0.2, None), "holdout_fraction": 0.25}
+
+
+def make_squares_dataset(root, episodes=8, length=12, size=64, seed=0):
+    """Episodes of one coloured square sliding right across a table (LeRobot v3, PNG frames)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    rng = np.random.default_rng(seed)
+    image = {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]}
+    features = {"observation.image": image, "action": {"dtype": "float32", "shape": (4,), "names": None}}
+    dataset = LeRobotDataset.create(repo_id="local/squares", fps=10, root=root, features=features, use_videos=False)
+    colours = np.array([[220, 40, 40], [40, 200, 40], [40, 60, 220]], np.uint8)
+    for episode in range(episodes):
+        y, x0 = int(rng.integers(4, size - 16)), int(rng.integers(0, size // 2 - 12))
+        for t in range(length):
+            frame = np.empty((size, size, 3), np.uint8)
+            frame[:] = (190, 170, 140)  # table colour
+            frame[y : y + 12, x0 + 2 * t : x0 + 2 * t + 12] = colours[episode % 3]
+            dataset.add_frame({"observation.image": frame, "action": np.array([0.2, 0, 0, 0], np.float32),
+                               "task": "push the square"})
+        dataset.save_episode()
+    dataset.finalize()
+    return root
+
+
+@pytest.fixture(scope="module")
+def squares(tmp_path_factory):
+    return make_squares_dataset(tmp_path_factory.mktemp("data") / "squares")
+
+
+@pytest.fixture(scope="module")
+def vqvae_run(squares, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "vq"
+    return train_vqvae([squares], out_dir=out, steps=40, batch_size=8, config_overrides=TINY, dataset_kwargs=DATA,
+                       progress=False, log_every=1, eval_every=20)
+
+
+def train_losses(run_dir):
+    lines = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [line["loss"] for line in lines if line["split"] == "train"]
+
+
+def test_vqvae_learns_and_writes_a_policy_folder(vqvae_run):
+    losses = train_losses(vqvae_run.out_dir)
+    assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5])
+    assert {"psnr", "ssim", "codebook_usage", "codebook_perplexity"} <= set(vqvae_run.metrics)
+    assert vqvae_run.metrics["psnr"] > 15
+    assert vqvae_run.policy_dir == vqvae_run.out_dir / "policy"
+    policy = AffordancePolicy.from_pretrained(vqvae_run.policy_dir)
+    assert policy.config.stage == "vqvae" and policy.training_metadata["metrics"]["psnr"] == vqvae_run.metrics["psnr"]
+    assert (vqvae_run.out_dir / "reconstructions.png").exists()
+    with pytest.raises(RuntimeError, match="no trained prior"):
+        policy.sample_goals(torch.rand(1, 3, 32, 32))
+
+
+def test_prior_learns_and_ends_with_a_complete_policy(squares, vqvae_run, tmp_path):
+    result = train_prior(vqvae_run.out_dir, [squares], out_dir=tmp_path / "prior", steps=24, batch_size=8,
+                         config_overrides=TINY, dataset_kwargs=DATA, progress=False, log_every=1, eval_every=12,
+                         save_every=24)
+    losses = train_losses(result.out_dir)
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+    assert result.metrics["bits_per_code"] < np.log2(TINY["codebook_size"])  # better than uniform
+    policy = AffordancePolicy.from_pretrained(result.out_dir / "policy")
+    assert policy.config.stage == "prior"
+    # the frozen VQ-VAE is the stage-1 one, tensor for tensor
+    stage1 = load_file(vqvae_run.policy_dir / "model.safetensors")
+    stage2 = load_file(result.policy_dir / "model.safetensors")
+    assert all(torch.equal(stage1[k], stage2[k]) for k in stage1 if k.startswith("vqvae."))
+    metadata = policy.training_metadata
+    assert [t["stage"] for t in metadata["training"]] == ["vqvae", "prior"]
+    assert {"psnr", "bits_per_code"} <= set(metadata["metrics"])
+    goals = policy.sample_goals(torch.rand(2, 3, 32, 32), num_samples=3, generator=torch.Generator().manual_seed(0))
+    assert goals.shape == (2, 3, 3, 32, 32)
+    assert (result.out_dir / "samples.png").exists()
+
+
+def test_resume_continues_exactly(squares, tmp_path):
+    kwargs = dict(batch_size=4, config_overrides=TINY, dataset_kwargs=DATA, progress=False, save_every=3)
+    straight = train_vqvae([squares], out_dir=tmp_path / "a", steps=6, **kwargs)
+    train_vqvae([squares], out_dir=tmp_path / "b", steps=3, **kwargs)
+    with pytest.raises(TrainingError, match="already holds a run"):
+        train_vqvae([squares], out_dir=tmp_path / "b", steps=6, **kwargs)
+    resumed = train_vqvae([squares], out_dir=tmp_path / "b", steps=6, resume=True, **kwargs)
+    assert resumed.steps == straight.steps == 6
+    a = load_file(straight.policy_dir / "model.safetensors")
+    b = load_file(resumed.policy_dir / "model.safetensors")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys):
+    out = tmp_path / "cli_vq"
+    args = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--batch-size", "4", "--out", str(out),
+            "--image-size", "32", "--min-gap", "0.2", "--no-progress"]
+    assert cli_main(args) == 0
+    assert "policy folder:" in capsys.readouterr().out and (out / "policy" / "model.safetensors").exists()
+    assert cli_main(args) == 2  # the run exists and --resume was not given
+    assert "already holds a run" in capsys.readouterr().err
+    assert cli_main(["train", "prior", "--vqvae", str(tmp_path / "missing"), "--dataset", str(squares),
+                     "--steps", "2", "--out", str(tmp_path / "p")]) == 2
+    assert "missing" in capsys.readouterr().err
+    assert cli_main(["train", "vqvae", "--dataset", str(tmp_path / "nodata"), "--steps", "2",
+                     "--out", str(tmp_path / "q")]) == 2
+    assert "nodata" in capsys.readouterr().err
