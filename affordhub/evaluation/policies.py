@@ -77,8 +77,8 @@ def match_policy_features(input_features: dict, output_features: dict, where: st
     """Map a policy's features onto the env's observation, or raise `PolicyLoadError` saying what does not fit.
 
     VISUAL features whose key mentions "goal" read the goal image, the single other VISUAL feature reads
-    the overhead camera, `observation.state` reads `agent_pos` (ee x, y, z, gripper opening). The action
-    must be 4-D (dx, dy, dz, gripper). Images must be square; the env renders at their size.
+    the overhead camera, `observation.state` reads `agent_pos` (ee x, y, z, gripper opening). A declared
+    action must be 4-D (dx, dy, dz, gripper). Images must be square; the env renders at their size.
     """
     sources: dict[str, str] = {}
     image_sizes: set[int] = set()
@@ -106,8 +106,9 @@ def match_policy_features(input_features: dict, output_features: dict, where: st
         raise PolicyLoadError(f"{where}: the policy expects {len(camera_keys)} cameras {camera_keys}; the env has one overhead camera")
     if len(image_sizes) > 1:
         raise PolicyLoadError(f"{where}: image features have different sizes {sorted(image_sizes)}")
+    # No ACTION feature: the env defines the action, as in lerobot's make_policy; its size is checked per step.
     actions = [tuple(f.shape) for f in output_features.values() if getattr(f.type, "name", "") == "ACTION"]
-    if actions != [(ACTION_DIM,)]:
+    if actions and actions != [(ACTION_DIM,)]:
         raise PolicyLoadError(f"{where}: the policy's action features {actions} do not match the env's 4-D action (dx, dy, dz, gripper)")
     return FeatureMatch(sources=sources, image_size=image_sizes.pop() if image_sizes else DEFAULT_IMAGE_SIZE)
 
