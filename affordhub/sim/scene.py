@@ -29,6 +29,7 @@ ASSET_DIR = Path(__file__).parent / "assets" / "franka_emika_panda"
 CONTROL_HZ = 10
 PHYSICS_TIMESTEP = 0.002
 SUBSTEPS = round(1 / (CONTROL_HZ * PHYSICS_TIMESTEP))  # 50
+_RAMP_FRACTIONS = np.arange(1, SUBSTEPS + 1) / SUBSTEPS
 MAX_EE_STEP = 0.04  # metres of end-effector displacement per control step at |action| = 1
 WORKSPACE_LOW = np.array([0.30, -0.25, 0.012])
 WORKSPACE_HIGH = np.array([0.70, 0.25, 0.30])
@@ -114,6 +115,8 @@ def _panda_spec() -> mujoco.MjSpec:
             panda.delete(mesh)
     for geom in panda.geoms:
         geom.group = 2
+        # The arm touches the world but not itself (IK keeps it in sane poses): half the collision work.
+        geom.contype, geom.conaffinity = 2, 1
         is_finger = geom.parent.name in ("left_finger", "right_finger")
         geom.rgba = (0.25, 0.25, 0.28, 1.0) if is_finger else (0.86, 0.87, 0.89, 1.0)
         geom.material = ""
@@ -197,6 +200,8 @@ class TableTopSim:
         )
         self.arm_actuators = np.array([model.actuator(f"panda/actuator{i}").id for i in range(1, 8)])
         self.gripper_actuator = model.actuator("panda/actuator8").id
+        assert np.array_equal(self.arm_actuators, np.arange(self.arm_actuators[0], self.arm_actuators[0] + 7))
+        self._arm_ctrl_slice = slice(int(self.arm_actuators[0]), int(self.arm_actuators[0]) + 7)
         self.ee_site = model.site("panda/ee").id
         self.object_qpos_addresses = np.array(
             [model.jnt_qposadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
@@ -246,12 +251,16 @@ class TableTopSim:
     def step(self, action: np.ndarray) -> None:
         """One control step with an already validated and clipped (4,) action."""
         target = np.clip(self.ee_position() + MAX_EE_STEP * action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
-        start = self.data.ctrl[self.arm_actuators].copy()
+        start = self.data.ctrl[self.arm_actuators]
         goal = self.ik.solve(self.data.qpos, target, self.down_quat)
         self.data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL * (1.0 - float(action[3])) / 2.0
-        for substep in range(1, SUBSTEPS + 1):
-            self.data.ctrl[self.arm_actuators] = start + (goal - start) * (substep / SUBSTEPS)
-            mujoco.mj_step(self.model, self.data)
+        # A linear ramp of the servo targets over the substeps: step targets jerk the hand and drop grasped objects.
+        ramp = start + np.outer(_RAMP_FRACTIONS, goal - start)
+        ctrl, model, data = self.data.ctrl, self.model, self.data
+        arm = self._arm_ctrl_slice
+        for targets in ramp:
+            ctrl[arm] = targets
+            mujoco.mj_step(model, data)
 
     def ee_position(self, data: mujoco.MjData | None = None) -> np.ndarray:
         """World position of the gripper's pad centre."""
