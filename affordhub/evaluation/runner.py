@@ -209,9 +209,9 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
         for spec in plan:
             yield runner.run(spec)
         return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
-                             initargs=(runner.policy_spec, runner.suite, runner.video_dir)) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(plan)), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker, initargs=(runner.policy_spec, runner.suite, runner.video_dir))
+    try:
         futures = {pool.submit(_run_in_worker, spec): spec for spec in plan}
         for future in as_completed(futures):
             spec = futures[future]
@@ -220,6 +220,8 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
             except Exception as err:  # BrokenProcessPool and friends: the worker itself died
                 yield EpisodeResult(index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial,
                                     seed=spec.seed, error=f"worker process failed: {type(err).__name__}: {err}")
+    finally:  # on Ctrl-C or an error, drop the queued episodes instead of running them all first
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 # ---- the public entry point -------------------------------------------------------------------------
@@ -299,10 +301,12 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
         raise EvalError(f"{out / 'eval_info.json'} exists; pick another --out or pass --overwrite")
     spec = policy_spec if isinstance(policy_spec, PolicySpec) else parse_policy_spec(policy_spec, device, label)
     policy = spec.build(suite)  # loads weights now: a broken checkpoint fails before any episode
-    video_dir = out / "videos"
-    runner = EpisodeRunner(spec, suite, video_dir, policy=policy if workers == 1 else None)
+    runner = EpisodeRunner(spec, suite, out / "videos", policy=policy if workers == 1 else None)
+    del policy  # with workers, each loads its own copy
     goals = {task: int(runner.env(task, 0).unwrapped.task.num_test_goals) for task in tasks}
     plan = plan_episodes(tasks, goals, episodes, seed, videos, random_goals)
+    if workers > 1:
+        runner.close()  # the workers build their own envs
 
     from tqdm import tqdm
 
