@@ -23,22 +23,24 @@ SSV2_TEMPLATES = {  # real template / index pairs of labels.json
 
 
 def draw_scene(height: int, width: int, t: int, num_frames: int, seed: int = 0) -> np.ndarray:
-    """RGB (height, width, 3) uint8 frame `t` of a clip: three blocks, the red one moving left to right.
+    """RGB (height, width, 3) uint8 frame `t` of a clip, drawn in the centred square of the frame.
 
-    The red block spans the left third at t = 0 and the right third at the last frame; green sits
-    bottom-left, blue top-right, so a horizontal flip or a channel swap is detectable.
+    Green sits in the square's bottom-left corner, blue in its top-right corner, and the red block
+    slides along the middle row from the left edge (t = 0) to the right edge (last frame), so a
+    channel swap, a transposition or a frame-order mistake is detectable after centre cropping.
     """
     rng = np.random.default_rng(seed)
     image = np.empty((height, width, 3), np.uint8)
     image[:] = BACKGROUND
-    jitter = int(rng.integers(0, max(1, height // 20)))
-    block = max(2, min(height, width) // 4)
-    progress = t / max(1, num_frames - 1)
-    red_x = int(round(progress * (width - block)))
-    red_y = height // 2 - block // 2 + jitter
+    side = min(height, width)
+    top, left = (height - side) // 2, (width - side) // 2
+    block, margin = side // 4, side // 16
+    low, high = left + margin, left + side - margin - block
+    red_x = int(round(low + (high - low) * t / max(1, num_frames - 1)))
+    red_y = top + side // 2 - block // 2 + int(rng.integers(-margin // 2, margin // 2 + 1))
     image[red_y : red_y + block, red_x : red_x + block] = RED
-    image[height - block - 1 : height - 1, 1 : 1 + block] = GREEN
-    image[1 : 1 + block, width - block - 1 : width - 1] = BLUE
+    image[top + side - margin - block : top + side - margin, left + margin : left + margin + block] = GREEN
+    image[top + margin : top + margin + block, left + side - margin - block : left + side - margin] = BLUE
     return image
 
 

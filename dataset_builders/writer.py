@@ -40,6 +40,7 @@ ACTION_KEY = "action"
 WORK_DIR = ".affordhub_work"
 REPORT_FILE = "conversion_report.json"
 PROVENANCE_FILE = "provenance.jsonl"
+MIN_VIDEO_SIZE = 32  # libsvtav1 dies with SIGFPE on smaller frames
 
 
 class ConversionError(Exception):
@@ -76,6 +77,8 @@ class ConvertOptions:
             problems.append(f"--limit must be at least 1, got {self.limit}")
         if self.workers < 1:
             problems.append(f"--workers must be at least 1, got {self.workers}")
+        if self.image_format == "video" and self.size < MIN_VIDEO_SIZE:
+            problems.append(f"--size {self.size} is below {MIN_VIDEO_SIZE}, the smallest frame the AV1 encoder takes: use --image-format png")
         if self.image_format not in ("video", "png"):
             problems.append(f"--image-format must be video or png, got {self.image_format!r}")
         if self.num_shards < 1 or not 0 <= self.shard_index < self.num_shards:
@@ -205,9 +208,18 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
     )
 
 
-def _quiet_encoders() -> None:
-    # SVT-AV1 prints its configuration on every episode unless told otherwise.
-    os.environ.setdefault("SVT_LOG", "1")
+def _quiet_libraries() -> None:
+    """Keep the terminal for the progress bar: no per-episode encoder banners or HF map bars."""
+    import logging
+
+    import av
+    import datasets
+
+    # We always decode with PyAV, so lerobot's long "could not load libtorchcodec" warning is noise here.
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its configuration for every episode otherwise
+    av.logging.set_level(av.logging.CRITICAL)  # corrupt inputs are reported in the conversion report instead
+    datasets.disable_progress_bars()
 
 
 def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None) -> dict:
@@ -215,9 +227,9 @@ def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | No
 
     Returns the part summary also stored in `<part>/part.json`: provenance records, frames, skipped items.
     """
+    _quiet_libraries()
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    _quiet_encoders()
     source_cls = type(source)
     tmp = spec.directory.with_name(spec.directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
@@ -359,7 +371,10 @@ def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) ->
         if state["items"] != items:
             raise ConversionError("cannot resume: the source's files changed since the interrupted conversion")
         return state
-    fps = options.fps if options.fps is not None else (type(source).fps or _probe_fps(source, items))
+    nominal = type(source).fps
+    if options.fps is not None and nominal and options.fps > nominal + 1e-6:
+        raise ConversionError(f"--fps {options.fps:g} is above the source's {nominal:g} fps: frames are only subsampled")
+    fps = options.fps if options.fps is not None else (nominal or _probe_fps(source, items))
     if abs(fps - round(fps)) > 1e-6:
         raise ConversionError(f"the source runs at {fps:g} fps; LeRobot needs an integer rate: pass --fps")
     state = {

@@ -1,0 +1,231 @@
+"""The shared writer: OUT policy, exact resume after crashes and SIGKILL, workers, shards + merge, features."""
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dataset_builders.base import Episode, Source, SourceError
+from dataset_builders.merge import merge_datasets
+from dataset_builders.samples import draw_scene
+from dataset_builders.writer import WORK_DIR, ConversionError, ConvertOptions, convert
+from test_builders_helpers import assert_scene_layout, dataset_content, episode_frames, open_dataset
+
+TESTS_DIR = Path(__file__).parent
+
+
+class ToySource(Source):
+    """Synthetic clips with state and action; clip 3 is broken. `delay` slows each item down."""
+
+    name = "toy"
+    license = "mit"
+    fps = 10
+    state_names = ("a", "b")
+    action_names = ("u",)
+
+    @classmethod
+    def add_arguments(cls, parser):
+        parser.add_argument("--count", type=int, default=7)  # `delay` is deliberately not an option: no effect on content
+
+    def list_items(self):
+        return [f"clip{i:02d}" for i in range(self.args.count)]
+
+    def read_item(self, item):
+        index = int(item[4:])
+        time.sleep(getattr(self.args, "delay", 0.0))
+        if index == 3:
+            raise SourceError(item, "broken on purpose")
+        length = 4 + index % 3
+        frames = np.stack([draw_scene(32, 48, t, length, seed=index) for t in range(length)])
+        state = np.stack([np.arange(length, dtype=np.float32), np.full(length, index, np.float32)], axis=1)
+        yield Episode(item, frames, 10.0, f"task {index % 2}", state=state, action=state[:, :1] * 0.5, metadata={"clip": index})
+
+
+class ImageOnlySource(ToySource):
+    """A source without state or action (like SSv2)."""
+
+    name = "imageonly"
+    state_names = ()
+    action_names = ()
+
+
+def toy(count=7, delay=0.0, cls=ToySource):
+    return cls("toy-src", argparse.Namespace(count=count, delay=delay))
+
+
+OPTIONS = dict(progress=False, size=16, image_format="png", items_per_part=3)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference") / "toy"
+    report = convert(toy(), out, ConvertOptions(**OPTIONS))
+    return out, report, dataset_content(out)
+
+
+def test_reference_content(reference):
+    out, report, content = reference
+    assert report.episodes_written == 6 and report.parts == 3 and report.items_total == 7
+    assert report.skipped == [{"item": "clip03", "path": "clip03", "reason": "broken on purpose"}]
+    assert [p["clip"] for p in content["provenance"]] == [0, 1, 2, 4, 5, 6]
+    assert [length for _, length, _ in content["episodes"]] == [4, 5, 6, 5, 6, 4]
+    assert content["features"]["observation.state"]["names"] == ["a", "b"]
+    first = content["frames"][4]  # episode 1, frame 0
+    assert first["episode_index"] == 1 and first["observation.state"] == [0.0, 1.0] and np.ravel(first["action"]).tolist() == [0.0]
+    assert not (out / WORK_DIR).exists()
+    assert_scene_layout(episode_frames(open_dataset(out), 2))
+
+
+def test_existing_out_is_refused_then_resume_and_overwrite(reference, tmp_path):
+    out = tmp_path / "toy"
+    one_part = {**OPTIONS, "items_per_part": 100}
+    convert(toy(), out, ConvertOptions(**one_part))
+    with pytest.raises(ConversionError, match="already exists.*--resume.*--overwrite"):
+        convert(toy(), out, ConvertOptions(**one_part))
+    again = convert(toy(), out, ConvertOptions(**one_part, resume=True))  # complete: nothing to do
+    assert again.episodes_written == 6
+    replaced = convert(toy(count=3), out, ConvertOptions(**one_part, overwrite=True))
+    assert replaced.episodes_written == 3 and open_dataset(out).num_episodes == 3
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "file.txt").write_text("x")
+    with pytest.raises(ConversionError, match="no conversion to resume"):
+        convert(toy(), tmp_path / "other", ConvertOptions(**OPTIONS, resume=True))
+
+
+class _Crash(Exception):
+    pass
+
+
+# os.replace calls of a 3-part run: 1 state.json, 2-7 part.json + part rename (x3), 8 report, 9 assembled, 10-12 publish
+@pytest.mark.parametrize("crash_at", [1, 3, 8, 9, 11])
+def test_crash_at_each_commit_point_then_resume_is_exact(reference, tmp_path, monkeypatch, crash_at):
+    """Every durable step of the writer is an os.replace; dying right before the k-th one and resuming
+    must give exactly the reference dataset."""
+    import dataset_builders.writer as writer
+
+    real_replace, calls = os.replace, []
+
+    def crashing_replace(src, dst):
+        calls.append(dst)
+        if len(calls) == crash_at:
+            raise _Crash(f"simulated crash before replace #{crash_at} -> {dst}")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(writer.os, "replace", crashing_replace)
+    out = tmp_path / "toy"
+    with pytest.raises(_Crash):
+        convert(toy(), out, ConvertOptions(**OPTIONS))
+    monkeypatch.setattr(writer.os, "replace", real_replace)
+    with pytest.raises(ConversionError, match="already exists"):
+        convert(toy(), out, ConvertOptions(**OPTIONS))
+    report = convert(toy(), out, ConvertOptions(**OPTIONS, resume=True))
+    assert report.episodes_written == 6
+    assert dataset_content(out) == reference[2]
+
+
+def test_sigkill_mid_conversion_then_resume_is_exact(reference, tmp_path):
+    out = tmp_path / "toy"
+    script = (
+        "import argparse, sys; from test_builders_writer import ToySource;"
+        "from dataset_builders.writer import ConvertOptions, convert;"
+        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay=0.4)), sys.argv[1], ConvertOptions(**{OPTIONS!r}))"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
+    process = subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
+    second_part = out / WORK_DIR / "parts" / "part-00001.tmp"  # parts of 3 items, 0.4 s each
+    deadline = time.time() + 120
+    while not second_part.exists() and process.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.5)  # inside part 1: one item read, its episode possibly half written
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert process.returncode == -signal.SIGKILL
+    assert (out / WORK_DIR / "parts" / "part-00000" / "part.json").is_file()
+    assert not (out / "meta" / "info.json").exists()
+    report = convert(toy(), out, ConvertOptions(**OPTIONS, resume=True))
+    assert report.resumed and report.episodes_written == 6
+    assert dataset_content(out) == reference[2]
+
+
+def test_resume_with_other_options_is_refused(tmp_path, monkeypatch):
+    import dataset_builders.writer as writer
+
+    real_replace, calls = os.replace, []
+
+    def crash_on_second(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise _Crash()
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(writer.os, "replace", crash_on_second)
+    with pytest.raises(_Crash):
+        convert(toy(), tmp_path / "toy", ConvertOptions(**OPTIONS))
+    monkeypatch.setattr(writer.os, "replace", real_replace)
+    with pytest.raises(ConversionError, match="different size"):
+        convert(toy(), tmp_path / "toy", ConvertOptions(**{**OPTIONS, "size": 32}, resume=True))
+
+
+def test_two_workers_give_the_same_dataset(reference, tmp_path):
+    out = tmp_path / "toy"
+    report = convert(toy(), out, ConvertOptions(**OPTIONS, workers=2))
+    assert report.episodes_written == 6
+    assert dataset_content(out) == reference[2]
+
+
+def test_shards_merged_equal_the_unsharded_conversion(reference, tmp_path):
+    shards = []
+    for index in range(2):
+        shard = tmp_path / f"shard{index}"
+        convert(toy(), shard, ConvertOptions(**OPTIONS, num_shards=2, shard_index=index))
+        shards.append(shard)
+    counts = [open_dataset(s).num_episodes for s in shards]
+    assert sum(counts) == 6 and all(counts)
+    merged = merge_datasets(shards, tmp_path / "merged")
+    assert merged.episodes_written == 6 and len(merged.skipped) == 1
+    assert dataset_content(tmp_path / "merged") == reference[2]
+    assert "- lerobot" in (tmp_path / "merged" / "README.md").read_text()
+    with pytest.raises(ConversionError, match="already exists"):
+        merge_datasets(shards, tmp_path / "merged")
+    with pytest.raises(ConversionError, match="not a LeRobot dataset"):
+        merge_datasets([tmp_path], tmp_path / "merged2")
+
+
+def test_features_follow_the_source_and_bad_episodes_are_skipped(tmp_path):
+    report = convert(toy(count=3, cls=ImageOnlySource), tmp_path / "img", ConvertOptions(progress=False, size=32))
+    features = open_dataset(tmp_path / "img").meta.features
+    assert "observation.state" not in features and "action" not in features and features["observation.image"]["dtype"] == "video"
+    assert report.episodes_written == 3
+
+    class WrongState(ToySource):
+        def read_item(self, item):
+            for episode in super().read_item(item):
+                yield Episode(episode.key, episode.frames, episode.fps, episode.task, state=episode.state[:, :1], action=episode.action)
+
+    wrong = WrongState("src", argparse.Namespace(count=2, delay=0.0))
+    report = convert(wrong, tmp_path / "wrong", ConvertOptions(**OPTIONS))
+    assert report.episodes_written == 0 and len(report.skipped) == 2
+    assert all("state has shape" in entry["reason"] for entry in report.skipped)
+    saved = json.loads((tmp_path / "wrong" / "meta" / "conversion_report.json").read_text())
+    assert saved["episodes_written"] == 0
+
+
+def test_bad_options_are_refused(tmp_path):
+    for options, message in [
+        (dict(size=2), "--size"),
+        (dict(size=16, image_format="video"), "--image-format png"),
+        (dict(workers=0), "--workers"),
+        (dict(num_shards=2, shard_index=2), "--shard-index"),
+        (dict(resume=True, overwrite=True), "exclude"),
+        (dict(fps=20), "above the source's 10 fps"),
+    ]:
+        with pytest.raises(ConversionError, match=message):
+            convert(toy(count=2), tmp_path / "bad", ConvertOptions(**{"progress": False, "image_format": "png", "size": 16, **options}))
+        assert not (tmp_path / "bad" / "meta").exists()
