@@ -119,7 +119,7 @@ def test_same_seed_repeats_and_another_seed_differs(tmp_path):
 def test_unstable_and_crashing_episodes_are_reported_and_count_as_failures(tmp_path):
     unstable_seed, crash_seed = episode_seed(0, "push", 0, 1), episode_seed(0, "pick_place", 1, 0)
     suite = FakeSuite(unstable_seeds=(unstable_seed,), crash_seeds=(crash_seed,))
-    result = _run(tmp_path, suite=suite)
+    result = _run(tmp_path, suite=suite, videos=2)
     by_seed = {e.seed: e for e in result.episodes}
     assert by_seed[unstable_seed].unstable and not by_seed[unstable_seed].success
     assert by_seed[unstable_seed].unstable_reason == "NaN in qpos" and by_seed[unstable_seed].steps == 3
@@ -130,6 +130,9 @@ def test_unstable_and_crashing_episodes_are_reported_and_count_as_failures(tmp_p
     assert result.per_task["push"].n_unstable == 1 and result.per_task["pick_place"].n_errors == 1
     text = result.results_md_path.read_text()
     assert "unstable: NaN in qpos" in text and "fake simulator crash" in text
+    # The crashed episode was being recorded: its half-written video is removed, the others are complete.
+    assert by_seed[crash_seed].video_path == "" and not list((tmp_path / "videos").glob("*partial*"))
+    assert len(list((tmp_path / "videos").glob("*.mp4"))) == 3
 
 
 def test_videos_and_contact_sheets_are_written_and_decodable(tmp_path):

@@ -135,48 +135,65 @@ class EpisodeRunner:
         policy = self._policy
         obs, info = env.reset(seed=spec.seed)
         policy.reset(env, spec.seed)
-        max_steps = int(env.unwrapped.max_episode_steps)
-        observations, frames = [], []
-        if spec.record:
-            observations.append(obs["pixels"])
-            frames.append(self._frame(env, obs, 0, bool(info.get("is_success", False))))
-        rewards = []
+        recorder = _Recorder(env, self.video_dir, spec) if spec.record and self.video_dir is not None else None
         success = bool(info.get("is_success", False))
         ever_success = success
-        for step in range(1, max_steps + 1):
-            action = policy.act(obs, spec.task)
-            obs, reward, terminated, truncated, info = env.step(action)
-            rewards.append(float(reward))
-            success = bool(info.get("is_success", False))
-            ever_success |= success
-            result.steps = step
-            if spec.record:
-                observations.append(obs["pixels"])
-                frames.append(self._frame(env, obs, step, success))
-            if info.get("unstable", False):
-                result.unstable = True
-                result.unstable_reason = str(info.get("unstable_reason", "")) or "unstable simulation"
-                break
-            if terminated or truncated:
-                break
+        rewards = []
+        try:
+            if recorder:
+                recorder.add(obs, 0, success)
+            for step in range(1, int(env.unwrapped.max_episode_steps) + 1):
+                obs, reward, terminated, truncated, info = env.step(policy.act(obs, spec.task))
+                rewards.append(float(reward))
+                success = bool(info.get("is_success", False))
+                ever_success |= success
+                result.steps = step
+                if recorder:
+                    recorder.add(obs, step, success)
+                if info.get("unstable", False):
+                    result.unstable = True
+                    result.unstable_reason = str(info.get("unstable_reason", "")) or "unstable simulation"
+                    break
+                if terminated or truncated:
+                    break
+        except BaseException:
+            if recorder:
+                recorder.abort()
+            raise
         result.success = success and not result.unstable
         result.ever_success = ever_success and not result.unstable
         result.sum_reward = float(np.sum(rewards)) if rewards else 0.0
         result.max_reward = float(np.max(rewards)) if rewards else 0.0
-        if spec.record and self.video_dir is not None:
-            from affordhub.evaluation.video import write_contact_sheet, write_mp4
+        if recorder:
+            result.video_path, result.contact_sheet_path = recorder.close(obs["goal_image"])
 
-            stem = episode_stem(spec)
-            fps = int(env.metadata.get("render_fps", 10))
-            result.video_path = str(write_mp4(frames, self.video_dir / f"{stem}.mp4", fps))
-            result.contact_sheet_path = str(write_contact_sheet(observations, obs["goal_image"],
-                                                                self.video_dir / f"{stem}.png"))
 
-    def _frame(self, env, obs: dict, step: int, success: bool) -> np.ndarray:
+class _Recorder:
+    """One episode's mp4 (observation | goal | side camera) and its contact sheet."""
+
+    def __init__(self, env, video_dir: Path, spec: EpisodeSpec):
+        from affordhub.evaluation.video import Mp4Writer
+
+        self.env = env
+        self.stem = video_dir / episode_stem(spec)
+        self.writer = Mp4Writer(self.stem.with_suffix(".mp4"), int(env.metadata.get("render_fps", 10)))
+        self.observations: list[np.ndarray] = []
+
+    def add(self, obs: dict, step: int, success: bool) -> None:
         from affordhub.evaluation.video import compose_frame
 
+        self.observations.append(obs["pixels"])
         caption = f"step {step}" + ("  success" if success else "")
-        return compose_frame(obs["pixels"], obs["goal_image"], env.render(), caption)
+        self.writer.add(compose_frame(obs["pixels"], obs["goal_image"], self.env.render(), caption))
+
+    def close(self, goal_image: np.ndarray) -> tuple[str, str]:
+        from affordhub.evaluation.video import write_contact_sheet
+
+        sheet = write_contact_sheet(self.observations, goal_image, self.stem.with_suffix(".png"))
+        return str(self.writer.close()), str(sheet)
+
+    def abort(self) -> None:
+        self.writer.abort()
 
 
 # ---- worker processes -------------------------------------------------------------------------------

@@ -47,24 +47,47 @@ def compose_frame(observation: np.ndarray, goal: np.ndarray, side: np.ndarray | 
     return np.ascontiguousarray(frame[: h - h % 2, : w - w % 2])
 
 
-def write_mp4(frames: list[np.ndarray], path: Path, fps: int) -> Path:
-    """Encode RGB uint8 frames of one size as H.264 (yuv420p) mp4; written to a temp name, then renamed."""
-    if not frames:
-        raise ValueError(f"{path}: no frames to write")
-    import av
+class Mp4Writer:
+    """Streams RGB uint8 frames of one size into an H.264 (yuv420p) mp4.
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.stem + ".partial.mp4")
-    height, width = frames[0].shape[:2]
-    with av.open(str(partial), mode="w") as container:
-        stream = container.add_stream("libx264", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        stream.options = {"crf": "18", "preset": "veryfast"}
-        for frame in frames:
-            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
-        container.mux(stream.encode())
-    partial.replace(path)
-    return path
+    Frames are encoded as they come (a 150-step episode at 800 px wide would be ~90 MB held in memory).
+    The file is written under a temporary name and renamed by `close()`; `abort()` removes it.
+    """
+
+    def __init__(self, path: Path, fps: int):
+        import av
+
+        self.path = path
+        self._av = av
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._partial = path.with_name(path.stem + ".partial.mp4")
+        self._container = av.open(str(self._partial), mode="w")
+        self._stream = None
+        self._fps = fps
+
+    def add(self, frame: np.ndarray) -> None:
+        """Encode one (H, W, 3) uint8 frame; the first frame fixes the size."""
+        if self._stream is None:
+            self._stream = self._container.add_stream("libx264", rate=self._fps)
+            self._stream.height, self._stream.width = frame.shape[:2]
+            self._stream.pix_fmt = "yuv420p"
+            self._stream.options = {"crf": "18", "preset": "veryfast"}
+        self._container.mux(self._stream.encode(self._av.VideoFrame.from_ndarray(frame, format="rgb24")))
+
+    def close(self) -> Path:
+        """Flush the encoder and move the finished file into place."""
+        if self._stream is None:
+            self.abort()
+            raise ValueError(f"{self.path}: no frames to write")
+        self._container.mux(self._stream.encode())
+        self._container.close()
+        self._partial.replace(self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Drop a video that will not be finished."""
+        self._container.close()
+        self._partial.unlink(missing_ok=True)
 
 
 def write_contact_sheet(observations: list[np.ndarray], goal: np.ndarray, path: Path, columns: int = 6,
