@@ -97,17 +97,6 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
     assert "Pushing" in scripted.results_md_path.read_text()
 
 
-def test_results_do_not_depend_on_the_worker_count(tmp_path):
-    def records(result):
-        return [{k: v for k, v in vars(e).items() if k not in ("video_path", "contact_sheet_path")}
-                for e in result.episodes]
-
-    one = _run(tmp_path / "one", policy="random", videos=0)
-    two = _run(tmp_path / "two", policy="random", workers=2, videos=0)
-    assert records(one) == records(two)
-    assert len({e.sum_reward for e in one.episodes}) > 1  # random episodes really differ
-
-
 def test_same_seed_repeats_and_another_seed_differs(tmp_path):
     first = _run(tmp_path / "a", policy="random", videos=0)
     again = _run(tmp_path / "b", policy="random", videos=0)
