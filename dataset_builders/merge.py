@@ -26,7 +26,7 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     if not inputs:
         raise ConversionError("nothing to merge: give at least one dataset folder")
     for path in inputs:
-        if not (path / "meta" / "info.json").is_file():
+        if not (path / "meta" / "info.json").is_file() and not (path / "meta" / REPORT_FILE).is_file():
             raise ConversionError(f"{path} is not a LeRobot dataset (no meta/info.json)")
     if out.exists() and any(out.iterdir()):
         if not overwrite:
@@ -34,6 +34,10 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
         shutil.rmtree(out)
     started = time.time()
     reports = [_load_report(path) for path in inputs]
+    # A shard whose items were all skipped has a report but no dataset: it adds only its skipped items.
+    inputs = [path for path in inputs if (path / "meta" / "info.json").is_file()]
+    if not inputs:
+        raise ConversionError("none of the inputs holds any episode")
     repo_id = repo_id or f"local/{out.resolve().name}"
     staging = out.with_name(out.name + ".merging")
     shutil.rmtree(staging, ignore_errors=True)
@@ -54,12 +58,13 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
                     handle.write(json.dumps(record) + "\n")
             episode_offset += count
     names = list(dict.fromkeys(r.source for r in reports))
+    fps = {r.fps for r in reports if r.episodes_written}
     report = ConversionReport(
         source="+".join(names),
         src=", ".join(str(p) for p in inputs),
         out=str(out),
         repo_id=repo_id,
-        fps=reports[0].fps,
+        fps=fps.pop() if len(fps) == 1 else None,
         items_total=sum(r.items_total for r in reports),
         episodes_written=sum(r.episodes_written for r in reports),
         frames_written=sum(r.frames_written for r in reports),
@@ -78,9 +83,9 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
 
 def _load_report(path: Path) -> ConversionReport:
     report_path = path / "meta" / REPORT_FILE
-    info = json.loads((path / "meta" / "info.json").read_text())
     if report_path.is_file():
         return ConversionReport.from_dict(json.loads(report_path.read_text()))
+    info = json.loads((path / "meta" / "info.json").read_text())
     return ConversionReport(
         source="lerobot", src=str(path), out=str(path), repo_id="", fps=info["fps"],
         episodes_written=info["total_episodes"], frames_written=info["total_frames"],
