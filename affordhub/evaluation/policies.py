@@ -33,6 +33,12 @@ class PolicyLoadError(ValueError):
     """A `--policy` that cannot be evaluated (missing, unreadable, or not fitting the environment)."""
 
 
+def _one_line(err: Exception) -> str:
+    """`Type: first line of the message`, for one-line user errors."""
+    lines = str(err).splitlines()
+    return f"{type(err).__name__}: {lines[0] if lines else ''}"
+
+
 class ScriptedPolicy:
     """The task's privileged-state scripted expert (`affordhub.sim.experts`): the benchmark's upper reference."""
 
@@ -90,7 +96,7 @@ def match_policy_features(input_features: dict, output_features: dict, where: st
             if len(shape) != 3 or shape[0] != 3 or shape[1] != shape[2]:
                 raise PolicyLoadError(f"{where}: image feature {key!r} has shape {shape}; the env renders square RGB (3, S, S)")
             image_sizes.add(shape[1])
-            if "goal" in key.split(".")[-1] or key.endswith("goal_image"):
+            if "goal" in key.rsplit(".", 1)[-1]:
                 sources[key] = "goal_image"
             else:
                 camera_keys.append(key)
@@ -127,7 +133,7 @@ def resolve_pretrained_dir(path_or_repo: str) -> Path:
     except Exception as err:  # HFValidationError, offline mode, missing repo, network: all mean "cannot load"
         raise PolicyLoadError(
             f"--policy {path_or_repo}: not a local directory and not loadable from the Hugging Face Hub "
-            f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
+            f"({_one_line(err)})"
         ) from None
 
 
@@ -147,7 +153,7 @@ def load_policy_config(directory: Path):
         return PreTrainedConfig.from_pretrained(directory)
     except Exception as err:
         raise PolicyLoadError(f"{directory / 'config.json'}: cannot be read as a LeRobot policy config "
-                              f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+                              f"({_one_line(err)})") from None
 
 
 class PretrainedPolicy:
@@ -168,7 +174,7 @@ class PretrainedPolicy:
             self.policy = get_policy_class(config.type).from_pretrained(str(directory), config=config, strict=True)
         except Exception as err:
             raise PolicyLoadError(f"{directory}: cannot load the {config.type!r} policy weights "
-                                  f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+                                  f"({_one_line(err)})") from None
         self.policy.eval()
         self.device = torch.device(device)
         self.preprocessor = self.postprocessor = None
