@@ -5,8 +5,8 @@ always the same, whatever the number of workers or a resume. An episode:
 - 2 to 4 objects from the object pool (shape x colour, half-size 1.7-2.3 cm, yaw within ±20°), placed
   at least 8 cm apart in the object area; the first is acted on, the others are distractors (for a stack the
   first goes on the second);
-- a behaviour (push to a random spot 8-20 cm away, pick and place on the table or up to 12 cm in the air, or
-  stack) run by the scripted expert until it succeeds, then a few frames of retreat so the last frame shows the
+- a behaviour (push to a random spot 8-20 cm away, pick up and put down elsewhere, or stack) run by the
+  scripted expert until it succeeds, then a few frames of retreat so the last frame shows the
   result; at most `MAX_STEPS` steps;
 - frames from the same overhead camera as the evaluation envs, at 10 Hz, with the state (ee xyz, gripper
   opening) and the executed action per frame.
@@ -97,7 +97,7 @@ def simulate_episode(
     """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
     from affordhub.sim.experts import OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
     from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, TableTopSim
-    from affordhub.sim.tasks import StackTask, on_table, sample_free_positions
+    from affordhub.sim.tasks import on_table, sample_free_positions
 
     pool = pool if pool is not None else object_pool()
     rng = np.random.default_rng([seed, index])
@@ -120,20 +120,16 @@ def simulate_episode(
                     break
             expert = PushExpert(sim, 0, goal)
             task = f"push the {target.description}"
-            done = lambda: np.linalg.norm(sim.object_positions()[0, :2] - goal) < PUSH_DONE_DISTANCE  # noqa: E731
         elif behaviour == "pick_place":
+            # Always put down and released: held up in the air, the object would be hidden under the hand.
             goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
-            lift = float(rng.choice([0.0, rng.uniform(0.03, 0.12)]))
-            goal = np.array([*goal_xy, target.half_size + lift])
-            expert = PickPlaceExpert(sim, 0, goal, release=lift == 0.0)
-            task = f"pick up the {target.description} and " + ("put it down" if lift == 0.0 else "lift it")
-            done = lambda: np.linalg.norm(sim.object_positions()[0] - goal) < PLACE_DONE_DISTANCE and (  # noqa: E731
-                lift > 0.0 or not sim.fingers_touch(0))
+            goal = np.array([*goal_xy, target.half_size])
+            expert = PickPlaceExpert(sim, 0, goal, release=True)
+            task = f"pick up the {target.description} and put it down elsewhere"
         else:
+            goal = None
             expert = StackExpert(sim, 0, 1)
             task = f"stack the {target.description} on the {objects[1].description}"
-            stack = StackTask()
-            done = lambda: stack.is_success(sim, None)  # noqa: E731
 
         frames, states, actions = [], [], []
         succeeded_at = None
@@ -144,8 +140,6 @@ def simulate_episode(
                 action = expert.act()
             elif behaviour == "push":
                 action = move_toward(sim, [*sim.ee_position()[:2], 0.15], 1.0)
-            elif behaviour == "pick_place" and expert.release is False:
-                action = move_toward(sim, sim.ee_position(), 1.0)  # keep holding it up
             else:
                 action = expert.act() if expert.phase == "retreat" else move_toward(sim, [*sim.ee_position()[:2], 0.15], OPEN)
             actions.append(action)
@@ -153,7 +147,7 @@ def simulate_episode(
             reason = sim.instability()
             if reason:
                 raise UnstableEpisodeError(reason)
-            if succeeded_at is None and done():
+            if succeeded_at is None and _behaviour_done(behaviour, sim, goal):
                 succeeded_at = step
             if succeeded_at is not None and step - succeeded_at >= RETREAT_STEPS:
                 break
@@ -170,6 +164,17 @@ def simulate_episode(
         )
     finally:
         sim.close()
+
+
+def _behaviour_done(behaviour: str, sim, goal: np.ndarray | None) -> bool:
+    """Whether the scripted interaction is complete (pushes and placements tighter than the eval thresholds)."""
+    from affordhub.sim.tasks import StackTask
+
+    if behaviour == "push":
+        return bool(np.linalg.norm(sim.object_positions()[0, :2] - goal) < PUSH_DONE_DISTANCE)
+    if behaviour == "pick_place":
+        return bool(np.linalg.norm(sim.object_positions()[0] - goal) < PLACE_DONE_DISTANCE and not sim.fingers_touch(0))
+    return StackTask().is_success(sim, None)
 
 
 def generate(

@@ -166,7 +166,9 @@ class PickPlaceTask(Task):
     success_distance = 0.05
     max_goal_height = 0.15
     test_starts = (((0.47, 0.10),), ((0.60, -0.09),))
-    test_goals = ((0.60, -0.06, 0.0), (0.50, 0.06, 0.10))  # goal height above the resting height
+    # Goal heights above the resting height. Both test goals are on the table: from overhead, an object held in
+    # the air is hidden under the hand, so its goal image would not show it. Randomized goals may be lifted.
+    test_goals = ((0.60, -0.06, 0.0), (0.50, 0.07, 0.0))
 
     def _random_starts_and_goal(self, rng, objects):
         while True:
