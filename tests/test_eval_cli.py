@@ -62,3 +62,16 @@ def test_real_env_results_do_not_depend_on_workers(tmp_path):
     two = evaluate("random", ["pick_place"], workers=2, out=tmp_path / "two", **kw)
     assert [vars(e) for e in one.episodes] == [vars(e) for e in two.episodes]
     assert not any(e.failed_to_run for e in one.episodes)
+
+
+@pytest.mark.slow
+def test_paper_protocol_scripted_near_perfect_random_near_zero(tmp_path):
+    """Table II's protocol (2 test goals x 10 trials per task) through the CLI path with 2 workers."""
+    kw = {"episodes": 10, "seed": 0, "workers": 2, "videos": 0, "progress": False}
+    scripted = evaluate("scripted", ["push", "pick_place", "stack"], out=tmp_path / "scripted", **kw)
+    random = evaluate("random", ["push", "pick_place", "stack"], out=tmp_path / "random", **kw)
+    for task in ("push", "pick_place", "stack"):
+        assert scripted.per_task[task].n_episodes == 20
+        assert scripted.per_task[task].pc_success >= 90.0, task
+        assert random.per_task[task].pc_success <= 10.0, task
+    assert not scripted.problem_episodes and not random.problem_episodes
