@@ -6,8 +6,9 @@
    one 64×64 render. Both run in this process, interleaved in rounds, best round kept. Target: <= 1.3x.
 2. Scripted-expert episodes/s on the push/pick_place/stack test goals with 1 and 2 worker processes
    (spawned, env created once per worker, a warm-up episode each before timing).
-3. Optional (`--simdata-episodes N`): `affordhub simdata` generation through the shared writer with 1 and 2
-   workers, in episodes/s.
+3. Optional (`--simdata-episodes N`): simdata episodes/s, first the simulation alone in this process, then
+   `affordhub.sim.simdata.generate` through the shared writer (LeRobot writing, AV1 encoding, worker start-up
+   and the final aggregation included) with 1 and 2 workers.
 
     MUJOCO_GL=egl python benchmarks/env.py [--steps 300] [--episodes 24] [--simdata-episodes 0]
 """
@@ -104,6 +105,16 @@ def episodes_per_second(workers: int, episodes: int) -> tuple[float, float]:
     return len(jobs) / elapsed, float(np.mean(successes))
 
 
+def simulated_episodes_per_second(episodes: int) -> tuple[float, float]:
+    """(episodes/s, mean frames) of `simulate_episode` alone in this process: physics + rendering, no writing."""
+    from affordhub.sim.simdata import simulate_episode
+
+    simulate_episode(0, 10_000)  # warm-up
+    began = time.perf_counter()
+    lengths = [len(simulate_episode(0, index).frames) for index in range(episodes)]
+    return episodes / (time.perf_counter() - began), float(np.mean(lengths))
+
+
 def simdata_episodes_per_second(workers: int, episodes: int) -> float:
     """Episodes/s of `affordhub.sim.simdata.generate` (simulation + LeRobot writing) with `workers`."""
     from affordhub.sim.simdata import generate
@@ -132,6 +143,8 @@ def main() -> None:
         rate, success = episodes_per_second(workers, args.episodes)
         print(f"expert episodes/s with {workers} worker(s): {rate:.2f} (success {success:.0%})")
     if args.simdata_episodes:
+        rate, frames = simulated_episodes_per_second(args.simdata_episodes)
+        print(f"simdata episodes/s, simulation + rendering only, 1 process: {rate:.2f} ({frames:.1f} frames/episode)")
         for workers in (1, 2):
             rate = simdata_episodes_per_second(workers, args.simdata_episodes)
             print(f"simdata episodes/s with {workers} worker(s) ({args.simdata_episodes} episodes, incl. writing): "

@@ -335,8 +335,11 @@ class TableTopSim:
         if renderer is None:
             renderer = self._renderers[(height, width)] = make_renderer(self.model, height, width)
         if show_goals and goal_positions is not None:
+            target = data or self.data
             for site, position in zip(self.goal_sites, goal_positions):
+                # World-body sites: set the model pose and the already computed world pose alike.
                 self.model.site_pos[site] = position
+                target.site_xpos[site] = position
         renderer.update_scene(data or self.data, camera=camera, scene_option=self._goal_option if show_goals else None)
         return renderer.render().copy()
 
