@@ -44,7 +44,8 @@ def draw_scene(height: int, width: int, t: int, num_frames: int, seed: int = 0) 
     return image
 
 
-def _write_webm(path: Path, frames: np.ndarray, fps: int) -> None:
+def write_vp9_webm(path: Path, frames: np.ndarray, fps: int) -> None:
+    """Encode (T, H, W, 3) uint8 RGB frames as a VP9 webm, as SSv2 ships them (yuv420p, constant quality)."""
     import av
 
     height, width = frames.shape[1:3]
@@ -89,7 +90,7 @@ def make_ssv2_sample(
         video_id = str(index + 1)
         width = int(rng.choice([320, 352, 428, 300]))
         frames = np.stack([draw_scene(240, width, t, num_frames, seed + index) for t in range(num_frames)])
-        _write_webm(videos / f"{video_id}.webm", frames, fps=12)
+        write_vp9_webm(videos / f"{video_id}.webm", frames, fps=12)
         template = templates[index % len(templates)]
         objects = ["a red block", "a green block"][: template.count("[")]
         label = template
@@ -104,11 +105,11 @@ def make_ssv2_sample(
             splits[split].append(entry)
     if broken:
         good = frames
-        _write_webm(videos / "9001.webm", good, fps=12)
+        write_vp9_webm(videos / "9001.webm", good, fps=12)
         data = (videos / "9001.webm").read_bytes()
         (videos / "9001.webm").write_bytes(data[: len(data) // 8])
         (videos / "9002.webm").write_bytes(b"this is not a webm file" * 50)
-        _write_webm(videos / "9003.webm", good, fps=12)
+        write_vp9_webm(videos / "9003.webm", good, fps=12)
         for video_id in ("9001", "9002", "9004"):
             splits["train"].append({"id": video_id, "label": "pushing a red block from left to right", "template": templates[0], "placeholders": ["a red block"]})
     labels = {template.replace("[", "").replace("]", ""): index for template, index in SSV2_TEMPLATES.items()}

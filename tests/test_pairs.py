@@ -137,3 +137,13 @@ def test_bad_arguments(clips, tmp_path):
         FramePairDataset([clips / "a"], split="test")
     with pytest.raises(ValueError, match="max_seconds"):
         PairGap.seconds(2.0, 1.0)
+
+
+@pytest.mark.parametrize("name", ["a", "video"])
+def test_two_frame_decoding_matches_the_episode_cache(clips, name):
+    cached = FramePairDataset([clips / name], gap=PairGap.last())
+    direct = FramePairDataset([clips / name], gap=PairGap.last(), cache_bytes=0)  # too small: decode pairs only
+    assert cached._cache_episodes and not direct._cache_episodes
+    for index in (0, len(cached) // 2, len(cached) - 1):
+        for key in ("observation.image", "observation.goal_image"):
+            torch.testing.assert_close(cached[index][key], direct[index][key], atol=0, rtol=0)

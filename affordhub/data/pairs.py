@@ -11,9 +11,10 @@ the pairs were cut; `PairGap` makes that choice explicit:
 shows the result of an interaction, anywhere up to the end of the clip.
 
 Frames are read through lerobot: the metadata with `LeRobotDataset`, video frames with lerobot's
-PyAV decoder (`decode_video_frames`), PNG frames from its HF dataset. Whole episodes are decoded
-once and kept in an LRU cache (`cache_bytes`): a pair costs at most one sequential decode of its
-episode, and nothing once the episode is cached (64 px datasets of a few GB fit entirely).
+PyAV decoder (`decode_video_frames`), PNG frames from its HF dataset. When all frames fit in
+`cache_bytes` (default 2 GiB: about 170k frames at 64 px), whole episodes are decoded once and kept
+in memory, so a pair costs one decode of its episode the first time and nothing afterwards;
+larger datasets decode only the two frames of each pair.
 """
 
 from __future__ import annotations
@@ -160,6 +161,9 @@ class FramePairDataset(torch.utils.data.Dataset):
         self._build_index(holdout_fraction)
         self._cache: OrderedDict[tuple[int, int], torch.Tensor] = OrderedDict()
         self._cache_bytes, self._cached_bytes = cache_bytes, 0
+        # Whole-episode caching pays off only when the frames fit: otherwise decode just the two frames.
+        total_bytes = sum(int(s.episode_length.sum()) * s.size[0] * s.size[1] * 3 for s in self.sources)
+        self._cache_episodes = total_bytes <= cache_bytes
 
     # -- index ----------------------------------------------------------------------------------
     def holdout_episodes(self, dataset_index: int, holdout_fraction: float) -> set[int]:
@@ -225,8 +229,12 @@ class FramePairDataset(torch.utils.data.Dataset):
             goal = t + int(torch.randint(low, min(high, length - 1 - t) + 1, ()).item())
         else:
             goal = length - 1
-        frames = self._episode_frames(d, e)
-        current_image, goal_image = self._to_float(frames[t]), self._to_float(frames[goal])
+        if self._cache_episodes:
+            frames = self._episode_frames(d, e)
+            current, target = frames[t], frames[goal]
+        else:
+            current, target = self._decode_frames(source, e, [t, goal])
+        current_image, goal_image = self._to_float(current), self._to_float(target)
         return {
             IMAGE_KEY: current_image,
             GOAL_KEY: goal_image,
@@ -249,7 +257,8 @@ class FramePairDataset(torch.utils.data.Dataset):
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        frames = self._decode_episode(self.sources[d], e)
+        source = self.sources[d]
+        frames = self._decode_frames(source, e, list(range(int(source.episode_length[e]))))
         self._cache[key] = frames
         self._cached_bytes += frames.numel()
         while self._cached_bytes > self._cache_bytes and len(self._cache) > 1:
@@ -258,16 +267,16 @@ class FramePairDataset(torch.utils.data.Dataset):
         return frames
 
     @staticmethod
-    def _decode_episode(source: _Source, e: int) -> torch.Tensor:
+    def _decode_frames(source: _Source, e: int, frame_indices: list[int]) -> torch.Tensor:
+        """Frames `frame_indices` of episode e as uint8 (N, 3, H, W), read through lerobot."""
         dataset = source.dataset
-        start, length = int(source.episode_from[e]), int(source.episode_length[e])
         if source.is_video:
             from lerobot.datasets.video_utils import decode_video_frames
 
-            episode = dataset.meta.episodes[e]
-            offset = episode[f"videos/{IMAGE_KEY}/from_timestamp"]
-            timestamps = [offset + i / source.fps for i in range(length)]
+            offset = dataset.meta.episodes[e][f"videos/{IMAGE_KEY}/from_timestamp"]
             path = dataset.root / dataset.meta.get_video_file_path(e, IMAGE_KEY)
+            timestamps = [offset + i / source.fps for i in frame_indices]
             return decode_video_frames(path, timestamps, dataset.tolerance_s, "pyav", return_uint8=True)
-        rows = dataset.hf_dataset[start : start + length][IMAGE_KEY]
+        start = int(source.episode_from[e])
+        rows = dataset.hf_dataset[[start + i for i in frame_indices]][IMAGE_KEY]
         return (torch.stack(list(rows)) * 255.0).round_().to(torch.uint8)
