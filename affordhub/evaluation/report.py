@@ -4,7 +4,8 @@
 - `per_task`: one entry per (task, test goal), `{"task_group", "task_id", "metrics": {"sum_rewards",
   "max_rewards", "successes", "video_paths"}}` as `eval_policy_all` writes;
 - `per_group`: per task, `avg_sum_reward`, `avg_max_reward`, `pc_success`, `n_episodes`, `video_paths`,
-  plus ours: `n_successes`, `ci95_low`/`ci95_high` (percent, Wilson score), `n_unstable`, `n_errors`;
+  plus ours: `n_successes`, `ci95_low`/`ci95_high` (percent, Wilson score), `n_unstable`, `n_errors`,
+  `avg_steps`;
 - `overall`: the same over every episode, plus `eval_s`, `eval_ep_s`;
 - `per_episode`: lerobot's single-env records (`episode_ix`, `sum_reward`, `max_reward`, `success`, `seed`)
   plus `task`, `goal_index`, `trial`, `steps`, `ever_success`, `unstable`, `unstable_reason`, `error`.
@@ -51,6 +52,7 @@ def _group_metrics(summary: TaskSummary, episodes: list[EpisodeResult]) -> dict:
         "ci95_high": summary.ci95[1],
         "n_unstable": summary.n_unstable,
         "n_errors": summary.n_errors,
+        "avg_steps": sum(ep.steps for ep in episodes) / n,
         "video_paths": [ep.video_path for ep in episodes if ep.video_path],
     }
 
@@ -78,8 +80,7 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
     per_episode = []
     for r in results:
         record = asdict(r)
-        record["episode_ix"] = record.pop("index")
-        per_episode.append(record)
+        per_episode.append({"episode_ix": record.pop("index"), **record})
     overall_metrics = _group_metrics(overall, results)
     overall_metrics.update(eval_s=eval_s, eval_ep_s=eval_s / len(results))
     return {
@@ -146,6 +147,10 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
         format_results_table(infos),
     ]
     for info in infos:
+        per_goal = [f"{TASK_TITLES.get(t['task_group'], t['task_group'])} "
+                    f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "
+                    f"{sum(t['metrics']['successes'])}/{len(t['metrics']['successes'])}" for t in info["per_task"]]
+        parts.append(f"{info['policy']}, per goal: " + ", ".join(per_goal))
         problems = [ep for ep in info["per_episode"] if ep["unstable"] or ep["error"]]
         if problems:
             parts.append(f"\n**{info['policy']}: {len(problems)} episode(s) without an honest score**\n")
