@@ -94,7 +94,7 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
     assert info["per_group"]["push"]["ci95_low"] == pytest.approx(100 * low)
     table = format_results_table([info, json.loads(random.eval_info_path.read_text())])
     assert "| scripted | 100% [51, 100] (4/4)" in table and "| random | 0% [0, 49] (0/4)" in table
-    assert "Pushing" in scripted.results_md_path.read_text()
+    assert "scripted, per goal: Pushing goal 0: 2/2, Pushing goal 1: 2/2" in scripted.results_md_path.read_text()
 
 
 def test_same_seed_repeats_and_another_seed_differs(tmp_path):
