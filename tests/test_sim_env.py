@@ -169,3 +169,45 @@ def test_truncates_at_max_episode_steps():
         assert flags == [False, False, True]
     finally:
         env.close()
+
+
+def test_observations_follow_lerobot_env_conventions(push_env):
+    from lerobot.envs.utils import preprocess_observation
+
+    obs, _ = push_env.reset(seed=0)
+    batch = preprocess_observation({key: value[None] for key, value in obs.items()})
+    assert tuple(batch["observation.image"].shape) == (1, 3, 64, 64)
+    assert 0.0 <= float(batch["observation.image"].min()) and float(batch["observation.image"].max()) <= 1.0
+    assert tuple(batch["observation.state"].shape) == (1, 4)
+    assert "observation.goal_image" in batch
+
+
+def test_goal_markers_appear_only_in_the_video_camera(push_env):
+    push_env.reset(seed=0)
+    sim = push_env.unwrapped.sim
+    with_markers = push_env.render()
+    plain = sim.render("side", *push_env.unwrapped.render_size)
+    assert np.abs(with_markers.astype(int) - plain.astype(int)).sum() > 0
+    np.testing.assert_array_equal(push_env.unwrapped._observation()["pixels"], sim.render("overhead", 64, 64))
+
+
+def test_rendering_backend_errors_are_clear(monkeypatch):
+    import sys
+
+    from affordhub.sim import rendering
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    assert rendering.select_gl_backend() == ""  # mujoco is already imported: too late to choose
+    monkeypatch.delitem(sys.modules, "mujoco")
+    monkeypatch.setattr(rendering, "_library_loads", lambda name: False)
+    with pytest.raises(rendering.RenderingUnavailableError, match="OSMesa"):
+        rendering.select_gl_backend()
+    monkeypatch.setattr(rendering, "_library_loads", lambda name: name == "OSMesa")
+    assert rendering.select_gl_backend() == "osmesa"
+
+    def broken_renderer(*args, **kwargs):
+        raise RuntimeError("gladLoadGL error")
+
+    monkeypatch.setattr(rendering.mujoco, "Renderer", broken_renderer)
+    with pytest.raises(rendering.RenderingUnavailableError, match="MUJOCO_GL=.*gladLoadGL"):
+        rendering.make_renderer(None, 64, 64)
