@@ -155,3 +155,14 @@ def test_random_goal_variant_runs_episodes_randomized_goals(tmp_path):
     assert len(result.episodes) == 6 and {e.goal_index for e in result.episodes} == {None}
     info = json.loads(result.eval_info_path.read_text())
     assert info["config"]["random_goals"] and {e["task_id"] for e in info["per_task"]} == {-1}
+
+
+class _BrokenSuite(FakeSuite):
+    def make_env(self, task, goal_index, image_size):
+        raise RuntimeError("no OpenGL platform could be loaded\nsecond line")
+
+
+def test_an_env_that_cannot_be_built_is_a_one_line_error(tmp_path):
+    with pytest.raises(EvalError, match="cannot build the 'push' environment: RuntimeError: no OpenGL platform could be loaded$"):
+        evaluate("scripted", ["push"], 1, 0, 1, tmp_path / "out", suite=_BrokenSuite())
+    assert not (tmp_path / "out").exists()

@@ -320,7 +320,13 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     policy = spec.build(suite)  # loads weights now: a broken checkpoint fails before any episode
     runner = EpisodeRunner(spec, suite, out / "videos", policy=policy if workers == 1 else None)
     del policy  # with workers, each loads its own copy
-    goals = {task: int(runner.env(task, 0).unwrapped.task.num_test_goals) for task in tasks}
+    goals = {}
+    for task in tasks:
+        try:
+            goals[task] = int(runner.env(task, 0).unwrapped.task.num_test_goals)
+        except Exception as err:  # e.g. no OpenGL platform for rendering: a setup problem, not a result
+            lines = str(err).splitlines()
+            raise EvalError(f"cannot build the {task!r} environment: {type(err).__name__}: {lines[0] if lines else ''}") from err
     plan = plan_episodes(tasks, goals, episodes, seed, videos, random_goals)
     if workers > 1:
         runner.close()  # the workers build their own envs
