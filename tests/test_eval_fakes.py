@@ -32,13 +32,14 @@ class FakeGoalEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, task: str, goal_index: int | None, image_size: int, unstable_seeds=(), crash_seeds=()):
+    def __init__(self, task: str, goal_index: int | None, image_size: int, unstable_seeds=(), crash_seeds=(),
+                 interrupt_seeds=()):
         self.task = FakeTask(task, len(TEST_GOALS[task]))
         self.goal_index = goal_index
         self.image_size = image_size
         self.render_mode = "rgb_array"
         self.max_episode_steps = MAX_STEPS
-        self.unstable_seeds, self.crash_seeds = set(unstable_seeds), set(crash_seeds)
+        self.unstable_seeds, self.crash_seeds, self.interrupt_seeds = set(unstable_seeds), set(crash_seeds), set(interrupt_seeds)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         image = gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
         self.observation_space = gym.spaces.Dict({
@@ -64,6 +65,8 @@ class FakeGoalEnv(gym.Env):
             raise ValueError(f"action must be 4 finite numbers, got {action!r}")
         if self.seed_value in self.crash_seeds and self.t == 2:
             raise RuntimeError("fake simulator crash")
+        if self.seed_value in self.interrupt_seeds:
+            raise KeyboardInterrupt  # as if the user pressed Ctrl-C during this episode
         action = np.clip(action, -1.0, 1.0)
         self.t += 1
         grasping = np.linalg.norm(self.ee[:2] - self.block) < 0.02 and self.ee[2] < 0.03
@@ -126,16 +129,17 @@ class FakeExpert:
 
 @dataclass(frozen=True)
 class FakeSuite:
-    """An `EnvSuite` of fake envs; `unstable_seeds` / `crash_seeds` make those episodes blow up."""
+    """An `EnvSuite` of fake envs; `unstable_seeds` / `crash_seeds` / `interrupt_seeds` make those episodes blow up."""
 
     unstable_seeds: tuple[int, ...] = ()
     crash_seeds: tuple[int, ...] = ()
+    interrupt_seeds: tuple[int, ...] = ()
 
     def task_names(self) -> tuple[str, ...]:
         return tuple(TEST_GOALS)
 
     def make_env(self, task, goal_index, image_size):
-        env = FakeGoalEnv(task, goal_index, image_size, self.unstable_seeds, self.crash_seeds)
+        env = FakeGoalEnv(task, goal_index, image_size, self.unstable_seeds, self.crash_seeds, self.interrupt_seeds)
         return TimeLimit(env, max_episode_steps=MAX_STEPS)
 
     def make_expert(self, env):

@@ -83,6 +83,7 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
         assert {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes", "video_paths",
                 "ci95_low", "ci95_high"} <= set(group)
     assert info["overall"]["n_episodes"] == 8 and info["overall"]["eval_s"] > 0
+    assert info["interrupted"] is False and info["n_planned_episodes"] == 8 and not scripted.interrupted
     episode = info["per_episode"][0]
     assert {"episode_ix", "sum_reward", "max_reward", "success", "seed", "task", "goal_index", "trial",
             "unstable", "unstable_reason", "error", "steps"} <= set(episode)
@@ -166,3 +167,17 @@ def test_an_env_that_cannot_be_built_is_a_one_line_error(tmp_path):
     with pytest.raises(EvalError, match="cannot build the 'push' environment: RuntimeError: no OpenGL platform could be loaded$"):
         evaluate("scripted", ["push"], 1, 0, 1, tmp_path / "out", suite=_BrokenSuite())
     assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_keeps_the_finished_episodes_marked_interrupted(tmp_path):
+    fourth = episode_seed(0, "push", 1, 1)  # plan order: push g0 t0, g0 t1, g1 t0, g1 t1, ...
+    result = _run(tmp_path / "late", suite=FakeSuite(interrupt_seeds=(fourth,)), videos=0)
+    assert result.interrupted and len(result.episodes) == 3 and result.n_planned == 8
+    assert result.tasks == ["push"] and result.per_task["push"].n_episodes == 3
+    info = json.loads(result.eval_info_path.read_text())
+    assert info["interrupted"] and info["n_planned_episodes"] == 8 and info["overall"]["n_episodes"] == 3
+    assert "interrupted**, 3 of 8 planned episodes ran" in result.results_md_path.read_text()
+    first = episode_seed(0, "push", 0, 0)
+    with pytest.raises(KeyboardInterrupt):
+        _run(tmp_path / "early", suite=FakeSuite(interrupt_seeds=(first,)), videos=0)
+    assert not (tmp_path / "early").exists()

@@ -69,7 +69,7 @@ def _print_summary(result) -> None:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    """Run `affordhub eval`; exit 0 when every episode ran (1 if some raised, 2 on a bad request)."""
+    """Run `affordhub eval`; exit 0 when every episode ran (1 if some raised, 2 on a bad request, 130 on Ctrl-C)."""
     from affordhub.evaluation import EvalError, PolicyLoadError, evaluate
 
     try:
@@ -79,7 +79,14 @@ def run_eval(args: argparse.Namespace) -> int:
                           overwrite=args.overwrite)
     except (EvalError, PolicyLoadError) as err:
         return _fail(str(err))
+    except KeyboardInterrupt:
+        print("affordhub eval: interrupted before any episode finished; nothing written", file=sys.stderr)
+        return 130
     _print_summary(result)
+    if result.interrupted:
+        print(f"affordhub eval: interrupted after {len(result.episodes)} of {result.n_planned} episodes; "
+              f"partial results in {result.eval_info_path}", file=sys.stderr)
+        return 130
     errored = [ep for ep in result.episodes if ep.error]
     if errored:
         print(f"affordhub eval: {len(errored)} episode(s) raised an error (first: {errored[0].error}); "

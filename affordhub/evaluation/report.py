@@ -59,7 +59,7 @@ def _group_metrics(summary: TaskSummary, episodes: list[EpisodeResult]) -> dict:
 
 def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_task: dict[str, TaskSummary],
               overall: TaskSummary, goals_per_task: dict[str, int], *, episodes: int, seed: int, workers: int,
-              random_goals: bool, eval_s: float) -> dict:
+              random_goals: bool, eval_s: float, n_planned: int) -> dict:
     """The `eval_info.json` document (see the module docstring for its shape)."""
     cells: dict[tuple[str, int | None], list[EpisodeResult]] = {}
     for r in results:
@@ -91,6 +91,8 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
                    "random_goals": random_goals, "seed": seed, "workers": workers,
                    "image_size": policy_spec.image_size, "success": "task predicate at the last step",
                    "interval": "95% Wilson score"},
+        "interrupted": len(results) < n_planned,
+        "n_planned_episodes": n_planned,
         "per_task": per_task_entries,
         "per_group": {task: _group_metrics(per_task[task], [r for r in results if r.task == task]) for task in tasks},
         "overall": overall_metrics,
@@ -146,6 +148,10 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
         "or crashed episodes count as failures.\n",
         format_results_table(infos),
     ]
+    for info in infos:
+        if info.get("interrupted"):
+            parts.insert(2, f"**{info['policy']}: interrupted**, {info['overall']['n_episodes']} of "
+                            f"{info['n_planned_episodes']} planned episodes ran; its rates cover only those.\n")
     for info in infos:
         per_goal = [f"{TASK_TITLES.get(t['task_group'], t['task_group'])} "
                     f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "

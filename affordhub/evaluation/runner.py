@@ -271,6 +271,12 @@ class EvalResult:
     video_paths: list[Path] = field(default_factory=list)
     contact_sheet_paths: list[Path] = field(default_factory=list)
     eval_s: float = 0.0
+    n_planned: int = 0  # episodes in the plan; more than len(episodes) when the run was interrupted
+
+    @property
+    def interrupted(self) -> bool:
+        """Ctrl-C stopped the run: the results cover only the episodes that finished."""
+        return len(self.episodes) < self.n_planned
 
     @property
     def pc_success(self) -> float:
@@ -305,7 +311,8 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     `policy_spec`: "scripted", "random", a local `save_pretrained` directory or a Hub repo id (or a parsed
     `PolicySpec`). `episodes` trials per test goal (the paper: 2 goals x 10); `random_goals` instead runs
     `episodes` randomized goals per task. `videos` episodes per task get an mp4 and a PNG contact sheet.
-    Raises `EvalError` / `PolicyLoadError` before running anything for bad requests.
+    Raises `EvalError` / `PolicyLoadError` before running anything for bad requests. On Ctrl-C the episodes
+    that finished are still written (marked interrupted) and returned; `KeyboardInterrupt` if none had.
     """
     from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
 
@@ -336,25 +343,31 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     started = time.perf_counter()
     results: list[EpisodeResult] = []
     bar = tqdm(total=len(plan), desc=f"eval {spec.label}", unit="ep", disable=not progress)
+    episodes_run = run_episodes(plan, runner, workers)
     try:
-        for result in run_episodes(plan, runner, workers):
+        for result in episodes_run:
             results.append(result)
             bar.update()
             bar.set_postfix(success=f"{100 * np.mean([r.success for r in results]):.0f}%")
+    except KeyboardInterrupt:  # keep what finished: written below, marked interrupted (fewer than planned)
+        if not results:
+            raise
     finally:
+        episodes_run.close()
         bar.close()
         runner.close()
     eval_s = time.perf_counter() - started
     results.sort(key=lambda r: r.index)
 
-    per_task, overall = summarize(results, tasks)
-    info = eval_info(spec, results, tasks, per_task, overall, goals, episodes=episodes, seed=seed, workers=workers,
-                     random_goals=random_goals, eval_s=eval_s)
+    tasks_run = [task for task in tasks if any(r.task == task for r in results)]
+    per_task, overall = summarize(results, tasks_run)
+    info = eval_info(spec, results, tasks_run, per_task, overall, goals, episodes=episodes, seed=seed,
+                     workers=workers, random_goals=random_goals, eval_s=eval_s, n_planned=len(plan))
     out.mkdir(parents=True, exist_ok=True)
     eval_info_path = write_eval_info(info, out / "eval_info.json")
     results_md_path = write_results_md([info], out / "results.md")
-    return EvalResult(policy=spec.label, tasks=tasks, per_task=per_task, overall=overall, episodes=results,
+    return EvalResult(policy=spec.label, tasks=tasks_run, per_task=per_task, overall=overall, episodes=results,
                       eval_info_path=eval_info_path, results_md_path=results_md_path,
                       video_paths=[Path(r.video_path) for r in results if r.video_path],
                       contact_sheet_paths=[Path(r.contact_sheet_path) for r in results if r.contact_sheet_path],
-                      eval_s=eval_s)
+                      eval_s=eval_s, n_planned=len(plan))
