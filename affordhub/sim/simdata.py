@@ -28,6 +28,7 @@ from affordhub.sim.scene import COLORS, SHAPES, ObjectSpec
 BEHAVIOURS = ("push", "pick_place", "stack")
 MAX_STEPS = 60
 RETREAT_STEPS = 4
+RETREAT_HEIGHT = 0.15
 PUSH_DONE_DISTANCE = 0.02  # closer than the push task's 5 cm, so the data shows completed pushes
 PLACE_DONE_DISTANCE = 0.012
 
@@ -95,7 +96,7 @@ def simulate_episode(
     behaviours: tuple[str, ...] = BEHAVIOURS,
 ) -> SimulatedEpisode:
     """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
-    from affordhub.sim.experts import OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
+    from affordhub.sim.experts import CLOSE, OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
     from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, TableTopSim
     from affordhub.sim.tasks import on_table, sample_free_positions
 
@@ -138,10 +139,9 @@ def simulate_episode(
             states.append([*sim.ee_position(), sim.gripper_opening()])
             if succeeded_at is None:
                 action = expert.act()
-            elif behaviour == "push":
-                action = move_toward(sim, [*sim.ee_position()[:2], 0.15], 1.0)
-            else:
-                action = expert.act() if expert.phase == "retreat" else move_toward(sim, [*sim.ee_position()[:2], 0.15], OPEN)
+            else:  # done: rise so that the last frames show the result unoccluded
+                gripper = CLOSE if behaviour == "push" else OPEN
+                action = move_toward(sim, [*sim.ee_position()[:2], RETREAT_HEIGHT], gripper)
             actions.append(action)
             sim.step(action)
             reason = sim.instability()
