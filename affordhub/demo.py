@@ -1,0 +1,294 @@
+"""`affordhub demo`: the whole idea, end to end, on data generated on the spot.
+
+Stages (each writes under OUT and records itself in OUT/demo_state.json when it completes):
+1. simdata   — scripted MuJoCo interactions with randomized objects, the evaluation scenes' objects held out.
+2. convert   — tiny sample clips in each real source format (SSv2 webm, VAL .npy, CoStar .h5f), converted.
+3. vqvae     — the `small` preset VQ-VAE on the simulated frames (+ the converted samples).
+4. prior     — the `small` preset Transformer prior; ends with the complete policy folder.
+5. goals     — reload the policy with `from_pretrained`, imagine 8 goals for evaluation scenes with unseen objects.
+6. eval      — the scripted expert and a random policy on push / pick_place / stack as reference rows.
+
+`--resume` skips completed stages and resumes an interrupted one where its own tool supports it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class DemoSizes:
+    """How big each stage is; `FULL` is the README's demo, `QUICK` the same path at toy sizes."""
+
+    sim_episodes: int
+    sample_clips: int
+    vqvae_steps: int
+    prior_steps: int
+    batch_size: int
+    num_goals: int
+    eval_episodes: int
+    videos: int
+
+
+FULL = DemoSizes(sim_episodes=300, sample_clips=4, vqvae_steps=3000, prior_steps=3000, batch_size=32,
+                 num_goals=8, eval_episodes=10, videos=2)
+QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, prior_steps=30, batch_size=8,
+                  num_goals=4, eval_episodes=1, videos=1)
+
+
+class DemoError(Exception):
+    """A user-facing demo failure (printed without a traceback)."""
+
+
+@dataclass
+class DemoState:
+    """Which stages have completed, with what each produced; persisted as OUT/demo_state.json."""
+
+    path: Path
+    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, out: Path) -> DemoState:
+        """Read the state of an earlier run in OUT (empty when there is none)."""
+        path = out / "demo_state.json"
+        stages = json.loads(path.read_text())["stages"] if path.exists() else {}
+        return cls(path=path, stages=stages)
+
+    def record(self, stage: str, result: dict[str, Any]) -> None:
+        """Mark `stage` complete, atomically (a crash never leaves a half-written state file)."""
+        self.stages[stage] = result
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"stages": self.stages}, indent=2))
+        tmp.replace(self.path)
+
+
+def run_stage(state: DemoState, name: str, title: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """Run one stage unless an earlier run completed it; print its title and wall time."""
+    if name in state.stages:
+        print(f"[{name}] {title}: done in an earlier run, reused")
+        return state.stages[name]
+    print(f"\n[{name}] {title}")
+    start = time.perf_counter()
+    result = fn()
+    result["seconds"] = round(time.perf_counter() - start, 1)
+    state.record(name, result)
+    print(f"[{name}] finished in {result['seconds']:.0f} s")
+    return result
+
+
+GRID_SCALE = 3  # 64x64 cells are hard to see; goals.png shows them 3x, nearest-neighbour
+SAMPLE_SOURCES = ("ssv2", "berkeley", "costar")
+SAMPLE_MIX_WEIGHT = 0.05  # each converted sample source's share of the training pairs; the rest is simdata
+
+
+def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+    from affordhub.sim.simdata import generate
+
+    root = out / "data" / "sim"
+    report = generate(root, episodes=sizes.sim_episodes, seed=seed, exclude_eval_objects=True, workers=workers,
+                      resume=root.exists())
+    print(f"  {report.episodes_written} simulated episodes, {report.frames_written} frames -> {root}")
+    return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
+
+
+def _sample_source_args(name: str):
+    """The default source-specific options of source `name`, as its CLI would parse them."""
+    import argparse
+
+    from dataset_builders.base import SOURCES
+
+    parser = argparse.ArgumentParser()
+    SOURCES[name].add_arguments(parser)
+    return parser.parse_args([])
+
+
+def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+    import dataset_builders  # noqa: F401  (registers the built-in sources)
+    from dataset_builders import samples
+    from dataset_builders.base import SOURCES
+    from dataset_builders.writer import ConvertOptions, convert
+
+    makers = {
+        "ssv2": lambda root: samples.make_ssv2_sample(root, num_videos=sizes.sample_clips, seed=seed),
+        "berkeley": lambda root: samples.make_berkeley_sample(root, variant="small", num_files=sizes.sample_clips,
+                                                              seed=seed),
+        "costar": lambda root: samples.make_costar_sample(root, num_success=sizes.sample_clips, seed=seed),
+    }
+    converted = {}
+    for name in SAMPLE_SOURCES:
+        src = makers[name](out / "sources" / name)
+        root = out / "data" / name
+        source = SOURCES[name](src, _sample_source_args(name))
+        report = convert(source, root, ConvertOptions(size=64, workers=workers, resume=root.exists(), progress=False))
+        skipped = f", {len(report.skipped)} skipped" if report.skipped else ""
+        print(f"  {name:9s} {report.episodes_written} episodes, {report.frames_written} frames{skipped} -> {root}")
+        converted[name] = {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
+    return {"datasets": converted}
+
+
+def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
+    """Dataset roots and mixing weights: mostly simulated data, a small share of each converted sample source."""
+    roots = [state.stages["simdata"]["root"]]
+    weights = [1.0]
+    for entry in state.stages["convert"]["datasets"].values():
+        if entry["episodes"] > 0:
+            roots.append(entry["root"])
+            weights.append(SAMPLE_MIX_WEIGHT)
+    weights[0] = 1.0 - SAMPLE_MIX_WEIGHT * (len(roots) - 1)
+    return roots, weights
+
+
+def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+    from affordhub.training import train_vqvae
+
+    roots, weights = _training_mix(state)
+    run = out / "runs" / "vqvae"
+    result = train_vqvae(roots, out_dir=run, preset="small", steps=sizes.vqvae_steps, seed=seed,
+                         batch_size=sizes.batch_size, resume=run.exists(), dataset_kwargs={"weights": weights})
+    _print_metrics("VQ-VAE", result.metrics)
+    return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
+
+
+def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+    from affordhub.training import train_prior
+
+    roots, weights = _training_mix(state)
+    run = out / "runs" / "prior"
+    result = train_prior(state.stages["vqvae"]["run"], roots, out_dir=run, preset="small", steps=sizes.prior_steps,
+                         seed=seed, batch_size=sizes.batch_size, resume=run.exists(),
+                         dataset_kwargs={"weights": weights})
+    _print_metrics("prior", result.metrics)
+    return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
+
+
+def _print_metrics(name: str, metrics: dict[str, Any]) -> None:
+    shown = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in metrics.items())
+    print(f"  {name} held-out metrics: {shown}")
+
+
+def evaluation_scenes(seed: int, image_size: int = 64):
+    """The first observation of every test goal of every task: (names, images float (N, 3, S, S) in [0, 1])."""
+    import gymnasium as gym
+    import torch
+
+    import affordhub  # noqa: F401  (registers the environments)
+    from affordhub.sim import TASK_NAMES, env_id
+
+    names, images = [], []
+    for task in TASK_NAMES:
+        env = gym.make(env_id(task), goal_index=0, image_size=image_size)
+        for goal_index in range(env.unwrapped.task.num_test_goals):
+            env.close()
+            env = gym.make(env_id(task), goal_index=goal_index, image_size=image_size)
+            obs, _ = env.reset(seed=seed)
+            names.append(f"{task} goal {goal_index}")
+            images.append(torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255)
+        env.close()
+    return names, torch.stack(images)
+
+
+def _stage_goals(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+    import torch
+
+    from affordhub.policies.affordance import AffordancePolicy
+    from affordhub.training.images import save_image_grid
+
+    policy = AffordancePolicy.from_pretrained(state.stages["prior"]["policy_dir"])
+    names, scenes = evaluation_scenes(seed)
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        goals = policy.sample_goals(scenes, num_samples=sizes.num_goals, generator=generator)
+    rows = torch.cat([scenes[:, None], goals], dim=1)
+    enlarged = torch.nn.functional.interpolate(rows.flatten(0, 1), scale_factor=GRID_SCALE, mode="nearest")
+    grid = save_image_grid(enlarged.unflatten(0, rows.shape[:2]), out / "goals.png")
+    changed = (goals - scenes[:, None]).abs().mean(dim=(2, 3, 4))
+    print(f"  {len(names)} evaluation scenes (objects unseen in training) x {sizes.num_goals} goals -> {grid}")
+    print(f"  mean |goal - input| per scene: " + ", ".join(f"{n}: {c:.3f}" for n, c in zip(names, changed.mean(1))))
+    return {"grid": str(grid), "scenes": names, "mean_abs_change": [round(float(c), 4) for c in changed.mean(1)]}
+
+
+def _stage_eval(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+    from affordhub.evaluation import evaluate, format_results_table, write_results_md
+    from affordhub.sim import TASK_NAMES
+
+    rows, infos = {}, []
+    for policy in ("scripted", "random"):
+        result = evaluate(policy, list(TASK_NAMES), episodes=sizes.eval_episodes, seed=seed, workers=workers,
+                          out=out / "eval" / policy, videos=sizes.videos if policy == "scripted" else 1,
+                          overwrite=True)
+        infos.append(json.loads(result.eval_info_path.read_text()))
+        rows[policy] = {
+            "pc_success": {task: s.pc_success for task, s in result.per_task.items()} | {"overall": result.pc_success},
+            "videos": [str(p) for p in result.video_paths],
+            "problems": len(result.problem_episodes),
+        }
+    table = write_results_md(infos, out / "results.md")
+    print(format_results_table(infos))
+    return {"table": str(table), "rows": rows}
+
+
+def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0, workers: int = 2) -> dict[str, Any]:
+    """Run the whole demo into `out` and return its state (what each stage produced, with timings).
+
+    An existing `out` is refused unless `resume`; with `resume`, completed stages are reused.
+    """
+    sizes = QUICK if quick else FULL
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise DemoError(f"{out} exists; pass --resume to continue that run or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    state = DemoState.load(out)
+    started = time.perf_counter()
+    run_stage(state, "simdata", f"simulated passive data: {sizes.sim_episodes} scripted episodes, eval objects held out",
+              lambda: _stage_simdata(out, sizes, seed, workers))
+    run_stage(state, "convert", "sample clips in each real source format -> LeRobot datasets",
+              lambda: _stage_convert(out, sizes, seed, workers))
+    run_stage(state, "vqvae", f"VQ-VAE, small preset, {sizes.vqvae_steps} steps",
+              lambda: _stage_vqvae(out, state, sizes, seed))
+    run_stage(state, "prior", f"Transformer prior p(z_goal | z_current), small preset, {sizes.prior_steps} steps",
+              lambda: _stage_prior(out, state, sizes, seed))
+    run_stage(state, "goals", "reload with from_pretrained and imagine goals for unseen evaluation scenes",
+              lambda: _stage_goals(out, state, sizes, seed))
+    run_stage(state, "eval", "goal-reaching evaluation: scripted expert and random policy",
+              lambda: _stage_eval(out, sizes, seed, workers))
+    _print_where(out, state, time.perf_counter() - started)
+    return state.stages
+
+
+def _print_where(out: Path, state: DemoState, seconds: float) -> None:
+    """The closing summary: where each artefact is and how to read its figures."""
+    stages = state.stages
+    vq, prior = stages["vqvae"]["metrics"], stages["prior"]["metrics"]
+    rows = stages["eval"]["rows"]
+    videos = rows["scripted"]["videos"]
+    print(f"""
+Demo finished in {seconds / 60:.1f} min. Everything is under {out}/
+  data/sim/            simulated passive dataset (LeRobot v3; LeRobotDataset("local/sim", root=...) opens it)
+  data/<source>/       the converted sample clips (ssv2, berkeley, costar), with meta/conversion_report.json
+  runs/vqvae, runs/prior   training runs (checkpoints, metrics); the policy folder: {stages["prior"]["policy_dir"]}
+  goals.png            each row: an evaluation scene with objects never seen in training, then imagined goals
+  results.md           goal-reaching success (Table II protocol) with 95% Wilson intervals
+  eval/<policy>/eval_info.json   per-episode results in lerobot-eval's shape; videos: {", ".join(videos) or "none"}
+
+How to read the figures:
+  VQ-VAE PSNR / SSIM   reconstruction quality of held-out frames (higher is better; {_fmt(vq, "psnr")} dB here)
+  codebook usage       share of codes the held-out frames use (a collapsed codebook uses few)
+  prior bits/code      held-out negative log-likelihood of goal codes given current codes ({_fmt(prior, "bits_per_code")})
+  mean |goal - input|  how much the imagined goals differ from the scene (0 = the model copies its input)
+  success rates        scripted expert (an upper reference) {rows["scripted"]["pc_success"]["overall"]:.0f}% and random
+                       actions (a floor) {rows["random"]["pc_success"]["overall"]:.0f}%; the affordance policy's action head
+                       is trained by affordance-guided exploration, which is not part of this demo.
+Load the policy yourself:
+  from affordhub.policies.affordance import AffordancePolicy
+  policy = AffordancePolicy.from_pretrained("{stages["prior"]["policy_dir"]}")
+""")
+
+
+def _fmt(metrics: dict[str, Any], key: str) -> str:
+    matches = [v for k, v in metrics.items() if key in k and isinstance(v, (int, float))]
+    return f"{matches[0]:.3g}" if matches else "n/a"
