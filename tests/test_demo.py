@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,8 +29,7 @@ def test_quick_demo_produces_every_artefact(quick_demo):
 
     policy = AffordancePolicy.from_pretrained(stages["prior"]["policy_dir"])
     assert policy.config.stage == "prior"
-    assert (out / stages["prior"]["policy_dir"] / "README.md").exists() or (
-        __import__("pathlib").Path(stages["prior"]["policy_dir"]) / "README.md").exists()
+    assert (Path(stages["prior"]["policy_dir"]) / "README.md").exists()
 
     grid = np.asarray(Image.open(out / "goals.png"))
     scenes = len(stages["goals"]["scenes"])
