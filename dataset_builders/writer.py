@@ -222,10 +222,12 @@ def _quiet_libraries() -> None:
     datasets.disable_progress_bars()
 
 
-def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None) -> dict:
+def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None, in_worker: bool = False) -> dict:
     """Write the episodes of `spec.items` as one complete LeRobot dataset in `spec.directory` (atomically).
 
     Returns the part summary also stored in `<part>/part.json`: provenance records, frames, skipped items.
+    `in_worker`: stop when the conversion process that started this worker has died, so an orphan never
+    races a resumed run on the same part.
     """
     _quiet_libraries()
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -240,7 +242,7 @@ def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | No
     skipped: list[dict] = []
     frames_written = 0
     for item in spec.items:
-        if os.getppid() != parent_pid:  # the conversion that started this worker is gone
+        if in_worker and os.getppid() != parent_pid:
             raise SystemExit(1)
         try:
             # Read and check every episode of the item before writing any, so a bad item leaves nothing behind.
@@ -260,7 +262,6 @@ def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | No
                     root=tmp / "dataset",
                     robot_type=source_cls.robot_type,
                     use_videos=spec.image_format == "video",
-                    streaming_encoding=spec.image_format == "video",
                 )
             for t in range(len(episode.frames)):
                 frame = {IMAGE_KEY: episode.frames[t], "task": episode.task}
@@ -293,7 +294,7 @@ def _init_worker(source: Source, progress_queue) -> None:
 
 
 def _write_part_in_worker(spec: _PartSpec) -> dict:
-    return write_part(_worker_source, spec, on_item=lambda: _worker_progress.put(1))
+    return write_part(_worker_source, spec, on_item=lambda: _worker_progress.put(1), in_worker=True)
 
 
 # -- planning -------------------------------------------------------------------------------------
@@ -461,21 +462,20 @@ def _run_parts_in_workers(source: Source, todo: list[_PartSpec], workers: int, b
 
     # spawn: the parent has torch/lerobot threads running, which fork does not copy safely.
     context = mp.get_context("spawn")
-    with context.Manager() as manager:
-        progress = manager.Queue()
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(source, progress)) as pool:
-            pending = {pool.submit(_write_part_in_worker, spec) for spec in todo}
-            results = {}
-            while pending:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                for future in done:
-                    summary = future.result()
-                    results[summary["index"]] = summary
-                try:
-                    while True:
-                        bar.update(progress.get_nowait())
-                except queue.Empty:
-                    pass
+    progress = context.Queue()  # handed to the workers at start-up (no manager process to outlive us)
+    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(source, progress)) as pool:
+        pending = {pool.submit(_write_part_in_worker, spec) for spec in todo}
+        results = {}
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            for future in done:
+                summary = future.result()
+                results[summary["index"]] = summary
+            try:
+                while True:
+                    bar.update(progress.get_nowait())
+            except queue.Empty:
+                pass
     return results
 
 
