@@ -2,7 +2,8 @@
 
 Frames are JPEG bytes in `image` (a normal JPEG: decoded to RGB here), 10 Hz. The outcome is in the
 file name: `success` in the name is a success (as the official readers decide); `failure` also matches
-`error.failure` (safety stops and crashes, often 0 frames, which are skipped).
+`error.failure` (safety stops and crashes, often 0 frames, which are skipped). The official
+`*_{train,val,test}_files.txt` split lists, when present under SRC, give each episode its `split`.
 """
 
 from __future__ import annotations
@@ -71,6 +72,22 @@ class CostarSource(Source):
             help="attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
         )
 
+    def __init__(self, src: Path, args: argparse.Namespace):
+        super().__init__(src, args)
+        self._splits: dict[str, str] | None = None
+
+    def _official_splits(self) -> dict[str, str]:
+        """File name -> 'train' / 'val' / 'test' from the dataset's `*_{train,val,test}_files.txt` lists."""
+        if self._splits is None:
+            self._splits = {}
+            for listing in sorted(self.src.rglob("*_files.txt")):
+                split = listing.stem.rsplit("_", 2)[-2]
+                if split in ("train", "val", "test"):
+                    for line in listing.read_text().splitlines():
+                        if line.strip():
+                            self._splits.setdefault(line.strip().rsplit("/", 1)[-1], split)
+        return self._splits
+
     def list_items(self) -> list[str]:
         if not self.src.is_dir():
             raise SourceError(self.src, "not a folder")
@@ -125,6 +142,7 @@ class CostarSource(Source):
                 "source_file": item,
                 "outcome": outcome,
                 "subset": path.parent.name,
+                "split": self._official_splits().get(path.name),  # None when no split list names the file
                 "actions": actions_seen,
             },
         )

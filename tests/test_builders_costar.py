@@ -58,6 +58,7 @@ def test_conversion_content_state_and_skips(costar_root, tmp_path):
     provenance = [json.loads(line) for line in (tmp_path / "out" / "meta" / "provenance.jsonl").read_text().splitlines()]
     assert [p["outcome"] for p in provenance] == ["success", "success", "task_failure"]
     assert all(p["subset"] == "blocks_only" for p in provenance)
+    assert [p["split"] for p in provenance] == ["train", "train", None]  # from the success_only split lists
     assert provenance[0]["actions"] == ["grab_blue", "grab_green"]
     with h5py.File(costar_root / provenance[0]["source_file"]) as data:
         expected = np.concatenate([data["pose"][()], data["gripper"][()][:, None]], axis=1).astype(np.float32)
