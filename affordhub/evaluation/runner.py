@@ -10,9 +10,12 @@ survive `fork`), each building its envs and loading its policy lazily, once.
 from __future__ import annotations
 
 import multiprocessing
+import signal
+import threading
 import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -216,6 +219,23 @@ def _run_in_worker(spec: EpisodeSpec) -> EpisodeResult:
     return _WORKER.run(spec)
 
 
+@contextmanager
+def _workers_ignore_ctrl_c():
+    """Ignore SIGINT while worker processes start, so they inherit it (Python keeps an inherited SIG_IGN).
+
+    Ctrl-C then reaches only this process, which stops queueing episodes and keeps the finished ones,
+    instead of every worker dying with its own traceback.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -> Iterator[EpisodeResult]:
     """Yield the result of every planned episode (in completion order) using `workers` processes.
 
@@ -229,7 +249,8 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
     pool = ProcessPoolExecutor(max_workers=min(workers, len(plan)), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_init_worker, initargs=(runner.policy_spec, runner.suite, runner.video_dir))
     try:
-        futures = {pool.submit(_run_in_worker, spec): spec for spec in plan}
+        with _workers_ignore_ctrl_c():  # workers are spawned during the submits
+            futures = {pool.submit(_run_in_worker, spec): spec for spec in plan}
         for future in as_completed(futures):
             spec = futures[future]
             try:
