@@ -79,6 +79,7 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
     assert set(info) >= {"per_task", "per_group", "overall", "per_episode", "config", "policy"}
     assert [(e["task_group"], e["task_id"]) for e in info["per_task"]] == [(t, g) for t in TASKS for g in (0, 1)]
     assert set(info["per_task"][0]["metrics"]) == {"sum_rewards", "max_rewards", "successes", "video_paths"}
+    assert info["per_task"][1]["aggregated"]["pc_success"] == 100.0 and info["per_task"][1]["aggregated"]["n_episodes"] == 2
     for group in [*info["per_group"].values(), info["overall"]]:
         assert {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes", "video_paths",
                 "ci95_low", "ci95_high"} <= set(group)

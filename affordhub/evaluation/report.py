@@ -2,7 +2,8 @@
 
 `eval_info.json` is a superset of what `lerobot-eval` (0.6.1) writes, so tools reading one read the other:
 - `per_task`: one entry per (task, test goal), `{"task_group", "task_id", "metrics": {"sum_rewards",
-  "max_rewards", "successes", "video_paths"}}` as `eval_policy_all` writes;
+  "max_rewards", "successes", "video_paths"}}` as `eval_policy_all` writes, plus that goal's `aggregated`
+  (the `per_group` keys below);
 - `per_group`: per task, `avg_sum_reward`, `avg_max_reward`, `pc_success`, `n_episodes`, `video_paths`,
   plus ours: `n_successes`, `ci95_low`/`ci95_high` (percent, Wilson score), `n_unstable`, `n_errors`,
   `avg_steps`;
@@ -74,6 +75,7 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
                 "successes": [ep.success for ep in eps],
                 "video_paths": [ep.video_path for ep in eps if ep.video_path],
             },
+            "aggregated": _group_metrics(summarize_episodes(task, eps), eps),
         }
         for (task, goal), eps in cells.items()
     ]
