@@ -236,6 +236,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     batch_size = options.batch_size or config.batch_size
     if checkpoint is not None:
         policy = AffordancePolicy.from_pretrained(checkpoint / "pretrained_model")
+        policy._processor_source = None  # old checkpoints get pruned; the run writes its own processors
         config = policy.config
         if config.stage != stage:
             raise TrainingError(f"{checkpoint}: holds a '{config.stage}' run, not '{stage}'")
@@ -315,6 +316,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
         bar.set_postfix({k: f"{v:.4g}" for k, v in last_logs.items()}, refresh=False)
         if step % options.log_every == 0 and accelerator.is_main_process:
             metrics_log.write(json.dumps({"step": step, "split": "train", **last_logs}) + "\n")
+            metrics_log.flush()
         if step % eval_every == 0 or step == options.steps:
             last_eval = run_eval(step) or last_eval
             if last_eval:

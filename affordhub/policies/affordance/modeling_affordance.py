@@ -79,7 +79,9 @@ class AffordancePolicy(PreTrainedPolicy):
         self.dataset_stats = dataset_stats
         # Training provenance rendered into the model card: datasets, metrics, steps (see save_pretrained).
         self.training_metadata: dict = {}
-        self._processors = None  # (pre, post) pipelines loaded with the checkpoint, re-saved as they are
+        # Where the processors of a loaded checkpoint live (source, revision): re-saving copies them (with their
+        # normalization stats) instead of writing fresh ones. Loaded only then: lerobot's factory import is slow.
+        self._processor_source: tuple[str, str | None] | None = None
         self._episode_goal_codes: torch.Tensor | None = None
 
     # ---------------------------------------------------------------- images <-> codes
@@ -221,9 +223,16 @@ class AffordancePolicy(PreTrainedPolicy):
         from .processor_affordance import make_affordance_pre_post_processors
         from .model_card import render_model_card
 
-        preprocessor, postprocessor = self._processors or make_affordance_pre_post_processors(
-            self.config, dataset_stats=self.dataset_stats
-        )
+        if self._processor_source is not None and self.dataset_stats is None:
+            from lerobot.policies.factory import make_pre_post_processors
+
+            source, revision = self._processor_source
+            preprocessor, postprocessor = make_pre_post_processors(
+                self.config, pretrained_path=source, pretrained_revision=revision,
+                preprocessor_overrides={"device_processor": {"device": self.config.device}},
+            )
+        else:
+            preprocessor, postprocessor = make_affordance_pre_post_processors(self.config, self.dataset_stats)
         preprocessor.save_pretrained(save_directory)
         postprocessor.save_pretrained(save_directory)
         (save_directory / METADATA_NAME).write_text(json.dumps(self.training_metadata, indent=2))
@@ -260,12 +269,7 @@ class AffordancePolicy(PreTrainedPolicy):
             except json.JSONDecodeError as e:
                 raise CheckpointError(f"{metadata_path}: not valid JSON ({e})") from e
         if _resolve_file(source, PREPROCESSOR_NAME, hub_kwargs, required=False) is not None:
-            from lerobot.policies.factory import make_pre_post_processors
-
-            policy._processors = make_pre_post_processors(
-                config, pretrained_path=source, pretrained_revision=revision,
-                preprocessor_overrides={"device_processor": {"device": config.device}},
-            )
+            policy._processor_source = (source, revision)
         policy.to(config.device)
         policy.eval()
         return policy
