@@ -1,4 +1,4 @@
-"""The evaluation runner on the fake suite: statistics, seeds, plan, results, robustness, workers, media."""
+"""The evaluation runner on the fake suite: statistics, seeds, plan, results, robustness, interrupts, media."""
 
 from __future__ import annotations
 
