@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from test_eval_fakes import FakeSuite
 
-from affordhub.evaluation import EvalError, episode_seed, evaluate, format_results_table, wilson_interval
+from affordhub.evaluation import (EvalError, episode_seed, evaluate, format_results_table, wilson_interval,
+                                  write_results_md)
 from affordhub.evaluation.runner import plan_episodes
 from affordhub.evaluation.stats import Z_95
 
@@ -97,6 +98,10 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
     table = format_results_table([info, json.loads(random.eval_info_path.read_text())])
     assert "| scripted | 100% [51, 100] (4/4)" in table and "| random | 0% [0, 49] (0/4)" in table
     assert "scripted, per goal: Pushing goal 0: 2/2, Pushing goal 1: 2/2" in scripted.results_md_path.read_text()
+    assert "[videos/push_goal0_trial00.mp4](videos/push_goal0_trial00.mp4)" in scripted.results_md_path.read_text()
+    # A merged report elsewhere links to each run's own videos.
+    merged = write_results_md([info], tmp_path / "merged.md").read_text()
+    assert "[scripted/videos/push_goal0_trial00.mp4](scripted/videos/push_goal0_trial00.mp4)" in merged
 
 
 def test_same_seed_repeats_and_another_seed_differs(tmp_path):

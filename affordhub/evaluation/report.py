@@ -168,11 +168,10 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
         media = [ep for ep in info["per_episode"] if ep["video_path"]]
         if media:
             parts.append(f"\n**{info['policy']}: rollouts** (observation | goal | side camera)\n")
-            for ep in media:
-                video = Path(ep["video_path"])
-                sheet = Path(ep["contact_sheet_path"]).name if ep["contact_sheet_path"] else ""
+            for ep in media:  # links relative to results.md, wherever the runs' videos are
+                video = os.path.relpath(ep["video_path"], path.parent)
+                sheet = os.path.relpath(ep["contact_sheet_path"], path.parent) if ep["contact_sheet_path"] else ""
                 mark = "success" if ep["success"] else "failure"
-                parts.append(f"- {ep['task']} goal {ep['goal_index']} trial {ep['trial']} ({mark}): "
-                             f"[videos/{video.name}](videos/{video.name})"
-                             + (f" · ![](videos/{sheet})" if sheet else ""))
+                parts.append(f"- {ep['task']} goal {ep['goal_index']} trial {ep['trial']} ({mark}): [{video}]({video})"
+                             + (f" · ![]({sheet})" if sheet else ""))
     return _write_atomic("\n".join(parts) + "\n", path)
