@@ -4,7 +4,8 @@
     result = evaluate("scripted", ["push", "pick_place", "stack"], episodes=10, seed=0, workers=2, out=Path("eval"))
     result.pc_success, result.per_task["push"].ci95, result.eval_info_path
 
-Importing this package is cheap (numpy only); torch / lerobot / mujoco load when a policy or env is built.
+Its modules import only numpy at the top (`lerobot_env` excepted); torch / lerobot / mujoco load when a
+policy or env is built. (`import affordhub` itself currently imports lerobot to register the policy type.)
 `affordhub.evaluation.lerobot_env` registers the same envs with `lerobot-eval` (`--env.type=affordhub`).
 """
 
