@@ -3,7 +3,8 @@
 1. Overhead ratio. The env runs `--steps` random actions on PandaPush-v0 (IK + 50 ramped substeps + one
    64×64 overhead render + observation/success bookkeeping). The baseline replays the same servo targets on
    a copy of the same model and data directly in MuJoCo: per control step, set ctrl once, `mj_step` × 50 and
-   one 64×64 render. Both run in this process, interleaved in rounds, best round kept. Target: <= 1.3x.
+   one 64×64 render. Both run in this process, alternating step by step; medians per step of process CPU
+   time and of wall-clock time. Target: <= 1.3x.
 2. Scripted-expert episodes/s on the push/pick_place/stack test goals with 1 and 2 worker processes
    (spawned, env created once per worker, a warm-up episode each before timing).
 3. Optional (`--simdata-episodes N`): simdata episodes/s, first the simulation alone in this process, then
@@ -26,8 +27,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 
 
-def time_env_and_raw(steps: int, rounds: int) -> tuple[float, float]:
-    """Best-of-`rounds` seconds per step for the env and for the raw MuJoCo replay of the same targets."""
+def time_env_and_raw(steps: int, rounds: int) -> dict[str, float]:
+    """Median seconds per step, wall-clock and process CPU time, for the env and the raw MuJoCo replay.
+
+    The two are timed step by step in alternation (env step i, then raw step i), so load from other processes
+    hits both alike. Process CPU time (which includes the renderer's llvmpipe threads) is not inflated by
+    time spent waiting for a core, so its ratio is the one to trust on a busy machine.
+    """
     import gymnasium as gym
 
     import affordhub  # noqa: F401
@@ -35,36 +41,34 @@ def time_env_and_raw(steps: int, rounds: int) -> tuple[float, float]:
     from affordhub.sim.scene import SUBSTEPS
 
     env = gym.make("affordhub/PandaPush-v0", goal_index=0, image_size=64)
-    sim = env.unwrapped
+    unwrapped = env.unwrapped
     actions = np.random.default_rng(0).uniform(-1, 1, (steps, 4)).astype(np.float32)
-    env_times, raw_times = [], []
+    times: dict[str, list[float]] = {"env wall": [], "raw wall": [], "env cpu": [], "raw cpu": []}
     for _ in range(rounds):
         env.reset(seed=0)
-        model = sim.sim.model
-        start_data = mujoco.MjData(model)
-        mujoco.mj_copyData(start_data, model, sim.sim.data)
-        targets = []
-        began = time.perf_counter()
-        for action in actions:
-            env.step(action)
-            targets.append(sim.sim.data.ctrl.copy())
-        env_times.append((time.perf_counter() - began) / steps)
-
-        data = start_data
+        sim = unwrapped.sim
+        model, data = sim.model, mujoco.MjData(sim.model)
+        mujoco.mj_copyData(data, model, sim.data)
         renderer = make_renderer(model, 64, 64)
         renderer.update_scene(data, camera="overhead")
         renderer.render()  # the env's renderer is warm too
-        began = time.perf_counter()
-        for ctrl in targets:
-            data.ctrl[:] = ctrl
+        for action in actions:
+            began, began_cpu = time.perf_counter(), time.process_time()
+            env.step(action)
+            middle, middle_cpu = time.perf_counter(), time.process_time()
+            data.ctrl[:] = sim.data.ctrl
             for _ in range(SUBSTEPS):
                 mujoco.mj_step(model, data)
             renderer.update_scene(data, camera="overhead")
             renderer.render()
-        raw_times.append((time.perf_counter() - began) / steps)
+            ended, ended_cpu = time.perf_counter(), time.process_time()
+            times["env wall"].append(middle - began)
+            times["raw wall"].append(ended - middle)
+            times["env cpu"].append(middle_cpu - began_cpu)
+            times["raw cpu"].append(ended_cpu - middle_cpu)
         renderer.close()
     env.close()
-    return min(env_times), min(raw_times)
+    return {key: float(np.median(values)) for key, values in times.items()}
 
 
 _worker_envs: dict = {}
@@ -130,15 +134,17 @@ def main() -> None:
     """Run the measurements and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300, help="control steps per timing round (default: 300)")
-    parser.add_argument("--rounds", type=int, default=3, help="timing rounds, best kept (default: 3)")
+    parser.add_argument("--rounds", type=int, default=3, help="timing rounds from a fresh reset (default: 3)")
     parser.add_argument("--episodes", type=int, default=24, help="expert episodes per worker setting (default: 24)")
     parser.add_argument("--simdata-episodes", type=int, default=0, help="also time simdata generation (default: off)")
     args = parser.parse_args()
 
-    env_step, raw_step = time_env_and_raw(args.steps, args.rounds)
-    print(f"env.step (64x64, IK + 50 substeps + render): {1 / env_step:8.1f} steps/s ({env_step * 1e3:.2f} ms)")
-    print(f"raw MuJoCo (50 x mj_step + one 64x64 render): {1 / raw_step:8.1f} steps/s ({raw_step * 1e3:.2f} ms)")
-    print(f"overhead ratio env / raw: {env_step / raw_step:.3f}x (target <= 1.3x)")
+    step = time_env_and_raw(args.steps, args.rounds)
+    for clock in ("cpu", "wall"):
+        env_step, raw_step = step[f"env {clock}"], step[f"raw {clock}"]
+        print(f"[{clock:4s}] env.step (64x64, IK + 50 substeps + render): {1 / env_step:7.1f} steps/s ({env_step * 1e3:.2f} ms)")
+        print(f"[{clock:4s}] raw MuJoCo (50 x mj_step + one 64x64 render): {1 / raw_step:7.1f} steps/s ({raw_step * 1e3:.2f} ms)")
+        print(f"[{clock:4s}] overhead ratio env / raw: {env_step / raw_step:.3f}x (target <= 1.3x)")
     for workers in (1, 2):
         rate, success = episodes_per_second(workers, args.episodes)
         print(f"expert episodes/s with {workers} worker(s): {rate:.2f} (success {success:.0%})")

@@ -15,6 +15,14 @@ import numpy as np
 from affordhub.sim.rendering import mujoco
 
 
+def _as_slice_if_contiguous(indices: list[int]) -> slice | np.ndarray:
+    """A slice for consecutive indices (views instead of copies in the inner loop), else an index array."""
+    indices = [int(i) for i in indices]
+    if indices == list(range(indices[0], indices[0] + len(indices))):
+        return slice(indices[0], indices[0] + len(indices))
+    return np.array(indices)
+
+
 class EndEffectorIK:
     """6-D DLS IK (position + fixed orientation) for one site, with a null-space pull toward a rest pose."""
 
@@ -35,8 +43,8 @@ class EndEffectorIK:
         self.scratch = mujoco.MjData(model)
         self.site_id = model.site(site).id
         joint_ids = [model.joint(name).id for name in joint_names]
-        self.qpos_addresses = np.array([model.jnt_qposadr[j] for j in joint_ids])
-        self.dof_addresses = np.array([model.jnt_dofadr[j] for j in joint_ids])
+        self.qpos_addresses = _as_slice_if_contiguous([model.jnt_qposadr[j] for j in joint_ids])
+        self.dof_addresses = _as_slice_if_contiguous([model.jnt_dofadr[j] for j in joint_ids])
         self.joint_low = model.jnt_range[joint_ids, 0].copy()
         self.joint_high = model.jnt_range[joint_ids, 1].copy()
         self.rest_qpos = np.asarray(rest_qpos, dtype=float)
@@ -47,6 +55,8 @@ class EndEffectorIK:
         self.tolerance = tolerance
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+        self._damping_eye = damping**2 * np.eye(6)
+        self._tolerance_squared = tolerance**2
 
     def site_quaternion(self, data: mujoco.MjData) -> np.ndarray:
         """The site's world orientation as a (w, x, y, z) quaternion."""
@@ -58,8 +68,8 @@ class EndEffectorIK:
         """Arm joint positions that put the site at `target_pos` / `target_quat`, starting from full `qpos`."""
         data = self.scratch
         data.qpos[:] = qpos
-        q = qpos[self.qpos_addresses].copy()
-        n = len(q)
+        q = np.array(qpos[self.qpos_addresses])
+        jac = np.empty((6, len(q)))
         error = np.empty(6)
         neg_quat, error_quat, current_quat = np.empty(4), np.empty(4), np.empty(4)
         for _ in range(self.max_iterations):
@@ -72,13 +82,15 @@ class EndEffectorIK:
             mujoco.mju_mulQuat(error_quat, target_quat, neg_quat)
             mujoco.mju_quat2Vel(error[3:], error_quat, 1.0)
             error[3:] *= self.rotation_weight
-            if np.linalg.norm(error) < self.tolerance:
+            if error @ error < self._tolerance_squared:
                 break
             mujoco.mj_jacSite(self.model, data, self._jacp, self._jacr, self.site_id)
-            jac = np.vstack([self._jacp[:, self.dof_addresses], self.rotation_weight * self._jacr[:, self.dof_addresses]])
-            jjt = jac @ jac.T + self.damping**2 * np.eye(6)
-            dq = jac.T @ np.linalg.solve(jjt, error)
-            nullspace = np.eye(n) - jac.T @ np.linalg.solve(jjt, jac)
-            dq += nullspace @ (self.nullspace_gain * (self.rest_qpos - q))
-            q = np.clip(q + dq, self.joint_low, self.joint_high)
+            jac[:3] = self._jacp[:, self.dof_addresses]
+            jac[3:] = self._jacr[:, self.dof_addresses]
+            jac[3:] *= self.rotation_weight
+            # DLS step plus the null-space pull z toward the rest pose: dq = J+ e + (I - J+ J) z = z + J+ (e - J z),
+            # with J+ = J^T (J J^T + λ²I)^-1, so one 6x6 solve with one right-hand side does both.
+            pull = self.nullspace_gain * (self.rest_qpos - q)
+            dq = pull + jac.T @ np.linalg.solve(jac @ jac.T + self._damping_eye, error - jac @ pull)
+            q = np.minimum(np.maximum(q + dq, self.joint_low), self.joint_high)  # np.clip is slower here
         return q

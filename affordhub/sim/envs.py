@@ -163,7 +163,9 @@ class PandaEnv(gym.Env):
 
     def _observation(self) -> dict[str, np.ndarray]:
         ee = self.sim.ee_position()
-        agent_pos = np.nan_to_num(np.array([*ee, self.sim.gripper_opening()], dtype=np.float32))
+        agent_pos = np.array([*ee, self.sim.gripper_opening()], dtype=np.float32)
+        if not np.isfinite(agent_pos).all():  # only after an unstable step, which ends the episode
+            agent_pos = np.nan_to_num(agent_pos)
         observation = {
             "pixels": self.sim.render(self.camera, self.image_size, self.image_size),
             "agent_pos": agent_pos,

@@ -39,8 +39,9 @@ HOME_ARM_QPOS = np.array([0.0, 0.2, 0.0, -2.2, 0.0, 2.4, math.pi / 4])  # IK res
 START_EE_POSITION = np.array([0.36, 0.0, 0.20])  # retreated, so the overhead camera sees the objects at reset
 GRIPPER_OPEN_CTRL = 255.0
 FINGER_MAX_OPENING = 0.04  # per finger, metres
-TABLE_HALF_SIZE = (0.55, 0.6, 0.02)
-TABLE_CENTER = (0.35, 0.0, -0.02)
+TABLE_HALF_SIZE = np.array([0.55, 0.6, 0.02])
+TABLE_CENTER = np.array([0.35, 0.0, -0.02])
+MAX_OBJECT_SPEED = 5.0  # m/s; faster means the contact solver blew up
 OBJECT_MASS = 0.05
 
 COLORS: dict[str, tuple[float, float, float, float]] = {
@@ -209,6 +210,8 @@ class TableTopSim:
         self.object_dof_addresses = np.array(
             [model.jnt_dofadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
         )
+        self._object_position_index = (self.object_qpos_addresses[:, None] + np.arange(3)).reshape(-1, 3)
+        self._object_velocity_index = (self.object_dof_addresses[:, None] + np.arange(3)).reshape(-1, 3)
         self.object_geoms = np.array([model.geom(f"object{i}_geom").id for i in range(len(self.objects))], dtype=int)
         self.goal_sites = np.array([model.site(f"goal{i}").id for i in range(len(self.objects))], dtype=int)
         finger_bodies = {model.body("panda/left_finger").id, model.body("panda/right_finger").id}
@@ -250,7 +253,7 @@ class TableTopSim:
 
     def step(self, action: np.ndarray) -> None:
         """One control step with an already validated and clipped (4,) action."""
-        target = np.clip(self.ee_position() + MAX_EE_STEP * action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
+        target = np.minimum(np.maximum(self.ee_position() + MAX_EE_STEP * action[:3], WORKSPACE_LOW), WORKSPACE_HIGH)
         start = self.data.ctrl[self.arm_actuators]
         goal = self.ik.solve(self.data.qpos, target, self.down_quat)
         self.data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL * (1.0 - float(action[3])) / 2.0
@@ -272,7 +275,7 @@ class TableTopSim:
 
     def object_positions(self) -> np.ndarray:
         """(n, 3) world positions of the object centres."""
-        return np.stack([self.data.qpos[a : a + 3] for a in self.object_qpos_addresses]) if self.objects else np.zeros((0, 3))
+        return self.data.qpos[self._object_position_index]
 
     def object_yaws(self) -> np.ndarray:
         """(n,) yaw of each object about world z (meaningful while it rests upright)."""
@@ -298,15 +301,15 @@ class TableTopSim:
             return "NaN or inf in the simulation state"
         if self._count_bad_value_warnings() > self._bad_value_warnings:
             return "MuJoCo found NaN, inf or huge values in the state (it reset the simulation)"
-        table_x = (TABLE_CENTER[0] - TABLE_HALF_SIZE[0], TABLE_CENTER[0] + TABLE_HALF_SIZE[0])
-        table_y = (TABLE_CENTER[1] - TABLE_HALF_SIZE[1], TABLE_CENTER[1] + TABLE_HALF_SIZE[1])
-        for index, (x, y, z) in enumerate(self.object_positions()):
-            over_table = table_x[0] < x < table_x[1] and table_y[0] < y < table_y[1]
-            if over_table and z < 0.0:
-                return f"{self.objects[index].name} went through the table (z = {z:.3f} m)"
-            speed = float(np.linalg.norm(data.qvel[self.object_dof_addresses[index] : self.object_dof_addresses[index] + 3]))
-            if speed > 5.0:
-                return f"{self.objects[index].name} moves at {speed:.1f} m/s"
+        positions = self.object_positions()
+        if positions.size and positions[:, 2].min() < 0.0:  # below the table top: over the table or fallen off?
+            over_table = (np.abs(positions[:, :2] - TABLE_CENTER[:2]) < TABLE_HALF_SIZE[:2]).all(axis=1)
+            for index in np.flatnonzero(over_table & (positions[:, 2] < 0.0)):
+                return f"{self.objects[index].name} went through the table (z = {positions[index, 2]:.3f} m)"
+        squared_speeds = (data.qvel[self._object_velocity_index] ** 2).sum(axis=1)
+        if squared_speeds.size and squared_speeds.max() > MAX_OBJECT_SPEED**2:
+            index = int(squared_speeds.argmax())
+            return f"{self.objects[index].name} moves at {np.sqrt(squared_speeds[index]):.1f} m/s"
         return ""
 
     def configuration_data(
