@@ -7,7 +7,7 @@ the decoder has real work), then measures, in one run:
   convert x2    the same with 2 workers,
 and prints frames per second and the ratios. Usage:
 
-    .venv/bin/python benchmarks/convert.py [--videos 48] [--frames 45] [--size 64]
+    .venv/bin/python benchmarks/convert.py [--videos 160] [--frames 45] [--size 64]
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def convert_run(root: Path, out: Path, workers: int, size: int) -> tuple[int, fl
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--videos", type=int, default=48)
+    parser.add_argument("--videos", type=int, default=160)
     parser.add_argument("--frames", type=int, default=45)
     parser.add_argument("--size", type=int, default=64)
     args = parser.parse_args()

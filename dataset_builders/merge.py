@@ -31,6 +31,8 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     if out.exists() and any(out.iterdir()):
         if not overwrite:
             raise ConversionError(f"{out} already exists: pass --overwrite to replace it")
+        if not (out / "meta" / "info.json").is_file():
+            raise ConversionError(f"{out} is not a dataset folder: refusing to delete it for --overwrite")
         shutil.rmtree(out)
     started = time.time()
     reports = [_load_report(path) for path in inputs]
@@ -77,7 +79,9 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     )
     report.save(staging / "meta" / REPORT_FILE)
     write_dataset_card(staging, report)
-    staging.rename(out) if not out.exists() else (out.rmdir(), staging.rename(out))
+    if out.exists():
+        out.rmdir()  # empty, as checked above
+    staging.rename(out)
     return report
 
 

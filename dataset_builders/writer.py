@@ -147,8 +147,7 @@ def source_option_values(source: Source) -> dict:
     """The values of the source-specific CLI options (those its `add_arguments` declares)."""
     parser = argparse.ArgumentParser(add_help=False)
     type(source).add_arguments(parser)
-    dests = [action.dest for action in parser._actions]
-    return {dest: getattr(source.args, dest, action.default) for dest, action in zip(dests, parser._actions, strict=True)}
+    return {action.dest: getattr(source.args, action.dest, action.default) for action in parser._actions}
 
 
 def dataset_features(source_cls: type[Source], size: int, image_format: str) -> dict:
@@ -321,8 +320,8 @@ def _probe_fps(source: Source, items: Sequence[str]) -> float:
 
 
 def _fingerprint(source: Source, options: ConvertOptions) -> dict:
-    """What determines the content of the output; a resume must match it exactly."""
-    return {
+    """What determines the content of the output (as saved in JSON); a resume must match it exactly."""
+    fingerprint = {
         "source": type(source).name,
         "src": str(Path(source.src).resolve()),
         "source_options": source_option_values(source),
@@ -333,6 +332,7 @@ def _fingerprint(source: Source, options: ConvertOptions) -> dict:
         "num_shards": options.num_shards,
         "shard_index": options.shard_index,
     }
+    return json.loads(json.dumps(fingerprint, default=_json_default))
 
 
 def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
@@ -341,6 +341,8 @@ def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
     if not out.exists() or not any(out.iterdir()):
         return None
     if options.overwrite:
+        if not ((out / WORK_DIR).exists() or (out / "meta" / "info.json").exists() or (out / "meta" / REPORT_FILE).exists()):
+            raise ConversionError(f"{out} is not a dataset folder: refusing to delete it for --overwrite")
         shutil.rmtree(out)
         return None
     if not options.resume:

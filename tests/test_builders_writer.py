@@ -97,6 +97,9 @@ def test_existing_out_is_refused_then_resume_and_overwrite(reference, tmp_path):
     (tmp_path / "other" / "file.txt").write_text("x")
     with pytest.raises(ConversionError, match="no conversion to resume"):
         convert(toy(), tmp_path / "other", ConvertOptions(**OPTIONS, resume=True))
+    with pytest.raises(ConversionError, match="not a dataset folder"):
+        convert(toy(), tmp_path / "other", ConvertOptions(**OPTIONS, overwrite=True))
+    assert (tmp_path / "other" / "file.txt").exists()
 
 
 class _Crash(Exception):
