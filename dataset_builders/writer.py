@@ -221,6 +221,40 @@ def _quiet_libraries() -> None:
     datasets.disable_progress_bars()
 
 
+def read_prepared(source: Source, item: str, fps: int, size: int) -> list[Episode] | SourceError:
+    """All episodes of one work item, checked, resampled and resized, or the SourceError that skips the item.
+
+    Every episode is read before any is written, so a bad item leaves nothing behind.
+    """
+    try:
+        return [prepare_episode(episode, type(source), fps, size) for episode in source.read_item(item)]
+    except SourceError as error:
+        return error
+    except Exception as error:  # a reader bug or an unforeseen corruption must not stop the conversion
+        return SourceError(item, f"{type(error).__name__}: {error}")
+
+
+def _read_ahead(source: Source, spec: _PartSpec, depth: int = 2):
+    """Yield (item, read_prepared result) in item order while a thread already decodes the next items.
+
+    PyAV decoding and cv2 resizing release the GIL, so reading overlaps with lerobot's writing.
+    """
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    items = iter(spec.items)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="read-ahead") as reader:
+        pending = deque()
+        for item in items:
+            pending.append((item, reader.submit(read_prepared, source, item, spec.fps, spec.size)))
+            if len(pending) > depth:
+                ready_item, future = pending.popleft()
+                yield ready_item, future.result()
+        while pending:
+            ready_item, future = pending.popleft()
+            yield ready_item, future.result()
+
+
 def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None, in_worker: bool = False) -> dict:
     """Write the episodes of `spec.items` as one complete LeRobot dataset in `spec.directory` (atomically).
 
@@ -240,19 +274,13 @@ def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | No
     records: list[dict] = []
     skipped: list[dict] = []
     frames_written = 0
-    for item in spec.items:
+    for item, episodes_or_error in _read_ahead(source, spec):
         if in_worker and os.getppid() != parent_pid:
             raise SystemExit(1)
-        try:
-            # Read and check every episode of the item before writing any, so a bad item leaves nothing behind.
-            episodes = [prepare_episode(ep, source_cls, spec.fps, spec.size) for ep in source.read_item(item)]
-        except SourceError as error:
-            skipped.append({"item": item, "path": error.path, "reason": error.reason})
-            episodes = []
-        except Exception as error:  # a reader bug or an unforeseen corruption must not stop the conversion
-            skipped.append({"item": item, "path": item, "reason": f"{type(error).__name__}: {error}"})
-            episodes = []
-        for episode in episodes:
+        if isinstance(episodes_or_error, SourceError):
+            skipped.append({"item": item, "path": episodes_or_error.path, "reason": episodes_or_error.reason})
+            episodes_or_error = []
+        for episode in episodes_or_error:
             if dataset is None:
                 dataset = LeRobotDataset.create(
                     repo_id=spec.repo_id,
