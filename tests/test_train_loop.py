@@ -102,6 +102,8 @@ def test_resume_continues_exactly(squares, tmp_path):
     a = load_file(straight.policy_dir / "model.safetensors")
     b = load_file(resumed.policy_dir / "model.safetensors")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    again = train_vqvae([squares], out_dir=tmp_path / "b", steps=6, resume=True, **kwargs)  # finished: a no-op
+    assert again.steps == 6 and again.metrics == resumed.metrics
 
 
 def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys):

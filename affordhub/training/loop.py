@@ -204,15 +204,26 @@ def _load_training_state(checkpoint: Path, optimizer) -> tuple[int, list[dict]]:
 
 
 def _prepare_out_dir(out_dir: Path, resume: bool) -> Path | None:
+    """The checkpoint to resume from (None: start fresh). With `resume` and no checkpoint yet, start fresh."""
     checkpoint = latest_checkpoint(out_dir) if out_dir.exists() else None
     if resume:
         if checkpoint is None:
-            raise TrainingError(f"{out_dir}: --resume given but there is no checkpoint to resume from")
+            print(f"{out_dir}: no checkpoint to resume from yet, starting from step 0")
+            out_dir.mkdir(parents=True, exist_ok=True)
         return checkpoint
     if out_dir.exists() and (checkpoint is not None or (out_dir / "policy").exists()):
         raise TrainingError(f"{out_dir} already holds a run; pass --resume to continue it or choose another --out")
     out_dir.mkdir(parents=True, exist_ok=True)
     return None
+
+
+def _finished_result(out_dir: Path, stage: str) -> TrainResult | None:
+    """The result of a run that already reached its last step (resuming it is a no-op), or None."""
+    summary_path = out_dir / "summary.json"
+    if not (summary_path.exists() and (out_dir / "policy" / "model.safetensors").exists()):
+        return None
+    summary = json.loads(summary_path.read_text())
+    return TrainResult(stage, out_dir, out_dir / "policy", summary["steps"], summary["metrics"], 0.0)
 
 
 def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, datasets: list[str],
@@ -260,7 +271,11 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     if checkpoint is not None:
         start_step, history = _load_training_state(checkpoint, optimizer)
     if start_step >= options.steps:
-        raise TrainingError(f"{checkpoint} is already at step {start_step} >= --steps {options.steps}")
+        finished = _finished_result(out_dir, stage)
+        if finished is None:
+            raise TrainingError(f"{checkpoint} is already at step {start_step} >= --steps {options.steps}")
+        print(f"{out_dir}: already trained for {finished.steps} steps, nothing to resume")
+        return finished
 
     if len(train_set) == 0:
         raise TrainingError(f"no training pairs in {', '.join(datasets)}")
