@@ -245,7 +245,6 @@ def make_costar_sample(
     ones do). `broken` adds a truncated success file and one whose JPEG bytes are garbage. Returns `root`.
     """
     import cv2
-    import h5py
 
     root = Path(root)
     folder = root / "blocks_only"
