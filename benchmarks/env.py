@@ -109,14 +109,15 @@ def episodes_per_second(workers: int, episodes: int) -> tuple[float, float]:
     return len(jobs) / elapsed, float(np.mean(successes))
 
 
-def simulated_episodes_per_second(episodes: int) -> tuple[float, float]:
-    """(episodes/s, mean frames) of `simulate_episode` alone in this process: physics + rendering, no writing."""
+def simulated_episodes_per_second(episodes: int) -> tuple[float, float, float]:
+    """(episodes/s wall-clock, episodes per CPU-second, mean frames) of `simulate_episode` alone in this process."""
     from affordhub.sim.simdata import simulate_episode
 
     simulate_episode(0, 10_000)  # warm-up
-    began = time.perf_counter()
+    began, began_cpu = time.perf_counter(), time.process_time()
     lengths = [len(simulate_episode(0, index).frames) for index in range(episodes)]
-    return episodes / (time.perf_counter() - began), float(np.mean(lengths))
+    wall, cpu = time.perf_counter() - began, time.process_time() - began_cpu
+    return episodes / wall, episodes / cpu, float(np.mean(lengths))
 
 
 def simdata_episodes_per_second(workers: int, episodes: int) -> float:
@@ -149,8 +150,9 @@ def main() -> None:
         rate, success = episodes_per_second(workers, args.episodes)
         print(f"expert episodes/s with {workers} worker(s): {rate:.2f} (success {success:.0%})")
     if args.simdata_episodes:
-        rate, frames = simulated_episodes_per_second(args.simdata_episodes)
-        print(f"simdata episodes/s, simulation + rendering only, 1 process: {rate:.2f} ({frames:.1f} frames/episode)")
+        rate, cpu_rate, frames = simulated_episodes_per_second(args.simdata_episodes)
+        print(f"simdata simulation + rendering only, 1 process: {rate:.2f} episodes/s wall-clock, "
+              f"{cpu_rate:.2f} episodes per CPU-second ({frames:.1f} frames/episode)")
         for workers in (1, 2):
             rate = simdata_episodes_per_second(workers, args.simdata_episodes)
             print(f"simdata episodes/s with {workers} worker(s) ({args.simdata_episodes} episodes, incl. writing): "
