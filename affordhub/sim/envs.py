@@ -96,7 +96,7 @@ class PandaEnv(gym.Env):
 
     # -- gymnasium API -------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode; the same seed gives exactly the same episode (poses and images)."""
+        """Start an episode; the same seed gives exactly the same episode (poses and images). `options` is unused."""
         super().reset(seed=seed)
         if self.sim is None:
             self.sim = TableTopSim(self.objects, max_render_size=self._max_render_size())

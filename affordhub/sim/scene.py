@@ -201,8 +201,10 @@ class TableTopSim:
         )
         self.arm_actuators = np.array([model.actuator(f"panda/actuator{i}").id for i in range(1, 8)])
         self.gripper_actuator = model.actuator("panda/actuator8").id
-        assert np.array_equal(self.arm_actuators, np.arange(self.arm_actuators[0], self.arm_actuators[0] + 7))
-        self._arm_ctrl_slice = slice(int(self.arm_actuators[0]), int(self.arm_actuators[0]) + 7)
+        first = int(self.arm_actuators[0])
+        if not np.array_equal(self.arm_actuators, np.arange(first, first + 7)):
+            raise ValueError(f"{ASSET_DIR / 'panda.xml'}: actuator1..7 must be consecutive")
+        self._arm_ctrl_slice = slice(first, first + 7)
         self.ee_site = model.site("panda/ee").id
         self.object_qpos_addresses = np.array(
             [model.jnt_qposadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
