@@ -18,6 +18,7 @@ How a conversion runs (and why it survives SIGKILL):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -263,6 +264,28 @@ def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | No
     races a resumed run on the same part.
     """
     _quiet_libraries()
+    with _exclusive_lock(spec.directory.with_name(spec.directory.name + ".lock")):
+        # An orphaned worker of a killed run may have been finishing this part: it held the lock until now.
+        if (spec.directory / "part.json").is_file():
+            return json.loads((spec.directory / "part.json").read_text())
+        return _write_part_locked(source, spec, on_item, in_worker)
+
+
+@contextlib.contextmanager
+def _exclusive_lock(path: Path, wait: bool = True):
+    """Hold an exclusive flock on `path`; the OS releases it when the holder dies, even by SIGKILL."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConversionError(f"another conversion is writing into {path.parent.parent}") from None
+        yield
+
+
+def _write_part_locked(source: Source, spec: _PartSpec, on_item, in_worker: bool) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     source_cls = type(source)
@@ -444,17 +467,18 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
         source_options=source_option_values(source),
         resumed=resumed,
     )
-    if not (work / "assembled").is_dir():
-        work.mkdir(parents=True, exist_ok=True)
-        state = _load_or_create_plan(source, work, options)
-        report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
-        specs = [
-            _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)
-            for i, (a, b) in enumerate(state["parts"])
-        ]
-        summaries = _run_parts(source, specs, options)
-        _assemble(work, summaries, report, started)
-    _publish(work, out)
+    work.mkdir(parents=True, exist_ok=True)
+    with _exclusive_lock(work / "conversion.lock", wait=False):
+        if not (work / "assembled").is_dir():
+            state = _load_or_create_plan(source, work, options)
+            report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
+            specs = [
+                _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)
+                for i, (a, b) in enumerate(state["parts"])
+            ]
+            summaries = _run_parts(source, specs, options)
+            _assemble(work, summaries, report, started)
+        _publish(work, out)
     report = ConversionReport.from_dict(json.loads((out / "meta" / REPORT_FILE).read_text()))
     if options.push_to_hub and report.episodes_written:
         from dataset_builders.hub import push_dataset
@@ -547,7 +571,7 @@ def _publish(work: Path, out: Path) -> None:
     assembled = work / "assembled"
     for entry in sorted(assembled.iterdir()):
         target = out / entry.name
-        if target.exists():
-            shutil.rmtree(target) if target.is_dir() else target.unlink()
+        if target.is_dir():
+            shutil.rmtree(target)
         os.replace(entry, target)
     shutil.rmtree(work)

@@ -232,3 +232,38 @@ def test_bad_options_are_refused(tmp_path):
         with pytest.raises(ConversionError, match=message):
             convert(toy(count=2), tmp_path / "bad", ConvertOptions(**{"progress": False, "image_format": "png", "size": 16, **options}))
         assert not (tmp_path / "bad" / "meta").exists()
+
+
+def test_a_second_conversion_into_the_same_out_is_refused(tmp_path):
+    import fcntl
+
+    work = tmp_path / "toy" / WORK_DIR
+    work.mkdir(parents=True)
+    with open(work / "conversion.lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)  # a live conversion holds this
+        with pytest.raises(ConversionError, match="another conversion is writing into"):
+            convert(toy(), tmp_path / "toy", ConvertOptions(**OPTIONS, resume=True))
+
+
+@pytest.mark.slow
+def test_sigkill_with_workers_then_resume_is_exact(reference, tmp_path):
+    """The main process dies while two workers write parts: orphaned workers stop at their next item
+    and hold their part's lock until then, so the resumed run never races them."""
+    out = tmp_path / "toy"
+    options = {**OPTIONS, "items_per_part": 2, "workers": 2}
+    script = (
+        "import argparse, sys; from test_builders_writer import ToySource;"
+        "from dataset_builders.writer import ConvertOptions, convert;"
+        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay=0.5)), sys.argv[1], ConvertOptions(**{options!r}))"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
+    process = subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
+    first_done = out / WORK_DIR / "parts" / "part-00000"
+    deadline = time.time() + 300
+    while not first_done.exists() and process.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    report = convert(toy(), out, ConvertOptions(**{**options, "workers": 1}, resume=True))
+    assert report.episodes_written == 6
+    assert dataset_content(out) == reference[2]
