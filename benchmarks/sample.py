@@ -72,7 +72,7 @@ def recompute_per_goal(prior: AffordancePrior, batch: int, generator) -> float:
 
 
 @torch.no_grad()
-def gpt2_per_goal(config: PriorConfig, batch: int, decode_steps: int) -> float | None:
+def gpt2_per_goal(config: PriorConfig, batch: int, decode_steps: int, repeats: int) -> float | None:
     """Seconds per goal for the same-sized GPT-2 of `transformers` with `generate`, or None if not installed."""
     try:
         from transformers import GPT2Config, GPT2LMHeadModel
@@ -89,8 +89,8 @@ def gpt2_per_goal(config: PriorConfig, batch: int, decode_steps: int) -> float |
         gpt2.generate(input_ids=prompt, attention_mask=mask, do_sample=True, top_k=0, max_new_tokens=new_tokens,
                       min_new_tokens=new_tokens, pad_token_id=0)
 
-    prefill_and_one = timed(lambda: generate(1))
-    total = timed(lambda: generate(decode_steps + 1))
+    prefill_and_one = timed(lambda: generate(1), repeats)
+    total = timed(lambda: generate(decode_steps + 1), repeats)
     step = (total - prefill_and_one) / decode_steps
     return (prefill_and_one + (n - 1) * step) / batch
 
@@ -100,11 +100,13 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["small", "paper"], choices=["small", "paper"])
     parser.add_argument("--batch-sizes", nargs="+", type=int, default=[1, 8])
     parser.add_argument("--decode-steps", type=int, default=32, help="decode steps timed per setting")
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads(),
+                        help="torch CPU threads (on a shared, loaded machine 1 thread is far less noisy)")
+    parser.add_argument("--repeats", type=int, default=2, help="best of this many runs for cached and GPT-2 timings")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} CPU threads, fp32; decode steps timed: {args.decode_steps} "
-          "(per-goal times are extrapolated to the full goal)")
+    print(f"torch {torch.__version__}, {args.threads} CPU thread(s), fp32; decode steps timed: {args.decode_steps} "
+          f"(best of {args.repeats}); per-goal times are extrapolated to the full goal")
     header = f"{'preset':7} {'batch':>5} {'cached s/goal':>14} {'recompute s/goal':>17} {'speed-up':>9} " \
              f"{'GPT-2 generate s/goal':>22} {'vs GPT-2':>9} {'KV cache MiB':>13}"
     print(header)
@@ -115,9 +117,10 @@ def main() -> None:
         prior = AffordancePrior(prior_config).eval()
         for batch in args.batch_sizes:
             generator = torch.Generator().manual_seed(0)
-            cached, _, cache_bytes = cached_per_goal(prior, batch, args.decode_steps, generator)
+            cached, _, cache_bytes = min(cached_per_goal(prior, batch, args.decode_steps, generator)
+                                         for _ in range(args.repeats))
             recompute = recompute_per_goal(prior, batch, generator)
-            peer = gpt2_per_goal(prior_config, batch, args.decode_steps)
+            peer = gpt2_per_goal(prior_config, batch, args.decode_steps, args.repeats)
             peer_text = f"{peer:22.3f} {peer / cached:8.2f}x" if peer is not None else f"{'skipped':>22} {'-':>9}"
             print(f"{preset:7} {batch:5d} {cached:14.3f} {recompute:17.3f} {recompute / cached:8.1f}x "
                   f"{peer_text} {cache_bytes / 2**20:13.1f}", flush=True)

@@ -73,13 +73,14 @@ class CausalSelfAttention(nn.Module):
             end = start + t
             cache[0, :, :, start:end] = k
             cache[1, :, :, start:end] = v
-            k, v = cache[0, :, :, :end], cache[1, :, :, :end]
-            if t == 1:
-                y = F.scaled_dot_product_attention(q, k, v)
+            if start == 0:  # prefill: plain causal attention over the new tokens
+                y = F.scaled_dot_product_attention(q, k, v, is_causal=True)
+            elif t == 1:  # one decoding step attends to everything cached so far
+                y = F.scaled_dot_product_attention(q, cache[0, :, :, :end], cache[1, :, :, :end])
             else:
                 # queries at start..end-1 see keys 0..their own position
                 mask = torch.ones(t, end, dtype=torch.bool, device=x.device).tril(diagonal=start)
-                y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+                y = F.scaled_dot_product_attention(q, cache[0, :, :, :end], cache[1, :, :, :end], attn_mask=mask)
         y = y.transpose(1, 2).contiguous().view(b, t, c)
         return self.resid_dropout(self.proj(y))
 
