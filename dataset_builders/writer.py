@@ -467,10 +467,18 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
         source_options=source_option_values(source),
         resumed=resumed,
     )
+    out_existed = out.exists()
     work.mkdir(parents=True, exist_ok=True)
     with _exclusive_lock(work / "conversion.lock", wait=False):
         if not (work / "assembled").is_dir():
-            state = _load_or_create_plan(source, work, options)
+            try:
+                state = _load_or_create_plan(source, work, options)
+            except ConversionError:
+                if not resumed:  # a conversion that could not start leaves OUT as it found it
+                    shutil.rmtree(work)
+                    if not out_existed:
+                        out.rmdir()
+                raise
             report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
             specs = [
                 _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)

@@ -83,3 +83,4 @@ def test_not_an_ssv2_root_is_a_clear_error(tmp_path):
 
     with pytest.raises(ConversionError, match="not an SSv2 root"):
         convert(SSv2Source(tmp_path, ssv2_args()), tmp_path / "out", ConvertOptions(progress=False))
+    assert not (tmp_path / "out").exists()  # nothing half-written: a second attempt is not refused
