@@ -104,3 +104,32 @@ def test_cli_writes_and_resumes(tmp_path, capsys):
     assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png",
                  "--resume"]) == 0
     assert main(["simdata", str(out), "--episodes", "2", "--no-progress"]) == 2  # OUT exists, no --resume
+
+
+def test_restyled_simulation_equals_a_fresh_one():
+    from affordhub.sim.scene import ObjectSpec, TableTopSim
+
+    wanted = [ObjectSpec("cube", "green", 0.0213), ObjectSpec("cylinder", "yellow", 0.0178), ObjectSpec("bar", "purple", 0.019)]
+    fresh = TableTopSim(wanted, max_render_size=(64, 64))
+    reused = TableTopSim([ObjectSpec("cube", "red"), ObjectSpec("cylinder", "red", 0.025), ObjectSpec("bar", "red", 0.012)],
+                         max_render_size=(64, 64))
+    try:
+        reused.restyle(wanted)
+        for name in ("geom_size", "geom_rbound", "geom_aabb", "bvh_aabb", "body_inertia", "body_invweight0",
+                     "dof_invweight0", "body_subtreemass", "geom_rgba", "qpos0", "stat"):
+            a, b = getattr(fresh.model, name), getattr(reused.model, name)
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=name)
+        positions = np.array([[0.5, 0.1, 0.0213], [0.6, -0.1, 0.0178], [0.45, -0.05, 0.019]])
+        for sim in (fresh, reused):
+            sim.reset(positions, np.array([0.1, -0.2, 0.3]))
+        for action in np.random.default_rng(0).uniform(-1, 1, (30, 4)):
+            fresh.step(action)
+            reused.step(action)
+        np.testing.assert_array_equal(fresh.data.qpos, reused.data.qpos)
+        np.testing.assert_array_equal(fresh.render("overhead", 64, 64), reused.render("overhead", 64, 64))
+        with pytest.raises(ValueError, match="shapes"):
+            reused.restyle(list(reversed(wanted)))
+    finally:
+        fresh.close()
+        reused.close()

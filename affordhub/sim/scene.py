@@ -103,6 +103,28 @@ class ObjectSpec:
         return cls(shape=parts[1], color=parts[0], half_size=half_size)
 
 
+def object_geom_size(obj: ObjectSpec) -> np.ndarray:
+    """MuJoCo `size` of the object's geom: box half-extents, or cylinder (radius, half-height, 0)."""
+    s = obj.half_size
+    return np.array({"cube": (s, s, s), "bar": (1.6 * s, s, s), "cylinder": (s, s, 0.0)}[obj.shape])
+
+
+def object_half_extents(obj: ObjectSpec) -> np.ndarray:
+    """Half-extents of the object's axis-aligned bounding box in its own frame."""
+    size = object_geom_size(obj)
+    return np.array([size[0], size[0], size[1]]) if obj.shape == "cylinder" else size
+
+
+def object_inertia(obj: ObjectSpec) -> np.ndarray:
+    """Principal moments of inertia of the solid object of mass `OBJECT_MASS` (what the compiler computes)."""
+    if obj.shape == "cylinder":
+        r, h = obj.half_size, obj.half_size
+        side = OBJECT_MASS * (3 * r * r + 4 * h * h) / 12
+        return np.array([side, side, OBJECT_MASS * r * r / 2])
+    a, b, c = object_geom_size(obj) ** 2
+    return OBJECT_MASS / 3 * np.array([b + c, a + c, a + b])
+
+
 def _panda_spec() -> mujoco.MjSpec:
     """The vendored Panda with its (absent) visual meshes removed and its collision geoms shown instead."""
     panda = mujoco.MjSpec.from_file(str(ASSET_DIR / "panda.xml"))
@@ -137,6 +159,7 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10
     spec.visual.quality.offsamples = 0
+    spec.visual.quality.shadowsize = 0  # shadows are off: no 4096² shadow map (~60 MB per renderer)
     spec.visual.global_.offheight = max(max_render_size[0], 64)
     spec.visual.global_.offwidth = max(max_render_size[1], 64)
     spec.visual.headlight.ambient = (0.3, 0.3, 0.3)
@@ -158,16 +181,18 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
     side.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
     side.alt.xyaxes = (0, 1, 0, -0.8, 0, 0.6)
     for index, obj in enumerate(objects):
-        body = world.add_body(name=f"object{index}", pos=(0.5, 0.0, obj.half_size))
+        # A size-independent rest pose (qpos0), so restyle() leaves the model equal to a fresh compile.
+        body = world.add_body(name=f"object{index}", pos=(0.5, 0.0, 0.1 * (index + 1)))
+        # Explicit inertia (the solid's), computed by the same function restyle() uses: bit-identical models.
+        body.explicitinertial = True
+        body.mass = OBJECT_MASS
+        body.inertia = object_inertia(obj)
+        body.ipos, body.iquat = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
         body.add_freejoint(name=f"object{index}_joint")
         s = obj.half_size
-        if obj.shape == "cylinder":
-            geom_type, size = mujoco.mjtGeom.mjGEOM_CYLINDER, (s, s, 0)
-        else:
-            geom_type = mujoco.mjtGeom.mjGEOM_BOX
-            size = (1.6 * s, s, s) if obj.shape == "bar" else (s, s, s)
+        geom_type = mujoco.mjtGeom.mjGEOM_CYLINDER if obj.shape == "cylinder" else mujoco.mjtGeom.mjGEOM_BOX
         body.add_geom(
-            name=f"object{index}_geom", type=geom_type, size=size, mass=OBJECT_MASS, rgba=COLORS[obj.color],
+            name=f"object{index}_geom", type=geom_type, size=object_geom_size(obj), mass=OBJECT_MASS, rgba=COLORS[obj.color],
             condim=4, friction=(1, 0.005, 0.0001), solref=(0.01, 1), solimp=(0.95, 0.99, 0.001, 0.5, 2),
         )
         world.add_site(name=f"goal{index}", pos=(0, 0, -1), size=(s, 0, 0), group=4,
@@ -228,6 +253,30 @@ class TableTopSim:
         self._scratch = mujoco.MjData(model)
         self._goal_option = mujoco.MjvOption()
         self._goal_option.sitegroup[4] = 1
+
+    def restyle(self, objects: list[ObjectSpec]) -> None:
+        """Give the objects new colours and sizes without recompiling; shapes must match slot by slot.
+
+        Updates every size-dependent model field the compiler sets (geom size, bounding sphere and box, the
+        body's bounding-volume node, inertia) and then `mj_setConst`, so the model equals a fresh compile.
+        """
+        objects = list(objects)
+        if [o.shape for o in objects] != [o.shape for o in self.objects]:
+            raise ValueError(f"restyle needs the shapes {[o.shape for o in self.objects]}, got {[o.shape for o in objects]}")
+        model = self.model
+        for index, obj in enumerate(objects):
+            geom, body = self.object_geoms[index], model.geom_bodyid[self.object_geoms[index]]
+            half_extents = object_half_extents(obj)
+            model.geom_size[geom] = object_geom_size(obj)
+            model.geom_rbound[geom] = np.linalg.norm(half_extents)
+            model.geom_aabb[geom] = [0.0, 0.0, 0.0, *half_extents]
+            model.bvh_aabb[model.body_bvhadr[body]] = [0.0, 0.0, 0.0, *half_extents]
+            model.body_inertia[body] = object_inertia(obj)
+            model.geom_rgba[geom] = COLORS[obj.color]
+            model.site_size[self.goal_sites[index], 0] = obj.half_size
+            model.site_rgba[self.goal_sites[index]] = (*COLORS[obj.color][:3], 0.35)
+        mujoco.mj_setConst(model, self.data)
+        self.objects = objects
 
     def _set_start_pose(self, data: mujoco.MjData) -> None:
         data.qpos[self.arm_qpos_addresses] = self.start_arm_qpos

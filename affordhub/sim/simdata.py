@@ -18,6 +18,7 @@ model trained on the data can be tested on scenes with unseen objects.
 from __future__ import annotations
 
 import argparse
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,7 +98,7 @@ def simulate_episode(
 ) -> SimulatedEpisode:
     """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
     from affordhub.sim.experts import CLOSE, OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
-    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, TableTopSim
+    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW
     from affordhub.sim.tasks import on_table, sample_free_positions
 
     pool = pool if pool is not None else object_pool()
@@ -105,76 +106,104 @@ def simulate_episode(
     behaviour = behaviours[int(rng.integers(len(behaviours)))]
     count = int(rng.integers(2, 5))
     chosen = rng.choice(len(pool), size=min(count, len(pool)), replace=False)
-    objects = [ObjectSpec(pool[i][0], pool[i][1], half_size=round(float(rng.uniform(0.017, 0.023)), 4)) for i in chosen]
+    drawn = [ObjectSpec(pool[i][0], pool[i][1], half_size=round(float(rng.uniform(0.017, 0.023)), 4)) for i in chosen]
+    # The first drawn object is acted on (for a stack: put on the second). Slots are ordered by shape so that
+    # scenes with the same shapes share one cached simulation.
+    order = sorted(range(len(drawn)), key=lambda i: SHAPES.index(drawn[i].shape))
+    objects = [drawn[i] for i in order]
+    target_index, other_index = order.index(0), order.index(1)
     xy = sample_free_positions(rng, len(objects), [])
     positions = np.array([on_table(p, obj) for p, obj in zip(xy, objects)])
     yaws = rng.uniform(-np.radians(20), np.radians(20), len(objects))
 
-    sim = TableTopSim(objects, max_render_size=(image_size, image_size))
-    try:
-        sim.reset(positions, yaws)
-        target = objects[0]
-        if behaviour == "push":
-            while True:
-                goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
-                if 0.08 <= np.linalg.norm(goal - xy[0]) <= 0.20:
-                    break
-            expert = PushExpert(sim, 0, goal)
-            task = f"push the {target.description}"
-        elif behaviour == "pick_place":
-            # Always put down and released: held up in the air, the object would be hidden under the hand.
-            goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
-            goal = np.array([*goal_xy, target.half_size])
-            expert = PickPlaceExpert(sim, 0, goal, release=True)
-            task = f"pick up the {target.description} and put it down elsewhere"
-        else:
-            goal = None
-            expert = StackExpert(sim, 0, 1)
-            task = f"stack the {target.description} on the {objects[1].description}"
-
-        frames, states, actions = [], [], []
-        succeeded_at = None
-        for step in range(MAX_STEPS):
-            frames.append(sim.render("overhead", image_size, image_size))
-            states.append([*sim.ee_position(), sim.gripper_opening()])
-            if succeeded_at is None:
-                action = expert.act()
-            else:  # done: rise so that the last frames show the result unoccluded
-                gripper = CLOSE if behaviour == "push" else OPEN
-                action = move_toward(sim, [*sim.ee_position()[:2], RETREAT_HEIGHT], gripper)
-            actions.append(action)
-            sim.step(action)
-            reason = sim.instability()
-            if reason:
-                raise UnstableEpisodeError(reason)
-            if succeeded_at is None and _behaviour_done(behaviour, sim, goal):
-                succeeded_at = step
-            if succeeded_at is not None and step - succeeded_at >= RETREAT_STEPS:
+    sim = _cached_sim(objects, image_size)
+    sim.reset(positions, yaws)
+    target = objects[target_index]
+    if behaviour == "push":
+        while True:
+            goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
+            if 0.08 <= np.linalg.norm(goal - xy[target_index]) <= 0.20:
                 break
-        metadata = {
-            "seed": int(seed),
-            "episode_index": int(index),
-            "behaviour": behaviour,
-            "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in objects],
-            "success": succeeded_at is not None,
-        }
-        return SimulatedEpisode(
-            frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
-            task=task, metadata=metadata,
-        )
-    finally:
-        sim.close()
+        expert = PushExpert(sim, target_index, goal)
+        task = f"push the {target.description}"
+    elif behaviour == "pick_place":
+        # Always put down and released: held up in the air, the object would be hidden under the hand.
+        goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
+        goal = np.array([*goal_xy, target.half_size])
+        expert = PickPlaceExpert(sim, target_index, goal, release=True)
+        task = f"pick up the {target.description} and put it down elsewhere"
+    else:
+        goal = None
+        expert = StackExpert(sim, target_index, other_index)
+        task = f"stack the {target.description} on the {objects[other_index].description}"
+
+    frames, states, actions = [], [], []
+    succeeded_at = None
+    for step in range(MAX_STEPS):
+        frames.append(sim.render("overhead", image_size, image_size))
+        states.append([*sim.ee_position(), sim.gripper_opening()])
+        if succeeded_at is None:
+            action = expert.act()
+        else:  # done: rise so that the last frames show the result unoccluded
+            gripper = CLOSE if behaviour == "push" else OPEN
+            action = move_toward(sim, [*sim.ee_position()[:2], RETREAT_HEIGHT], gripper)
+        actions.append(action)
+        sim.step(action)
+        reason = sim.instability()
+        if reason:
+            raise UnstableEpisodeError(reason)
+        if succeeded_at is None and _behaviour_done(behaviour, sim, goal, target_index, other_index):
+            succeeded_at = step
+        if succeeded_at is not None and step - succeeded_at >= RETREAT_STEPS:
+            break
+    metadata = {
+        "seed": int(seed),
+        "episode_index": int(index),
+        "behaviour": behaviour,
+        "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in objects],
+        "target_object": target_index,
+        "success": succeeded_at is not None,
+    }
+    return SimulatedEpisode(
+        frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
+        task=task, metadata=metadata,
+    )
 
 
-def _behaviour_done(behaviour: str, sim, goal: np.ndarray | None) -> bool:
+_SIM_CACHE: OrderedDict = OrderedDict()  # (shapes, image size) -> TableTopSim, per process
+SIM_CACHE_SIZE = 32  # all 31 shape multisets of 2-4 objects; ~10 MB each
+
+
+def _cached_sim(objects: list[ObjectSpec], image_size: int):
+    """A simulation with these objects: a cached one with the same shapes, restyled, else a new one.
+
+    `TableTopSim.restyle` leaves the model equal to a fresh compile (tests/test_simdata.py checks it), so an
+    episode does not depend on what ran before it in the process. Saves the ~0.1 s model + renderer build.
+    """
+    from affordhub.sim.scene import TableTopSim
+
+    key = (tuple(obj.shape for obj in objects), image_size)
+    sim = _SIM_CACHE.pop(key, None)
+    if sim is None:
+        sim = TableTopSim(objects, max_render_size=(image_size, image_size))
+    else:
+        sim.restyle(objects)
+    _SIM_CACHE[key] = sim
+    while len(_SIM_CACHE) > SIM_CACHE_SIZE:
+        _SIM_CACHE.popitem(last=False)[1].close()
+    return sim
+
+
+def _behaviour_done(behaviour: str, sim, goal: np.ndarray | None, target: int, other: int) -> bool:
     """Whether the scripted interaction is complete (pushes and placements tighter than the eval thresholds)."""
     from affordhub.sim.tasks import StackTask
 
+    position = sim.object_positions()[target]
     if behaviour == "push":
-        return bool(np.linalg.norm(sim.object_positions()[0, :2] - goal) < PUSH_DONE_DISTANCE)
+        return bool(np.linalg.norm(position[:2] - goal) < PUSH_DONE_DISTANCE)
     if behaviour == "pick_place":
-        return bool(np.linalg.norm(sim.object_positions()[0] - goal) < PLACE_DONE_DISTANCE and not sim.fingers_touch(0))
-    return StackTask().is_success(sim, None)
+        return bool(np.linalg.norm(position - goal) < PLACE_DONE_DISTANCE and not sim.fingers_touch(target))
+    return StackTask().is_stacked(sim, target, other)
 
 
 def generate(

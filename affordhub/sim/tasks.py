@@ -217,14 +217,19 @@ class StackTask(Task):
         return EpisodeConfig(positions, yaws, goal_positions, goal_yaws)
 
     def is_success(self, sim, config):
-        top, bottom = sim.object_positions()[:2]
-        top_obj, bottom_obj = sim.objects[:2]
+        return self.is_stacked(sim, 0, 1)
+
+    def is_stacked(self, sim: TableTopSim, top_index: int, bottom_index: int) -> bool:
+        """Whether object `top_index` rests, released, on object `bottom_index`, which is on the table."""
+        positions = sim.object_positions()
+        top, bottom = positions[top_index], positions[bottom_index]
+        top_obj, bottom_obj = sim.objects[top_index], sim.objects[bottom_index]
         gap = top[2] - bottom[2]
         return bool(
             np.linalg.norm(top[:2] - bottom[:2]) < self.xy_tolerance
             and abs(gap - (top_obj.half_size + bottom_obj.half_size)) < self.height_tolerance
             and abs(bottom[2] - bottom_obj.half_size) < self.height_tolerance
-            and not sim.fingers_touch(0)
+            and not sim.fingers_touch(top_index)
         )
 
     def instruction(self, objects):
