@@ -5,8 +5,9 @@ The object area is x in [0.42, 0.65], y in [-0.15, 0.15]; the arm reaches x in [
 y in [-0.25, 0.25], z in [0.012, 0.30] with the gripper pointing down.
 
 Cameras:
-- `overhead` (the policy camera, like the paper's): straight down from 1.2 m above (0.53, 0), fovy 20°,
-  which spans about 0.42 m so a 4 cm block covers about 6×6 px at 64×64. Image up = +x (away from the robot).
+- `overhead` (the policy camera, like the paper's): straight down from 1.2 m above (0.56, 0), fovy 22°,
+  which spans about 0.47 m so a 4 cm block covers about 6×6 px at 64×64. Image up = +x (away from the robot).
+  The arm starts retreated at `START_EE_POSITION`, nearly out of view.
 - `side`: a pitched camera looking back at the robot from the far side of the table, for videos.
 
 `TableTopSim` owns one compiled model, its data and renderers, and does the 10 Hz control step
