@@ -22,6 +22,7 @@ machine; extrapolated ones say so.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import torch
@@ -92,6 +93,8 @@ def gpt2_per_goal(config: PriorConfig, batch: int, decode_steps: int, repeats: i
     prefill_and_one = timed(lambda: generate(1), repeats)
     total = timed(lambda: generate(decode_steps + 1), repeats)
     step = (total - prefill_and_one) / decode_steps
+    if step <= 0:  # the longer run was not slower: timing noise (a loaded machine); no figure rather than a wrong one
+        return float("nan")
     return (prefill_and_one + (n - 1) * step) / batch
 
 
@@ -121,7 +124,12 @@ def main() -> None:
                                          for _ in range(args.repeats))
             recompute = recompute_per_goal(prior, batch, generator)
             peer = gpt2_per_goal(prior_config, batch, args.decode_steps, args.repeats)
-            peer_text = f"{peer:22.3f} {peer / cached:8.2f}x" if peer is not None else f"{'skipped':>22} {'-':>9}"
+            if peer is None:
+                peer_text = f"{'skipped':>22} {'-':>9}"
+            elif math.isnan(peer):
+                peer_text = f"{'noisy, rerun':>22} {'-':>9}"
+            else:
+                peer_text = f"{peer:22.3f} {peer / cached:8.2f}x"
             print(f"{preset:7} {batch:5d} {cached:14.3f} {recompute:17.3f} {recompute / cached:8.1f}x "
                   f"{peer_text} {cache_bytes / 2**20:13.1f}", flush=True)
     try:
