@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-TEMPLATE = Path(__file__).resolve().parents[1] / "model_cards" / "dataset_card.md"
+from model_cards import read_template
 
 
 def size_category(num_frames: int) -> str:
@@ -35,7 +35,7 @@ def write_dataset_card(root: Path, report) -> Path:
     first = classes[0] if classes else None
     card = DatasetCard.from_template(
         card_data,
-        template_path=str(TEMPLATE),
+        template_str=read_template("dataset_card.md"),
         pretty_name=card_data.pretty_name,
         source_name=report.source,
         source_description=" ".join(cls.description for cls in classes),

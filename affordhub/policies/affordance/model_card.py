@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 from huggingface_hub import ModelCard, ModelCardData
 
+from model_cards import read_template
+
 HUB_REPO_ID = re.compile(r"^[\w.-]+/[\w.-]+$")
-TEMPLATE_PATH = Path(__file__).resolve().parents[3] / "model_cards" / "policy_card.md"
 
 
 def render_model_card(config, training_metadata: dict) -> ModelCard:
@@ -30,7 +30,7 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         model_name=f"affordance-{config.preset}",
     )
     widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims]
-    template = TEMPLATE_PATH.read_text(encoding="utf-8")
+    template = read_template("policy_card.md")
     return ModelCard.from_template(
         card_data,
         template_str=template,
