@@ -28,17 +28,18 @@ class DemoSizes:
     sim_episodes: int
     sample_clips: int
     vqvae_steps: int
+    vqvae_batch_size: int
     prior_steps: int
-    batch_size: int
+    prior_batch_size: int
     num_goals: int
     eval_episodes: int
     videos: int
 
 
-FULL = DemoSizes(sim_episodes=300, sample_clips=4, vqvae_steps=3000, prior_steps=3000, batch_size=32,
-                 num_goals=8, eval_episodes=10, videos=2)
-QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, prior_steps=30, batch_size=8,
-                  num_goals=4, eval_episodes=1, videos=1)
+FULL = DemoSizes(sim_episodes=300, sample_clips=4, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=900,
+                 prior_batch_size=32, num_goals=8, eval_episodes=10, videos=2)
+QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_size=8, prior_steps=30,
+                  prior_batch_size=8, num_goals=4, eval_episodes=1, videos=1)
 
 
 class DemoError(Exception):
@@ -90,8 +91,9 @@ def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
     from affordhub.sim.simdata import generate
 
     root = out / "data" / "sim"
+    # Lossless frames: at 64x64, AV1's artefacts are as large as the blocks the model has to learn.
     report = generate(root, episodes=sizes.sim_episodes, seed=seed, exclude_eval_objects=True, workers=workers,
-                      resume=root.exists())
+                      resume=root.exists(), image_format="png")
     print(f"  {report.episodes_written} simulated episodes, {report.frames_written} frames -> {root}")
     return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
 
@@ -143,13 +145,21 @@ def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
     return roots, weights
 
 
+def _pair_options(weights: list[float]) -> dict[str, Any]:
+    """Training pairs: any frame of an episode as the current image, its last frame (the scene after the
+    interaction, the arm back out of view) as the goal, which is also what the evaluation goal images show."""
+    from affordhub.data import PairGap
+
+    return {"weights": weights, "gap": PairGap.last()}
+
+
 def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
     from affordhub.training import train_vqvae
 
     roots, weights = _training_mix(state)
     run = out / "runs" / "vqvae"
     result = train_vqvae(roots, out_dir=run, preset="small", steps=sizes.vqvae_steps, seed=seed,
-                         batch_size=sizes.batch_size, resume=run.exists(), dataset_kwargs={"weights": weights})
+                         batch_size=sizes.vqvae_batch_size, resume=run.exists(), dataset_kwargs=_pair_options(weights))
     _print_metrics("VQ-VAE", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 
@@ -160,8 +170,8 @@ def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     roots, weights = _training_mix(state)
     run = out / "runs" / "prior"
     result = train_prior(state.stages["vqvae"]["run"], roots, out_dir=run, preset="small", steps=sizes.prior_steps,
-                         seed=seed, batch_size=sizes.batch_size, resume=run.exists(),
-                         dataset_kwargs={"weights": weights})
+                         seed=seed, batch_size=sizes.prior_batch_size, resume=run.exists(),
+                         dataset_kwargs=_pair_options(weights))
     _print_metrics("prior", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 

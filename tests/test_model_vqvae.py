@@ -12,7 +12,7 @@ def tiny_config(**kw):
 
 
 def test_shapes_for_presets_and_128px():
-    for config, latent in [(AffordanceConfig.from_preset("small", device="cpu"), 16),
+    for config, latent in [(AffordanceConfig.from_preset("small", device="cpu"), 8),
                            (AffordanceConfig.from_preset("paper", device="cpu"), 32),
                            (AffordanceConfig.from_preset("small", device="cpu", image_size=128, vq_num_downsamples=3), 16)]:
         model = VQVAE(config).eval()

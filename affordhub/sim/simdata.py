@@ -24,12 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from affordhub.sim.scene import COLORS, SHAPES, ObjectSpec
+from affordhub.sim.scene import COLORS, SHAPES, START_EE_POSITION, ObjectSpec
 
 BEHAVIOURS = ("push", "pick_place", "stack")
-MAX_STEPS = 60
-RETREAT_STEPS = 4
-RETREAT_HEIGHT = 0.15
+MAX_STEPS = 72
+RETREAT_MAX_STEPS = 12
+RETREAT_DONE_DISTANCE = 0.03
 PUSH_DONE_DISTANCE = 0.02  # closer than the push task's 5 cm, so the data shows completed pushes
 PLACE_DONE_DISTANCE = 0.012
 
@@ -137,6 +137,7 @@ def simulate_episode(
         expert = StackExpert(sim, target_index, other_index)
         task = f"stack the {target.description} on the {objects[other_index].description}"
 
+    retreat_gripper = CLOSE if behaviour == "push" else OPEN
     frames, states, actions = [], [], []
     succeeded_at = None
     for step in range(MAX_STEPS):
@@ -144,9 +145,8 @@ def simulate_episode(
         states.append([*sim.ee_position(), sim.gripper_opening()])
         if succeeded_at is None:
             action = expert.act()
-        else:  # done: rise so that the last frames show the result unoccluded
-            gripper = CLOSE if behaviour == "push" else OPEN
-            action = move_toward(sim, [*sim.ee_position()[:2], RETREAT_HEIGHT], gripper)
+        else:  # done: go back to the start pose, out of view, so the last frame shows the result unoccluded
+            action = move_toward(sim, START_EE_POSITION, retreat_gripper)
         actions.append(action)
         sim.step(action)
         reason = sim.instability()
@@ -154,7 +154,11 @@ def simulate_episode(
             raise UnstableEpisodeError(reason)
         if succeeded_at is None and _behaviour_done(behaviour, sim, goal, target_index, other_index):
             succeeded_at = step
-        if succeeded_at is not None and step - succeeded_at >= RETREAT_STEPS:
+        if succeeded_at is not None and (step - succeeded_at >= RETREAT_MAX_STEPS or np.linalg.norm(
+                sim.ee_position() - START_EE_POSITION) < RETREAT_DONE_DISTANCE):
+            frames.append(sim.render("overhead", image_size, image_size))
+            states.append([*sim.ee_position(), sim.gripper_opening()])
+            actions.append(np.array([0.0, 0.0, 0.0, retreat_gripper], np.float32))  # the last frame: hold still
             break
     metadata = {
         "seed": int(seed),

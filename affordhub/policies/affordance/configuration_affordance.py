@@ -37,10 +37,11 @@ PRESETS: dict[str, dict] = {
         action_code_channels=1,
         action_hidden_dims=[256, 64],
     ),
-    # 64x64 -> 16x16 codes (cond + goal = 512 tokens), codebook 512 x 64, 4-layer width-256 prior.
+    # 64x64 -> 8x8 codes (cond + goal = 128 tokens), codebook 512 x 64, 4-layer width-128 prior: sized so that
+    # `affordhub demo` trains both stages on a 2-core CPU in about 10 minutes (measured in README.md).
     "small": dict(
         image_size=64,
-        vq_num_downsamples=2,
+        vq_num_downsamples=3,
         vq_hidden_channels=64,
         vq_res_channels=32,
         vq_num_res_blocks=2,
@@ -48,12 +49,12 @@ PRESETS: dict[str, dict] = {
         codebook_dim=64,
         prior_n_layer=4,
         prior_n_head=4,
-        prior_n_embd=256,
-        prior_ffn_dim=1024,
+        prior_n_embd=128,
+        prior_ffn_dim=512,
         vqvae_lr=1e-3,
-        prior_lr=5e-4,
+        prior_lr=1e-3,
         batch_size=16,
-        action_code_channels=4,
+        action_code_channels=16,
         action_hidden_dims=[256, 64],
     ),
 }
@@ -76,7 +77,7 @@ class AffordanceConfig(PreTrainedConfig):
         dead_code_threshold: codes whose EMA usage count falls below this are restarted from encoder outputs.
         prior_*: decoder-only Transformer over [current codes ; goal codes] in raster order.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
-            MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 16x16 x 4 (small) the MLP input is 2048 wide.
+            MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
         action_dim: size of the action (paper: delta xyz + gripper = 4).
     """
