@@ -4,7 +4,7 @@ Stages (each writes under OUT and records itself in OUT/demo_state.json when it 
 1. simdata   — scripted MuJoCo interactions with randomized objects, the evaluation scenes' objects held out.
 2. convert   — tiny sample clips in each real source format (SSv2 webm, VAL .npy, CoStar .h5f), converted.
 3. vqvae     — the `small` preset VQ-VAE on the simulated frames (+ the converted samples).
-4. prior     — the `small` preset Transformer prior; ends with the complete policy folder.
+4. prior     — the `small` preset Transformer prior on the simulated pairs; ends with the complete policy folder.
 5. goals     — reload the policy with `from_pretrained`, imagine 8 goals for evaluation scenes with unseen objects.
 6. eval      — the scripted expert and a random policy on push / pick_place / stack as reference rows.
 
@@ -36,7 +36,7 @@ class DemoSizes:
     videos: int
 
 
-FULL = DemoSizes(sim_episodes=300, sample_clips=4, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=900,
+FULL = DemoSizes(sim_episodes=400, sample_clips=4, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600,
                  prior_batch_size=32, num_goals=8, eval_episodes=10, videos=2)
 QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_size=8, prior_steps=30,
                   prior_batch_size=8, num_goals=4, eval_episodes=1, videos=1)
@@ -84,7 +84,7 @@ def run_stage(state: DemoState, name: str, title: str, fn: Callable[[], dict[str
 
 GRID_SCALE = 3  # 64x64 cells are hard to see; goals.png shows them 3x, nearest-neighbour
 SAMPLE_SOURCES = ("ssv2", "berkeley", "costar")
-SAMPLE_MIX_WEIGHT = 0.05  # each converted sample source's share of the training pairs; the rest is simdata
+SAMPLE_MIX_WEIGHT = 0.05  # each converted sample source's share of the VQ-VAE's training pairs; the rest is simdata
 
 
 def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
@@ -134,7 +134,7 @@ def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
 
 
 def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
-    """Dataset roots and mixing weights: mostly simulated data, a small share of each converted sample source."""
+    """The VQ-VAE's dataset roots and mixing weights: mostly simulated data, a small share of each sample source."""
     roots = [state.stages["simdata"]["root"]]
     weights = [1.0]
     for entry in state.stages["convert"]["datasets"].values():
@@ -145,12 +145,13 @@ def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
     return roots, weights
 
 
-def _pair_options(weights: list[float]) -> dict[str, Any]:
+def _pair_options(weights: list[float] | None) -> dict[str, Any]:
     """Training pairs: any frame of an episode as the current image, its last frame (the scene after the
-    interaction, the arm back out of view) as the goal, which is also what the evaluation goal images show."""
+    interaction, the arm back out of view) as the goal, which is also what the evaluation goal images show;
+    mirrored left-right half of the time, which doubles the scenes the few hundred episodes show."""
     from affordhub.data import PairGap
 
-    return {"weights": weights, "gap": PairGap.last()}
+    return {"weights": weights, "gap": PairGap.last(), "hflip": True}
 
 
 def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
@@ -167,11 +168,13 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
 def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
     from affordhub.training import train_prior
 
-    roots, weights = _training_mix(state)
+    # Simulated pairs only: the dozen converted sample clips would take 15% of the prior's budget and be memorised
+    # (measured: goals kept the input's objects less often with them mixed in).
+    roots = [state.stages["simdata"]["root"]]
     run = out / "runs" / "prior"
     result = train_prior(state.stages["vqvae"]["run"], roots, out_dir=run, preset="small", steps=sizes.prior_steps,
                          seed=seed, batch_size=sizes.prior_batch_size, resume=run.exists(),
-                         dataset_kwargs=_pair_options(weights))
+                         dataset_kwargs=_pair_options(None))
     _print_metrics("prior", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 

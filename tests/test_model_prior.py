@@ -65,3 +65,41 @@ def test_loss_covers_goal_codes_only():
     logits = prior(torch.cat([current, goal], 1)[:, :-1])[:, TINY.num_codes - 1 :]
     expected = torch.nn.functional.cross_entropy(logits.reshape(-1, TINY.vocab_size), goal.reshape(-1))
     torch.testing.assert_close(prior.loss(current, goal), expected)
+
+
+COPY = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128, copy_current=True)
+
+
+def test_copy_path_keeps_the_cache_exact_and_returns_log_probabilities():
+    torch.manual_seed(0)
+    prior = AffordancePrior(COPY).eval()
+    tokens = torch.randint(0, COPY.vocab_size, (3, 2 * COPY.num_codes - 1))
+    full = prior(tokens)
+    goal_part = full[:, COPY.num_codes - 1:]
+    torch.testing.assert_close(goal_part.exp().sum(-1), torch.ones(goal_part.shape[:2]))
+    for chunks in ([COPY.num_codes, *[1] * (COPY.num_codes - 1)], [5, 15, 11]):
+        cache = KVCache(COPY, 3, tokens.shape[1], "cpu", torch.float32)
+        pieces, start = [], 0
+        for size in chunks:
+            pieces.append(prior(tokens[:, start:start + size], cache))
+            start += size
+        torch.testing.assert_close(torch.cat(pieces, 1), full, atol=1e-5, rtol=1e-5)
+
+
+def test_an_open_copy_gate_reproduces_the_current_codes_and_a_closed_one_ignores_them():
+    torch.manual_seed(0)
+    prior = AffordancePrior(COPY).eval()
+    current = torch.randint(0, COPY.vocab_size, (2, COPY.num_codes))
+    with torch.no_grad():
+        prior.copy_gate.weight.zero_()
+        prior.copy_gate.bias.fill_(30.0)  # gate ~ 1: every goal cell copies its current cell
+    goals = prior.sample(current, num_samples=4, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(goals, current[:, None].expand_as(goals))
+    with torch.no_grad():
+        prior.copy_gate.bias.fill_(-30.0)  # gate ~ 0: the Transformer's own distribution
+        prior.aligned_embedding.weight.zero_()
+        plain = AffordancePrior(TINY).eval()
+        plain.load_state_dict({k: v for k, v in prior.state_dict().items() if not k.startswith(("copy_gate", "aligned"))})
+    sequence = torch.cat([current, torch.randint(0, COPY.vocab_size, (2, COPY.num_codes - 1))], 1)
+    torch.testing.assert_close(prior(sequence)[:, COPY.num_codes - 1:],
+                               plain(sequence)[:, COPY.num_codes - 1:].log_softmax(-1), atol=1e-5, rtol=1e-5)

@@ -147,3 +147,20 @@ def test_two_frame_decoding_matches_the_episode_cache(clips, name):
     for index in (0, len(cached) // 2, len(cached) - 1):
         for key in ("observation.image", "observation.goal_image"):
             torch.testing.assert_close(cached[index][key], direct[index][key], atol=0, rtol=0)
+
+
+def test_hflip_mirrors_both_frames_of_a_pair_together(clips):
+    plain = FramePairDataset([clips / "video"], gap=PairGap.last())
+    flipping = FramePairDataset([clips / "video"], gap=PairGap.last(), hflip=True)
+    flags = []
+    for index in range(len(plain)):
+        torch.manual_seed(index)
+        expected = plain[index]
+        torch.manual_seed(index)
+        item = flipping[index]
+        flags.append(item["hflip"])
+        assert not expected["hflip"]
+        for key in ("observation.image", "observation.goal_image"):
+            want = expected[key].flip(-1) if item["hflip"] else expected[key]
+            torch.testing.assert_close(item[key], want)
+    assert any(flags) and not all(flags)  # about half of the pairs are mirrored (18 pairs here)

@@ -114,9 +114,22 @@ def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys
     assert "policy folder:" in capsys.readouterr().out and (out / "policy" / "model.safetensors").exists()
     assert cli_main(args) == 2  # the run exists and --resume was not given
     assert "already holds a run" in capsys.readouterr().err
+    assert cli_main([*args[:9], str(tmp_path / "cli_last"), "--image-size", "32", "--last-frame-goal", "--hflip",
+                     "--no-progress"]) == 0
+    assert (tmp_path / "cli_last" / "policy" / "model.safetensors").exists()
+    assert cli_main(args) == 2
+    assert "already holds a run" in capsys.readouterr().err
     assert cli_main(["train", "prior", "--vqvae", str(tmp_path / "missing"), "--dataset", str(squares),
                      "--steps", "2", "--out", str(tmp_path / "p")]) == 2
     assert "missing" in capsys.readouterr().err
     assert cli_main(["train", "vqvae", "--dataset", str(tmp_path / "nodata"), "--steps", "2",
                      "--out", str(tmp_path / "q")]) == 2
     assert "nodata" in capsys.readouterr().err
+
+
+def test_augmentation_applies_to_training_pairs_only(squares):
+    from affordhub.training.loop import _pair_dataset
+
+    kwargs = {**DATA, "hflip": True}
+    assert _pair_dataset([squares], "train", 0, 32, kwargs).hflip
+    assert not _pair_dataset([squares], "holdout", 0, 32, kwargs).hflip

@@ -28,6 +28,9 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--holdout-fraction", type=float, default=0.1, help="fraction of episodes held out")
     parser.add_argument("--min-gap", type=float, default=1.0, help="goal at least this many seconds after the frame")
     parser.add_argument("--max-gap", type=float, help="goal at most this many seconds after the frame (default: episode end)")
+    parser.add_argument("--last-frame-goal", action="store_true",
+                        help="goal = the episode's last frame for every earlier frame (instead of --min-gap/--max-gap)")
+    parser.add_argument("--hflip", action="store_true", help="mirror training pairs left-right with probability 1/2")
     parser.add_argument("--num-workers", type=int, default=0, help="data loader workers")
     parser.add_argument("--image-size", type=int, help="override the preset's image size (e.g. 128)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -54,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
 
     overrides = {"image_size": args.image_size} if args.image_size else {}
     try:
-        dataset_kwargs = {"gap": PairGap.seconds(args.min_gap, args.max_gap), "weights": args.weights,
-                          "holdout_fraction": args.holdout_fraction}
+        gap = PairGap.last() if args.last_frame_goal else PairGap.seconds(args.min_gap, args.max_gap)
+        dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
+                          "hflip": args.hflip}
         common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
                       batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
                       config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,

@@ -97,10 +97,12 @@ class FramePairDataset(torch.utils.data.Dataset):
     """(current, goal) pairs over one or more converted LeRobot datasets.
 
     Item i -> {"observation.image": float32 (3, H, W) in [0, 1] (o_c), "observation.goal_image": same (o_g),
-    "episode_index", "dataset_index", "frame_index", "goal_frame_index": int, "task": str}.
+    "episode_index", "dataset_index", "frame_index", "goal_frame_index": int, "hflip": bool, "task": str}.
     Items are the current frames that have a valid goal under `gap`; episodes too short for it are
     left out (`num_excluded_episodes`). `split` holds out whole episodes: `holdout_fraction` of each
     dataset's episodes, chosen by a permutation seeded with (`seed`, dataset index).
+    `hflip` mirrors both frames of a pair left-right with probability 1/2 (torch's RNG), an augmentation
+    that doubles the scenes a small dataset shows; the item's "hflip" entry says whether it was applied.
     """
 
     def __init__(
@@ -114,6 +116,7 @@ class FramePairDataset(torch.utils.data.Dataset):
         seed: int = 0,
         image_size: int | None = None,
         cache_bytes: int = 2 << 30,
+        hflip: bool = False,
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -132,6 +135,7 @@ class FramePairDataset(torch.utils.data.Dataset):
         self.split = split
         self.weights = list(weights) if weights is not None else None
         self.seed = seed
+        self.hflip = hflip
         self.sources: list[_Source] = []
         for root in roots:
             root = Path(root)
@@ -235,6 +239,9 @@ class FramePairDataset(torch.utils.data.Dataset):
         else:
             current, target = self._decode_frames(source, e, [t, goal])
         current_image, goal_image = self._to_float(current), self._to_float(target)
+        flipped = self.hflip and bool(torch.rand(()) < 0.5)
+        if flipped:
+            current_image, goal_image = current_image.flip(-1), goal_image.flip(-1)
         return {
             IMAGE_KEY: current_image,
             GOAL_KEY: goal_image,
@@ -242,6 +249,7 @@ class FramePairDataset(torch.utils.data.Dataset):
             "dataset_index": d,
             "frame_index": t,
             "goal_frame_index": goal,
+            "hflip": flipped,
             "task": source.episode_task[e],
         }
 

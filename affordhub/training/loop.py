@@ -129,6 +129,8 @@ class SeededItems(Dataset):
 def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size: int, dataset_kwargs: dict):
     from affordhub.data import FramePairDataset
 
+    if split != "train":  # augmentation is for training; held-out metrics are measured on the frames as they are
+        dataset_kwargs = {k: v for k, v in dataset_kwargs.items() if k != "hflip"}
     try:
         return FramePairDataset([str(r) for r in roots], split=split, seed=seed, image_size=image_size,
                                 **dataset_kwargs)

@@ -31,6 +31,7 @@ PRESETS: dict[str, dict] = {
         prior_n_head=4,
         prior_n_embd=512,
         prior_ffn_dim=2048,
+        prior_copy_current=False,
         vqvae_lr=5e-4,
         prior_lr=2e-4,
         batch_size=32,
@@ -51,6 +52,7 @@ PRESETS: dict[str, dict] = {
         prior_n_head=4,
         prior_n_embd=128,
         prior_ffn_dim=512,
+        prior_copy_current=True,
         vqvae_lr=1e-3,
         prior_lr=1e-3,
         batch_size=16,
@@ -76,6 +78,8 @@ class AffordanceConfig(PreTrainedConfig):
         commitment_beta: weight of the commitment term ||E(o) - sg[e]||^2.
         dead_code_threshold: codes whose EMA usage count falls below this are restarted from encoder outputs.
         prior_*: decoder-only Transformer over [current codes ; goal codes] in raster order.
+        prior_copy_current: the prior's gated copy of the current code of each goal cell (see `prior.py`); not in
+            the paper, which trains on far more scenes. On in `small`, where it is what makes goals keep the scene.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -103,6 +107,7 @@ class AffordanceConfig(PreTrainedConfig):
     prior_n_embd: int = 256
     prior_ffn_dim: int = 1024
     prior_dropout: float = 0.0
+    prior_copy_current: bool = False
 
     action_code_channels: int = 4
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])

@@ -5,6 +5,12 @@ token embedding, an embedding of its spatial position (shared by the two images,
 current image" is easy to attend to) and a segment embedding (current or goal). The loss covers the goal codes
 only. Sampling prefills the current codes once, then decodes the goal codes one at a time from a preallocated
 key/value cache; `num_samples` goals per image are drawn as one batch.
+
+Optional copy path (`copy_current`, off in the paper preset): most of a goal image is the current image, cell for
+cell. With it, the input that predicts goal cell i also gets an embedding of the current code at cell i, and the
+output distribution is a mixture, gated per cell, of the Transformer's distribution and a point mass on that current
+code (a pointer-generator copy). The model then only has to learn where the scene changes and into what; without
+it, a small prior trained on a few hundred scenes memorises their goal frames before it learns to keep the scene.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+COPY_GATE_INIT = 2.0  # initial logit of the copy gate
+
 
 @dataclass
 class PriorConfig:
@@ -26,26 +34,31 @@ class PriorConfig:
     n_embd: int
     ffn_dim: int
     dropout: float = 0.0
+    copy_current: bool = False  # the copy path of the module docstring
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
         """The prior's part of an `AffordanceConfig`."""
         return cls(config.codebook_size, config.num_codes, config.prior_n_layer, config.prior_n_head,
-                   config.prior_n_embd, config.prior_ffn_dim, config.prior_dropout)
+                   config.prior_n_embd, config.prior_ffn_dim, config.prior_dropout, config.prior_copy_current)
 
 
 class KVCache:
-    """Preallocated keys/values for every layer: (n_layer, 2, B, n_head, max_len, head_dim)."""
+    """Preallocated keys/values for every layer: (n_layer, 2, B, n_head, max_len, head_dim).
+
+    It also keeps the tokens fed so far (B, max_len), which the copy path reads the current codes from.
+    """
 
     def __init__(self, config: PriorConfig, batch_size: int, max_len: int, device, dtype):
         head_dim = config.n_embd // config.n_head
         self.data = torch.empty(config.n_layer, 2, batch_size, config.n_head, max_len, head_dim,
                                 device=device, dtype=dtype)
+        self.tokens = torch.empty(batch_size, max_len, dtype=torch.long, device=device)
         self.length = 0  # number of positions filled so far
 
     def nbytes(self) -> int:
         """Memory held by the cache."""
-        return self.data.numel() * self.data.element_size()
+        return self.data.numel() * self.data.element_size() + self.tokens.numel() * self.tokens.element_size()
 
 
 class CausalSelfAttention(nn.Module):
@@ -120,6 +133,9 @@ class AffordancePrior(nn.Module):
         self.token_embedding = nn.Embedding(config.vocab_size, config.n_embd)
         self.position_embedding = nn.Embedding(config.num_codes, config.n_embd)
         self.segment_embedding = nn.Embedding(2, config.n_embd)
+        if config.copy_current:
+            self.aligned_embedding = nn.Embedding(config.vocab_size, config.n_embd)  # current code of the cell predicted
+            self.copy_gate = nn.Linear(config.n_embd, 1)  # logit of "copy the current code" per goal cell
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -128,6 +144,8 @@ class AffordancePrior(nn.Module):
         for name, parameter in self.named_parameters():
             if name.endswith("proj.weight"):  # GPT-2 scaled init of residual projections
                 nn.init.normal_(parameter, mean=0.0, std=0.02 / math.sqrt(2 * config.n_layer))
+        if config.copy_current:  # start out copying (gate ~0.88): a goal looks like its scene far more than not
+            nn.init.constant_(self.copy_gate.bias, COPY_GATE_INIT)
 
     @staticmethod
     def _init_weights(module: nn.Module) -> None:
@@ -141,26 +159,47 @@ class AffordancePrior(nn.Module):
         return 2 * self.config.num_codes
 
     def forward(self, tokens: torch.Tensor, cache: KVCache | None = None) -> torch.Tensor:
-        """Logits (B, T, vocab) for `tokens` (B, T) of the flattened [current ; goal] sequence.
+        """Logits (B, T, vocab) for the next token after each of `tokens` (B, T) of the [current ; goal] sequence.
 
-        With a cache, `tokens` continue the sequence at position `cache.length` and the cache advances.
+        With a cache, `tokens` continue the sequence at position `cache.length` and the cache advances. With the
+        copy path the logits are normalised log-probabilities (softmax, sampling and cross-entropy are unchanged).
         """
         start = cache.length if cache is not None else 0
         t = tokens.shape[1]
         if start + t > self.sequence_length:
             raise ValueError(f"sequence of {start + t} tokens exceeds the prior's {self.sequence_length}")
+        sequence = tokens
+        if cache is not None:
+            cache.tokens[:, start:start + t] = tokens
+            sequence = cache.tokens[:, :start + t]
+        n = self.config.num_codes
         positions = torch.arange(start, start + t, device=tokens.device)
-        x = (
-            self.token_embedding(tokens)
-            + self.position_embedding(positions % self.config.num_codes)
-            + self.segment_embedding(positions // self.config.num_codes)
-        )
+        x = self.token_embedding(tokens) + self.position_embedding(positions % n) + self.segment_embedding(positions // n)
+        # position j predicts token j + 1, which is goal cell j + 1 - n from position n - 1 on
+        goal_cells = positions[positions >= n - 1] + 1 - n
+        predicts_goal = slice(t - len(goal_cells), t)
+        if self.config.copy_current and len(goal_cells):
+            current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
+            x = torch.cat([x[:, :predicts_goal.start], x[:, predicts_goal] + self.aligned_embedding(current)], 1)
         x = self.drop(x)
         for layer, block in enumerate(self.blocks):
             x = block(x, cache.data[layer] if cache is not None else None, start)
         if cache is not None:
             cache.length = start + t
-        return self.head(self.ln_f(x))
+        h = self.ln_f(x)
+        logits = self.head(h)
+        if not self.config.copy_current or not len(goal_cells):
+            return logits
+        return torch.cat([logits[:, :predicts_goal.start].float(),
+                          self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current)], 1)
+
+    def _mix_copy(self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """log((1 - g) softmax(logits) + g onehot(current)), g = sigmoid(copy_gate(hidden)), in float32."""
+        gate = self.copy_gate(hidden).float()  # (B, T, 1)
+        log_probs = torch.log_softmax(logits.float(), -1) + F.logsigmoid(-gate)
+        index = current.unsqueeze(-1)
+        copied = torch.logaddexp(log_probs.gather(-1, index), F.logsigmoid(gate))
+        return log_probs.scatter(-1, index, copied)
 
     def loss(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
         """Mean cross-entropy (nats per code) of the goal codes given the current codes; both (B, num_codes)."""
