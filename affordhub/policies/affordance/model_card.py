@@ -47,6 +47,8 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         prior_n_head=config.prior_n_head,
         prior_n_embd=config.prior_n_embd,
         prior_ffn_dim=config.prior_ffn_dim,
+        copy_note=(", with a gated copy of each cell's current code (not in the paper; see affordhub's docs/model.md)"
+                   if config.prior_copy_current else ""),
         action_widths=" -> ".join(str(w) for w in widths),
         action_dim=config.action_dim,
         action_status="trained" if config.stage == "action" else "untrained: trained by the exploration stage",
