@@ -63,6 +63,17 @@ def toy(count=7, delay=0.0, cls=ToySource):
 OPTIONS = dict(progress=False, size=16, image_format="png", items_per_part=3)
 
 
+def start_toy_conversion(out, options, delay):
+    """A conversion of 7 ToySource items into `out` in a child process (to be SIGKILLed by the test)."""
+    script = (
+        "import argparse, sys; from test_builders_writer import ToySource;"
+        "from dataset_builders.writer import ConvertOptions, convert;"
+        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay={delay})), sys.argv[1], ConvertOptions(**{options!r}))"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("reference") / "toy"
@@ -135,13 +146,7 @@ def test_crash_at_each_commit_point_then_resume_is_exact(reference, tmp_path, mo
 
 def test_sigkill_mid_conversion_then_resume_is_exact(reference, tmp_path):
     out = tmp_path / "toy"
-    script = (
-        "import argparse, sys; from test_builders_writer import ToySource;"
-        "from dataset_builders.writer import ConvertOptions, convert;"
-        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay=0.4)), sys.argv[1], ConvertOptions(**{OPTIONS!r}))"
-    )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
-    process = subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
+    process = start_toy_conversion(out, OPTIONS, delay=0.4)
     second_part = out / WORK_DIR / "parts" / "part-00001.tmp"  # parts of 3 items, 0.4 s each
     deadline = time.time() + 120
     while not second_part.exists() and process.poll() is None and time.time() < deadline:
@@ -251,13 +256,7 @@ def test_sigkill_with_workers_then_resume_is_exact(reference, tmp_path):
     and hold their part's lock until then, so the resumed run never races them."""
     out = tmp_path / "toy"
     options = {**OPTIONS, "items_per_part": 2, "workers": 2}
-    script = (
-        "import argparse, sys; from test_builders_writer import ToySource;"
-        "from dataset_builders.writer import ConvertOptions, convert;"
-        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay=0.5)), sys.argv[1], ConvertOptions(**{options!r}))"
-    )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
-    process = subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
+    process = start_toy_conversion(out, options, delay=0.5)
     first_done = out / WORK_DIR / "parts" / "part-00000"
     deadline = time.time() + 300
     while not first_done.exists() and process.poll() is None and time.time() < deadline:
