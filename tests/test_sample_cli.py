@@ -52,5 +52,5 @@ def test_sample_errors_are_one_line(model_dir, scene, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "not_an_image.png: cannot read the image" in err and "Traceback" not in err
     assert cli_main(["sample", "--model", str(tmp_path / "nothing"), "--image", str(scene), "--out", str(tmp_path / "o.png")]) == 2
-    assert "nothing: no such policy folder" in capsys.readouterr().err
+    assert "nothing: no such goal model folder" in capsys.readouterr().err
     assert not (tmp_path / "o.png").exists()

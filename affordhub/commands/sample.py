@@ -1,8 +1,10 @@
-"""`affordhub sample`: imagine goal images for a scene with a trained affordance policy.
+"""`affordhub sample`: imagine goal images for a scene with a trained goal model.
 
     affordhub sample --model RUN2/policy --image scene.png --num 8 --seed 0 --out goals.png [--individual DIR]
 
-The grid shows the input first, then the goals. The image is resized to the model's input size.
+`--model` is any goal sampler `affordhub.goals.load_goal_sampler` loads: the affordance policy, or the CVAE /
+Pix2Pix baselines (`affordhub train cvae|pix2pix`). The grid shows the input first, then the goals. The image
+is resized to the model's input size. `--top-k` / `--top-p` apply to the affordance policy only.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ def register(subparsers) -> None:
     """Add `affordhub sample`."""
     parser = subparsers.add_parser("sample", help="sample goal images for a scene", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", required=True, help="policy folder or Hub repo id (HF cache used offline)")
+    parser.add_argument("--model", required=True,
+                        help="goal model folder or Hub repo id (affordance policy, cvae, pix2pix; HF cache used offline)")
     parser.add_argument("--image", required=True, help="scene image (PNG/JPEG)")
     parser.add_argument("--num", type=int, default=8, help="number of goals (default: 8)")
     parser.add_argument("--seed", type=int, default=0)
@@ -51,21 +54,26 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from affordhub.goals import load_goal_sampler
     from affordhub.policies.affordance import AffordancePolicy
-    from affordhub.policies.affordance.modeling_affordance import CheckpointError
     from affordhub.training.images import save_image_grid, to_uint8
 
     try:
         if args.num < 1:
             raise ValueError(f"--num must be >= 1, got {args.num}")
-        policy = AffordancePolicy.from_pretrained(args.model, revision=args.revision)
-        image = _load_image(Path(args.image), policy.config.image_size)
+        sampler = load_goal_sampler(args.model, revision=args.revision)
+        truncation = {"top_k": args.top_k, "top_p": args.top_p}
+        if not isinstance(sampler, AffordancePolicy):
+            if any(value is not None for value in truncation.values()):
+                raise ValueError(f"--top-k/--top-p apply to the affordance policy only; {args.model} is not one")
+            truncation = {}
+        image = _load_image(Path(args.image), sampler.image_size)
         started = time.perf_counter()
-        generator = torch.Generator(policy.device).manual_seed(args.seed)
-        goals = policy.sample_goals(image, num_samples=args.num, temperature=args.temperature, top_k=args.top_k,
-                                    top_p=args.top_p, generator=generator)
+        generator = torch.Generator(next(sampler.parameters()).device).manual_seed(args.seed)
+        goals = sampler.sample_goals(image, num_samples=args.num, temperature=args.temperature,
+                                     generator=generator, **truncation)
         elapsed = time.perf_counter() - started
-    except (CheckpointError, ValueError, RuntimeError, OSError) as e:
+    except (ValueError, RuntimeError, OSError) as e:
         print(f"affordhub sample: error: {e}", file=sys.stderr)
         return 2
     grid = torch.cat([image.cpu(), goals[0].cpu()])[None]

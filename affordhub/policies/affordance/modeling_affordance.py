@@ -90,6 +90,11 @@ class AffordancePolicy(PreTrainedPolicy):
     def device(self) -> torch.device:
         return next(self.parameters()).device
 
+    @property
+    def image_size(self) -> int:
+        """Side of the square images the model takes and imagines (the `affordhub.goals.GoalSampler` interface)."""
+        return self.config.image_size
+
     def _check_images(self, images: torch.Tensor, what: str = "images") -> torch.Tensor:
         if not torch.is_tensor(images) or images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"{what} must be a float tensor (B, 3, H, W), got {getattr(images, 'shape', type(images))}")

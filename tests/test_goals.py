@@ -1,0 +1,70 @@
+"""`affordhub.goals`: one interface and one loader for every goal sampler (folder, offline HF cache, errors)."""
+
+import json
+
+import pytest
+import torch
+
+from affordhub.goals import GoalSampler, GoalSamplerError, load_goal_sampler
+from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+
+TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
+            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+
+
+def put_in_hf_cache(folder, cache, repo_id):
+    """Copy a saved model folder into a Hugging Face cache layout as revision `main` of `repo_id`."""
+    repo = cache / f"models--{repo_id.replace('/', '--')}"
+    snapshot = repo / "snapshots" / ("a" * 40)
+    snapshot.mkdir(parents=True)
+    for file in folder.iterdir():
+        (snapshot / file.name).write_bytes(file.read_bytes())
+    (repo / "refs").mkdir()
+    (repo / "refs" / "main").write_text("a" * 40)
+
+
+@pytest.fixture(scope="module")
+def affordance_dir(tmp_path_factory):
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp("affordance") / "policy"
+    AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior", **TINY)).save_pretrained(folder)
+    return folder
+
+
+def seeded(sampler, seed=3):
+    images = torch.rand(2, 3, sampler.image_size, sampler.image_size, generator=torch.Generator().manual_seed(0))
+    return sampler.sample_goals(images, num_samples=2, temperature=1.0, generator=torch.Generator().manual_seed(seed))
+
+
+def test_affordance_policy_loads_as_a_goal_sampler_from_folder_and_offline_cache(affordance_dir, tmp_path, monkeypatch):
+    from huggingface_hub import constants
+
+    sampler = load_goal_sampler(affordance_dir)
+    assert isinstance(sampler, GoalSampler) and isinstance(sampler, AffordancePolicy)
+    goals = seeded(sampler)
+    assert goals.shape == (2, 2, 3, 32, 32) and goals.min() >= 0 and goals.max() <= 1
+    assert torch.equal(goals, seeded(sampler)) and not torch.equal(goals, seeded(sampler, seed=4))
+    put_in_hf_cache(affordance_dir, tmp_path / "hub", "someone/tiny-goals")
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hub"))
+    assert torch.equal(seeded(load_goal_sampler("someone/tiny-goals")), goals)
+
+
+def test_unloadable_sources_give_one_line_errors(affordance_dir, tmp_path):
+    with pytest.raises(GoalSamplerError, match="no such goal model folder"):
+        load_goal_sampler(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(GoalSamplerError, match="config.json: file not found"):
+        load_goal_sampler(tmp_path / "empty")
+    with pytest.raises(GoalSamplerError, match="not loadable from the HF cache or the Hub"):
+        load_goal_sampler("nobody/not-cached")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "config.json").write_text(json.dumps({"type": "act"}))
+    with pytest.raises(GoalSamplerError, match="type 'act' is not a goal sampler"):
+        load_goal_sampler(other)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "config.json").write_text((affordance_dir / "config.json").read_text())
+    (broken / "model.safetensors").write_bytes(b"not safetensors")
+    with pytest.raises(GoalSamplerError, match="cannot load the affordance goal model"):
+        load_goal_sampler(broken)
