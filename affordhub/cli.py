@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-COMMAND_MODULES = ["convert", "train", "sample", "simdata", "eval", "demo"]
+COMMAND_MODULES = ["convert", "train", "sample", "simdata", "eval", "demo", "metrics"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -118,6 +118,7 @@ def simulate_episode(
 
     sim = _cached_sim(objects, image_size)
     sim.reset(positions, yaws)
+    start_poses = _object_poses(sim)
     target = objects[target_index]
     if behaviour == "push":
         while True:
@@ -167,11 +168,18 @@ def simulate_episode(
         "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in objects],
         "target_object": target_index,
         "success": succeeded_at is not None,
+        "start_poses": start_poses,  # per object (x, y, z, yaw) in the first frame, after settling
+        "end_poses": _object_poses(sim),  # and in the last frame
     }
     return SimulatedEpisode(
         frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
         task=task, metadata=metadata,
     )
+
+
+def _object_poses(sim) -> list[list[float]]:
+    """Each object's true (x, y, z, yaw) in metres and radians, rounded to 0.1 mm / 1 mrad (JSON provenance)."""
+    return [[*np.round(p, 4).tolist(), round(float(yaw), 3)] for p, yaw in zip(sim.object_positions(), sim.object_yaws())]
 
 
 _SIM_CACHE: OrderedDict = OrderedDict()  # (shapes, image size) -> TableTopSim, per process

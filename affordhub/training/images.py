@@ -10,8 +10,8 @@ from PIL import Image
 
 
 def to_uint8(image: torch.Tensor) -> np.ndarray:
-    """A float (3, H, W) image in [0, 1] -> uint8 (H, W, 3)."""
-    return (image.detach().float().clamp(0, 1).permute(1, 2, 0).cpu().numpy() * 255 + 0.5).astype(np.uint8)
+    """A float (3, H, W) image in [0, 1] -> uint8 (H, W, 3); also batched, (..., 3, H, W) -> (..., H, W, 3)."""
+    return (image.detach().float().clamp(0, 1).movedim(-3, -1).cpu().numpy() * 255 + 0.5).astype(np.uint8)
 
 
 def save_image_grid(rows: torch.Tensor, path: str | Path, padding: int = 2) -> Path:

@@ -1,0 +1,217 @@
+"""Run goal samplers on the held-out scenes and write the goal-quality table (`affordhub metrics`).
+
+A goal sampler is anything with `sample_goals(images, num_samples, generator=...)` mapping (B, 3, H, W) floats
+in [0, 1] to (B, N, 3, H, W) goals, like `AffordancePolicy`. Two reference rows come with every table:
+
+- `copy the input`: every goal is the input itself (plausible by construction, and useless: it changes nothing);
+- `held-out pairs`: the real last frame of each scene's scripted interaction, i.e. what the passive data's
+  (current, goal) pairs show; the change figures a sampler should approach.
+
+Models that can reconstruct (`encode` / `decode`) also get a `reconstruction` row: the VQ-VAE's round trip of the
+input, which separates what the autoencoder loses (colours, sizes) from what the prior imagines.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from affordhub.metrics.goal_quality import readback_dict, score_scene, summarize
+from affordhub.metrics.scenes import Scene
+from affordhub.metrics.segmentation import rendered_palette
+
+COPY_ROW = "copy the input"
+PAIRS_ROW = "held-out pairs"
+
+
+@dataclass(frozen=True)
+class SamplingOptions:
+    """How goals are drawn: per scene `num_samples` goals, seeded, with temperature / top-k / top-p."""
+
+    num_samples: int = 8
+    seed: int = 0
+    temperature: float = 1.0
+    top_k: int | None = None
+    top_p: float | None = None
+
+
+def load_goal_sampler(path: str):
+    """Load a goal sampler from a policy folder or Hub id.
+
+    Uses `affordhub.goals.load_goal_sampler` where it exists (it also loads the CVAE / Pix2Pix baselines), else
+    `AffordancePolicy.from_pretrained`.
+    """
+    try:
+        from affordhub.goals import load_goal_sampler as load_any
+    except ImportError:
+        from affordhub.policies.affordance import AffordancePolicy
+
+        return AffordancePolicy.from_pretrained(path)
+    return load_any(path)
+
+
+def _model_size(model, default: int) -> int:
+    return getattr(getattr(model, "config", None), "image_size", default)
+
+
+def _to_model_input(images: np.ndarray, size: int):
+    """uint8 (B, H, W, 3) scene images -> float (B, 3, size, size) in [0, 1] (area-resized when needed)."""
+    import torch
+
+    tensor = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div(255)
+    if tensor.shape[-1] != size:
+        tensor = torch.nn.functional.interpolate(tensor, size=(size, size), mode="area")
+    return tensor
+
+
+def _to_scene_images(images, size: int) -> np.ndarray:
+    """float (B, 3, h, w) model outputs -> uint8 (B, size, size, 3) at the scenes' size."""
+    import torch
+
+    from affordhub.training.images import to_uint8
+
+    if images.shape[-1] != size:
+        images = torch.nn.functional.interpolate(images.float(), size=(size, size), mode="area")
+    return to_uint8(images)
+
+
+def sample_scene_goals(sampler, scenes: list[Scene], options: SamplingOptions) -> np.ndarray:
+    """Goals (S, N, H, W, 3) uint8 for every scene, one seeded batch per scene (independent of the scene count)."""
+    import torch
+
+    scene_size = scenes[0].image.shape[0]
+    size = _model_size(sampler, scene_size)
+    goals = []
+    for scene in scenes:
+        generator = torch.Generator(getattr(sampler, "device", "cpu")).manual_seed(options.seed * 100003 + scene.index)
+        with torch.no_grad():
+            sampled = sampler.sample_goals(_to_model_input(scene.image[None], size), num_samples=options.num_samples,
+                                           temperature=options.temperature, top_k=options.top_k, top_p=options.top_p,
+                                           generator=generator)[0]
+        goals.append(_to_scene_images(sampled, scene_size))
+    return np.stack(goals)
+
+
+def reconstruct_scenes(model, scenes: list[Scene]) -> np.ndarray:
+    """The model's VQ-VAE round trip of each scene's input: (S, 1, H, W, 3) uint8."""
+    import torch
+
+    scene_size = scenes[0].image.shape[0]
+    images = _to_model_input(np.stack([s.image for s in scenes]), _model_size(model, scene_size))
+    with torch.no_grad():
+        decoded = model.decode(model.encode(images))
+    return _to_scene_images(decoded, scene_size)[:, None]
+
+
+def evaluate_goals(scenes: list[Scene], goals: np.ndarray) -> tuple[dict, list[dict]]:
+    """The summary row and per-goal readbacks of goals (S, N, H, W, 3) uint8 for `scenes`."""
+    palette = rendered_palette(scenes[0].image.shape[0])
+    scores = [score_scene(scene, scene_goals, palette) for scene, scene_goals in zip(scenes, goals)]
+    details = [{"scene": scene.index, "goal": g, **readback_dict(r)}
+               for scene, s in zip(scenes, scores) for g, r in enumerate(s.readbacks)]
+    return summarize(scores), details
+
+
+def reference_rows(scenes: list[Scene], num_samples: int) -> dict[str, dict]:
+    """The `copy the input` and `held-out pairs` rows."""
+    copies = np.stack([np.repeat(s.image[None], num_samples, 0) for s in scenes])
+    real = np.stack([s.real_goal[None] for s in scenes])
+    return {COPY_ROW: evaluate_goals(scenes, copies)[0], PAIRS_ROW: evaluate_goals(scenes, real)[0]}
+
+
+COLUMNS = (
+    ("objects_present", "objects present in colour", "pct"),
+    ("goals_inventing", "goals inventing an object", "pct"),
+    ("change_rate", "change rate", "pct"),
+    ("valid_change_rate", "valid change (changed, all kept, none invented)", "pct"),
+    ("mean_move_cm", "mean move (cm)", "num"),
+    ("diversity_rmse", "diversity (pairwise RMSE)", "num"),
+    ("goal_to_reachable_rmse", "to nearest reachable (RMSE)", "num"),
+    ("plausibility_ratio", "vs input's own", "ratio"),
+)
+
+
+def _cell(value, kind: str) -> str:
+    if value is None:
+        return "–"
+    if kind == "pct":
+        return f"{100 * value:.0f} %"
+    if kind == "ratio":
+        return f"{value:.2f}×"
+    return f"{value:.3f}" if abs(value) < 1 else f"{value:.1f}"
+
+
+def markdown_table(rows: dict[str, dict]) -> str:
+    """The rows as a markdown table, one row per model or reference."""
+    header = "| model | " + " | ".join(title for _, title, _ in COLUMNS) + " |"
+    rule = "|---|" + "---|" * len(COLUMNS)
+    lines = [header, rule]
+    for name, row in rows.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(row.get(key), kind) for key, _, kind in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]], meta: dict) -> tuple[Path, Path]:
+    """Write OUT/metrics.json (rows, per-goal readbacks, settings) and OUT/metrics.md; returns both paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    json_path, md_path = out / "metrics.json", out / "metrics.md"
+    payload = {"meta": meta, "rows": rows, "goals": details}
+    tmp = json_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=1))
+    tmp.replace(json_path)
+    text = (f"# Goal quality on {meta['scenes']} held-out simulator scenes\n\n"
+            f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
+            "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
+            "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
+            "configurations, *vs input's own* divides it by the input's distance to the same bank. "
+            f"Sampling: {meta['sampling']}. Wall time {meta['seconds']:.0f} s.\n")
+    tmp = md_path.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(md_path)
+    return json_path, md_path
+
+
+def save_goal_grid(path: Path, scenes: list[Scene], goals: np.ndarray, scale: int = 3) -> Path:
+    """A PNG grid: one row per scene, the input first, then its goals; cells `scale`× nearest-neighbour."""
+    import torch
+
+    from affordhub.training.images import save_image_grid
+
+    rows = np.stack([np.concatenate([s.image[None], g]) for s, g in zip(scenes, goals)])  # (S, 1 + N, H, W, 3)
+    cells = torch.from_numpy(rows).permute(0, 1, 4, 2, 3).float().div(255)
+    enlarged = torch.nn.functional.interpolate(cells.flatten(0, 1), scale_factor=scale, mode="nearest")
+    return save_image_grid(enlarged.unflatten(0, cells.shape[:2]), path)
+
+
+def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOptions, out: Path | None = None,
+                command: str = "", grids: bool = True, progress: bool = False) -> dict[str, dict]:
+    """Score every model of `models` (name -> path) and the references on `scenes`; write OUT if given."""
+    from tqdm import tqdm
+
+    started = time.perf_counter()
+    rows: dict[str, dict] = {}
+    details: dict[str, list[dict]] = {}
+    for name, path in tqdm(models.items(), desc="models", unit="model", disable=not progress):
+        model = load_goal_sampler(path)
+        goals = sample_scene_goals(model, scenes, options)
+        rows[name], details[name] = evaluate_goals(scenes, goals)
+        if hasattr(model, "encode") and hasattr(model, "decode"):
+            rows[f"{name} (reconstruction)"] = evaluate_goals(scenes, reconstruct_scenes(model, scenes))[0]
+        if out is not None and grids:
+            save_goal_grid(out / f"goals_{_slug(name)}.png", scenes[:6], goals[:6])
+    rows.update(reference_rows(scenes, options.num_samples))
+    if out is not None:
+        meta = {"command": command, "scenes": len(scenes), "models": models, "seconds": time.perf_counter() - started,
+                "sampling": (f"{options.num_samples} goals per scene, seed {options.seed}, temperature "
+                             f"{options.temperature}, top-k {options.top_k}, top-p {options.top_p}"),
+                "scene_behaviours": [s.behaviour for s in scenes]}
+        write_report(out, rows, details, meta)
+    return rows
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
