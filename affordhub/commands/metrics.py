@@ -51,6 +51,7 @@ def parse_models(entries: list[str]) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     """Score the models and write the report; returns the exit code."""
+    from affordhub.goals import GoalSamplerError
     from affordhub.metrics.evaluate import SamplingOptions, markdown_table, run_metrics
     from affordhub.metrics.scenes import make_scenes
     from affordhub.policies.affordance.modeling_affordance import CheckpointError
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
         command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
         rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)
-    except (CheckpointError, ValueError, RuntimeError, OSError) as error:
+    except (GoalSamplerError, CheckpointError, ValueError, RuntimeError, OSError) as error:
         print(f"affordhub metrics: error: {error}", file=sys.stderr)
         return 2
     print(markdown_table(rows))

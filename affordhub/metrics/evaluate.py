@@ -1,7 +1,8 @@
 """Run goal samplers on the held-out scenes and write the goal-quality table (`affordhub metrics`).
 
-A goal sampler is anything with `sample_goals(images, num_samples, generator=...)` mapping (B, 3, H, W) floats
-in [0, 1] to (B, N, 3, H, W) goals, like `AffordancePolicy`. Two reference rows come with every table:
+Models are loaded with `affordhub.goals.load_goal_sampler` (the affordance policy and the baselines); any
+`affordhub.goals.GoalSampler` (`sample_goals(images, num_samples, temperature, generator)`) can be scored.
+Two reference rows come with every table:
 
 - `copy the input`: every goal is the input itself (plausible by construction, and useless: it changes nothing);
 - `held-out pairs`: the real last frame of each scene's scripted interaction, i.e. what the passive data's
@@ -39,23 +40,10 @@ class SamplingOptions:
     top_p: float | None = None
 
 
-def load_goal_sampler(path: str):
-    """Load a goal sampler from a policy folder or Hub id.
-
-    Uses `affordhub.goals.load_goal_sampler` where it exists (it also loads the CVAE / Pix2Pix baselines), else
-    `AffordancePolicy.from_pretrained`.
-    """
-    try:
-        from affordhub.goals import load_goal_sampler as load_any
-    except ImportError:
-        from affordhub.policies.affordance import AffordancePolicy
-
-        return AffordancePolicy.from_pretrained(path)
-    return load_any(path)
-
-
 def _model_size(model, default: int) -> int:
-    return getattr(getattr(model, "config", None), "image_size", default)
+    """The side of the images a goal sampler takes (`GoalSampler.image_size`, else its config's)."""
+    size = getattr(model, "image_size", None) or getattr(getattr(model, "config", None), "image_size", None)
+    return int(size or default)
 
 
 def _to_model_input(images: np.ndarray, size: int):
@@ -88,10 +76,10 @@ def sample_scene_goals(sampler, scenes: list[Scene], options: SamplingOptions) -
     goals = []
     for scene in scenes:
         generator = torch.Generator(getattr(sampler, "device", "cpu")).manual_seed(options.seed * 100003 + scene.index)
+        filtering = {k: v for k, v in (("top_k", options.top_k), ("top_p", options.top_p)) if v is not None}
         with torch.no_grad():
             sampled = sampler.sample_goals(_to_model_input(scene.image[None], size), num_samples=options.num_samples,
-                                           temperature=options.temperature, top_k=options.top_k, top_p=options.top_p,
-                                           generator=generator)[0]
+                                           temperature=options.temperature, generator=generator, **filtering)[0]
         goals.append(_to_scene_images(sampled, scene_size))
     return np.stack(goals)
 
@@ -191,6 +179,8 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
                 command: str = "", grids: bool = True, progress: bool = False) -> dict[str, dict]:
     """Score every model of `models` (name -> path) and the references on `scenes`; write OUT if given."""
     from tqdm import tqdm
+
+    from affordhub.goals import load_goal_sampler
 
     started = time.perf_counter()
     rows: dict[str, dict] = {}
