@@ -8,7 +8,10 @@ keys -> observation.<key>):
     pixels      uint8 (S, S, 3)  overhead RGB
     agent_pos   float32 (4,)     end-effector x, y, z (m) and gripper opening (m, 0..0.08)
     goal_image  uint8 (S, S, 3)  the goal configuration seen by the same camera (not in the explore env)
-Action: float (4,) in [-1, 1]: dx, dy, dz (× 0.04 m per 10 Hz step) and the gripper (+1 close, -1 open).
+Action: float (4,) in [-1, 1], the last component the gripper (+1 close, -1 open). `action_mode="delta"` (default):
+dx, dy, dz × 0.04 m per 10 Hz step. `action_mode="position"`: an absolute end-effector target, [-1, 1]^3 mapped
+linearly onto `scene.POSITION_BOX_LOW..HIGH`, reached within each 0.5 s step (2 Hz). `retreat=True` ends every
+episode with the arm retreated out of the overhead view; `start_pose="random"` draws the start of the end effector.
 Reward: 1.0 on success else 0.0; the episode terminates on success or on an unstable simulation and truncates
 at `max_episode_steps`.
 """
@@ -21,12 +24,32 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from affordhub.sim.scene import ObjectSpec, TableTopSim
-from affordhub.sim.tasks import EpisodeConfig, Task, make_task, sample_free_positions, on_table
+from affordhub.sim.interaction import interaction_stats
+from affordhub.sim.scene import (
+    ACTION_MODES,
+    CONTROL_HZ,
+    PHYSICS_TIMESTEP,
+    POSITION_SUBSTEPS,
+    ObjectSpec,
+    TableTopSim,
+    position_target,
+)
+from affordhub.sim.tasks import (
+    EpisodeConfig,
+    Task,
+    make_task,
+    on_table,
+    sample_free_positions,
+)
 
 EXPLORE_OBJECTS = ("red_cube", "blue_cube", "green_cylinder")
 EXPLORE_MAX_EPISODE_STEPS = 100
 CAMERAS = ("overhead", "side")
+START_POSES = ("retreated", "random")
+# start_pose="random": the end effector starts uniformly in this box (above the object area, clear of the objects'
+# tops), gripper open and pointing down; drawn from the episode's seed after the objects.
+RANDOM_START_LOW = np.array([0.40, -0.16, 0.06])
+RANDOM_START_HIGH = np.array([0.66, 0.16, 0.12])
 
 
 def parse_objects(objects: Sequence[str | ObjectSpec]) -> list[ObjectSpec]:
@@ -47,6 +70,13 @@ class PandaEnv(gym.Env):
             (stack: the first goes on the second), the rest are distractors. Default: the task's test objects.
         max_episode_steps: episode length; default the task's (push 75, pick_place 100, stack 150).
         camera: the observation camera, "overhead" (default) or "side".
+        action_mode: "delta" (default: a[:3] moves the end effector by up to 4 cm per 10 Hz step) or "position"
+            (a[:3] is an absolute target in the position box, reached within each 0.5 s step); see docs/sim.md.
+        retreat: at the end of an episode (success or time limit) the arm retreats out of the overhead view
+            (`TableTopSim.retreat`) and the final observation shows the retreated scene; the final `info` says
+            how many control steps the retreat took (`retreat_steps`), none of which is a policy action.
+        start_pose: "retreated" (default: the end effector starts at `START_EE_POSITION`, out of view) or
+            "random" (uniform in `RANDOM_START_LOW..HIGH`, from the seed).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -61,11 +91,18 @@ class PandaEnv(gym.Env):
         objects: Sequence[str | ObjectSpec] | None = None,
         max_episode_steps: int | None = None,
         camera: str = "overhead",
+        action_mode: str = "delta",
+        retreat: bool = False,
+        start_pose: str = "retreated",
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
         if camera not in CAMERAS:
             raise ValueError(f"unknown camera {camera!r}; choose one of {', '.join(CAMERAS)}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; choose one of {', '.join(ACTION_MODES)}")
+        if start_pose not in START_POSES:
+            raise ValueError(f"unknown start_pose {start_pose!r}; choose one of {', '.join(START_POSES)}")
         if not 16 <= int(image_size) <= 512:
             raise ValueError(f"image_size must be in [16, 512], got {image_size}")
         self.task: Task | None = make_task(task) if task is not None else None
@@ -76,6 +113,11 @@ class PandaEnv(gym.Env):
         self.render_mode = render_mode
         self.render_size = (int(render_size[0]), int(render_size[1]))
         self.camera = camera
+        self.action_mode = action_mode
+        self.retreat = bool(retreat)
+        self.start_pose = start_pose
+        self.control_hz = CONTROL_HZ if action_mode == "delta" else round(1 / (POSITION_SUBSTEPS * PHYSICS_TIMESTEP))
+        self.metadata = {**self.metadata, "render_fps": self.control_hz}
         default_objects = self.task.default_objects if self.task is not None else EXPLORE_OBJECTS
         self.objects = parse_objects(objects if objects is not None else default_objects)
         if self.task is not None:
@@ -93,6 +135,7 @@ class PandaEnv(gym.Env):
         self.episode: EpisodeConfig | None = None
         self.goal_image: np.ndarray | None = None
         self.elapsed_steps = 0
+        self._object_track: list[np.ndarray] = []
 
     # -- gymnasium API -------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -107,23 +150,52 @@ class PandaEnv(gym.Env):
             positions = np.array([on_table(p, obj) for p, obj in zip(xy, self.objects)])
             yaws = self.np_random.uniform(-np.pi / 4, np.pi / 4, len(self.objects))
             self.episode = EpisodeConfig(positions, yaws, positions.copy(), yaws.copy())
-        self.sim.reset(self.episode.positions, self.episode.yaws)
+        ee_start = None
+        if self.start_pose == "random":
+            ee_start = self.np_random.uniform(RANDOM_START_LOW, RANDOM_START_HIGH)
+        self.sim.reset(self.episode.positions, self.episode.yaws, ee_start=ee_start)
         self.elapsed_steps = 0
+        self._object_track = [self.sim.object_positions().copy()]
         self.goal_image = self._render_goal() if self.task is not None else None
         reason = self.sim.instability()
         return self._observation(), self._info(reason)
 
     def step(self, action):
-        """Apply one 10 Hz control step; raises ValueError for NaN/inf or wrongly shaped actions."""
+        """Apply one control step (delta: 10 Hz; position: 2 Hz); raises ValueError for NaN/inf or wrongly shaped actions.
+
+        The last step of an episode adds `info["interaction"]` (`affordhub.sim.interaction`) and, with `retreat`,
+        runs the retreat first (`info["retreat_steps"]`); `is_success` is the policy's, from before the retreat.
+        """
         if self.sim is None or self.episode is None:
             raise RuntimeError("call reset() before step()")
-        self.sim.step(self._checked_action(action))
+        action = self._checked_action(action)
+        if self.action_mode == "position":
+            self.sim.move_to(position_target(action[:3]), action[3])
+        else:
+            self.sim.step(action)
         self.elapsed_steps += 1
+        self._object_track.append(self.sim.object_positions().copy())
         reason = self.sim.instability()
         info = self._info(reason)
         terminated = bool(info["is_success"] or info["unstable"])
         truncated = not terminated and self.elapsed_steps >= self.max_episode_steps
+        if terminated or truncated:
+            if self.retreat and not reason:
+                info["retreat_steps"] = sum(1 for _ in self.sim.retreat())
+                self._object_track.append(self.sim.object_positions().copy())
+                reason = self.sim.instability()
+                if reason:
+                    info.update(unstable=True, unstable_reason=reason)
+            info["interaction"] = self.interaction().as_dict()
         return self._observation(), float(info["is_success"]), terminated, truncated, info
+
+    def interaction(self):
+        """The `InteractionStats` of the episode so far (object centres after every step, and after the retreat)."""
+        sim = self.sim
+        return interaction_stats(
+            np.stack(self._object_track), [obj.half_size for obj in sim.objects],
+            touched_at_end=[sim.fingers_touch(i) for i in range(len(sim.objects))],
+        )
 
     def render(self):
         """The side camera image (render_size, uint8 RGB) with the goal positions marked; None without render_mode."""

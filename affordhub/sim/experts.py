@@ -1,7 +1,9 @@
 """Scripted experts on privileged state: phase machines driving P-controllers on the end effector.
 
 Each expert reads the true object and end-effector positions from a `TableTopSim` and returns a (4,) float32
-action in [-1, 1] (dx, dy, dz, gripper +1 close / -1 open), `a = clip((target - ee) / 0.04, -1, 1)`.
+action in [-1, 1] for the env's action mode (`action_mode=`): in "delta" mode (dx, dy, dz, gripper +1 close /
+-1 open), `a = clip((target - ee) / 0.04, -1, 1)`; in "position" mode the next waypoint `ee + clip(target - ee,
+±POSITION_EXPERT_STEP)` as a position in the box (`scene.position_action`), heights capped below its ceiling.
 They are written against explicit targets (an object index and a goal), so the passive-data generator reuses
 them for arbitrary objects; `make_expert(env)` binds one to a gymnasium env's task and current goal.
 
@@ -18,24 +20,45 @@ from __future__ import annotations
 
 import numpy as np
 
-from affordhub.sim.scene import MAX_EE_STEP, TableTopSim
+from affordhub.sim.scene import (
+    ACTION_MODES,
+    MAX_EE_STEP,
+    POSITION_BOX_HIGH,
+    WORKSPACE_HIGH,
+    TableTopSim,
+    position_action,
+)
 
 CLOSE, OPEN = 1.0, -1.0
 SAFE_HEIGHT = 0.08  # above the object when moving sideways
 PUSH_HEIGHT = 0.02
+POSITION_EXPERT_STEP = 0.08  # m per axis per position-mode step (0.5 s): gentle enough to carry a grasped object
 
 
-def move_toward(sim: TableTopSim, target: np.ndarray, gripper: float) -> np.ndarray:
-    """The action that moves the end effector toward `target` (at most one full step) with a gripper command."""
-    delta = np.clip((np.asarray(target) - sim.ee_position()) / MAX_EE_STEP, -1.0, 1.0)
-    return np.array([*delta, gripper], dtype=np.float32)
+def move_toward(sim: TableTopSim, target: np.ndarray, gripper: float, action_mode: str = "delta") -> np.ndarray:
+    """The action that moves the end effector toward `target` (at most one expert step) with a gripper command."""
+    offset = np.asarray(target, float) - sim.ee_position()
+    if action_mode == "position":
+        xyz = position_action(sim.ee_position() + np.clip(offset, -POSITION_EXPERT_STEP, POSITION_EXPERT_STEP))
+    else:
+        xyz = np.clip(offset / MAX_EE_STEP, -1.0, 1.0)
+    return np.array([*xyz, gripper], dtype=np.float32)
+
+
+def height_ceiling(action_mode: str) -> float:
+    """The highest end-effector position an expert plans for in `action_mode` (the position box's ceiling)."""
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"unknown action_mode {action_mode!r}; choose one of {', '.join(ACTION_MODES)}")
+    return float(POSITION_BOX_HIGH[2] if action_mode == "position" else WORKSPACE_HIGH[2])
 
 
 class PushExpert:
     """Push object `index` until its centre is at `goal_xy` (gripper closed)."""
 
-    def __init__(self, sim: TableTopSim, index: int, goal_xy: np.ndarray):
+    def __init__(self, sim: TableTopSim, index: int, goal_xy: np.ndarray, action_mode: str = "delta"):
         self.sim, self.index, self.goal_xy = sim, index, np.asarray(goal_xy, float)[:2]
+        self.action_mode = action_mode
+        height_ceiling(action_mode)  # validates the mode
         self.reset()
 
     def reset(self) -> None:
@@ -64,26 +87,29 @@ class PushExpert:
             if ee[2] > SAFE_HEIGHT - 0.01:
                 self.phase = "approach"
             else:
-                return move_toward(sim, [ee[0], ee[1], SAFE_HEIGHT], CLOSE)
+                return move_toward(sim, [ee[0], ee[1], SAFE_HEIGHT], CLOSE, self.action_mode)
         if self.phase == "approach":
             if np.linalg.norm(ee[:2] - behind) < 0.01:
                 self.phase = "descend"
             else:
-                return move_toward(sim, [*behind, SAFE_HEIGHT], CLOSE)
+                return move_toward(sim, [*behind, SAFE_HEIGHT], CLOSE, self.action_mode)
         if self.phase == "descend":
             if abs(ee[2] - PUSH_HEIGHT) < 0.006:
                 self.phase = "push"
             else:
-                return move_toward(sim, [*behind, PUSH_HEIGHT], CLOSE)
+                return move_toward(sim, [*behind, PUSH_HEIGHT], CLOSE, self.action_mode)
         target = self.goal_xy - (half + 0.005) * direction
-        return move_toward(sim, [*target, PUSH_HEIGHT], CLOSE)
+        return move_toward(sim, [*target, PUSH_HEIGHT], CLOSE, self.action_mode)
 
 
 class PickPlaceExpert:
     """Grasp object `index` and bring its centre to `goal` (3-D); `release=True` lets go and retreats (stacking)."""
 
-    def __init__(self, sim: TableTopSim, index: int, goal: np.ndarray, release: bool = False):
+    def __init__(self, sim: TableTopSim, index: int, goal: np.ndarray, release: bool = False,
+                 action_mode: str = "delta"):
         self.sim, self.index, self.goal, self.release = sim, index, np.asarray(goal, float), release
+        self.action_mode = action_mode
+        self.ceiling = height_ceiling(action_mode)
         self.reset()
 
     def reset(self) -> None:
@@ -104,54 +130,54 @@ class PickPlaceExpert:
             if np.linalg.norm(ee[:2] - block[:2]) < 0.003 and abs(ee[2] - above[2]) < 0.03:
                 self.phase = "descend"
             else:
-                return move_toward(sim, above, OPEN)
+                return move_toward(sim, above, OPEN, self.action_mode)
         if self.phase == "descend":
             grasp = block + np.array([0.0, 0.0, 0.005])
             if np.linalg.norm(ee[:2] - block[:2]) > 0.008:
                 self.phase = "hover"
-                return move_toward(sim, block + np.array([0.0, 0.0, SAFE_HEIGHT]), OPEN)
+                return move_toward(sim, block + np.array([0.0, 0.0, SAFE_HEIGHT]), OPEN, self.action_mode)
             if np.linalg.norm(ee - grasp) < 0.004:
                 self.phase, self.counter = "close", 0
             else:
-                return move_toward(sim, grasp, OPEN)
+                return move_toward(sim, grasp, OPEN, self.action_mode)
         if self.phase == "close":
             self.counter += 1
             if self.counter > 4:
                 self.phase = "lift"
                 self.grasp_offset = ee - block
             else:
-                return move_toward(sim, ee, CLOSE)
-        carry_height = self.goal[2] + SAFE_HEIGHT
+                return move_toward(sim, ee, CLOSE, self.action_mode)
+        carry_height = min(self.goal[2] + SAFE_HEIGHT, self.ceiling - self.grasp_offset[2] - 0.005)
         if self.phase == "lift":
             if ee[2] > carry_height + self.grasp_offset[2] - 0.01:
                 self.phase = "carry"
             else:
-                return move_toward(sim, [ee[0], ee[1], carry_height + self.grasp_offset[2]], CLOSE)
+                return move_toward(sim, [ee[0], ee[1], carry_height + self.grasp_offset[2]], CLOSE, self.action_mode)
         if self.phase == "carry":
             if np.linalg.norm(block[:2] - self.goal[:2]) < 0.006:
                 self.phase = "lower"
             else:
                 target = np.array([*self.goal[:2], carry_height]) + self.grasp_offset
-                return move_toward(sim, target, CLOSE)
+                return move_toward(sim, target, CLOSE, self.action_mode)
         if self.phase == "lower":
             if np.linalg.norm(block - self.goal) < 0.006 and self.release:
                 self.phase, self.counter = "open", 0
             else:
-                return move_toward(sim, self.goal + self.grasp_offset, CLOSE)
+                return move_toward(sim, self.goal + self.grasp_offset, CLOSE, self.action_mode)
         if self.phase == "open":
             self.counter += 1
             if self.counter > 12:
                 self.phase = "retreat"
-            return move_toward(sim, ee, OPEN)
-        return move_toward(sim, [ee[0], ee[1], self.goal[2] + 0.1], OPEN)  # retreat
+            return move_toward(sim, ee, OPEN, self.action_mode)
+        return move_toward(sim, [ee[0], ee[1], min(self.goal[2] + 0.1, self.ceiling)], OPEN, self.action_mode)  # retreat
 
 
 class StackExpert(PickPlaceExpert):
     """Put object `top` on object `bottom` and let go."""
 
-    def __init__(self, sim: TableTopSim, top: int, bottom: int, clearance: float = 0.004):
+    def __init__(self, sim: TableTopSim, top: int, bottom: int, clearance: float = 0.004, action_mode: str = "delta"):
         self.bottom, self.clearance = bottom, clearance
-        super().__init__(sim, top, self._goal(sim, top), release=True)
+        super().__init__(sim, top, self._goal(sim, top), release=True, action_mode=action_mode)
 
     def _goal(self, sim: TableTopSim, top: int) -> np.ndarray:
         height = sim.objects[top].half_size + sim.objects[self.bottom].half_size + self.clearance
@@ -181,12 +207,13 @@ class TaskExpert:
             raise RuntimeError("reset the env before the expert")
         self._episode = env.episode
         name = env.task.name
+        mode = env.action_mode
         if name == "push":
-            self.policy = PushExpert(env.sim, 0, env.episode.goal_positions[0, :2])
+            self.policy = PushExpert(env.sim, 0, env.episode.goal_positions[0, :2], action_mode=mode)
         elif name == "pick_place":
-            self.policy = PickPlaceExpert(env.sim, 0, env.episode.goal_positions[0])
+            self.policy = PickPlaceExpert(env.sim, 0, env.episode.goal_positions[0], action_mode=mode)
         else:
-            self.policy = StackExpert(env.sim, 0, 1)
+            self.policy = StackExpert(env.sim, 0, 1, action_mode=mode)
 
     def act(self) -> np.ndarray:
         """The expert's (4,) float32 action for the env's current state."""

@@ -16,6 +16,7 @@ Cameras:
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,21 @@ OBJECT_AREA_LOW = np.array([0.42, -0.15])
 OBJECT_AREA_HIGH = np.array([0.65, 0.15])
 HOME_ARM_QPOS = np.array([0.0, 0.2, 0.0, -2.2, 0.0, 2.4, math.pi / 4])  # IK rest pose, gripper down
 START_EE_POSITION = np.array([0.36, 0.0, 0.20])  # retreated, so the overhead camera sees the objects at reset
+# "position" action mode: a[:3] in [-1, 1] maps linearly onto this box (the object area + 5 cm, table contact
+# height to a low ceiling), and each step drives the end effector there along a straight line in
+# POSITION_MOVE_SUBSTEPS substeps (minimum-jerk timing), then holds it for the rest of POSITION_SUBSTEPS.
+ACTION_MODES = ("delta", "position")
+POSITION_BOX_LOW = np.array([0.37, -0.20, 0.012])
+POSITION_BOX_HIGH = np.array([0.70, 0.20, 0.18])
+POSITION_SUBSTEPS = 250  # 0.5 s per position-mode step (2 Hz)
+POSITION_MOVE_SUBSTEPS = 200
+POSITION_TOLERANCE = 0.005  # m: end-effector error at the end of a position step, free space, anywhere in the box
+WAYPOINT_SUBSTEPS = 10  # IK waypoints along a Cartesian line, joint targets interpolated between them
+RETREAT_SPEED = 0.5  # m/s, mean speed of each retreat segment
+RETREAT_OPEN_SUBSTEPS = 100  # 0.2 s holding still in place (opening the gripper) before the retreat
+RETREAT_BACK_OFF = 0.03  # m, level move away from objects the fingers still touch, before rising
+RETREAT_PUT_DOWN_GAP = 0.002  # m above its support where a held object is let go
+RETREAT_SETTLE_SUBSTEPS = 100  # 0.2 s at the start pose at the end of the retreat
 GRIPPER_OPEN_CTRL = 255.0
 FINGER_MAX_OPENING = 0.04  # per finger, metres
 TABLE_HALF_SIZE = np.array([0.55, 0.6, 0.02])
@@ -202,6 +218,22 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
     return spec.compile()
 
 
+def position_target(action_xyz: np.ndarray) -> np.ndarray:
+    """The end-effector target of a position-mode action: [-1, 1]^3 mapped linearly onto the position box."""
+    return POSITION_BOX_LOW + (np.asarray(action_xyz, float) + 1.0) / 2.0 * (POSITION_BOX_HIGH - POSITION_BOX_LOW)
+
+
+def position_action(target: np.ndarray) -> np.ndarray:
+    """The position-mode action components in [-1, 1]^3 for an end-effector target (clipped to the box)."""
+    unit = (np.asarray(target, float) - POSITION_BOX_LOW) / (POSITION_BOX_HIGH - POSITION_BOX_LOW)
+    return np.clip(2.0 * unit - 1.0, -1.0, 1.0)
+
+
+def _minimum_jerk(fraction: np.ndarray) -> np.ndarray:
+    """The minimum-jerk timing 10 t^3 - 15 t^4 + 6 t^5: zero velocity and acceleration at both ends."""
+    return fraction**3 * (10.0 - 15.0 * fraction + 6.0 * fraction**2)
+
+
 def yaw_quaternion(yaw: float) -> np.ndarray:
     """The (w, x, y, z) quaternion of a rotation by `yaw` radians about world z."""
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
@@ -231,6 +263,8 @@ class TableTopSim:
         if not np.array_equal(self.arm_actuators, np.arange(first, first + 7)):
             raise ValueError(f"{ASSET_DIR / 'panda.xml'}: actuator1..7 must be consecutive")
         self._arm_ctrl_slice = slice(first, first + 7)
+        self._servo_lag = -model.actuator_biasprm[self.arm_actuators, 2] / model.actuator_gainprm[self.arm_actuators, 0]
+        self._arm_ctrl_low, self._arm_ctrl_high = model.actuator_ctrlrange[self.arm_actuators].T.copy()
         self.ee_site = model.site("panda/ee").id
         self.object_qpos_addresses = np.array(
             [model.jnt_qposadr[model.joint(f"object{i}_joint").id] for i in range(len(self.objects))], dtype=int
@@ -279,10 +313,11 @@ class TableTopSim:
         mujoco.mj_setConst(model, self.data)
         self.objects = objects
 
-    def _set_start_pose(self, data: mujoco.MjData) -> None:
-        data.qpos[self.arm_qpos_addresses] = self.start_arm_qpos
+    def _set_start_pose(self, data: mujoco.MjData, arm_qpos: np.ndarray | None = None) -> None:
+        arm_qpos = self.start_arm_qpos if arm_qpos is None else arm_qpos
+        data.qpos[self.arm_qpos_addresses] = arm_qpos
         data.qpos[self.finger_qpos_addresses] = FINGER_MAX_OPENING
-        data.ctrl[self.arm_actuators] = self.start_arm_qpos
+        data.ctrl[self.arm_actuators] = arm_qpos
         data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
 
     def _place_objects(self, data: mujoco.MjData, positions: np.ndarray, yaws: np.ndarray) -> None:
@@ -290,10 +325,16 @@ class TableTopSim:
             data.qpos[address : address + 3] = position
             data.qpos[address + 3 : address + 7] = yaw_quaternion(float(yaw))
 
-    def reset(self, positions: np.ndarray, yaws: np.ndarray, settle_steps: int = 50) -> None:
-        """Put the arm at its start pose (gripper open, pointing down) and the objects at `positions` (n, 3) / `yaws`, then settle."""
+    def reset(self, positions: np.ndarray, yaws: np.ndarray, settle_steps: int = 50,
+              ee_start: np.ndarray | None = None) -> None:
+        """Put the arm at its start pose (gripper open, pointing down) and the objects at `positions` (n, 3) / `yaws`, then settle.
+
+        `ee_start`: start the end effector there instead of at `START_EE_POSITION` (the arm posed by IK).
+        """
         mujoco.mj_resetData(self.model, self.data)
         self._set_start_pose(self.data)
+        if ee_start is not None:
+            self._set_start_pose(self.data, self.ik.solve(self.data.qpos, np.asarray(ee_start, float), self.down_quat))
         self._place_objects(self.data, np.asarray(positions, float), np.asarray(yaws, float))
         mujoco.mj_forward(self.model, self.data)
         for _ in range(settle_steps):
@@ -316,6 +357,142 @@ class TableTopSim:
         for targets in ramp:
             ctrl[arm] = targets
             mujoco.mj_step(model, data)
+
+    def move_to(self, target: np.ndarray, gripper: float) -> None:
+        """One position-mode step: the end effector goes to `target` (clipped to the position box) along a straight
+        line in `POSITION_MOVE_SUBSTEPS` substeps, then holds there until `POSITION_SUBSTEPS`; `gripper` as in `step`."""
+        target = np.minimum(np.maximum(np.asarray(target, float), POSITION_BOX_LOW), POSITION_BOX_HIGH)
+        self.data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL * (1.0 - float(gripper)) / 2.0
+        start_ctrl = self.data.ctrl[self.arm_actuators].copy()
+        plan = self._line_plan(self.ee_position(), target, start_ctrl, self.data.qpos[self.arm_qpos_addresses],
+                               POSITION_MOVE_SUBSTEPS, POSITION_SUBSTEPS)
+        for _ in self._run_plan(plan, len(plan)):
+            pass
+
+    def _line_plan(self, start: np.ndarray, end: np.ndarray, start_ctrl: np.ndarray, seed_arm_qpos: np.ndarray,
+                   move_substeps: int, total_substeps: int) -> np.ndarray:
+        """(total_substeps, 7) servo targets moving the end effector from `start` to `end` on a straight line.
+
+        IK waypoints every `WAYPOINT_SUBSTEPS` along the line (minimum-jerk timing over `move_substeps`), each
+        solved from the previous one, with the servo targets interpolated linearly between them; then held.
+        """
+        count = max(1, int(np.ceil(move_substeps / WAYPOINT_SUBSTEPS)))
+        qpos = self.data.qpos.copy()
+        knots = [np.asarray(start_ctrl, float)]
+        arm = np.asarray(seed_arm_qpos, float)
+        for fraction in _minimum_jerk(np.arange(1, count + 1) / count):
+            qpos[self.arm_qpos_addresses] = arm
+            arm = self.ik.solve(qpos, start + fraction * (end - start), self.down_quat)
+            knots.append(arm)
+        knots = np.array(knots)
+        position = np.minimum(np.arange(0, total_substeps + 1) / move_substeps, 1.0) * count  # in knot units
+        index = np.minimum(np.floor(position).astype(int), count - 1)
+        weight = (position - index)[:, None]
+        path = knots[index] * (1.0 - weight) + knots[index + 1] * weight
+        # Velocity feed-forward: a servo kp (q* - q) - kv dq lags a moving target by (kv / kp) dq; lead it by as much.
+        velocity = np.diff(path, axis=0) / PHYSICS_TIMESTEP
+        return np.clip(path[1:] + self._servo_lag * velocity, self._arm_ctrl_low, self._arm_ctrl_high)
+
+    def _run_plan(self, plan: np.ndarray, chunk: int):
+        """Feed the servo targets `plan` (one row per substep) to the arm; yields after every `chunk` substeps."""
+        ctrl, model, data = self.data.ctrl, self.model, self.data
+        arm = self._arm_ctrl_slice
+        for index, targets in enumerate(plan, start=1):
+            ctrl[arm] = targets
+            mujoco.mj_step(model, data)
+            if index % chunk == 0 or index == len(plan):
+                yield index
+
+    def held_object(self) -> int | None:
+        """The object the gripper holds off its support (both fingers on it, lifted, resting on nothing), else None."""
+        from affordhub.sim.interaction import resting_pairs
+
+        positions = self.object_positions()
+        half = [obj.half_size for obj in self.objects]
+        supported = {top for top, _ in resting_pairs(positions, half)}
+        for index in range(len(self.objects)):
+            lifted = positions[index, 2] - half[index] > 0.005
+            if lifted and index not in supported and self._between_fingers(index):
+                return index
+        return None
+
+    def _both_fingers_touch(self, object_index: int) -> bool:
+        geom = self.object_geoms[object_index]
+        bodies = set()
+        for contact in self.data.contact[: self.data.ncon]:
+            pair = (int(contact.geom1), int(contact.geom2))
+            if geom in pair:
+                other = pair[1] if pair[0] == geom else pair[0]
+                if other in self.finger_geoms:
+                    bodies.add(int(self.model.geom_bodyid[other]))
+        return len(bodies) == 2
+
+    def retreat(self):
+        """Take the arm out of the overhead view, back to the start pose, without disturbing the objects.
+
+        A generator: it yields after every control step's worth (`SUBSTEPS`) of simulation, so callers can record
+        frames; iterate it to the end. The path, each leg a straight line at most `RETREAT_SPEED` on average:
+        1. hold still where the arm is (its last servo targets may press into an object, as a push ends);
+        2. fingers against an object that is not between them (after a push): slide `RETREAT_BACK_OFF` away from it,
+           level, since opening the fingers would shove it;
+        3. open the gripper in place; an object held off its support is first put down straight below (on the
+           table or the object under it) and then let go;
+        4. rise straight up to the start height (or 5 cm above the highest object top if that is higher), go across
+           to above the start position and down to it; then ramp the arm joints to exactly the start pose (the
+           pose of the goal images) and hold it for `RETREAT_SETTLE_SUBSTEPS`.
+        """
+        data = self.data
+        arm_qpos = data.qpos[self.arm_qpos_addresses].copy()
+        held = self.held_object()
+        ee = self.ee_position()
+        positions = self.object_positions()
+        pushed = [i for i in range(len(self.objects))
+                  if i != held and self.fingers_touch(i) and not self._between_fingers(i)]
+        if not pushed and held is None:
+            data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
+        yield from self._run_plan(np.repeat(arm_qpos[None], RETREAT_OPEN_SUBSTEPS, axis=0), SUBSTEPS)
+        ctrl = arm_qpos
+        if held is not None:  # put it down straight below, where it would land, then let go
+            obj = self.objects[held]
+            below = [i for i in range(len(self.objects)) if i != held and np.linalg.norm(
+                positions[i, :2] - positions[held, :2]) < self.objects[i].half_size + obj.half_size]
+            support = max([positions[i, 2] + self.objects[i].half_size for i in below], default=0.0)
+            down = ee - np.array([0.0, 0.0, positions[held, 2] - (support + obj.half_size + RETREAT_PUT_DOWN_GAP)])
+            plan = self._retreat_leg(ee, down, ctrl)
+            yield from self._run_plan(plan, SUBSTEPS)
+            ctrl, ee = plan[-1], down
+            data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
+            yield from self._run_plan(np.repeat(ctrl[None], RETREAT_OPEN_SUBSTEPS, axis=0), SUBSTEPS)
+        if pushed:
+            away = ee[:2] - positions[pushed, :2].mean(axis=0)
+            back = np.array([*(ee[:2] + RETREAT_BACK_OFF * away / max(np.linalg.norm(away), 1e-9)), ee[2]])
+            plan = self._retreat_leg(ee, back, ctrl)
+            yield from self._run_plan(plan, SUBSTEPS)
+            ctrl, ee = plan[-1], back
+            if held is None:
+                data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
+                yield from self._run_plan(np.repeat(ctrl[None], RETREAT_OPEN_SUBSTEPS, axis=0), SUBSTEPS)
+        tops = [p[2] + obj.half_size for p, obj in zip(self.object_positions(), self.objects)]
+        height = max(ee[2], START_EE_POSITION[2], max(tops, default=0.0) + 0.05)
+        path = [ee, np.array([ee[0], ee[1], height]), np.array([*START_EE_POSITION[:2], height]), START_EE_POSITION]
+        plans = []
+        for start, end in itertools.pairwise(path):
+            if np.linalg.norm(end - start) > 1e-4:
+                plans.append(self._retreat_leg(start, end, ctrl))
+                ctrl = plans[-1][-1]
+        plans += [ctrl + np.outer(_RAMP_FRACTIONS, self.start_arm_qpos - ctrl),
+                  np.repeat(self.start_arm_qpos[None], RETREAT_SETTLE_SUBSTEPS, axis=0)]
+        yield from self._run_plan(np.concatenate(plans), SUBSTEPS)
+
+    def _retreat_leg(self, start: np.ndarray, end: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+        """Servo targets for one straight retreat leg, in whole control steps at `RETREAT_SPEED` on average."""
+        seconds = float(np.linalg.norm(end - start)) / RETREAT_SPEED
+        substeps = SUBSTEPS * max(1, int(np.ceil(seconds / (SUBSTEPS * PHYSICS_TIMESTEP))))
+        return self._line_plan(start, end, ctrl, ctrl, substeps, substeps)
+
+    def _between_fingers(self, object_index: int) -> bool:
+        """Both fingers touch the object and the gripper is not closed: it is grasped (held up or not)."""
+        return self.gripper_opening() >= 0.01 and self._both_fingers_touch(object_index)
 
     def ee_position(self, data: mujoco.MjData | None = None) -> np.ndarray:
         """World position of the gripper's pad centre."""
@@ -397,6 +574,30 @@ class TableTopSim:
                 target.site_xpos[site] = position
         renderer.update_scene(data or self.data, camera=camera, scene_option=self._goal_option if show_goals else None)
         return renderer.render().copy()
+
+    def object_visibility(self, camera: str = "overhead", size: int = 64) -> np.ndarray:
+        """(n,) share of each object's pixels that `camera` sees with the arm, of those it sees without the arm.
+
+        Segmentation renders at `size` x `size`, with and without the Panda's geoms (group 2); 1.0 = unoccluded.
+        An object that is out of view even without the arm counts as 0.
+        """
+        renderer = self._renderers.get((size, size))
+        if renderer is None:
+            renderer = self._renderers[(size, size)] = make_renderer(self.model, size, size)
+        no_arm = mujoco.MjvOption()
+        no_arm.geomgroup[2] = 0
+        counts = []
+        renderer.enable_segmentation_rendering()
+        try:
+            for option in (None, no_arm):
+                renderer.update_scene(self.data, camera=camera, scene_option=option)
+                segmentation = renderer.render()
+                geom_ids = np.where(segmentation[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), segmentation[..., 0], -1)
+                counts.append(np.array([(geom_ids == geom).sum() for geom in self.object_geoms], dtype=float))
+        finally:
+            renderer.disable_segmentation_rendering()
+        with_arm, without_arm = counts
+        return np.divide(with_arm, without_arm, out=np.zeros_like(with_arm), where=without_arm > 0)
 
     def close(self) -> None:
         """Release the OpenGL contexts."""
