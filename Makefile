@@ -4,7 +4,7 @@ PYTHON312 ?= $(or $(shell command -v python3.12 2>/dev/null | grep -v shims),$(l
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-quick test test-slow install
+.PHONY: demo demo-quick test test-slow lint install
 
 install: $(STAMP)
 
@@ -23,3 +23,7 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -m slow $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .

@@ -1,7 +1,10 @@
 """The `affordhub` command line: `affordhub <command> ...`.
 
-Each subcommand lives in `affordhub.commands.<module>` and adds itself through `register(subparsers)`;
-heavy imports (torch, lerobot, mujoco) happen inside the command functions so `--help` stays fast.
+Each subcommand lives in `affordhub.commands.<module>` and adds itself through `register(subparsers)`,
+setting `func` (what runs) on its parser. Errors are handled here, once, for every command: an
+`AffordhubError` (or one of the builtin errors a command lists in `user_errors`) becomes the one line
+`affordhub <command>: error: <message>` on stderr and the exit code `exit_code` (2); any other exception is
+a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -10,12 +13,23 @@ import argparse
 import importlib
 import sys
 
+from affordhub.commands import report_error
+from affordhub.errors import AffordhubError
+
 COMMAND_MODULES = ["convert", "train", "sample", "simdata", "eval", "demo", "metrics"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose subparsers record their `prog`, so errors can name the command that failed."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.set_defaults(prog=self.prog)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="affordhub",
         description="Visual affordances for robot exploration: convert data, train, sample goals, evaluate.",
     )
@@ -28,7 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except AffordhubError as error:
+        report_error(args.prog, str(error))
+        return error.exit_code
+    except getattr(args, "user_errors", ()) as error:
+        report_error(args.prog, str(error))
+        return 2
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from affordhub.errors import AffordhubError
+
 
 @dataclass(frozen=True)
 class DemoSizes:
@@ -42,7 +44,7 @@ QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_s
                   prior_batch_size=8, num_goals=4, eval_episodes=1, videos=1)
 
 
-class DemoError(Exception):
+class DemoError(AffordhubError):
     """A user-facing demo failure (printed without a traceback)."""
 
 
@@ -88,7 +90,7 @@ SAMPLE_MIX_WEIGHT = 0.05  # each converted sample source's share of the VQ-VAE's
 
 
 def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
-    from affordhub.sim.simdata import generate
+    from dataset_builders.sim import generate
 
     root = out / "data" / "sim"
     # Lossless frames: at 64x64, AV1's artefacts are as large as the blocks the model has to learn.

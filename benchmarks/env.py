@@ -122,7 +122,7 @@ def simulated_episodes_per_second(episodes: int) -> tuple[float, float, float]:
 
 def simdata_episodes_per_second(workers: int, episodes: int) -> float:
     """Episodes/s of `affordhub.sim.simdata.generate` (simulation + LeRobot writing) with `workers`."""
-    from affordhub.sim.simdata import generate
+    from dataset_builders.sim import generate
 
     with tempfile.TemporaryDirectory() as tmp:
         began = time.perf_counter()

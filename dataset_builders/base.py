@@ -17,6 +17,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
+
 
 @dataclass
 class Episode:
@@ -36,7 +38,7 @@ class Episode:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-class SourceError(Exception):
+class SourceError(AffordhubError):
     """Bad input in one work item: the writer records `path` and `reason` and goes on."""
 
     def __init__(self, path: str | Path, reason: str):

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from affordhub.errors import AffordhubError
 
-class HubPushError(Exception):
+
+class HubPushError(AffordhubError):
     """The upload failed (offline, not logged in, no rights); the local dataset is untouched."""
+
+    exit_code = 1  # the conversion itself succeeded
 
 
 def push_dataset(root: Path, repo_id: str, *, private: bool = False) -> str:

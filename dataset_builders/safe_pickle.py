@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
+
 # (module, name) pairs a data-only numpy pickle needs. NumPy 1.x pickles say `numpy.core`,
 # NumPy 2.x pickles say `numpy._core`; both resolve to the same functions.
 _NUMPY_GLOBALS = {
@@ -36,7 +38,7 @@ _SAFE_GLOBALS: dict[tuple[str, str], Any] = {
 }
 
 
-class UnsafePickleError(pickle.UnpicklingError):
+class UnsafePickleError(AffordhubError, pickle.UnpicklingError):
     """The pickle asked for a global outside the plain-data allow-list."""
 
 

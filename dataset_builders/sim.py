@@ -10,7 +10,9 @@ import argparse
 from collections.abc import Iterator
 from pathlib import Path
 
+from affordhub.sim.registry import TASK_NAMES
 from dataset_builders.base import Episode, Source, SourceError, register_source
+from dataset_builders.writer import ConversionReport, ConvertOptions, convert
 
 
 @register_source
@@ -28,16 +30,16 @@ class SimSource(Source):
 
     def __init__(self, src: Path, args: argparse.Namespace):
         super().__init__(src, args)
-        from affordhub.sim.simdata import BEHAVIOURS, object_pool
+        from affordhub.sim.simdata import object_pool
 
         if getattr(args, "episodes", None) is None or args.episodes < 1:
             raise ValueError(f"--episodes must be at least 1, got {getattr(args, 'episodes', None)}")
         objects = [entry for entry in (args.objects or "").split(",") if entry.strip()] or None
         self.pool = object_pool(objects, exclude_eval_objects=bool(args.exclude_eval_objects))
-        self.behaviours = tuple(b.strip() for b in (args.behaviours or ",".join(BEHAVIOURS)).split(",") if b.strip())
-        unknown = [b for b in self.behaviours if b not in BEHAVIOURS]
+        self.behaviours = tuple(b.strip() for b in (args.behaviours or ",".join(TASK_NAMES)).split(",") if b.strip())
+        unknown = [b for b in self.behaviours if b not in TASK_NAMES]
         if unknown or not self.behaviours:
-            raise ValueError(f"--behaviours: unknown {unknown or 'empty list'}; choose from {', '.join(BEHAVIOURS)}")
+            raise ValueError(f"--behaviours: unknown {unknown or 'empty list'}; choose from {', '.join(TASK_NAMES)}")
 
     @staticmethod
     def default_src() -> Path:
@@ -83,3 +85,24 @@ class SimSource(Source):
             action=episode.action,
             metadata=episode.metadata,
         )
+
+
+def generate(
+    out: str | Path, episodes: int, seed: int = 0, exclude_eval_objects: bool = True, workers: int = 1,
+    progress: bool = True, objects: list[str] | None = None, behaviours: tuple[str, ...] = TASK_NAMES,
+    size: int = 64, resume: bool = False, overwrite: bool = False, image_format: str = "video",
+    repo_id: str | None = None,
+) -> ConversionReport:
+    """Write `episodes` simulated episodes as a LeRobot v3 dataset at `out`; returns the ConversionReport.
+
+    Same schema as the dataset builders (`observation.image`, `observation.state`, `action`, `task`), written
+    by the shared writer (parallel workers, resume, report in `out/meta/conversion_report.json`).
+    """
+    args = argparse.Namespace(
+        episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
+        exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours), size=size,
+    )
+    source = SimSource(SimSource.default_src(), args)
+    options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
+                             progress=progress, image_format=image_format)
+    return convert(source, Path(out), options)

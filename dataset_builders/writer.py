@@ -32,6 +32,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
 from dataset_builders.base import Episode, Source, SourceError
 from dataset_builders.image import center_crop_resize, subsample_indices
 
@@ -44,7 +45,7 @@ PROVENANCE_FILE = "provenance.jsonl"
 MIN_VIDEO_SIZE = 32  # libsvtav1 dies with SIGFPE on smaller frames
 
 
-class ConversionError(Exception):
+class ConversionError(AffordhubError):
     """A conversion that cannot start or go on (bad options, unusable SRC, OUT in the way)."""
 
 

@@ -29,7 +29,7 @@ def test_existing_out_is_a_one_line_error(val_root, tmp_path, capsys):
     (tmp_path / "out" / "keep.txt").write_text("mine")
     code = main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
-    assert code == 2 and err.startswith("error: ") and "--resume" in err and "Traceback" not in err
+    assert code == 2 and err.startswith("affordhub convert berkeley: error: ") and "--resume" in err and "Traceback" not in err
     assert err.count("\n") == 1 and (tmp_path / "out" / "keep.txt").read_text() == "mine"
 
 

@@ -76,7 +76,8 @@ def test_observation_and_action_spaces(push_env):
     assert push_env.metadata["render_fps"] == 10
     unwrapped = push_env.unwrapped
     assert unwrapped.task.name == "push" and unwrapped.task.num_test_goals >= 2
-    assert unwrapped.max_episode_steps == 75
+    assert unwrapped.max_episode_steps == push_env.spec.max_episode_steps == 75  # the registry's, and TimeLimit's
+    assert push_env.get_wrapper_attr("_max_episode_steps") == 75  # what lerobot-eval reads
     # The goal image differs from the current one: the block is elsewhere.
     assert np.abs(obs["goal_image"].astype(int) - obs["pixels"].astype(int)).sum() > 1000
     side = push_env.render()
@@ -163,7 +164,7 @@ def test_truncates_at_max_episode_steps():
 
     env = PandaEnv(task="push", max_episode_steps=3)
     try:
-        assert env.max_episode_steps == env._max_episode_steps == 3
+        assert env.max_episode_steps == 3
         env.reset(seed=0)
         flags = [env.step(np.zeros(4))[3] for _ in range(3)]
         assert flags == [False, False, True]

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from affordhub.sim.simdata import eval_object_pairs, generate, object_pool, simulate_episode
+from affordhub.sim.simdata import eval_object_pairs, object_pool, simulate_episode
+from dataset_builders.sim import generate
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from affordhub.commands import report_error
 
 
 def register(subparsers) -> None:
@@ -39,39 +40,29 @@ def register(subparsers) -> None:
     merge.set_defaults(func=run_merge)
 
 
-def _fail(message: str, code: int) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return code
-
-
 def run_convert(args: argparse.Namespace) -> int:
-    """Run one conversion; 0 when episodes were written, 1 when nothing usable came out, 2 on bad arguments."""
+    """Run one conversion; 0 when episodes were written, 1 when nothing usable came out or the push failed."""
     from dataset_builders.cli import options_from_args, print_summary
     from dataset_builders.hub import HubPushError
-    from dataset_builders.writer import ConversionError, convert
+    from dataset_builders.writer import convert
 
     source = args.source_cls(args.src, args)
     try:
         report = convert(source, args.out, options_from_args(args))
-    except ConversionError as error:
-        return _fail(str(error), 2)
     except HubPushError as error:
-        return _fail(f"{error} (the dataset itself is complete in {args.out})", 1)
+        raise HubPushError(f"{error} (the dataset itself is complete in {args.out})") from error
     print_summary(report)
     if report.episodes_written == 0:
-        return _fail("no episode could be converted (see the skipped items above)", 1)
+        report_error(args.prog, "no episode could be converted (see the skipped items above)")
+        return 1
     return 0
 
 
 def run_merge(args: argparse.Namespace) -> int:
-    """Merge datasets; 0 on success, 2 on bad input."""
+    """Merge datasets; 0 on success (bad input: a ConversionError, exit 2)."""
     from dataset_builders.cli import print_summary
     from dataset_builders.merge import merge_datasets
-    from dataset_builders.writer import ConversionError
 
-    try:
-        report = merge_datasets(args.inputs, args.out, repo_id=args.repo_id, overwrite=args.overwrite)
-    except ConversionError as error:
-        return _fail(str(error), 2)
+    report = merge_datasets(args.inputs, args.out, repo_id=args.repo_id, overwrite=args.overwrite)
     print_summary(report)
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -24,12 +23,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; 0 on success, 2 when --out is unusable."""
-    from affordhub.demo import DemoError, run_demo
+    """Run the demo; 0 on success (an unusable --out is a DemoError, exit 2)."""
+    from affordhub.demo import run_demo
 
-    try:
-        run_demo(args.out, quick=args.quick, resume=args.resume, seed=args.seed, workers=args.workers)
-    except DemoError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    run_demo(args.out, quick=args.quick, resume=args.resume, seed=args.seed, workers=args.workers)
     return 0

@@ -7,7 +7,9 @@ import json
 import sys
 from pathlib import Path
 
-DEFAULT_TASKS = "push,pick_place,stack"
+from affordhub.sim.registry import TASK_NAMES
+
+DEFAULT_TASKS = ",".join(TASK_NAMES)
 
 
 def register(subparsers) -> None:
@@ -48,18 +50,13 @@ def register(subparsers) -> None:
     table.set_defaults(func=run_eval_table)
 
 
-def _fail(message: str) -> int:
-    print(f"affordhub eval: error: {message}", file=sys.stderr)
-    return 2
-
-
 def _print_summary(result) -> None:
-    from affordhub.evaluation.report import TASK_TITLES
+    from affordhub.evaluation.report import task_title
 
     print(f"\n{result.policy}: {len(result.episodes)} episodes in {result.eval_s:.1f} s")
     for task, summary in [*result.per_task.items(), ("Overall", result.overall)]:
         low, high = summary.ci95
-        print(f"  {TASK_TITLES.get(task, task):<15} {summary.pc_success:5.1f}%  95% CI [{low:5.1f}, {high:5.1f}]"
+        print(f"  {task_title(task):<15} {summary.pc_success:5.1f}%  95% CI [{low:5.1f}, {high:5.1f}]"
               f"  ({summary.n_successes}/{summary.n_episodes})")
     for ep in result.problem_episodes:
         why = f"unstable ({ep.unstable_reason})" if ep.unstable else f"error ({ep.error})"
@@ -70,15 +67,13 @@ def _print_summary(result) -> None:
 
 def run_eval(args: argparse.Namespace) -> int:
     """Run `affordhub eval`; exit 0 when every episode ran (1 if some raised, 2 on a bad request, 130 on Ctrl-C)."""
-    from affordhub.evaluation import EvalError, PolicyLoadError, evaluate
+    from affordhub.evaluation import evaluate
 
     try:
         result = evaluate(args.policy, args.tasks.split(","), episodes=args.episodes, seed=args.seed,
                           workers=args.workers, out=args.out, videos=args.videos, progress=not args.no_progress,
                           device=args.device, random_goals=args.random_goals, label=args.label,
                           overwrite=args.overwrite)
-    except (EvalError, PolicyLoadError) as err:
-        return _fail(str(err))
     except KeyboardInterrupt:
         print("affordhub eval: interrupted before any episode finished; nothing written", file=sys.stderr)
         return 130
@@ -97,6 +92,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def run_eval_table(args: argparse.Namespace) -> int:
     """Run `affordhub eval-table`: one markdown table from several eval directories."""
+    from affordhub.evaluation import EvalError
     from affordhub.evaluation.report import format_results_table
 
     infos = []
@@ -105,9 +101,9 @@ def run_eval_table(args: argparse.Namespace) -> int:
         try:
             info = json.loads(path.read_text())
         except (OSError, ValueError) as err:
-            return _fail(f"{path}: cannot read it ({type(err).__name__}: {err})")
+            raise EvalError(f"{path}: cannot read it ({type(err).__name__}: {err})") from err
         if not isinstance(info, dict) or not isinstance(info.get("per_group"), dict) or "tasks" not in info.get("config", {}):
-            return _fail(f"{path}: not an `affordhub eval` eval_info.json (no per_group / config.tasks)")
+            raise EvalError(f"{path}: not an `affordhub eval` eval_info.json (no per_group / config.tasks)")
         infos.append(info)
     table = format_results_table(infos)
     if args.out:

@@ -31,7 +31,7 @@ def register(subparsers) -> None:
     parser.add_argument("--top-k", type=int)
     parser.add_argument("--top-p", type=float)
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, user_errors=(ValueError, RuntimeError, OSError))
 
 
 def parse_models(entries: list[str]) -> dict[str, str]:
@@ -51,23 +51,17 @@ def parse_models(entries: list[str]) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     """Score the models and write the report; returns the exit code."""
-    from affordhub.goals import GoalSamplerError
     from affordhub.metrics.evaluate import SamplingOptions, markdown_table, run_metrics
     from affordhub.metrics.scenes import make_scenes
-    from affordhub.policies.affordance.modeling_affordance import CheckpointError
 
-    try:
-        if args.scenes < 1 or args.samples < 1:
-            raise ValueError("--scenes and --samples must be >= 1")
-        models = parse_models(args.model)
-        options = SamplingOptions(num_samples=args.samples, seed=args.seed, temperature=args.temperature,
-                                  top_k=args.top_k, top_p=args.top_p)
-        scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
-        command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
-        rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)
-    except (GoalSamplerError, CheckpointError, ValueError, RuntimeError, OSError) as error:
-        print(f"affordhub metrics: error: {error}", file=sys.stderr)
-        return 2
+    if args.scenes < 1 or args.samples < 1:
+        raise ValueError("--scenes and --samples must be >= 1")
+    models = parse_models(args.model)
+    options = SamplingOptions(num_samples=args.samples, seed=args.seed, temperature=args.temperature,
+                              top_k=args.top_k, top_p=args.top_p)
+    scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
+    command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
+    rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)
     print(markdown_table(rows))
     print(f"-> {args.out / 'metrics.md'}, {args.out / 'metrics.json'}")
     return 0

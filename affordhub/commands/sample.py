@@ -10,7 +10,6 @@ is resized to the model's input size. `--top-k` / `--top-p` apply to the afforda
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -29,7 +28,7 @@ def register(subparsers) -> None:
     parser.add_argument("--revision", help="Hub revision (branch, tag or commit)")
     parser.add_argument("--out", required=True, help="output grid PNG")
     parser.add_argument("--individual", metavar="DIR", help="also write each goal as DIR/goal_NN.png")
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, user_errors=(ValueError, RuntimeError, OSError))
 
 
 def _load_image(path: Path, size: int):
@@ -58,24 +57,20 @@ def run(args: argparse.Namespace) -> int:
     from affordhub.policies.affordance import AffordancePolicy
     from affordhub.training.images import save_image_grid, to_uint8
 
-    try:
-        if args.num < 1:
-            raise ValueError(f"--num must be >= 1, got {args.num}")
-        sampler = load_goal_sampler(args.model, revision=args.revision)
-        truncation = {"top_k": args.top_k, "top_p": args.top_p}
-        if not isinstance(sampler, AffordancePolicy):
-            if any(value is not None for value in truncation.values()):
-                raise ValueError(f"--top-k/--top-p apply to the affordance policy only; {args.model} is not one")
-            truncation = {}
-        image = _load_image(Path(args.image), sampler.image_size)
-        started = time.perf_counter()
-        generator = torch.Generator(next(sampler.parameters()).device).manual_seed(args.seed)
-        goals = sampler.sample_goals(image, num_samples=args.num, temperature=args.temperature,
-                                     generator=generator, **truncation)
-        elapsed = time.perf_counter() - started
-    except (ValueError, RuntimeError, OSError) as e:
-        print(f"affordhub sample: error: {e}", file=sys.stderr)
-        return 2
+    if args.num < 1:
+        raise ValueError(f"--num must be >= 1, got {args.num}")
+    sampler = load_goal_sampler(args.model, revision=args.revision)
+    truncation = {"top_k": args.top_k, "top_p": args.top_p}
+    if not isinstance(sampler, AffordancePolicy):
+        if any(value is not None for value in truncation.values()):
+            raise ValueError(f"--top-k/--top-p apply to the affordance policy only; {args.model} is not one")
+        truncation = {}
+    image = _load_image(Path(args.image), sampler.image_size)
+    started = time.perf_counter()
+    generator = torch.Generator(next(sampler.parameters()).device).manual_seed(args.seed)
+    goals = sampler.sample_goals(image, num_samples=args.num, temperature=args.temperature,
+                                 generator=generator, **truncation)
+    elapsed = time.perf_counter() - started
     grid = torch.cat([image.cpu(), goals[0].cpu()])[None]
     save_image_grid(grid, args.out)
     if args.individual:

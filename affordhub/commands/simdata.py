@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from affordhub.commands import report_error
 
 
 def register(subparsers) -> None:
@@ -22,7 +23,7 @@ def register(subparsers) -> None:
     parser.add_argument("out", type=Path, metavar="OUT", help="the LeRobot dataset folder to write")
     SimSource.add_arguments(parser)
     add_common_arguments(parser)
-    parser.set_defaults(func=run_simdata)
+    parser.set_defaults(func=run_simdata, user_errors=(ValueError,))
 
 
 def run_simdata(args: argparse.Namespace) -> int:
@@ -31,19 +32,15 @@ def run_simdata(args: argparse.Namespace) -> int:
 
     from dataset_builders.cli import options_from_args, print_summary
     from dataset_builders.sim import SimSource
-    from dataset_builders.writer import ConversionError, convert
+    from dataset_builders.writer import convert
 
-    try:
-        source = SimSource(SimSource.default_src(), args)
-        started = time.perf_counter()
-        report = convert(source, args.out, options_from_args(args))
-    except (ConversionError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    source = SimSource(SimSource.default_src(), args)
+    started = time.perf_counter()
+    report = convert(source, args.out, options_from_args(args))
     elapsed = time.perf_counter() - started
     print_summary(report)
     if report.episodes_written == 0:
-        print("error: no episode could be generated (see the skipped items above)", file=sys.stderr)
+        report_error(args.prog, "no episode could be generated (see the skipped items above)")
         return 1
     if not report.resumed:
         print(f"{report.episodes_written / max(elapsed, 1e-9):.2f} episodes/s with {args.workers} worker(s)")

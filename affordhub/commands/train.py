@@ -10,7 +10,6 @@ Multi-GPU: `accelerate launch -m affordhub.cli train ...`.
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -43,34 +42,30 @@ def register(subparsers) -> None:
     stages = parser.add_subparsers(dest="stage", metavar="STAGE", required=True)
     vqvae = stages.add_parser("vqvae", help="stage 1: VQ-VAE on the dataset frames")
     _add_common(vqvae)
-    vqvae.set_defaults(func=run)
+    vqvae.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
     prior = stages.add_parser("prior", help="stage 2: Transformer prior p(goal codes | current codes)")
     prior.add_argument("--vqvae", required=True, help="VQ-VAE run folder, policy folder or Hub repo id")
     _add_common(prior)
-    prior.set_defaults(func=run)
+    prior.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
 
 def run(args: argparse.Namespace) -> int:
     """Run one training stage; returns the exit code."""
     from affordhub.data import PairGap
-    from affordhub.training import TrainingError, train_prior, train_vqvae
+    from affordhub.training import train_prior, train_vqvae
 
     overrides = {"image_size": args.image_size} if args.image_size else {}
-    try:
-        gap = PairGap.last() if args.last_frame_goal else PairGap.seconds(args.min_gap, args.max_gap)
-        dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
-                          "hflip": args.hflip}
-        common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
-                      batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
-                      config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,
-                      eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers)
-        if args.stage == "vqvae":
-            result = train_vqvae(args.dataset, **common)
-        else:
-            result = train_prior(args.vqvae, args.dataset, **common)
-    except (TrainingError, ValueError, FileNotFoundError) as e:
-        print(f"affordhub train {args.stage}: error: {e}", file=sys.stderr)
-        return 2
+    gap = PairGap.last() if args.last_frame_goal else PairGap.seconds(args.min_gap, args.max_gap)
+    dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
+                      "hflip": args.hflip}
+    common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
+                  batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
+                  config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,
+                  eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers)
+    if args.stage == "vqvae":
+        result = train_vqvae(args.dataset, **common)
+    else:
+        result = train_prior(args.vqvae, args.dataset, **common)
     metrics = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics.items() if not k.startswith("train_"))
     print(f"trained {result.stage} for {result.steps} steps in {result.elapsed_s:.0f} s"
           + (f"; held-out {metrics}" if metrics else ""))

@@ -11,7 +11,8 @@ policy or env is built. (`import affordhub` itself currently imports lerobot to 
 
 from affordhub.evaluation.policies import PolicyLoadError, PolicySpec, parse_policy_spec
 from affordhub.evaluation.report import format_results_table, write_results_md
-from affordhub.evaluation.runner import EpisodeResult, EvalError, EvalResult, TaskSummary, evaluate
+from affordhub.evaluation.results import EpisodeResult, EvalResult, TaskSummary
+from affordhub.evaluation.runner import EvalError, evaluate
 from affordhub.evaluation.stats import episode_seed, wilson_interval
 
 __all__ = [

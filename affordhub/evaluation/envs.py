@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from affordhub.sim.registry import TASK_NAMES, task_info
+
 
 class EnvSuite(Protocol):
     """What the runner needs from a family of goal-conditioned task environments."""
@@ -18,7 +20,10 @@ class EnvSuite(Protocol):
         """Names of the tasks this suite can build (e.g. `("push", "pick_place", "stack")`)."""
 
     def make_env(self, task: str, goal_index: int | None, image_size: int) -> Any:
-        """A gymnasium env for `task` at test goal `goal_index` (None: randomized goal), `render_mode="rgb_array"`."""
+        """A gymnasium env for `task` at test goal `goal_index` (None: randomized goal), `render_mode="rgb_array"`.
+
+        The env ends every episode by itself: terminated, or truncated by a `TimeLimit`.
+        """
 
     def make_expert(self, env: Any) -> Any:
         """A scripted expert on privileged state for `env`: `expert.reset()`, `expert.act() -> action`."""
@@ -29,17 +34,14 @@ class PandaSuite:
     """The MuJoCo Franka Panda tasks registered by `affordhub.sim` (`affordhub/Panda*-v0`)."""
 
     def task_names(self) -> tuple[str, ...]:
-        from affordhub.sim import TASK_NAMES
-
-        return tuple(TASK_NAMES)
+        return TASK_NAMES
 
     def make_env(self, task: str, goal_index: int | None, image_size: int):
         import gymnasium as gym
 
-        import affordhub.sim  # noqa: F401  (registers the gymnasium ids)
-        from affordhub.sim import env_id
+        import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
 
-        return gym.make(env_id(task), goal_index=goal_index, image_size=image_size, render_mode="rgb_array")
+        return gym.make(task_info(task).env_id, goal_index=goal_index, image_size=image_size, render_mode="rgb_array")
 
     def make_expert(self, env):
         from affordhub.sim.experts import make_expert

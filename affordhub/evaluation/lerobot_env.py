@@ -26,6 +26,9 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.processor import PolicyProcessorPipeline
 from lerobot.processor.pipeline import ObservationProcessorStep, ProcessorStepRegistry
 
+from affordhub.evaluation.envs import PandaSuite
+from affordhub.sim.registry import TASK_NAMES, task_info
+
 GOAL_KEY = "observation.goal_image"
 
 
@@ -45,13 +48,6 @@ class GoalImageToPolicyFormat(ObservationProcessorStep):
         return features
 
 
-TASK_DESCRIPTIONS = {
-    "push": "push the object to where it is in the goal image",
-    "pick_place": "pick up the object and place it where it is in the goal image",
-    "stack": "stack the objects as in the goal image",
-}
-
-
 class TaskDescription(gym.Wrapper):
     """Adds the `task_description` string lerobot-eval asks every env for (an async worker dies without it)."""
 
@@ -62,9 +58,7 @@ class TaskDescription(gym.Wrapper):
 
 def make_task_env(task: str, goal_index: int | None, image_size: int) -> gym.Env:
     """One Panda env with a `task_description` (module level so async vector-env workers can unpickle it)."""
-    from affordhub.evaluation.envs import PandaSuite
-
-    return TaskDescription(PandaSuite().make_env(task, goal_index, image_size), TASK_DESCRIPTIONS.get(task, task))
+    return TaskDescription(PandaSuite().make_env(task, goal_index, image_size), task_info(task).description)
 
 
 @EnvConfig.register_subclass("affordhub")
@@ -88,9 +82,7 @@ class AffordhubEnvConfig(EnvConfig):
 
     @property
     def tasks(self) -> list[str]:
-        """The task names in `task`, validated against `affordhub.sim.TASK_NAMES`."""
-        from affordhub.sim import TASK_NAMES
-
+        """The task names in `task`, validated against the task registry."""
         tasks = [t.strip() for t in (self.task or "").split(",") if t.strip()]
         unknown = [t for t in tasks if t not in TASK_NAMES]
         if unknown or not tasks:
@@ -103,9 +95,7 @@ class AffordhubEnvConfig(EnvConfig):
 
     @property
     def gym_id(self) -> str:
-        from affordhub.sim import env_id
-
-        return env_id(self.tasks[0])
+        return task_info(self.tasks[0]).env_id
 
     @property
     def gym_kwargs(self) -> dict:

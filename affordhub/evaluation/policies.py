@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
 from affordhub.evaluation.envs import EnvSuite
 
 BUILTIN_POLICIES = ("scripted", "random")
@@ -29,7 +30,7 @@ ENV_STATE_KEY = "agent_pos"
 PREPROCESSOR_FILE = "policy_preprocessor.json"
 
 
-class PolicyLoadError(ValueError):
+class PolicyLoadError(AffordhubError, ValueError):
     """A `--policy` that cannot be evaluated (missing, unreadable, or not fitting the environment)."""
 
 

@@ -19,10 +19,14 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
-from affordhub.evaluation.runner import EpisodeResult, TaskSummary
+from affordhub.evaluation.results import EpisodeResult, TaskSummary
 from affordhub.evaluation.stats import wilson_interval
+from affordhub.sim.registry import TASKS
 
-TASK_TITLES = {"push": "Pushing", "pick_place": "Pick and Place", "stack": "Stacking"}
+
+def task_title(task: str) -> str:
+    """The task's column title in results tables (its registry title), or the name of an unregistered task."""
+    return TASKS[task].title if task in TASKS else task
 
 
 def summarize_episodes(name: str, episodes: list[EpisodeResult]) -> TaskSummary:
@@ -129,7 +133,7 @@ def format_results_table(infos: list[dict]) -> str:
     tasks: list[str] = []
     for info in infos:
         tasks += [t for t in info["config"]["tasks"] if t not in tasks]
-    header = ["Policy", *[TASK_TITLES.get(t, t) for t in tasks], "Overall"]
+    header = ["Policy", *[task_title(t) for t in tasks], "Overall"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for info in infos:
         cells = [_cell(info["per_group"].get(t)) for t in tasks]
@@ -155,7 +159,7 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
             parts.insert(2, f"**{info['policy']}: interrupted**, {info['overall']['n_episodes']} of "
                             f"{info['n_planned_episodes']} planned episodes ran; its rates cover only those.\n")
     for info in infos:
-        per_goal = [f"{TASK_TITLES.get(t['task_group'], t['task_group'])} "
+        per_goal = [f"{task_title(t['task_group'])} "
                     f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "
                     f"{sum(t['metrics']['successes'])}/{len(t['metrics']['successes'])}" for t in info["per_task"]]
         parts.append(f"{info['policy']}, per goal: " + ", ".join(per_goal))

@@ -9,6 +9,7 @@ survive `fork`), each building its envs and loading its policy lazily, once.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import signal
 import threading
@@ -16,17 +17,20 @@ import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
 from affordhub.evaluation.envs import EnvSuite, PandaSuite
 from affordhub.evaluation.policies import PolicySpec, parse_policy_spec
+from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
+from affordhub.evaluation.results import EpisodeResult, EvalResult
 from affordhub.evaluation.stats import episode_seed
 
 
-class EvalError(ValueError):
+class EvalError(AffordhubError, ValueError):
     """A user error in the evaluation request (unknown task, bad counts, existing results)."""
 
 
@@ -40,32 +44,6 @@ class EpisodeSpec:
     trial: int
     seed: int
     record: bool = False
-
-
-@dataclass
-class EpisodeResult:
-    """What one episode gave. `success` is the task predicate at the episode's last step (False if unstable)."""
-
-    index: int
-    task: str
-    goal_index: int | None
-    trial: int
-    seed: int
-    success: bool = False
-    ever_success: bool = False  # the predicate held at some step (lerobot-eval's "any" success)
-    sum_reward: float = 0.0
-    max_reward: float = 0.0
-    steps: int = 0
-    unstable: bool = False
-    unstable_reason: str = ""
-    error: str = ""  # an exception in the policy or env; the episode counts as a failure
-    video_path: str = ""
-    contact_sheet_path: str = ""
-
-    @property
-    def failed_to_run(self) -> bool:
-        """The episode did not produce an honest score (unstable simulation or an exception)."""
-        return self.unstable or bool(self.error)
 
 
 def plan_episodes(tasks: list[str], goals_per_task: dict[str, int], episodes: int, seed: int, videos: int,
@@ -145,7 +123,7 @@ class EpisodeRunner:
         try:
             if recorder:
                 recorder.add(obs, 0, success)
-            for step in range(1, int(env.unwrapped.max_episode_steps) + 1):
+            for step in itertools.count(1):  # until the env terminates or its TimeLimit truncates
                 obs, reward, terminated, truncated, info = env.step(policy.act(obs, spec.task))
                 rewards.append(float(reward))
                 success = bool(info.get("is_success", False))
@@ -265,51 +243,6 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
 # ---- the public entry point -------------------------------------------------------------------------
 
 
-@dataclass
-class TaskSummary:
-    """Aggregate of one task: success in percent with its 95% Wilson interval, and what went wrong."""
-
-    task: str
-    n_episodes: int
-    n_successes: int
-    pc_success: float
-    ci95: tuple[float, float]
-    n_unstable: int
-    n_errors: int
-
-
-@dataclass
-class EvalResult:
-    """Everything an evaluation produced; the files it wrote are listed by path."""
-
-    policy: str
-    tasks: list[str]
-    per_task: dict[str, TaskSummary]
-    overall: TaskSummary
-    episodes: list[EpisodeResult]
-    eval_info_path: Path
-    results_md_path: Path
-    video_paths: list[Path] = field(default_factory=list)
-    contact_sheet_paths: list[Path] = field(default_factory=list)
-    eval_s: float = 0.0
-    n_planned: int = 0  # episodes in the plan; more than len(episodes) when the run was interrupted
-
-    @property
-    def interrupted(self) -> bool:
-        """Ctrl-C stopped the run: the results cover only the episodes that finished."""
-        return len(self.episodes) < self.n_planned
-
-    @property
-    def pc_success(self) -> float:
-        """Overall success rate in percent, over every episode of every task."""
-        return self.overall.pc_success
-
-    @property
-    def problem_episodes(self) -> list[EpisodeResult]:
-        """Episodes that were unstable or raised; they count as failures."""
-        return [ep for ep in self.episodes if ep.failed_to_run]
-
-
 def validate_tasks(tasks: Iterable[str], suite: EnvSuite) -> list[str]:
     """The requested task names, checked against the suite (raises `EvalError` naming the valid ones)."""
     tasks = [t.strip() for t in tasks if t.strip()]
@@ -335,8 +268,6 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     Raises `EvalError` / `PolicyLoadError` before running anything for bad requests. On Ctrl-C the episodes
     that finished are still written (marked interrupted) and returned; `KeyboardInterrupt` if none had.
     """
-    from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
-
     suite = suite or PandaSuite()
     tasks = validate_tasks(tasks, suite)
     if episodes < 1 or workers < 1 or videos < 0:

@@ -11,10 +11,12 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
+from affordhub.errors import AffordhubError
+
 CONFIG_NAME = "config.json"
 
 
-class GoalSamplerError(ValueError):
+class GoalSamplerError(AffordhubError, ValueError):
     """A goal sampler that cannot be loaded (missing, unreadable, unknown type); the message names the source."""
 
 

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from affordhub.errors import AffordhubError
 from affordhub.metrics.segmentation import Blob, Palette, find_objects
 
 MOVED_METRES = 0.02
@@ -32,7 +33,7 @@ INVENTED_MIN_SHARE = 0.35  # an invented blob is at least this share of the inpu
 COVER_METRES = 0.025  # an object that moved to within this of a vanished one's place covers it (stack)
 
 
-class SceneReadbackError(ValueError):
+class SceneReadbackError(AffordhubError, ValueError):
     """The input image does not show the scene's objects, so its goals cannot be scored."""
 
 

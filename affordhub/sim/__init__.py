@@ -1,15 +1,14 @@
 """MuJoCo Franka Panda table-top simulator: scene, IK control, tasks, gymnasium envs, experts, passive data.
 
-Importing this package is cheap (no MuJoCo); `affordhub.sim.registration` registers the gymnasium ids.
+Importing this package is cheap (no MuJoCo). The tasks are listed in `affordhub.sim.registry`;
+`affordhub.sim.registration` registers their gymnasium ids.
 """
 
-TASK_NAMES = ("push", "pick_place", "stack")
-ENV_IDS = {
-    "push": "affordhub/PandaPush-v0",
-    "pick_place": "affordhub/PandaPickPlace-v0",
-    "stack": "affordhub/PandaStack-v0",
-    "explore": "affordhub/PandaExplore-v0",
-}
+from affordhub.sim.registry import EXPLORE, TASK_NAMES, TASKS
+
+__all__ = ["ENV_IDS", "EXPLORE", "TASKS", "TASK_NAMES", "env_id"]
+
+ENV_IDS = {name: info.env_id for name, info in (*TASKS.items(), (EXPLORE.name, EXPLORE))}
 
 
 def env_id(task: str) -> str:

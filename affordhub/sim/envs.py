@@ -13,7 +13,9 @@ dx, dy, dz × 0.04 m per 10 Hz step. `action_mode="position"`: an absolute end-e
 linearly onto `scene.POSITION_BOX_LOW..HIGH`, reached within each 0.5 s step (2 Hz). `retreat=True` ends every
 episode with the arm retreated out of the overhead view; `start_pose="random"` draws the start of the end effector.
 Reward: 1.0 on success else 0.0; the episode terminates on success or on an unstable simulation and truncates
-at `max_episode_steps`.
+at `max_episode_steps` (the task's, from `affordhub.sim.registry`). The gymnasium ids are registered with the same
+length, so `gym.make` also wraps the env in gymnasium's `TimeLimit` and `env.spec.max_episode_steps` reports it;
+the env truncates by itself too because it retreats the arm (`retreat=True`) on its last step.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 from affordhub.sim.interaction import interaction_stats
+from affordhub.sim.registry import EXPLORE, make_task, task_info
 from affordhub.sim.scene import (
     ACTION_MODES,
     CONTROL_HZ,
@@ -37,13 +40,11 @@ from affordhub.sim.scene import (
 from affordhub.sim.tasks import (
     EpisodeConfig,
     Task,
-    make_task,
     on_table,
     sample_free_positions,
 )
 
 EXPLORE_OBJECTS = ("red_cube", "blue_cube", "green_cylinder")
-EXPLORE_MAX_EPISODE_STEPS = 100
 CAMERAS = ("overhead", "side")
 START_POSES = ("retreated", "random")
 # start_pose="random": the end effector starts uniformly in this box (above the object area, clear of the objects'
@@ -68,7 +69,7 @@ class PandaEnv(gym.Env):
         render_size: (height, width) of render().
         objects: object names (`colour_shape[_sizecm]`) or `ObjectSpec`s; the first is the task object
             (stack: the first goes on the second), the rest are distractors. Default: the task's test objects.
-        max_episode_steps: episode length; default the task's (push 75, pick_place 100, stack 150).
+        max_episode_steps: episode length; default the task's registry row (push 75, pick_place 100, stack 150).
         camera: the observation camera, "overhead" (default) or "side".
         action_mode: "delta" (default: a[:3] moves the end effector by up to 4 cm per 10 Hz step) or "position"
             (a[:3] is an absolute target in the position box, reached within each 0.5 s step); see docs/sim.md.
@@ -122,9 +123,8 @@ class PandaEnv(gym.Env):
         self.objects = parse_objects(objects if objects is not None else default_objects)
         if self.task is not None:
             self.task.check_objects(self.objects)
-        default_steps = self.task.max_episode_steps if self.task is not None else EXPLORE_MAX_EPISODE_STEPS
+        default_steps = (task_info(task) if task is not None else EXPLORE).max_episode_steps
         self.max_episode_steps = int(max_episode_steps or default_steps)
-        self._max_episode_steps = self.max_episode_steps  # read by lerobot-eval
         image_box = spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         observation = {"pixels": image_box, "agent_pos": spaces.Box(-np.inf, np.inf, (4,), np.float32)}
         if self.task is not None:

@@ -206,14 +206,7 @@ class TaskExpert:
         if env.sim is None or env.episode is None:
             raise RuntimeError("reset the env before the expert")
         self._episode = env.episode
-        name = env.task.name
-        mode = env.action_mode
-        if name == "push":
-            self.policy = PushExpert(env.sim, 0, env.episode.goal_positions[0, :2], action_mode=mode)
-        elif name == "pick_place":
-            self.policy = PickPlaceExpert(env.sim, 0, env.episode.goal_positions[0], action_mode=mode)
-        else:
-            self.policy = StackExpert(env.sim, 0, 1, action_mode=mode)
+        self.policy = env.task.make_expert(env.sim, env.episode, action_mode=env.action_mode)
 
     def act(self) -> np.ndarray:
         """The expert's (4,) float32 action for the env's current state."""

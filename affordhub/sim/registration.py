@@ -1,13 +1,18 @@
-"""Registers the affordhub Panda environments with gymnasium (string entry point: MuJoCo loads on first make)."""
+"""Registers the affordhub Panda environments with gymnasium (string entry point: MuJoCo loads on first make).
+
+Each id gets its task's `max_episode_steps`, so `gym.make` wraps the env in gymnasium's `TimeLimit`, and
+`gym.make(id, max_episode_steps=K)` sets another episode length.
+"""
 
 import gymnasium as gym
 
-from affordhub.sim import ENV_IDS
+from affordhub.sim.registry import EXPLORE, TASKS
 
-for _task, _env_id in ENV_IDS.items():
-    if _env_id not in gym.registry:
+for _info in (*TASKS.values(), EXPLORE):
+    if _info.env_id not in gym.registry:
         gym.register(
-            id=_env_id,
+            id=_info.env_id,
             entry_point="affordhub.sim.envs:PandaEnv",
-            kwargs={"task": None if _task == "explore" else _task},
+            max_episode_steps=_info.max_episode_steps,
+            kwargs={"task": None if _info.entry_point is None else _info.name},
         )

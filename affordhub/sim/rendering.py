@@ -17,13 +17,15 @@ import ctypes.util
 import os
 import sys
 
+from affordhub.errors import AffordhubError
+
 INSTALL_HINT = (
     "install EGL (Debian/Ubuntu: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libopengl0) "
     "or OSMesa (apt-get install libosmesa6), or set MUJOCO_GL to a working backend"
 )
 
 
-class RenderingUnavailableError(RuntimeError):
+class RenderingUnavailableError(AffordhubError, RuntimeError):
     """No OpenGL backend for offscreen MuJoCo rendering works on this machine."""
 
 

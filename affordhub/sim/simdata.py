@@ -5,9 +5,10 @@ always the same, whatever the number of workers or a resume. An episode:
 - 2 to 4 objects from the object pool (shape x colour, half-size 1.7-2.3 cm, yaw within ±20°), placed
   at least 8 cm apart in the object area; the first is acted on, the others are distractors (for a stack the
   first goes on the second);
-- a behaviour (push to a random spot 8-20 cm away, pick up and put down elsewhere, or stack) run by the
-  scripted expert until it succeeds, then a few frames of retreat so the last frame shows the
-  result; at most `MAX_STEPS` steps;
+- a behaviour, one of the registered tasks (`affordhub.sim.registry`): its `Task.scripted_interaction` (push
+  to a random spot 8-20 cm away, pick up and put down elsewhere, or stack) run by the scripted expert until
+  `Task.interaction_done`, then a few frames of retreat so the last frame shows the result; at most
+  `MAX_STEPS` steps;
 - frames from the same overhead camera as the evaluation envs, at 10 Hz, with the state (ee xyz, gripper
   opening) and the executed action per frame.
 
@@ -17,30 +18,28 @@ model trained on the data can be tested on scenes with unseen objects.
 
 from __future__ import annotations
 
-import argparse
 from collections import OrderedDict
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from affordhub.sim.scene import COLORS, SHAPES, START_EE_POSITION, ObjectSpec
+from affordhub.errors import AffordhubError
+from affordhub.sim.experts import move_toward
+from affordhub.sim.registry import TASK_NAMES, make_task
+from affordhub.sim.scene import COLORS, SHAPES, START_EE_POSITION, ObjectSpec, TableTopSim
+from affordhub.sim.tasks import on_table, sample_free_positions
 
-BEHAVIOURS = ("push", "pick_place", "stack")
+BEHAVIOURS = TASK_NAMES  # each episode shows one registered task's scripted interaction
 MAX_STEPS = 72
 RETREAT_MAX_STEPS = 12
 RETREAT_DONE_DISTANCE = 0.03
-PUSH_DONE_DISTANCE = 0.02  # closer than the push task's 5 cm, so the data shows completed pushes
-PLACE_DONE_DISTANCE = 0.012
 
 
 def eval_object_pairs() -> set[tuple[str, str]]:
     """The (shape, colour) pairs used in the evaluation scenes of all tasks."""
-    from affordhub.sim.tasks import TASKS
-
     pairs = set()
-    for task in TASKS.values():
-        for name in task.default_objects:
+    for task in TASK_NAMES:
+        for name in make_task(task).default_objects:
             spec = ObjectSpec.from_name(name)
             pairs.add((spec.shape, spec.color))
     return pairs
@@ -88,7 +87,7 @@ class SimulatedEpisode:
     metadata: dict
 
 
-class UnstableEpisodeError(RuntimeError):
+class UnstableEpisodeError(AffordhubError, RuntimeError):
     """The simulation went wrong during an episode (NaN state, object through the table)."""
 
 
@@ -97,10 +96,6 @@ def simulate_episode(
     behaviours: tuple[str, ...] = BEHAVIOURS,
 ) -> SimulatedEpisode:
     """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
-    from affordhub.sim.experts import CLOSE, OPEN, PickPlaceExpert, PushExpert, StackExpert, move_toward
-    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW
-    from affordhub.sim.tasks import on_table, sample_free_positions
-
     pool = pool if pool is not None else object_pool()
     rng = np.random.default_rng([seed, index])
     behaviour = behaviours[int(rng.integers(len(behaviours)))]
@@ -119,33 +114,16 @@ def simulate_episode(
     sim = _cached_sim(objects, image_size)
     sim.reset(positions, yaws)
     start_poses = _object_poses(sim)
-    target = objects[target_index]
-    if behaviour == "push":
-        while True:
-            goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
-            if 0.08 <= np.linalg.norm(goal - xy[target_index]) <= 0.20:
-                break
-        expert = PushExpert(sim, target_index, goal)
-        task = f"push the {target.description}"
-    elif behaviour == "pick_place":
-        # Always put down and released: held up in the air, the object would be hidden under the hand.
-        goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
-        goal = np.array([*goal_xy, target.half_size])
-        expert = PickPlaceExpert(sim, target_index, goal, release=True)
-        task = f"pick up the {target.description} and put it down elsewhere"
-    else:
-        goal = None
-        expert = StackExpert(sim, target_index, other_index)
-        task = f"stack the {target.description} on the {objects[other_index].description}"
-
-    retreat_gripper = CLOSE if behaviour == "push" else OPEN
+    scripted_task = make_task(behaviour)
+    interaction = scripted_task.scripted_interaction(rng, sim, positions, target_index, other_index)
+    retreat_gripper = interaction.retreat_gripper
     frames, states, actions = [], [], []
     succeeded_at = None
     for step in range(MAX_STEPS):
         frames.append(sim.render("overhead", image_size, image_size))
         states.append([*sim.ee_position(), sim.gripper_opening()])
         if succeeded_at is None:
-            action = expert.act()
+            action = interaction.expert.act()
         else:  # done: go back to the start pose, out of view, so the last frame shows the result unoccluded
             action = move_toward(sim, START_EE_POSITION, retreat_gripper)
         actions.append(action)
@@ -153,7 +131,7 @@ def simulate_episode(
         reason = sim.instability()
         if reason:
             raise UnstableEpisodeError(reason)
-        if succeeded_at is None and _behaviour_done(behaviour, sim, goal, target_index, other_index):
+        if succeeded_at is None and scripted_task.interaction_done(sim, interaction):
             succeeded_at = step
         if succeeded_at is not None and (step - succeeded_at >= RETREAT_MAX_STEPS or np.linalg.norm(
                 sim.ee_position() - START_EE_POSITION) < RETREAT_DONE_DISTANCE):
@@ -173,7 +151,7 @@ def simulate_episode(
     }
     return SimulatedEpisode(
         frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
-        task=task, metadata=metadata,
+        task=interaction.instruction, metadata=metadata,
     )
 
 
@@ -192,8 +170,6 @@ def _cached_sim(objects: list[ObjectSpec], image_size: int):
     `TableTopSim.restyle` leaves the model equal to a fresh compile (tests/test_simdata.py checks it), so an
     episode does not depend on what ran before it in the process. Saves the ~0.1 s model + renderer build.
     """
-    from affordhub.sim.scene import TableTopSim
-
     key = (tuple(obj.shape for obj in objects), image_size)
     sim = _SIM_CACHE.pop(key, None)
     if sim is None:
@@ -204,39 +180,3 @@ def _cached_sim(objects: list[ObjectSpec], image_size: int):
     while len(_SIM_CACHE) > SIM_CACHE_SIZE:
         _SIM_CACHE.popitem(last=False)[1].close()
     return sim
-
-
-def _behaviour_done(behaviour: str, sim, goal: np.ndarray | None, target: int, other: int) -> bool:
-    """Whether the scripted interaction is complete (pushes and placements tighter than the eval thresholds)."""
-    from affordhub.sim.tasks import StackTask
-
-    position = sim.object_positions()[target]
-    if behaviour == "push":
-        return bool(np.linalg.norm(position[:2] - goal) < PUSH_DONE_DISTANCE)
-    if behaviour == "pick_place":
-        return bool(np.linalg.norm(position - goal) < PLACE_DONE_DISTANCE and not sim.fingers_touch(target))
-    return StackTask().is_stacked(sim, target, other)
-
-
-def generate(
-    out: str | Path, episodes: int, seed: int = 0, exclude_eval_objects: bool = True, workers: int = 1,
-    progress: bool = True, objects: list[str] | None = None, behaviours: tuple[str, ...] = BEHAVIOURS,
-    size: int = 64, resume: bool = False, overwrite: bool = False, image_format: str = "video",
-    repo_id: str | None = None,
-):
-    """Write `episodes` simulated episodes as a LeRobot v3 dataset at `out`; returns the ConversionReport.
-
-    Same schema as the dataset builders (`observation.image`, `observation.state`, `action`, `task`), written
-    by the shared writer (parallel workers, resume, report in `out/meta/conversion_report.json`).
-    """
-    from dataset_builders.sim import SimSource
-    from dataset_builders.writer import ConvertOptions, convert
-
-    args = argparse.Namespace(
-        episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
-        exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours), size=size,
-    )
-    source = SimSource(SimSource.default_src(), args)
-    options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
-                             progress=progress, image_format=image_format)
-    return convert(source, Path(out), options)

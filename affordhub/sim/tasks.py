@@ -1,7 +1,10 @@
 """Goal-reaching tasks on the table-top scene: push, pick_place and stack.
 
 Each task defines its default objects, its fixed test goals (like the paper's 2 test goals per task), a sampler
-for the initial state and goal, and a success predicate on the true object state.
+for the initial state and goal, a success predicate on the true object state, the scripted expert of an
+evaluation episode, and the scripted interaction (and when it counts as done) that simulated data shows.
+Its title, env id and episode length are its row in `affordhub.sim.registry`, which also makes tasks by name
+(`make_task`); this module does not import the registry.
 
 - Test goals (`goal_index` = 0, 1): fixed start and goal configurations; each seed moves the start positions by
   up to ±1.5 cm and the yaw by up to ±10°, so repeated trials differ like real ones. The goal is fixed (for
@@ -19,10 +22,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
+from affordhub.sim.experts import CLOSE, OPEN, PickPlaceExpert, PushExpert, StackExpert
 from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, ObjectSpec, TableTopSim
 
 START_JITTER = 0.015  # metres, per axis, on the test-goal start positions
@@ -40,6 +44,18 @@ class EpisodeConfig:
     goal_yaws: np.ndarray  # (n,)
     goal_ee_position: np.ndarray | None = None  # where the gripper is in the goal image (None: start pose)
     goal_gripper_opening: float = 0.08
+
+
+@dataclass
+class ScriptedInteraction:
+    """One scripted interaction of simulated data: the expert acting on `target` (and `other`) and its goal."""
+
+    expert: Any
+    instruction: str  # the episode's task sentence
+    target: int  # index of the object acted on
+    other: int  # index of a second object (stack: the bottom one)
+    goal: np.ndarray | None  # push: xy; pick_place: xyz; stack: None (the other object)
+    retreat_gripper: float  # gripper command while the arm backs out of view after the interaction
 
 
 def sample_free_positions(
@@ -75,7 +91,6 @@ class Task:
     """A goal-reaching task: objects[0] (and objects[1] for stack) are the task objects, the rest distractors."""
 
     name: ClassVar[str]
-    max_episode_steps: ClassVar[int]
     default_objects: ClassVar[tuple[str, ...]]
     num_task_objects: ClassVar[int] = 1
     test_starts: ClassVar[tuple[tuple[tuple[float, float], ...], ...]]  # per test goal: start xy per task object
@@ -127,14 +142,27 @@ class Task:
         """A sentence describing the task, e.g. `push the red block to the goal`."""
         raise NotImplementedError
 
+    def make_expert(self, sim: TableTopSim, config: EpisodeConfig, action_mode: str = "delta"):
+        """The scripted expert (privileged state) that solves this episode: `expert.act() -> action`."""
+        raise NotImplementedError
+
+    def scripted_interaction(self, rng: np.random.Generator, sim: TableTopSim, positions: np.ndarray,
+                             target: int, other: int) -> ScriptedInteraction:
+        """Draw a goal for acting on object `target` of a simulated-data scene (objects at `positions`)."""
+        raise NotImplementedError
+
+    def interaction_done(self, sim: TableTopSim, interaction: ScriptedInteraction) -> bool:
+        """Whether simulated data's interaction happened (pushes and placements tighter than `is_success`)."""
+        raise NotImplementedError
+
 
 class PushTask(Task):
     """Push objects[0] across the table to a goal position (xy within 5 cm)."""
 
     name = "push"
-    max_episode_steps = 75
     default_objects = ("red_cube",)
     success_distance = 0.05
+    interaction_distance = 0.02  # simulated data: closer than success_distance, so the data shows completed pushes
     test_starts = (((0.48, -0.10),), ((0.61, 0.10),))
     test_goals = ((0.58, 0.06), (0.47, -0.03))
 
@@ -156,14 +184,29 @@ class PushTask(Task):
     def instruction(self, objects):
         return f"push the {objects[0].description} to the goal"
 
+    def make_expert(self, sim, config, action_mode="delta"):
+        return PushExpert(sim, 0, config.goal_positions[0, :2], action_mode=action_mode)
+
+    def scripted_interaction(self, rng, sim, positions, target, other):
+        while True:
+            goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
+            if 0.08 <= np.linalg.norm(goal - positions[target, :2]) <= 0.20:
+                break
+        return ScriptedInteraction(PushExpert(sim, target, goal), f"push the {sim.objects[target].description}",
+                                   target, other, goal, retreat_gripper=CLOSE)
+
+    def interaction_done(self, sim, interaction):
+        position = sim.object_positions()[interaction.target]
+        return bool(np.linalg.norm(position[:2] - interaction.goal) < self.interaction_distance)
+
 
 class PickPlaceTask(Task):
     """Pick objects[0] up and bring it to a goal position, on the table or in the air (3-D within 5 cm)."""
 
     name = "pick_place"
-    max_episode_steps = 100
     default_objects = ("red_cube",)
     success_distance = 0.05
+    interaction_distance = 0.012  # simulated data: put down this close to the goal, and released
     max_goal_height = 0.15
     test_starts = (((0.47, 0.10),), ((0.60, -0.09),))
     # Goal heights above the resting height. Both test goals are on the table: from overhead, an object held in
@@ -193,12 +236,28 @@ class PickPlaceTask(Task):
     def instruction(self, objects):
         return f"pick up the {objects[0].description} and place it at the goal"
 
+    def make_expert(self, sim, config, action_mode="delta"):
+        return PickPlaceExpert(sim, 0, config.goal_positions[0], action_mode=action_mode)
+
+    def scripted_interaction(self, rng, sim, positions, target, other):
+        # Always put down and released: held up in the air, the object would be hidden under the hand.
+        goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
+        obj = sim.objects[target]
+        goal = np.array([*goal_xy, obj.half_size])
+        return ScriptedInteraction(PickPlaceExpert(sim, target, goal, release=True),
+                                   f"pick up the {obj.description} and put it down elsewhere",
+                                   target, other, goal, retreat_gripper=OPEN)
+
+    def interaction_done(self, sim, interaction):
+        position = sim.object_positions()[interaction.target]
+        return bool(np.linalg.norm(position - interaction.goal) < self.interaction_distance
+                    and not sim.fingers_touch(interaction.target))
+
 
 class StackTask(Task):
     """Stack objects[0] on objects[1] and let go."""
 
     name = "stack"
-    max_episode_steps = 150
     default_objects = ("red_cube", "blue_cube")
     num_task_objects = 2
     xy_tolerance = 0.02
@@ -235,12 +294,14 @@ class StackTask(Task):
     def instruction(self, objects):
         return f"stack the {objects[0].description} on the {objects[1].description}"
 
+    def make_expert(self, sim, config, action_mode="delta"):
+        return StackExpert(sim, 0, 1, action_mode=action_mode)
 
-TASKS: dict[str, type[Task]] = {task.name: task for task in (PushTask, PickPlaceTask, StackTask)}
+    def scripted_interaction(self, rng, sim, positions, target, other):
+        objects = sim.objects
+        return ScriptedInteraction(StackExpert(sim, target, other),
+                                   f"stack the {objects[target].description} on the {objects[other].description}",
+                                   target, other, None, retreat_gripper=OPEN)
 
-
-def make_task(name: str) -> Task:
-    """The task called `name`; ValueError naming the known tasks otherwise."""
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
-    return TASKS[name]()
+    def interaction_done(self, sim, interaction):
+        return self.is_stacked(sim, interaction.target, interaction.other)

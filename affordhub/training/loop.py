@@ -28,10 +28,12 @@ from pathlib import Path
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from affordhub.errors import AffordhubError
+
 LATEST = "latest"
 
 
-class TrainingError(Exception):
+class TrainingError(AffordhubError):
     """A user error (bad paths, missing checkpoint, unusable data): the CLI prints it as one line."""
 
 

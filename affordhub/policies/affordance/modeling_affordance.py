@@ -24,6 +24,8 @@ from torch import nn
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
+from affordhub.errors import AffordhubError
+
 from .configuration_affordance import AffordanceConfig
 from .prior import AffordancePrior, PriorConfig
 from .vqvae import VQVAE
@@ -37,7 +39,7 @@ METADATA_NAME = "training_metadata.json"
 PREPROCESSOR_NAME = "policy_preprocessor.json"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(AffordhubError, ValueError):
     """A checkpoint file is missing, corrupt, or does not match the model; the message names the file."""
 
 
