@@ -3,16 +3,18 @@
 PYTHON312 ?= $(or $(shell command -v python3.12 2>/dev/null | grep -v shims),$(lastword $(sort $(wildcard $(HOME)/.pyenv/versions/3.12*/bin/python3.12))))
 VENV := .venv
 STAMP := $(VENV)/.installed
+# lerobot finds plugins by distribution name (lerobot_policy_* / lerobot_env_*): two shims that import affordhub.
+PLUGINS := plugins/lerobot_policy_affordance plugins/lerobot_env_affordhub
 
 .PHONY: demo demo-quick test test-slow lint install
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(foreach p,$(PLUGINS),$(p)/pyproject.toml $(wildcard $(p)/*/*.py))
 	@test -n "$(PYTHON312)" || { echo "Python 3.12 not found: install it (pyenv install 3.12) or pass PYTHON312=/path/to/python3.12"; exit 1; }
 	test -x $(VENV)/bin/python || $(PYTHON312) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --upgrade pip
-	$(VENV)/bin/python -m pip install -q -e ".[test]"
+	$(VENV)/bin/python -m pip install -q -e ".[test]" $(addprefix ./,$(PLUGINS))
 	touch $(STAMP)
 
 demo: $(STAMP)

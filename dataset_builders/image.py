@@ -4,22 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def center_crop_resize(frame: np.ndarray, size: int) -> np.ndarray:
-    """Centre-crop an (H, W, 3) uint8 frame to a square and resize it to (size, size, 3).
-
-    Area interpolation when shrinking (no aliasing on 240p -> 64 px), bilinear when enlarging.
-    """
-    import cv2
-
-    height, width = frame.shape[:2]
-    side = min(height, width)
-    top, left = (height - side) // 2, (width - side) // 2
-    square = frame[top : top + side, left : left + side]
-    if side == size:
-        return np.ascontiguousarray(square)
-    interpolation = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-    return cv2.resize(square, (size, size), interpolation=interpolation)
+from affordhub.data.frames import center_crop_resize  # noqa: F401  (the builders' crop, shared with training)
 
 
 def subsample_indices(num_frames: int, source_fps: float, target_fps: float) -> np.ndarray:

@@ -9,14 +9,15 @@ import pytest
 import torch
 from test_eval_policies import IMAGE, save_probe
 
-from affordhub.evaluation.lerobot_env import GOAL_KEY, AffordhubEnvConfig, GoalImageToPolicyFormat
+from affordhub.evaluation.lerobot_env import AffordhubEnvConfig, GoalImageToPolicyFormat
+from affordhub.keys import OBS_GOAL_IMAGE
 
 
 def test_goal_image_step_matches_the_policy_layout():
     raw = torch.arange(2 * 4 * 4 * 3, dtype=torch.float32).reshape(2, 4, 4, 3) % 256
-    out = GoalImageToPolicyFormat().observation({GOAL_KEY: raw, "observation.state": torch.zeros(2, 4)})
-    assert out[GOAL_KEY].shape == (2, 3, 4, 4)
-    assert torch.equal(out[GOAL_KEY][1, 2], raw[1, :, :, 2] / 255.0)
+    out = GoalImageToPolicyFormat().observation({OBS_GOAL_IMAGE: raw, "observation.state": torch.zeros(2, 4)})
+    assert out[OBS_GOAL_IMAGE].shape == (2, 3, 4, 4)
+    assert torch.equal(out[OBS_GOAL_IMAGE][1, 2], raw[1, :, :, 2] / 255.0)
 
 
 def test_env_config_rejects_unknown_tasks():

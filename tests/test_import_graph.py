@@ -101,7 +101,7 @@ def test_relative_and_function_level_imports_are_seen():
 # Layers, lowest first (docs/ARCHITECTURE.md): a module may import its own layer and the ones below it.
 # A new package gets a row here and in docs/ARCHITECTURE.md.
 LAYERS = [
-    ("shared", ["affordhub.errors", "affordhub.utils", "model_cards"]),
+    ("shared", ["affordhub.errors", "affordhub.keys", "affordhub.utils", "model_cards"]),
     ("core", ["affordhub.sim", "affordhub.policies", "affordhub.data"]),
     ("pipelines", ["affordhub.training", "affordhub.evaluation", "affordhub.goals", "affordhub.metrics",
                    "dataset_builders"]),

@@ -1,7 +1,9 @@
 """`affordhub train vqvae|prior`: train the two stages of the affordance model.
 
-    affordhub train vqvae --dataset DIR [DIR...] --preset small --steps 1500 --out RUN
-    affordhub train prior --vqvae RUN --dataset DIR [DIR...] --preset small --steps 600 --out RUN2
+    affordhub train vqvae --dataset SOURCE [SOURCE...] --preset small --steps 1500 --out RUN
+    affordhub train prior --vqvae RUN --dataset SOURCE [SOURCE...] --preset small --steps 600 --out RUN2
+
+A SOURCE is a LeRobot dataset folder or a Hub repo id (`--camera-key` picks its camera).
 
 The prior run ends with the complete policy folder in RUN2/policy (AffordancePolicy.from_pretrained).
 Multi-GPU: `accelerate launch -m affordhub.cli train ...`.
@@ -13,7 +15,14 @@ import argparse
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", nargs="+", required=True, metavar="DIR", help="LeRobot dataset folder(s)")
+    parser.add_argument("--dataset", nargs="+", required=True, metavar="SOURCE",
+                        help="LeRobot dataset folder(s) or Hub repo id(s) (e.g. lerobot/berkeley_autolab_ur5; the "
+                             "local HF cache is used first, so HF_HUB_OFFLINE=1 works for cached datasets)")
+    parser.add_argument("--camera-key", default="observation.image",
+                        help="camera feature the pairs are cut from (default: observation.image, as in affordhub's "
+                             "datasets; e.g. observation.images.image for an Open-X port); frames are centre-cropped "
+                             "and resized to the model's size")
+    parser.add_argument("--revision", help="Hub revision of Hub datasets (default: v3.0, lerobot's format tag)")
     parser.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
     parser.add_argument("--preset", choices=["small", "paper"], default="small", help="model size (default: small)")
     parser.add_argument("--steps", type=int, required=True, help="total optimisation steps")
@@ -55,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
     from affordhub.training import train_prior, train_vqvae
 
     overrides = {"image_size": args.image_size} if args.image_size else {}
+    if args.stage == "vqvae":
+        overrides["image_key"] = args.camera_key  # the checkpoint remembers its camera (lerobot-train reads it)
     gap = PairGap.last() if args.last_frame_goal else PairGap.seconds(args.min_gap, args.max_gap)
     dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
-                      "hflip": args.hflip}
+                      "hflip": args.hflip, "camera_key": args.camera_key, "revision": args.revision}
     common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
                   batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
                   config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,

@@ -1,5 +1,6 @@
-"""(current, goal) frame pairs cut from converted LeRobot datasets, for training the affordance model."""
+"""(current, goal) frame pairs cut from converted LeRobot datasets, and the hindsight relabelling that cuts them."""
 
-from affordhub.data.pairs import FramePairDataset, PairGap
+from affordhub.data.pairs import FramePairDataset
+from affordhub.data.relabel import PairGap, goal_candidate_offsets, hindsight_goal_frames, pick_goal_candidates
 
-__all__ = ["FramePairDataset", "PairGap"]
+__all__ = ["FramePairDataset", "PairGap", "goal_candidate_offsets", "hindsight_goal_frames", "pick_goal_candidates"]

@@ -10,7 +10,8 @@ the pairs were cut; `PairGap` makes that choice explicit:
 `PairGap.paper_default()` is `seconds(1.0, None)`: a goal at least one second ahead, so the pair
 shows the result of an interaction, anywhere up to the end of the clip.
 
-Frames are read through lerobot: the metadata with `LeRobotDataset`, video frames with lerobot's
+Sources are local folders or Hub repo ids (read from the local cache when it holds them). Frames are read
+through lerobot: the metadata with `LeRobotDataset`, video frames with lerobot's
 PyAV decoder (`decode_video_frames`), PNG frames from its HF dataset. When all frames fit in
 `cache_bytes` (default 2 GiB: about 170k frames at 64 px), whole episodes are decoded once and kept
 in memory, so a pair costs one decode of its episode the first time and nothing afterwards;
@@ -19,7 +20,6 @@ larger datasets decode only the two frames of each pair.
 
 from __future__ import annotations
 
-import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,54 +29,10 @@ from typing import Literal
 import numpy as np
 import torch
 
-IMAGE_KEY = "observation.image"
-GOAL_KEY = "observation.goal_image"
-
-
-@dataclass(frozen=True)
-class PairGap:
-    """How the goal frame o_g is chosen for a current frame o_c (see the module docstring)."""
-
-    mode: Literal["seconds", "last", "first_last"] = "seconds"
-    min_seconds: float = 1.0
-    max_seconds: float | None = None
-
-    def __post_init__(self):
-        if self.mode not in ("seconds", "last", "first_last"):
-            raise ValueError(f"PairGap mode must be 'seconds', 'last' or 'first_last', got {self.mode!r}")
-        if self.mode == "seconds":
-            if self.min_seconds < 0:
-                raise ValueError(f"min_seconds must be >= 0, got {self.min_seconds}")
-            if self.max_seconds is not None and self.max_seconds < self.min_seconds:
-                raise ValueError(f"max_seconds ({self.max_seconds}) is below min_seconds ({self.min_seconds})")
-
-    @classmethod
-    def seconds(cls, min_seconds: float, max_seconds: float | None = None) -> PairGap:
-        """Goal `min_seconds..max_seconds` after the current frame (None: up to the episode's last frame)."""
-        return cls("seconds", min_seconds, max_seconds)
-
-    @classmethod
-    def last(cls) -> PairGap:
-        """Goal = the episode's last frame, for every earlier frame."""
-        return cls("last")
-
-    @classmethod
-    def first_last(cls) -> PairGap:
-        """One pair per episode: its first and its last frame."""
-        return cls("first_last")
-
-    @classmethod
-    def paper_default(cls) -> PairGap:
-        """The default of `FramePairDataset`: `seconds(1.0, None)`."""
-        return cls("seconds", 1.0, None)
-
-    def offsets(self, length: int, fps: float) -> tuple[int, int]:
-        """(smallest, largest) goal offset in frames for an episode of `length` frames (largest may be < smallest)."""
-        if self.mode != "seconds":
-            return (1, length - 1)
-        low = max(1, math.ceil(self.min_seconds * fps - 1e-6))
-        high = length - 1 if self.max_seconds is None else min(length - 1, math.floor(self.max_seconds * fps + 1e-6))
-        return low, high
+from affordhub.data.frames import center_crop_resize_tensor
+from affordhub.data.relabel import PairGap, hindsight_goal_frames
+from affordhub.data.sources import is_hub_repo_id, resolve_dataset_root
+from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
 
 
 @dataclass
@@ -91,10 +47,16 @@ class _Source:
     episode_length: np.ndarray
     episode_task: list[str]
     is_video: bool
+    camera_key: str
 
 
 class FramePairDataset(torch.utils.data.Dataset):
-    """(current, goal) pairs over one or more converted LeRobot datasets.
+    """(current, goal) pairs over one or more LeRobot datasets: local folders or Hub repo ids.
+
+    `roots` mixes folders (converted here) and Hub repo ids of LeRobot datasets (e.g. the Open-X ports under
+    `lerobot/`), found in the local cache first (`affordhub.data.sources.resolve_dataset_root`; `revision` picks
+    the Hub revision, default "v3.0"). Frames come from the camera `camera_key` (`observation.image` in
+    affordhub's own datasets) and are centre-cropped and resized to `image_size` as the builders do.
 
     Item i -> {"observation.image": float32 (3, H, W) in [0, 1] (o_c), "observation.goal_image": same (o_g),
     "episode_index", "dataset_index", "frame_index", "goal_frame_index": int, "hflip": bool, "task": str}.
@@ -117,6 +79,8 @@ class FramePairDataset(torch.utils.data.Dataset):
         image_size: int | None = None,
         cache_bytes: int = 2 << 30,
         hflip: bool = False,
+        camera_key: str = OBS_IMAGE,
+        revision: str | None = None,
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -137,14 +101,14 @@ class FramePairDataset(torch.utils.data.Dataset):
         self.seed = seed
         self.hflip = hflip
         self.sources: list[_Source] = []
-        for root in roots:
-            root = Path(root)
-            if not (root / "meta" / "info.json").is_file():
-                raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
-            dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend="pyav")
-            feature = dataset.meta.features.get(IMAGE_KEY)
-            if feature is None:
-                raise ValueError(f"{root} has no {IMAGE_KEY!r} feature")
+        for source in roots:
+            root = resolve_dataset_root(source, revision)
+            repo_id = str(source) if is_hub_repo_id(source) else f"local/{root.name}"
+            dataset = LeRobotDataset(repo_id, root=root, video_backend="pyav")
+            feature = dataset.meta.features.get(camera_key)
+            if feature is None or feature["dtype"] not in ("image", "video"):
+                cameras = ", ".join(dataset.meta.camera_keys) or "none"
+                raise ValueError(f"{source} has no camera {camera_key!r} (its cameras: {cameras}); choose one as camera_key")
             episodes = dataset.meta.episodes
             self.sources.append(
                 _Source(
@@ -156,11 +120,13 @@ class FramePairDataset(torch.utils.data.Dataset):
                     episode_length=np.asarray(episodes["length"], np.int64),
                     episode_task=[tasks[0] for tasks in episodes["tasks"]],
                     is_video=feature["dtype"] == "video",
+                    camera_key=camera_key,
                 )
             )
         sizes = {source.size for source in self.sources}
-        if image_size is None and len(sizes) > 1:
-            raise ValueError(f"the datasets have different image sizes {sorted(sizes)}: pass image_size")
+        if image_size is None and (len(sizes) > 1 or any(h != w for h, w in sizes)):
+            raise ValueError(f"the datasets have image sizes {sorted(sizes)}: pass image_size (frames are centre-cropped "
+                             "and resized to it)")
         self.image_size = image_size
         self._build_index(holdout_fraction)
         self._cache: OrderedDict[tuple[int, int], torch.Tensor] = OrderedDict()
@@ -228,11 +194,7 @@ class FramePairDataset(torch.utils.data.Dataset):
         d, e, t = int(self._item_dataset[index]), int(self._item_episode[index]), int(self._item_frame[index])
         source = self.sources[d]
         length = int(source.episode_length[e])
-        if self.gap.mode == "seconds":
-            low, high = self.gap.offsets(length, source.fps)
-            goal = t + int(torch.randint(low, min(high, length - 1 - t) + 1, ()).item())
-        else:
-            goal = length - 1
+        goal = int(hindsight_goal_frames(t, length, self.gap, source.fps))
         if self._cache_episodes:
             frames = self._episode_frames(d, e)
             current, target = frames[t], frames[goal]
@@ -243,8 +205,8 @@ class FramePairDataset(torch.utils.data.Dataset):
         if flipped:
             current_image, goal_image = current_image.flip(-1), goal_image.flip(-1)
         return {
-            IMAGE_KEY: current_image,
-            GOAL_KEY: goal_image,
+            OBS_IMAGE: current_image,
+            OBS_GOAL_IMAGE: goal_image,
             "episode_index": e,
             "dataset_index": d,
             "frame_index": t,
@@ -254,10 +216,10 @@ class FramePairDataset(torch.utils.data.Dataset):
         }
 
     def _to_float(self, frame: torch.Tensor) -> torch.Tensor:
-        image = frame.to(torch.float32) / 255.0
-        if self.image_size is not None and tuple(image.shape[1:]) != (self.image_size, self.image_size):
-            image = torch.nn.functional.interpolate(image[None], size=(self.image_size, self.image_size), mode="bilinear", antialias=True, align_corners=False)[0].clamp_(0, 1)
-        return image
+        """A uint8 (3, H, W) frame -> float in [0, 1], centre-cropped and resized to `image_size` if set."""
+        if self.image_size is None:
+            return frame.to(torch.float32) / 255.0
+        return center_crop_resize_tensor(frame, self.image_size)
 
     def _episode_frames(self, d: int, e: int) -> torch.Tensor:
         """All frames of episode e of dataset d as uint8 (T, 3, H, W), from the LRU cache or decoded once."""
@@ -281,10 +243,10 @@ class FramePairDataset(torch.utils.data.Dataset):
         if source.is_video:
             from lerobot.datasets.video_utils import decode_video_frames
 
-            offset = dataset.meta.episodes[e][f"videos/{IMAGE_KEY}/from_timestamp"]
-            path = dataset.root / dataset.meta.get_video_file_path(e, IMAGE_KEY)
+            offset = dataset.meta.episodes[e][f"videos/{source.camera_key}/from_timestamp"]
+            path = dataset.root / dataset.meta.get_video_file_path(e, source.camera_key)
             timestamps = [offset + i / source.fps for i in frame_indices]
             return decode_video_frames(path, timestamps, dataset.tolerance_s, "pyav", return_uint8=True)
         start = int(source.episode_from[e])
-        rows = dataset.hf_dataset[[start + i for i in frame_indices]][IMAGE_KEY]
+        rows = dataset.hf_dataset[[start + i for i in frame_indices]][source.camera_key]
         return (torch.stack(list(rows)) * 255.0).round_().to(torch.uint8)

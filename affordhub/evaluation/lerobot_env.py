@@ -1,11 +1,12 @@
 """The Panda tasks as a `lerobot-eval` environment: `--env.type=affordhub`.
 
-    lerobot-eval --env.discover_packages_path=affordhub.evaluation --env.type=affordhub \\
+    lerobot-eval --env.type=affordhub \\
         --env.task=push,pick_place,stack --policy.path=<ckpt>/pretrained_model --policy.device=cpu \\
         --eval.n_episodes=10 --eval.batch_size=1 --output_dir=outputs/eval/aff
 
-`--env.discover_packages_path` makes lerobot import this package before parsing (so `affordhub` is a known
-env type, and the affordance policy type is registered by `import affordhub`). Each (task, test goal) becomes
+Installing affordhub (`make install`) also installs the plugin shims `lerobot_env_affordhub` and
+`lerobot_policy_affordance`, which lerobot's CLIs import by name at start-up, so `affordhub` is a known env
+type and `affordance` a known policy type; `--env.discover_packages_path=affordhub.evaluation` still works. Each (task, test goal) becomes
 one lerobot "task" (`task_group` = task name, `task_id` = goal index, -1 with `random_goals`), so
 `eval_info.json` reports each test goal and each task, like `affordhub eval`. The episode seeds are lerobot's
 (`--seed` + episode index), not `affordhub eval`'s, so the two tools' numbers are comparable, not identical.
@@ -27,9 +28,8 @@ from lerobot.processor import PolicyProcessorPipeline
 from lerobot.processor.pipeline import ObservationProcessorStep, ProcessorStepRegistry
 
 from affordhub.evaluation.envs import PandaSuite
+from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 from affordhub.sim.registry import TASK_NAMES, task_info
-
-GOAL_KEY = "observation.goal_image"
 
 
 @dataclass
@@ -38,10 +38,10 @@ class GoalImageToPolicyFormat(ObservationProcessorStep):
     """`observation.goal_image` as lerobot-eval leaves it (float (B, H, W, 3) in 0..255) -> (B, 3, H, W) in [0, 1]."""
 
     def observation(self, observation):
-        goal = observation.get(GOAL_KEY)
+        goal = observation.get(OBS_GOAL_IMAGE)
         if goal is not None and goal.ndim == 4 and goal.shape[-1] == 3:
             observation = dict(observation)
-            observation[GOAL_KEY] = goal.permute(0, 3, 1, 2).contiguous().float() / 255.0
+            observation[OBS_GOAL_IMAGE] = goal.permute(0, 3, 1, 2).contiguous().float() / 255.0
         return observation
 
     def transform_features(self, features):
@@ -72,12 +72,11 @@ class AffordhubEnvConfig(EnvConfig):
     random_goals: bool = False  # one randomized-goal env per task instead of one env per test goal
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=lambda: {
-        "action": "action", "pixels": "observation.image", "agent_pos": "observation.state",
-        "goal_image": GOAL_KEY})
+        ACTION: ACTION, "pixels": OBS_IMAGE, "agent_pos": OBS_STATE, "goal_image": OBS_GOAL_IMAGE})
 
     def __post_init__(self):
         image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
-        self.features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,)), "pixels": image,
+        self.features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)), "pixels": image,
                          "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)), "goal_image": image}
 
     @property

@@ -29,6 +29,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from affordhub.errors import AffordhubError
+from affordhub.keys import OBS_IMAGE
 
 LATEST = "latest"
 
@@ -240,6 +241,10 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     from accelerate import Accelerator
     from tqdm.auto import tqdm
 
+    from lerobot.scripts.lerobot_train import update_policy
+    from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
+
+    from affordhub.policies.affordance import make_affordance_pre_post_processors
     from affordhub.policies.affordance.modeling_affordance import AffordancePolicy
 
     from .metrics import evaluate_prior, evaluate_vqvae
@@ -260,12 +265,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     accelerator = Accelerator(cpu=not cuda, mixed_precision="bf16" if cuda else "no")
     torch.manual_seed(options.seed)
     config.use_amp = cuda
-    policy.train()
-    trained = {"vqvae": policy.vqvae, "prior": policy.prior}[stage]
-    for name, module in (("vqvae", policy.vqvae), ("prior", policy.prior), ("action", policy.action_head)):
-        module.requires_grad_(name == stage)
-        if name != stage:
-            module.eval()  # frozen parts: no EMA codebook updates, no dropout
+    policy.train()  # the stage's part; the policy keeps its frozen parts in eval mode
     optimizer_config = config.get_optimizer_preset()
     if options.learning_rate is not None:
         optimizer_config.lr = options.learning_rate
@@ -293,13 +293,19 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     save_every = options.save_every or max(options.steps // 4, 1)
     metrics_log = (out_dir / "metrics.jsonl").open("a")
     unwrapped = accelerator.unwrap_model(model)
+    preprocessor, _ = make_affordance_pre_post_processors(config)
+    tracker = MetricsTracker(batch_size, len(train_set), max(sum(train_set.episodes_per_dataset), 1),
+                             {"loss": AverageMeter("loss"), "grad_norm": AverageMeter("grad_norm"),
+                              "lr": AverageMeter("lr"), "update_s": AverageMeter("update_s"),
+                              **({"gpu_mem_gb": AverageMeter("gpu_mem_gb")} if cuda else {})},
+                             initial_step=start_step, accelerator=accelerator)
 
     def run_eval(step: int) -> dict:
         if not holdout or not accelerator.is_main_process:
             return {}
         unwrapped.eval()
         results = evaluate(unwrapped, holdout)
-        trained.train()
+        unwrapped.train()
         record = {"step": step, "split": "holdout", **results}
         metrics_log.write(json.dumps(record) + "\n")
         metrics_log.flush()
@@ -320,17 +326,15 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     last_logs: dict = {}
     step = start_step
     for batch in loader:
-        with accelerator.autocast():
-            loss, logs = model(batch)
-        accelerator.backward(loss)
-        if options.grad_clip_norm:
-            accelerator.clip_grad_norm_(trained.parameters(), options.grad_clip_norm)
-        optimizer.step()
-        optimizer.zero_grad(set_to_none=True)
+        # lerobot-train's own step (forward, backward, clipping, optimizer, policy.update()) on the batch the
+        # policy's pre-processor makes, exactly as `lerobot-train` runs it.
+        tracker, logs = update_policy(tracker, model, preprocessor(batch), optimizer, options.grad_clip_norm,
+                                      accelerator)
+        loss = tracker.loss.val
         step += 1
-        if not math.isfinite(loss.item()):
-            raise TrainingError(f"the {stage} loss became {loss.item()} at step {step}; lower the learning rate")
-        last_logs = {"loss": loss.item(), **logs}
+        if not math.isfinite(loss):
+            raise TrainingError(f"the {stage} loss became {loss} at step {step}; lower the learning rate")
+        last_logs = {"loss": loss, **logs}
         bar.update(1)
         bar.set_postfix({k: f"{v:.4g}" for k, v in last_logs.items()}, refresh=False)
         if step % options.log_every == 0 and accelerator.is_main_process:
@@ -366,7 +370,7 @@ def _write_preview(policy, stage: str, batches: list[dict], out_dir: Path, seed:
     """reconstructions.png (vqvae) or samples.png (prior) from up to 4 held-out frames."""
     from .images import save_image_grid
 
-    images = batches[0]["observation.image"][:4].to(policy.device)
+    images = batches[0][OBS_IMAGE][:4].to(policy.device)
     if stage == "vqvae":
         rows = torch.stack([images.cpu(), policy.decode(policy.encode(images)).cpu()])
         save_image_grid(rows, out_dir / "reconstructions.png")

@@ -8,11 +8,12 @@ import numpy as np
 import torch
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
+from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
 from affordhub.policies.affordance.vqvae import codebook_stats
 
 
 def _images(batch: dict) -> torch.Tensor:
-    return batch["observation.image"]
+    return batch[OBS_IMAGE]
 
 
 @torch.no_grad()
@@ -44,8 +45,8 @@ def evaluate_prior(policy, batches) -> dict:
     """Negative log-likelihood of held-out goal codes given current codes, in bits per code."""
     total_nats, total_codes = 0.0, 0
     for batch in batches:
-        current = policy.encode(batch["observation.image"]).flatten(1)
-        goal = policy.encode(batch["observation.goal_image"]).flatten(1)
+        current = policy.encode(batch[OBS_IMAGE]).flatten(1)
+        goal = policy.encode(batch[OBS_GOAL_IMAGE]).flatten(1)
         total_nats += policy.prior.loss(current, goal).item() * goal.numel()
         total_codes += goal.numel()
     if not total_codes:

@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
+from affordhub.data.relabel import PairGap, goal_candidate_offsets
+from affordhub.keys import OBS_IMAGE
+
 STAGES = ("vqvae", "prior", "action")
 
 PRESETS: dict[str, dict] = {
@@ -84,14 +87,28 @@ class AffordanceConfig(PreTrainedConfig):
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
         action_dim: size of the action (paper: delta xyz + gripper = 4).
+        vqvae_lr / prior_lr / action_lr / batch_size: optimiser settings of each stage.
+        image_key: the camera the model sees. Under `lerobot-train` the pre-processor centre-crops and resizes
+            its frames to `image_size` and turns them into `observation.image` / `observation.goal_image`.
+        dataset_fps: frame rate of the dataset `lerobot-train` reads (lerobot's delta indices count frames);
+            checked against the dataset's metadata when the policy is built.
+        pair_min_gap_s / pair_max_gap_s: the goal is a later frame of the same episode at least / at most this
+            many seconds ahead (None: up to the episode's end); the paper's pairs are >= 1 s apart.
+        pair_last_frame_goal: the goal is the episode's last frame instead (the paper's relabelling for the
+            policy, o_g = o_T).
+        pair_goal_candidates: under `lerobot-train`, the goal is drawn among this many candidate frames loaded
+            ahead of each frame (`affordhub.data.relabel.goal_candidate_offsets`).
+        imagine_goals: `select_action` pursues a goal sampled from the prior even when the observation has one.
+        save_predicted_video: `lerobot-eval` writes the goals the prior imagined as predicted videos.
     """
 
     stage: str = "vqvae"
-    preset: str = "small"
+    preset: str = "small"  # the preset this config started from; `matching_preset()` says whether it still is one
     push_to_hub: bool = False  # lerobot's default (True) demands a repo_id; opt in explicitly
 
+    # The defaults below are exactly PRESETS["small"] (a test checks it).
     image_size: int = 64
-    vq_num_downsamples: int = 2
+    vq_num_downsamples: int = 3
     vq_hidden_channels: int = 64
     vq_res_channels: int = 32
     vq_num_res_blocks: int = 2
@@ -104,19 +121,29 @@ class AffordanceConfig(PreTrainedConfig):
 
     prior_n_layer: int = 4
     prior_n_head: int = 4
-    prior_n_embd: int = 256
-    prior_ffn_dim: int = 1024
+    prior_n_embd: int = 128
+    prior_ffn_dim: int = 512
     prior_dropout: float = 0.0
-    prior_copy_current: bool = False
+    prior_copy_current: bool = True
 
-    action_code_channels: int = 4
+    action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
     action_dim: int = 4
 
     vqvae_lr: float = 1e-3
-    prior_lr: float = 5e-4
+    prior_lr: float = 1e-3
     action_lr: float = 1e-3
     batch_size: int = 16
+
+    # How lerobot-train cuts (current, goal) pairs from a LeRobot dataset (see `affordhub.data.relabel`).
+    image_key: str = OBS_IMAGE
+    dataset_fps: int = 10
+    pair_min_gap_s: float = 1.0
+    pair_max_gap_s: float | None = None
+    pair_last_frame_goal: bool = False
+    pair_goal_candidates: int = 8
+    imagine_goals: bool = False
+    save_predicted_video: bool = True
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -136,6 +163,29 @@ class AffordanceConfig(PreTrainedConfig):
             )
         if self.prior_n_embd % self.prior_n_head != 0:
             raise ValueError(f"prior_n_embd {self.prior_n_embd} is not divisible by prior_n_head {self.prior_n_head}")
+        if self.dataset_fps < 1:
+            raise ValueError(f"dataset_fps must be >= 1, got {self.dataset_fps}")
+        self.pair_gap()  # validates the gap
+        goal_candidate_offsets(self.pair_gap(), self.dataset_fps, self.pair_goal_candidates)
+
+    def matching_preset(self) -> str | None:
+        """The name of the preset whose every field this config has, or None (a custom size)."""
+        for name, values in PRESETS.items():
+            if all(getattr(self, key) == value for key, value in values.items()):
+                return name
+        return None
+
+    def preset_differences(self, preset: str | None = None) -> dict[str, tuple]:
+        """{field: (this config's value, the preset's value)} for the fields where this config leaves `preset`
+        (default: the preset it started from)."""
+        values = PRESETS.get(preset or self.preset, {})
+        return {key: (getattr(self, key), value) for key, value in values.items() if getattr(self, key) != value}
+
+    def pair_gap(self) -> PairGap:
+        """How a goal frame is chosen for a frame: the `pair_*` fields as a `PairGap`."""
+        if self.pair_last_frame_goal:
+            return PairGap.last()
+        return PairGap.seconds(self.pair_min_gap_s, self.pair_max_gap_s)
 
     @classmethod
     def from_preset(cls, preset: str, **overrides) -> AffordanceConfig:
@@ -160,8 +210,15 @@ class AffordanceConfig(PreTrainedConfig):
         return self.latent_size**2
 
     @property
-    def observation_delta_indices(self) -> None:
-        return None
+    def observation_delta_indices(self) -> list[int]:
+        """Frames lerobot loads for each sample: the current one (0), then the goal candidates ahead of it."""
+        return [0, *goal_candidate_offsets(self.pair_gap(), self.dataset_fps, self.pair_goal_candidates)]
+
+    @property
+    def drop_n_last_frames(self) -> int:
+        """Frames at the end of each episode lerobot's sampler never draws: they have no goal far enough ahead."""
+        gap = self.pair_gap()
+        return gap.offsets(10**9, self.dataset_fps)[0] if gap.mode == "seconds" else 1
 
     @property
     def action_delta_indices(self) -> None:
@@ -179,9 +236,9 @@ class AffordanceConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
-        for key, feature in self.image_features.items():
-            if tuple(feature.shape[-2:]) != (self.image_size, self.image_size):
-                raise ValueError(
-                    f"input feature {key} has shape {tuple(feature.shape)}, the model expects "
-                    f"{self.image_size}x{self.image_size} images (set image_size)"
-                )
+        """The camera `image_key` must be an input (any size: the pre-processor crops and resizes it)."""
+        if self.input_features and self.image_key not in self.image_features:
+            raise ValueError(
+                f"image_key {self.image_key!r} is not a camera of the inputs "
+                f"({', '.join(self.image_features) or 'none'}); pass --policy.image_key=<one of them>"
+            )

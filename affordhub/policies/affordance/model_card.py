@@ -18,6 +18,14 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
     `training` (one dict per stage: stage, steps, batch_size, lr, seed), `repo_id`.
     """
     metrics = training_metadata.get("metrics", {})
+    preset = config.matching_preset()
+    if preset is None:
+        differences = ", ".join(f"{k} {mine} (not {theirs})" for k, (mine, theirs) in config.preset_differences().items())
+        preset_title = "custom size"
+        preset_note = (f"This configuration matches no preset: it starts from `{config.preset}` and differs in "
+                       f"{differences}.\n\n")
+    else:
+        preset_title, preset_note = f"{preset} preset", ""
     card_data = ModelCardData(
         license=config.license or "apache-2.0",
         library_name="lerobot",
@@ -27,14 +35,15 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         datasets=[d for d in training_metadata.get("datasets", []) if HUB_REPO_ID.match(d) and not d.startswith("local/")]
         or None,
         metrics=sorted(metrics) or None,
-        model_name=f"affordance-{config.preset}",
+        model_name=f"affordance-{preset or 'custom'}",
     )
     widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims]
     template = read_template("policy_card.md")
     return ModelCard.from_template(
         card_data,
         template_str=template,
-        preset=config.preset,
+        preset_title=preset_title,
+        preset_note=preset_note,
         stage=config.stage,
         image_size=config.image_size,
         latent_size=config.latent_size,

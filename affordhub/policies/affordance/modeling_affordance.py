@@ -2,7 +2,9 @@
 
 `sample_goals` imagines goal images for a scene (encode -> prior samples goal codes -> decode). `select_action`
 runs the paper's policy head on the codes of o_t and o_g (a given `observation.goal_image`, or one goal per
-episode sampled from the prior). `forward` trains whichever part `config.stage` names.
+episode sampled from the prior, which `lerobot-eval` then writes as a predicted video). `forward` trains
+whichever part `config.stage` names; the other parts stay frozen (no gradients, eval mode: the VQ codebook's
+EMA does not move while the prior trains), whether `affordhub train` or `lerobot-train` runs the step.
 
 Checkpoints are `config.json` + `model.safetensors` (+ processors, `training_metadata.json`, `README.md`).
 Loading validates every tensor name and shape and never unpickles anything.
@@ -15,6 +17,7 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from huggingface_hub import hf_hub_download
@@ -25,14 +28,12 @@ from torch import nn
 from lerobot.policies.pretrained import PreTrainedPolicy
 
 from affordhub.errors import AffordhubError
+from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
 
 from .configuration_affordance import AffordanceConfig
 from .prior import AffordancePrior, PriorConfig
 from .vqvae import VQVAE
 
-OBS_IMAGE = "observation.image"
-GOAL_IMAGE = "observation.goal_image"
-ACTION = "action"
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 METADATA_NAME = "training_metadata.json"
@@ -75,16 +76,37 @@ class AffordancePolicy(PreTrainedPolicy):
 
     def __init__(self, config: AffordanceConfig, dataset_stats: dict | None = None, dataset_meta=None, **kwargs):
         super().__init__(config)
+        if dataset_meta is not None:
+            _check_dataset(config, dataset_meta)
         self.vqvae = VQVAE(config)
         self.prior = AffordancePrior(PriorConfig.from_affordance_config(config))
         self.action_head = ActionHead(config)
+        for name, module in self._stage_modules().items():
+            module.requires_grad_(name == config.stage)
         self.dataset_stats = dataset_stats
         # Training provenance rendered into the model card: datasets, metrics, steps (see save_pretrained).
         self.training_metadata: dict = {}
+        # Under lerobot-train (which passes dataset_meta) the policy records its own run: dataset and steps.
+        self._lerobot_dataset = getattr(dataset_meta, "repo_id", None)
+        self._optimizer_steps = 0
+        self._batch_size: int | None = None
         # Where the processors of a loaded checkpoint live (source, revision): re-saving copies them (with their
         # normalization stats) instead of writing fresh ones. Loaded only then: lerobot's factory import is slow.
         self._processor_source: tuple[str, str | None] | None = None
         self._episode_goal_codes: torch.Tensor | None = None
+        # lerobot-eval's prediction slot: the imagined goal codes (B, 1, 1, h, w) of the latest select_action.
+        self.last_predicted_latents: torch.Tensor | None = None
+
+    def _stage_modules(self) -> dict[str, nn.Module]:
+        return {"vqvae": self.vqvae, "prior": self.prior, "action": self.action_head}
+
+    def train(self, mode: bool = True) -> AffordancePolicy:
+        """Train mode for the part `config.stage` trains; the frozen parts stay in eval mode."""
+        super().train(mode)
+        for name, module in self._stage_modules().items():
+            if name != self.config.stage:
+                module.eval()
+        return self
 
     # ---------------------------------------------------------------- images <-> codes
 
@@ -156,12 +178,16 @@ class AffordancePolicy(PreTrainedPolicy):
 
     def get_optim_params(self):
         """Parameters of the part that `config.stage` trains (the VQ codebook is EMA-updated, not optimised)."""
-        module = {"vqvae": self.vqvae, "prior": self.prior, "action": self.action_head}[self.config.stage]
-        return [p for p in module.parameters() if p.requires_grad]
+        return [p for p in self._stage_modules()[self.config.stage].parameters() if p.requires_grad]
 
     def reset(self) -> None:
         """Forget the goal sampled for the current episode(s)."""
         self._episode_goal_codes = None
+        self.last_predicted_latents = None
+
+    def update(self) -> None:
+        """Called by the training step after each optimizer step: counts the steps the model card reports."""
+        self._optimizer_steps += 1
 
     @property
     def episode_goal_images(self) -> torch.Tensor | None:
@@ -172,17 +198,29 @@ class AffordancePolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """One action (B, action_dim) for the current observation.
 
-        Uses `observation.goal_image` when the batch has it; otherwise samples one goal per batch row from the
-        prior at the first call after `reset()` and keeps it for the rest of the episode.
+        Uses `observation.goal_image` when the batch has it (and `config.imagine_goals` is off); otherwise samples
+        one goal per batch row from the prior at the first call after `reset()` and keeps it for the rest of the
+        episode. A sampled goal is also left in `last_predicted_latents`, lerobot-eval's prediction slot.
         """
         current = self.encode(batch[OBS_IMAGE])
-        if GOAL_IMAGE in batch:
-            goal = self.encode(batch[GOAL_IMAGE])
-        else:
-            if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
-                self._episode_goal_codes = self.sample_goal_codes(batch[OBS_IMAGE], num_samples=1)[:, 0]
-            goal = self._episode_goal_codes
-        return self._action(current, goal)
+        if OBS_GOAL_IMAGE in batch and not self.config.imagine_goals:
+            return self._action(current, self.encode(batch[OBS_GOAL_IMAGE]))
+        if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
+            self._episode_goal_codes = self.sample_goal_codes(batch[OBS_IMAGE], num_samples=1)[:, 0]
+        self.last_predicted_latents = self._episode_goal_codes[:, None, None]
+        return self._action(current, self._episode_goal_codes)
+
+    @torch.no_grad()
+    def decode_predicted_latents(self, latents: torch.Tensor) -> np.ndarray:
+        """lerobot-eval's predicted video: goal codes (B, 1, T, h, w) gathered over a rollout -> frames
+        (T, H, B * W, 3) uint8, the goal each of the B environments was pursuing at each step, side by side."""
+        b, _, t, h, w = latents.shape
+        codes = latents[:, 0].reshape(b * t, h, w)
+        unique, inverse = torch.unique(codes, dim=0, return_inverse=True)
+        decoded = self.decode(unique)
+        images = decoded[inverse.to(decoded.device)].view(b, t, *decoded.shape[1:])
+        frames = (images.clamp(0, 1) * 255 + 0.5).to(torch.uint8).permute(1, 3, 0, 4, 2)  # (T, H, B, W, 3)
+        return frames.reshape(t, frames.shape[1], b * frames.shape[3], 3).cpu().numpy()
 
     def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """A chunk of one action: (B, 1, action_dim)."""
@@ -199,10 +237,11 @@ class AffordancePolicy(PreTrainedPolicy):
         prior: NLL of the goal codes given the current codes (reported in bits per code);
         action: MSE of the head's action against `action` (normalized by the preprocessor).
         """
+        self._batch_size = int(batch[OBS_IMAGE].shape[0])
         if self.config.stage == "vqvae":
             images = self._check_images(batch[OBS_IMAGE], OBS_IMAGE)
-            if GOAL_IMAGE in batch:
-                images = torch.cat([images, self._check_images(batch[GOAL_IMAGE], GOAL_IMAGE)])
+            if OBS_GOAL_IMAGE in batch:
+                images = torch.cat([images, self._check_images(batch[OBS_GOAL_IMAGE], OBS_GOAL_IMAGE)])
             with self._autocast():
                 out = self.vqvae(images)
             return out.loss, {
@@ -211,7 +250,7 @@ class AffordancePolicy(PreTrainedPolicy):
                 **out.stats,
             }
         current = self.encode(batch[OBS_IMAGE])
-        goal = self.encode(batch[GOAL_IMAGE])
+        goal = self.encode(batch[OBS_GOAL_IMAGE])
         if self.config.stage == "prior":
             with self._autocast():
                 loss = self.prior.loss(current.flatten(1), goal.flatten(1))
@@ -242,8 +281,23 @@ class AffordancePolicy(PreTrainedPolicy):
             preprocessor, postprocessor = make_affordance_pre_post_processors(self.config, self.dataset_stats)
         preprocessor.save_pretrained(save_directory)
         postprocessor.save_pretrained(save_directory)
-        (save_directory / METADATA_NAME).write_text(json.dumps(self.training_metadata, indent=2))
-        render_model_card(self.config, self.training_metadata).save(str(save_directory / "README.md"))
+        metadata = self._metadata_to_save()
+        (save_directory / METADATA_NAME).write_text(json.dumps(metadata, indent=2))
+        render_model_card(self.config, metadata).save(str(save_directory / "README.md"))
+
+    def _metadata_to_save(self) -> dict:
+        """`training_metadata`, plus the row of the current lerobot-train run (dataset, stage, steps, batch size).
+
+        `affordhub train` writes its full record into `training_metadata` itself; a policy that lerobot's
+        `make_policy` built (it passes the dataset's metadata) adds its own run here.
+        """
+        if self._lerobot_dataset is None or self._optimizer_steps == 0:
+            return self.training_metadata
+        previous = self.training_metadata
+        row = {"stage": self.config.stage, "steps": self._optimizer_steps, "batch_size": self._batch_size,
+               "trainer": "lerobot-train"}
+        return {**previous, "datasets": list(dict.fromkeys([*previous.get("datasets", []), self._lerobot_dataset])),
+                "training": [*previous.get("training", []), row]}
 
     # ---------------------------------------------------------------- loading
 
@@ -280,6 +334,22 @@ class AffordancePolicy(PreTrainedPolicy):
         policy.to(config.device)
         policy.eval()
         return policy
+
+
+def _check_dataset(config: AffordanceConfig, dataset_meta) -> None:
+    """The dataset lerobot-train reads must match the frame rate the pair gap was counted in, and hold the camera."""
+    if int(dataset_meta.fps) != config.dataset_fps:
+        raise ValueError(
+            f"dataset {dataset_meta.repo_id} runs at {dataset_meta.fps} fps but the policy counts its pair gap at "
+            f"dataset_fps={config.dataset_fps}: pass --policy.dataset_fps={dataset_meta.fps}"
+        )
+    cameras = list(getattr(dataset_meta, "camera_keys", []))
+    if config.image_key not in cameras:
+        raise ValueError(
+            f"dataset {dataset_meta.repo_id} has no camera {config.image_key!r} (cameras: {', '.join(cameras) or 'none'}): "
+            "pass --policy.image_key=<one of them>"
+        )
+    config.validate_features()
 
 
 def _resolve_file(source: str, filename: str, hub_kwargs: dict, required: bool) -> str | None:
