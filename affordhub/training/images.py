@@ -14,8 +14,8 @@ def to_uint8(image: torch.Tensor) -> np.ndarray:
     return (image.detach().float().clamp(0, 1).movedim(-3, -1).cpu().numpy() * 255 + 0.5).astype(np.uint8)
 
 
-def save_image_grid(rows: torch.Tensor, path: str | Path, padding: int = 2) -> Path:
-    """Write a grid of images (R, C, 3, H, W) in [0, 1] as a PNG (white padding between cells)."""
+def image_grid(rows: torch.Tensor, padding: int = 2) -> np.ndarray:
+    """A grid of images (R, C, 3, H, W) in [0, 1] as one uint8 (height, width, 3) image, white padding between cells."""
     rows = rows.detach().float().cpu()
     r, c, _, h, w = rows.shape
     grid = np.full((r * (h + padding) + padding, c * (w + padding) + padding, 3), 255, np.uint8)
@@ -23,6 +23,12 @@ def save_image_grid(rows: torch.Tensor, path: str | Path, padding: int = 2) -> P
         for j in range(c):
             y, x = padding + i * (h + padding), padding + j * (w + padding)
             grid[y : y + h, x : x + w] = to_uint8(rows[i, j])
+    return grid
+
+
+def save_image_grid(rows: torch.Tensor, path: str | Path, padding: int = 2) -> Path:
+    """Write a grid of images (R, C, 3, H, W) in [0, 1] as a PNG (white padding between cells)."""
+    grid = image_grid(rows, padding)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(grid).save(path)

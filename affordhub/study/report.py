@@ -1,0 +1,174 @@
+"""`affordhub study report`: the preference of each model over each other (the paper's Table I form).
+
+For a pair (A, B), each worker's preference for A is the share of their A-vs-B questions where they chose A's
+goal. The table gives the mean and the standard deviation (ddof 1) of that share over workers, as the paper
+does ("averaged over 40 workers"), a 95% Student-t interval of the mean over workers, and the pooled share of
+all trials with its 95% Wilson interval. Workers who fail the attention checks (a model goal against pure
+noise) are left out of the main table and reported separately.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+from collections import defaultdict
+from pathlib import Path
+
+from affordhub.evaluation.stats import wilson_interval
+from affordhub.study.manifest import Study
+from affordhub.study.store import AnswerStore
+
+
+def _t_quantile_975(dof: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, dof))
+
+
+def pair_preferences(study: Study, answers, workers: set[str]) -> list[dict]:
+    """One entry per ordered pair (model, over) of the study's pair questions, over the given workers."""
+    questions = {q.id: q for q in study.questions if q.kind == "pair"}
+    # per_worker[(a, b)][worker] = [chose a, trials] with a, b in the study's model order
+    per_worker: dict[tuple[str, str], dict[str, list[int]]] = defaultdict(lambda: defaultdict(lambda: [0, 0]))
+    for answer in answers:
+        q = questions.get(answer.question_id)
+        if q is None or answer.worker_id not in workers:
+            continue
+        for model, other in ((q.left_model, q.right_model), (q.right_model, q.left_model)):
+            counts = per_worker[(model, other)][answer.worker_id]
+            counts[0] += answer.chosen_model == model
+            counts[1] += 1
+    entries = []
+    for model, other in itertools.permutations(study.model_names, 2):
+        counts = per_worker.get((model, other), {})
+        shares = [100.0 * chose / trials for chose, trials in counts.values()]
+        chose = sum(c for c, _ in counts.values())
+        trials = sum(t for _, t in counts.values())
+        entry = {"model": model, "over": other, "n_workers": len(shares), "chosen": chose, "trials": trials,
+                 "mean": None, "std": None, "ci95": None, "pooled": None, "pooled_ci95": None}
+        if shares:
+            mean = sum(shares) / len(shares)
+            entry["mean"] = round(mean, 2)
+            if len(shares) > 1:
+                std = math.sqrt(sum((s - mean) ** 2 for s in shares) / (len(shares) - 1))
+                half = _t_quantile_975(len(shares) - 1) * std / math.sqrt(len(shares))
+                entry["std"] = round(std, 2)
+                entry["ci95"] = [round(max(0.0, mean - half), 2), round(min(100.0, mean + half), 2)]
+            low, high = wilson_interval(chose, trials)
+            entry["pooled"] = round(100.0 * chose / trials, 2)
+            entry["pooled_ci95"] = [round(100 * low, 2), round(100 * high, 2)]
+        if trials:
+            entries.append(entry)
+    return entries
+
+
+def attention_results(study: Study, answers) -> dict[str, dict]:
+    """worker -> {"passed": n, "answered": n} over the attention checks."""
+    checks = {q.id: q for q in study.questions if q.kind == "attention"}
+    results: dict[str, dict] = {}
+    for answer in answers:
+        q = checks.get(answer.question_id)
+        if q is None:
+            continue
+        result = results.setdefault(answer.worker_id, {"passed": 0, "answered": 0})
+        result["answered"] += 1
+        result["passed"] += answer.choice == q.expected
+    return results
+
+
+def build_report(study: Study, min_attention: float = 1.0) -> dict:
+    """The report as a JSON-ready dict. Workers whose attention-check pass rate is below `min_attention`
+    (a fraction) are excluded from `preference`; `preference_all_workers` keeps everyone."""
+    store = AnswerStore(study.answers_path)
+    answers = store.answers()
+    workers = {a.worker_id for a in answers}
+    attention = attention_results(study, answers)
+    excluded = sorted(w for w, r in attention.items() if r["passed"] < min_attention * r["answered"])
+    kept = workers - set(excluded)
+    n_pair = sum(q.kind == "pair" for q in study.questions)
+    report = {
+        "study": str(study.root),
+        "models": study.model_names,
+        "n_pair_questions": n_pair,
+        "n_attention_checks": len(study.questions) - n_pair,
+        "n_workers": len(workers),
+        "n_answers": len(answers),
+        "n_answers_per_worker": {w: sum(a.worker_id == w for a in answers) for w in sorted(workers)},
+        "statistic": {"mean_std": "share of a worker's trials of the pair where the row model was chosen, mean and "
+                                  "std (ddof 1) over workers, in %",
+                      "ci95": "Student-t 95% interval of the mean over workers",
+                      "pooled_ci95": "95% Wilson interval of the pooled share of trials"},
+        "attention": {"min_pass_rate": min_attention, "workers": attention, "excluded_workers": excluded},
+        "preference": pair_preferences(study, answers, kept),
+    }
+    if excluded:
+        report["preference_all_workers"] = pair_preferences(study, answers, workers)
+    return report
+
+
+def _cell(entry: dict | None) -> str:
+    if entry is None or entry["mean"] is None:
+        return "–"
+    std = "" if entry["std"] is None else f" ± {entry['std']:.1f}"
+    return f"{entry['mean']:.1f}{std}"
+
+
+def _interval(values) -> str:
+    return "–" if values is None else f"[{values[0]:.1f}, {values[1]:.1f}]"
+
+
+def _preference_tables(entries: list[dict], models: list[str]) -> list[str]:
+    by_pair = {(e["model"], e["over"]): e for e in entries}
+    lines = ["| | " + " | ".join(f"**{m}**" for m in models) + " |", "|---" * (len(models) + 1) + "|"]
+    for row in models:
+        cells = ["" if row == col else _cell(by_pair.get((row, col))) for col in models]
+        lines.append(f"| **{row}** | " + " | ".join(cells) + " |")
+    lines += ["", ("| model | over | mean ± std (workers) | 95% CI of the mean | workers | pooled | 95% Wilson (pooled) "
+                   "| chosen / trials |"), "|---|---|---|---|---|---|---|---|"]
+    for e in entries:
+        pooled = "–" if e["pooled"] is None else f"{e['pooled']:.1f}"
+        lines.append(f"| {e['model']} | {e['over']} | {_cell(e)} | {_interval(e['ci95'])} | {e['n_workers']} | "
+                     f"{pooled} | {_interval(e['pooled_ci95'])} | {e['chosen']} / {e['trials']} |")
+    return lines
+
+
+def render_markdown(report: dict) -> str:
+    """The report as markdown: the Table I form (row model preferred over column model, %), then per pair."""
+    excluded = report["attention"]["excluded_workers"]
+    lines = [f"# Perceptual study: {report['study']}", "",
+             (f"{report['n_workers']} workers, {report['n_answers']} answers ({report['n_pair_questions']} model-pair "
+              f"questions and {report['n_attention_checks']} attention checks per worker)."),
+             "", "## Preference (Table I form)", "",
+             ("% of trials where workers chose the row model's goal over the column model's, mean ± std over workers"
+              + (f", {len(excluded)} worker(s) who failed the attention checks left out" if excluded else "") + "."), ""]
+    lines += _preference_tables(report["preference"], report["models"])
+    lines += ["", "95% CI of the mean: Student t over workers; pooled: all trials together, Wilson interval."]
+    attention = report["attention"]
+    if report["n_attention_checks"]:
+        lines += ["", "## Attention checks", "",
+                  (f"Each check shows a model goal against pure noise; a worker is kept when they pass at least "
+                   f"{100 * attention['min_pass_rate']:.0f}% of the checks they answered."), "",
+                  "| worker | passed / answered | kept |", "|---|---|---|"]
+        for worker, result in sorted(attention["workers"].items()):
+            lines.append(f"| {worker} | {result['passed']} / {result['answered']} | {'no' if worker in excluded else 'yes'} |")
+        if "preference_all_workers" in report:
+            lines += ["", "### All workers, failed attention checks included", ""]
+            lines += _preference_tables(report["preference_all_workers"], report["models"])
+    return "\n".join(lines) + "\n"
+
+
+def write_report(study: Study, out: str | Path | None = None, min_attention: float = 1.0) -> tuple[Path, Path, dict]:
+    """Write `report.md` and `report.json` into `out` (default: the study folder), each atomically."""
+    report = build_report(study, min_attention)
+    folder = Path(out) if out else study.root
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in (("report.md", render_markdown(report)), ("report.json", json.dumps(report, indent=2) + "\n")):
+        path = folder / name
+        partial = path.with_name(path.name + ".partial")
+        partial.write_text(text)
+        os.replace(partial, path)
+        paths.append(path)
+    return paths[0], paths[1], report

@@ -1,0 +1,341 @@
+"""`affordhub study create / serve / report` and the "try the model" page, without a browser.
+
+The browser end-to-end run is tests/test_study_browser.py.
+"""
+
+import io
+import json
+import math
+import re
+import warnings
+
+import httpx
+import numpy as np
+import pytest
+from PIL import Image
+from study_helpers import ServerProcess, free_port, make_scene_folder, make_tiny_policy
+
+from affordhub.cli import main as cli_main
+from affordhub.study.manifest import Study
+from affordhub.study.report import build_report, render_markdown
+from affordhub.study.server import STATIC, create_app, worker_question_order
+from affordhub.study.store import AnswerStore
+from dataset_builders.image import center_crop_resize
+
+with warnings.catch_warnings():  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from fastapi.testclient import TestClient
+
+
+@pytest.fixture(scope="module")
+def policy_dir(tmp_path_factory):
+    return make_tiny_policy(tmp_path_factory.mktemp("model") / "policy")
+
+
+@pytest.fixture(scope="module")
+def scenes_dir(tmp_path_factory):
+    folder = make_scene_folder(tmp_path_factory.mktemp("scenes"))
+    (folder / "broken.png").write_text("not an image")
+    return folder
+
+
+def create_args(policy_dir, scenes_dir, out, *extra):
+    return ["study", "create", "--models", f"ours={policy_dir}", "copy=copy", "--scenes", str(scenes_dir),
+            "--questions", "6", "--attention-checks", "2", "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def study_dir(policy_dir, scenes_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("studies") / "study"
+    assert cli_main(create_args(policy_dir, scenes_dir, out)) == 0
+    return out
+
+
+def pixels(path):
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def test_create_stores_questions_goals_and_sides(study_dir, scenes_dir, capsys):
+    study = Study.open(study_dir)
+    manifest = study.manifest
+    assert [m["name"] for m in manifest["models"]] == ["ours", "copy"] and manifest["image_size"] == 32
+    # scenes: centre-cropped and resized like the builders; the unreadable file skipped
+    assert [s["origin"] for s in manifest["scenes"]] == ["scene_0.png", "scene_1.png", "scene_2.png"]
+    for scene in manifest["scenes"]:
+        expected = center_crop_resize(pixels(scenes_dir / scene["origin"]), 32)
+        assert np.array_equal(pixels(study_dir / scene["image"]), expected)
+    pairs = [q for q in study.questions if q.kind == "pair"]
+    checks = [q for q in study.questions if q.kind == "attention"]
+    assert len(pairs) == 6 and len(checks) == 2
+    for q in pairs:
+        assert {q.left_model, q.right_model} == {"ours", "copy"}
+        scene = pixels(study_dir / study.scene_image(q.scene))
+        copy_side = "left" if q.left_model == "copy" else "right"
+        ours_side = "right" if copy_side == "left" else "left"
+        # the recorded side is the truth: the copy model's goal is the scene itself, ours is not
+        assert np.array_equal(pixels(study_dir / getattr(q, f"{copy_side}_image")), scene)
+        assert not np.array_equal(pixels(study_dir / getattr(q, f"{ours_side}_image")), scene)
+        assert q.model_on(copy_side) == "copy"
+    for q in checks:
+        noise_side = "left" if q.expected == "right" else "right"
+        assert q.model_on(noise_side) == "noise" and q.model_on(q.expected) in {"ours", "copy"}
+        assert pixels(study_dir / getattr(q, f"{noise_side}_image")).std() > 60  # uniform noise: std ~ 74
+    assert AnswerStore(study.answers_path).answers() == []
+
+
+def test_create_is_reproducible(study_dir, policy_dir, scenes_dir, tmp_path, capsys):
+    again = tmp_path / "again"
+    assert cli_main(create_args(policy_dir, scenes_dir, again)) == 0
+    first, second = Study.open(study_dir), Study.open(again)
+    assert [q.to_dict() for q in first.questions] == [q.to_dict() for q in second.questions]
+    for q in first.questions:
+        for image in (q.left_image, q.right_image):
+            assert np.array_equal(pixels(study_dir / image), pixels(again / image))
+    assert "skipping" in capsys.readouterr().err  # the broken scene file was named
+
+
+def test_create_errors_are_one_line_and_leave_nothing(policy_dir, scenes_dir, tmp_path, capsys):
+    out = tmp_path / "out"
+    bad = [
+        (["--models", f"ours={policy_dir}"], "at least 2 models"),
+        (["--models", f"ours={policy_dir}", f"ours={policy_dir}"], "unique"),
+        (["--models", f"ours={tmp_path / 'missing'}", "copy=copy"], "model ours:"),
+        (["--models", "oops", "copy=copy"], "expected NAME=PATH"),
+    ]
+    for models, message in bad:
+        args = ["study", "create", *models, "--scenes", str(scenes_dir), "--questions", "2", "--out", str(out)]
+        assert cli_main(args) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err, err
+    empty = tmp_path / "empty_scenes"
+    empty.mkdir()
+    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--scenes", str(empty), "--questions", "2",
+                     "--out", str(out)]) == 2
+    assert "no readable image" in capsys.readouterr().err
+    assert not out.exists() and list(tmp_path.glob(".out.partial*")) == []
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--scenes", str(scenes_dir), "--questions", "2",
+                     "--out", str(out)]) == 2
+    assert "not empty" in capsys.readouterr().err and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+@pytest.fixture
+def client(study_dir, tmp_path):
+    import shutil
+
+    copy = tmp_path / "study"
+    shutil.copytree(study_dir, copy)
+    with TestClient(create_app(Study.open(copy))) as test_client:
+        test_client.study = Study.open(copy)
+        yield test_client
+
+
+def answer(client, worker, question, choice="left", **extra):
+    return client.post("/api/answers", json={"worker_id": worker, "question_id": question, "choice": choice, **extra})
+
+
+def test_each_worker_has_an_own_stable_order_and_resumes(client):
+    total = len(client.study.questions)
+    first = [client.get("/api/workers/alice/next").json()["question"]["id"]]
+    order_alice = worker_question_order(client.study.manifest["seed"], "alice", [q.id for q in client.study.questions])
+    order_bob = worker_question_order(client.study.manifest["seed"], "bob", [q.id for q in client.study.questions])
+    assert order_alice != order_bob and sorted(order_alice) == sorted(q.id for q in client.study.questions)
+    assert first == order_alice[:1]
+    seen = []
+    for i in range(3):
+        step = client.get("/api/workers/alice/next").json()
+        assert step["answered"] == i and step["total"] == total and not step["done"]
+        seen.append(step["question"]["id"])
+        assert answer(client, "alice", seen[-1]).json() == {"recorded": True, "answered": i + 1, "total": total}
+    assert seen == order_alice[:3]
+    # coming back (a new page load) resumes at the first unanswered question of the same order
+    step = client.get("/api/workers/alice/next").json()
+    assert step["question"]["id"] == order_alice[3] and step["answered"] == 3
+    assert client.get("/api/workers/bob/next").json()["question"]["id"] == order_bob[0]
+    for qid in order_alice[3:]:
+        assert answer(client, "alice", qid, "right").status_code == 200
+    assert client.get("/api/workers/alice/next").json() == {"worker_id": "alice", "answered": total, "total": total, "done": True}
+    question = step["question"]
+    for url in (question["initial"], question["left"], question["right"]):
+        response = client.get(url)
+        assert response.status_code == 200 and response.headers["content-type"] == "image/png"
+
+
+def test_repeated_answers_count_once(client):
+    qid = client.study.questions[0].id
+    assert answer(client, "w1", qid, "left").json()["recorded"] is True
+    assert answer(client, "w1", qid, "left").json() == {"recorded": False, "answered": 1, "total": len(client.study.questions)}
+    conflict = answer(client, "w1", qid, "right")
+    assert conflict.status_code == 409 and "first answer counts" in conflict.json()["detail"]
+    stored = AnswerStore(client.study.answers_path).answers()
+    assert [(a.worker_id, a.question_id, a.choice) for a in stored] == [("w1", qid, "left")]
+    assert build_report(client.study)["n_answers"] == 1
+
+
+def test_bad_requests_get_clear_4xx(client):
+    qid = client.study.questions[0].id
+    cases = [
+        (answer(client, "w1", qid, "up"), 422, "choice"),
+        (answer(client, "w1", "q9999"), 404, "unknown question 'q9999'"),
+        (answer(client, "no spaces", qid), 422, "worker_id"),
+        (answer(client, "w1", qid, response_ms=-5), 422, "response_ms"),
+        (answer(client, "w1", qid, surprise=1), 422, "surprise"),
+        (client.post("/api/answers", content=b"{not json", headers={"content-type": "application/json"}), 422, "JSON"),
+        (client.get("/api/workers/bad%20id/next"), 422, "worker id"),
+        (client.get("/media/answers.sqlite"), 404, ""),
+        (client.get("/media/study.json"), 404, ""),
+    ]
+    for response, status, text in cases:
+        assert response.status_code == status, (response.status_code, response.text)
+        assert text in response.text
+    assert AnswerStore(client.study.answers_path).answers() == []
+
+
+def test_pages_load_nothing_from_the_internet(client):
+    for page in ("/study", "/app"):
+        response = client.get(page)
+        assert response.status_code == 200 and "<html" in response.text
+    for asset in STATIC.iterdir():
+        text = asset.read_text()
+        assert not re.search(r"(https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text, re.IGNORECASE), asset  # no CDN, fonts or trackers
+        assert not re.search(r"""(src|href)=["'](?!/static/)""", text), asset
+
+
+def grid_cells(png: bytes, count: int, size: int = 32):
+    grid = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+    assert grid.shape == (size + 4, count * (size + 2) + 2, 3)
+    return [grid[2 : 2 + size, 2 + i * (size + 2) : 2 + i * (size + 2) + size] for i in range(count)]
+
+
+def test_try_the_model_page_samples_seeded_goals(client, scenes_dir):
+    models = client.get("/api/app/models").json()
+    assert models == [{"name": "ours", "image_size": 32}, {"name": "copy", "image_size": 32}]
+    scenes = client.get("/api/app/scenes").json()
+    assert [s["origin"] for s in scenes] == ["scene_0.png", "scene_1.png", "scene_2.png"]
+    scene = pixels(io.BytesIO(client.get(scenes[1]["url"]).content))
+
+    def sample(**form):
+        files = form.pop("files", None)
+        return client.post("/api/app/sample", data={k: str(v) for k, v in form.items()}, files=files)
+
+    first = sample(model="ours", scene=scenes[1]["id"], num=3, seed=7)
+    assert first.status_code == 200 and first.headers["content-type"] == "image/png"
+    cells = grid_cells(first.content, 4)
+    assert np.array_equal(cells[0], scene)  # the input first, then the goals
+    assert sample(model="ours", scene=scenes[1]["id"], num=3, seed=7).content == first.content
+    assert sample(model="ours", scene=scenes[1]["id"], num=3, seed=8).content != first.content
+    copies = grid_cells(sample(model="copy", scene=scenes[1]["id"], num=2).content, 3)
+    assert all(np.array_equal(c, scene) for c in copies)
+    upload = (scenes_dir / "scene_2.png").read_bytes()
+    uploaded = sample(model="copy", num=1, files={"image": ("mine.png", upload, "image/png")})
+    assert uploaded.status_code == 200
+    assert np.array_equal(grid_cells(uploaded.content, 2)[1], center_crop_resize(pixels(scenes_dir / "scene_2.png"), 32))
+
+    bad = [
+        (sample(model="ours", num=1, files={"image": ("notes.png", b"hello", "image/png")}), 400, "notes.png: cannot read the image"),
+        (sample(model="ours", num=1), 400, "exactly one of"),
+        (sample(model="ours", num=1, scene=scenes[0]["id"], files={"image": ("a.png", upload, "image/png")}), 400, "exactly one of"),
+        (sample(model="nobody", scene=scenes[0]["id"]), 404, "unknown model 'nobody'"),
+        (sample(model="ours", scene="s999"), 404, "unknown scene"),
+        (sample(model="ours", scene=scenes[0]["id"], num=0), 422, "num"),
+        (sample(model="ours", scene=scenes[0]["id"], temperature=-1), 422, "temperature"),
+    ]
+    for response, status, text in bad:
+        assert response.status_code == status and text in response.json()["detail"], response.text
+
+
+def test_report_statistics_on_known_answers(study_dir, tmp_path):
+    import shutil
+
+    from scipy.stats import t
+
+    shutil.copytree(study_dir, tmp_path / "study")
+    study = Study.open(tmp_path / "study")
+    store = AnswerStore(study.answers_path)
+    pairs = [q for q in study.questions if q.kind == "pair"]
+    checks = [q for q in study.questions if q.kind == "attention"]
+    ours_side = {q.id: "left" if q.left_model == "ours" else "right" for q in pairs}
+    other = {"left": "right", "right": "left"}
+    # alice prefers ours 5/6, bob 4/6, carol 3/6 and fails one attention check
+    for worker, n_ours, checks_passed in (("alice", 5, 2), ("bob", 4, 2), ("carol", 3, 1)):
+        store.worker_order(worker, lambda: [q.id for q in study.questions])
+        for i, q in enumerate(pairs):
+            choice = ours_side[q.id] if i < n_ours else other[ours_side[q.id]]
+            store.record(worker, q.id, choice, q.model_on(choice), 500)
+        for i, q in enumerate(checks):
+            choice = q.expected if i < checks_passed else other[q.expected]
+            store.record(worker, q.id, choice, q.model_on(choice), 500)
+
+    everyone = build_report(study, min_attention=0.0)
+    assert everyone["attention"]["excluded_workers"] == []
+    ours, copy = everyone["preference"]
+    assert (ours["model"], ours["over"], copy["model"], copy["over"]) == ("ours", "copy", "copy", "ours")
+    shares = [500 / 6, 400 / 6, 300 / 6]
+    mean, std = np.mean(shares), np.std(shares, ddof=1)
+    half = t.ppf(0.975, 2) * std / math.sqrt(3)
+    assert ours["mean"] == pytest.approx(mean, abs=0.01) and ours["std"] == pytest.approx(std, abs=0.01)
+    assert ours["ci95"] == pytest.approx([mean - half, 100.0], abs=0.01)
+    assert (ours["chosen"], ours["trials"], ours["n_workers"]) == (12, 18, 3)
+    assert ours["pooled"] == pytest.approx(66.67, abs=0.01) and ours["pooled_ci95"][0] < 66.67 < ours["pooled_ci95"][1]
+    assert copy["mean"] == pytest.approx(100 - mean, abs=0.01) and copy["std"] == pytest.approx(std, abs=0.01)
+
+    filtered = build_report(study)  # default: all attention checks must be passed
+    assert filtered["attention"]["excluded_workers"] == ["carol"]
+    assert filtered["attention"]["workers"]["carol"] == {"passed": 1, "answered": 2}
+    ours = filtered["preference"][0]
+    assert ours["mean"] == pytest.approx(75.0) and ours["std"] == pytest.approx(math.sqrt(2) * 100 / 12, abs=0.01)
+    assert filtered["preference_all_workers"][0]["n_workers"] == 3
+    markdown = render_markdown(filtered)
+    assert "| **ours** |  | 75.0 ± 11.8 |" in markdown and "| **copy** | 25.0 ± 11.8 |  |" in markdown
+    assert "| carol | 1 / 2 | no |" in markdown
+
+
+def test_report_cli_writes_markdown_and_json(study_dir, tmp_path, capsys):
+    assert cli_main(["study", "report", str(study_dir), "--out", str(tmp_path / "rep")]) == 0
+    report = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert report["n_answers"] == 0 and report["preference"] == []
+    assert (tmp_path / "rep" / "report.md").read_text().startswith("# Perceptual study")
+    assert cli_main(["study", "report", str(tmp_path / "nope")]) == 2
+    assert "no such study folder" in capsys.readouterr().err
+    assert cli_main(["study", "serve", str(tmp_path / "nope")]) == 2
+
+
+def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
+    import shutil
+
+    shutil.copytree(study_dir, tmp_path / "study")
+    server = ServerProcess(tmp_path / "study", free_port(), tmp_path / "server.log").start()
+    acknowledged = []
+    try:
+        for _ in range(5):
+            qid = httpx.get(f"{server.url}/api/workers/w1/next").json()["question"]["id"]
+            response = httpx.post(f"{server.url}/api/answers", json={"worker_id": "w1", "question_id": qid, "choice": "left"})
+            assert response.status_code == 200
+            acknowledged.append(qid)
+        server.kill()
+        stored = AnswerStore(tmp_path / "study" / "answers.sqlite").answers()
+        assert [a.question_id for a in stored] == acknowledged
+        server.start()
+        step = httpx.get(f"{server.url}/api/workers/w1/next").json()
+        assert step["answered"] == 5
+        order = worker_question_order(0, "w1", [q.id for q in Study.open(tmp_path / "study").questions])
+        assert step["question"]["id"] == order[5]
+        again = httpx.post(f"{server.url}/api/answers", json={"worker_id": "w1", "question_id": acknowledged[0], "choice": "left"})
+        assert again.json()["recorded"] is False
+    finally:
+        server.kill()
+    assert build_report(Study.open(tmp_path / "study"))["n_answers"] == 5
+
+
+def test_create_from_simulator_scenes(tmp_path):
+    from affordhub.demo import evaluation_scenes
+
+    out = tmp_path / "sim"
+    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--sim-scenes", "2", "--questions", "2",
+                     "--out", str(out)]) == 0
+    study = Study.open(out)
+    assert [s["origin"] for s in study.manifest["scenes"]] == ["push goal 0 (seed 0)", "push goal 1 (seed 0)"]
+    _, rendered = evaluation_scenes(0, image_size=64)
+    expected = (rendered[0].permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8)
+    assert np.array_equal(pixels(out / "scenes" / "s000.png"), expected)
