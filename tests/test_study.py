@@ -23,7 +23,7 @@ from affordhub.study.store import AnswerStore
 from dataset_builders.image import center_crop_resize
 
 with warnings.catch_warnings():  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
-    warnings.simplefilter("ignore", DeprecationWarning)
+    warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 
 

@@ -29,7 +29,7 @@ from affordhub.study.manifest import (
     Question,
     StudyError,
 )
-from affordhub.study.models import ModelSpec, load_goal_model, model_image_size
+from affordhub.study.models import ModelSpec, load_goal_model
 from affordhub.study.scenes import to_model_input
 from affordhub.study.store import AnswerStore
 
@@ -110,7 +110,7 @@ def load_models(specs: list[ModelSpec]) -> dict:
 
 def default_image_size(models: dict) -> int:
     """The largest input size among the models (64 when none declares one, e.g. only `copy`)."""
-    return max([s for s in map(model_image_size, models.values()) if s] or [64])
+    return max([m.image_size for m in models.values() if m.image_size] or [64])
 
 
 def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, progress=None) -> Path:
@@ -149,7 +149,7 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
         bar = progress(total=len(tasks), desc="sampling goals", unit="scene") if progress else None
         for model_index, name in enumerate(models):
             model = models[name]
-            size = model_image_size(model) or plan.image_size
+            size = model.image_size or plan.image_size
             model_sizes[name] = size
             device = getattr(model, "device", torch.device("cpu"))
             for scene_index, (_, pixels) in enumerate(plan.scenes):

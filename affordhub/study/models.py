@@ -1,9 +1,9 @@
 """Goal models for the study and the "try the model" page.
 
-A goal model is anything with `image_size` and
+A goal model is an `affordhub.goals.GoalSampler`: `image_size` and
 `sample_goals(images (B, 3, H, W) float in [0, 1], num_samples, temperature=..., generator=...) -> (B, N, 3, H, W)`.
-`load_goal_model` resolves a `NAME=PATH` model spec: the built-in `copy` reference, or a checkpoint from a folder,
-the Hugging Face cache or the Hub (`load_pretrained_goal_model`, the one place that knows checkpoint types).
+`load_goal_model` resolves the PATH of a `NAME=PATH` model spec: the built-in `copy` reference, or any checkpoint
+`affordhub.goals.load_goal_sampler` loads from a folder, the Hugging Face cache or the Hub.
 """
 
 from __future__ import annotations
@@ -31,32 +31,14 @@ class CopyInputModel(torch.nn.Module):
         return images[:, None].expand(-1, num_samples, -1, -1, -1).clone()
 
 
-def load_pretrained_goal_model(source: str):
-    """A goal sampler from a folder, the HF cache (HF_HUB_OFFLINE=1 works) or the Hub; raises ValueError.
-
-    The seam for other checkpoint types (CVAE, Pix2Pix): today it loads `type: affordance` policies.
-    """
-    from affordhub.policies.affordance import AffordancePolicy
-
-    try:
-        model = AffordancePolicy.from_pretrained(source)
-    except (ValueError, OSError) as error:  # CheckpointError is a ValueError
-        raise ValueError(str(error).splitlines()[0]) from None
-    return model
-
-
-def model_image_size(model) -> int | None:
-    """The square side a goal model takes (None: any size)."""
-    if hasattr(model, "image_size"):
-        return model.image_size
-    return model.config.image_size
-
-
 def load_goal_model(source: str):
-    """`copy` -> the copy-the-input reference; anything else -> `load_pretrained_goal_model(source)`."""
+    """`copy` -> the copy-the-input reference; anything else -> `affordhub.goals.load_goal_sampler(source)`
+    (any goal sampler type: the affordance policy, the baselines); raises ValueError naming the source."""
+    from affordhub.goals import load_goal_sampler
+
     if source == COPY_MODEL:
         return CopyInputModel()
-    return load_pretrained_goal_model(source)
+    return load_goal_sampler(source)
 
 
 @dataclass(frozen=True)

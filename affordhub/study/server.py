@@ -31,7 +31,7 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 
 from affordhub.study.manifest import Study
-from affordhub.study.models import ModelSpec, load_goal_model, model_image_size
+from affordhub.study.models import ModelSpec, load_goal_model
 from affordhub.study.store import AnswerStore
 
 STATIC = Path(__file__).with_name("static")
@@ -149,7 +149,7 @@ def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = 
         if (scene is None) == (image is None):
             raise HTTPException(400, "send exactly one of `scene` (a scene id) or `image` (an uploaded file)")
         goal_model = models.get(model)
-        size = model_image_size(goal_model) or (study.manifest["image_size"] if study else 64)
+        size = goal_model.image_size or (study.manifest["image_size"] if study else 64)
         if image is not None:
             data = image.file.read(MAX_UPLOAD_BYTES + 1)
             if len(data) > MAX_UPLOAD_BYTES:
