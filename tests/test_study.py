@@ -299,6 +299,15 @@ def test_report_cli_writes_markdown_and_json(study_dir, tmp_path, capsys):
     assert cli_main(["study", "report", str(tmp_path / "nope")]) == 2
     assert "no such study folder" in capsys.readouterr().err
     assert cli_main(["study", "serve", str(tmp_path / "nope")]) == 2
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(study_dir, broken)
+    (broken / "answers.sqlite").write_bytes(b"this is not a database" * 100)
+    for command in ("report", "serve"):
+        assert cli_main(["study", command, str(broken)]) == 2
+        err = capsys.readouterr().err
+        assert "answers.sqlite: not a usable answers database" in err and "Traceback" not in err
 
 
 def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):

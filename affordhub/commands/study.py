@@ -117,8 +117,6 @@ def run_serve(args: argparse.Namespace) -> int:
 
 def run_report(args: argparse.Namespace) -> int:
     """Write report.md and report.json; returns the exit code."""
-    import sqlite3
-
     from affordhub.study.manifest import Study
     from affordhub.study.report import write_report
 
@@ -127,7 +125,7 @@ def run_report(args: argparse.Namespace) -> int:
             raise ValueError(f"--min-attention must be in [0, 1], got {args.min_attention}")
         study = Study.open(args.study)
         markdown, json_path, _ = write_report(study, args.out, args.min_attention)
-    except (ValueError, OSError, sqlite3.DatabaseError) as error:
+    except (ValueError, OSError) as error:
         return _error(str(error))
     print(markdown.read_text())
     print(f"-> {markdown} and {json_path}")

@@ -89,6 +89,11 @@ def plan_questions(plan: StudyPlan) -> list[dict]:
     return planned
 
 
+def _absolute_if_local(source: str) -> str:
+    """A local model folder as an absolute path (the server may run elsewhere); Hub ids and `copy` as given."""
+    return str(Path(source).resolve()) if Path(source).is_dir() else source
+
+
 def _shuffled_cycle(n: int, rng: random.Random):
     """0..n-1 in a fresh shuffled order each round, forever."""
     while True:
@@ -193,7 +198,8 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
             "initial_seconds": plan.initial_seconds,
             "display_seconds": plan.display_seconds,
             "instructions": plan.instructions,
-            "models": [{"name": s.name, "source": s.source, "image_size": model_sizes[s.name]} for s in plan.models],
+            "models": [{"name": s.name, "source": _absolute_if_local(s.source), "image_size": model_sizes[s.name]}
+                       for s in plan.models],
             "scenes": [{"id": i, "image": f"scenes/{i}.png", "origin": origin}
                        for i, (origin, _) in zip(scene_ids, plan.scenes)],
             "questions": questions,

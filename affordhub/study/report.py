@@ -13,11 +13,12 @@ import itertools
 import json
 import math
 import os
+import sqlite3
 from collections import defaultdict
 from pathlib import Path
 
 from affordhub.evaluation.stats import wilson_interval
-from affordhub.study.manifest import Study
+from affordhub.study.manifest import Study, StudyError
 from affordhub.study.store import AnswerStore
 
 
@@ -81,8 +82,12 @@ def attention_results(study: Study, answers) -> dict[str, dict]:
 def build_report(study: Study, min_attention: float = 1.0) -> dict:
     """The report as a JSON-ready dict. Workers whose attention-check pass rate is below `min_attention`
     (a fraction) are excluded from `preference`; `preference_all_workers` keeps everyone."""
-    store = AnswerStore(study.answers_path)
-    answers = store.answers()
+    if not study.answers_path.is_file():
+        raise StudyError(f"{study.answers_path}: file not found (the study's answers database)")
+    try:
+        answers = AnswerStore(study.answers_path).answers()
+    except sqlite3.DatabaseError as error:
+        raise StudyError(f"{study.answers_path}: not a usable answers database ({error})") from None
     workers = {a.worker_id for a in answers}
     attention = attention_results(study, answers)
     excluded = sorted(w for w, r in attention.items() if r["passed"] < min_attention * r["answered"])

@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import random
 import re
+import sqlite3
 import threading
 import time
 from pathlib import Path
@@ -30,7 +31,7 @@ from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Resp
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 
-from affordhub.study.manifest import Study
+from affordhub.study.manifest import Study, StudyError
 from affordhub.study.models import ModelSpec, load_goal_model
 from affordhub.study.store import AnswerStore
 
@@ -190,7 +191,10 @@ def _declared_size(models: GoalModels, name: str, study: Study | None) -> int | 
 
 def _add_study_routes(app: FastAPI, study: Study) -> None:
     store = AnswerStore(study.answers_path)
-    store.initialize()
+    try:
+        store.initialize()
+    except sqlite3.DatabaseError as error:
+        raise StudyError(f"{study.answers_path}: not a usable answers database ({error})") from None
     manifest = study.manifest
     questions = {q.id: q for q in study.questions}
     app.mount("/media/scenes", StaticFiles(directory=study.root / "scenes"), name="scenes")

@@ -76,13 +76,6 @@ class AnswerStore:
             connection.execute("PRAGMA journal_mode = WAL")
             connection.executescript(SCHEMA)
 
-    def check(self) -> None:
-        """Raise sqlite3.DatabaseError when the file is not an answers database."""
-        with self._connect() as connection:
-            tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if not {"workers", "answers"} <= tables:
-            raise sqlite3.DatabaseError(f"{self.path}: not a study answers database (tables workers, answers missing)")
-
     def worker_order(self, worker_id: str, make_order: Callable[[], list[str]]) -> list[str]:
         """The worker's question order, stored on first use (`make_order()`), the same ever after."""
         with self._transaction() as connection:
