@@ -16,11 +16,11 @@ from PIL import Image
 from study_helpers import ServerProcess, free_port, make_scene_folder, make_tiny_policy
 
 from affordhub.cli import main as cli_main
+from affordhub.data.frames import center_crop_resize
 from affordhub.study.manifest import Study
 from affordhub.study.report import build_report, render_markdown
 from affordhub.study.server import STATIC, create_app, worker_question_order
 from affordhub.study.store import AnswerStore
-from dataset_builders.image import center_crop_resize
 
 with warnings.catch_warnings():  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
     warnings.simplefilter("ignore")

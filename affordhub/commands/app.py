@@ -9,7 +9,6 @@ makes), in the browser. Nothing is loaded from the internet.
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def register(subparsers) -> None:
@@ -24,7 +23,7 @@ def register(subparsers) -> None:
     parser.add_argument("--image-size", type=int, default=64, help="size the picker shows scenes at (default: 64)")
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8000)
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, user_errors=(ValueError, OSError))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,17 +34,13 @@ def run(args: argparse.Namespace) -> int:
     from affordhub.study.scenes import folder_scenes, simulator_scenes
     from affordhub.study.server import create_app
 
-    try:
-        specs = parse_model_specs(args.models)
-        scenes = []
-        if args.scenes:
-            scenes = folder_scenes(args.scenes, args.image_size)
-        elif args.sim_scenes:
-            scenes = simulator_scenes(args.sim_scenes, args.image_size)
-        app = create_app(app_models=specs, app_scenes=scenes)
-    except (ValueError, OSError) as error:
-        print(f"affordhub app: error: {error}", file=sys.stderr)
-        return 2
+    specs = parse_model_specs(args.models)
+    scenes = []
+    if args.scenes:
+        scenes = folder_scenes(args.scenes, args.image_size)
+    elif args.sim_scenes:
+        scenes = simulator_scenes(args.sim_scenes, args.image_size)
+    app = create_app(app_models=specs, app_scenes=scenes)
     print(f"try the model: http://{args.host}:{args.port}/app", flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0

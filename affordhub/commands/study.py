@@ -41,55 +41,42 @@ def register(subparsers) -> None:
     create.add_argument("--seed", type=int, default=0)
     create.add_argument("--instructions", help="replace the default instructions text")
     create.add_argument("--out", required=True, metavar="STUDY", help="new study folder")
-    create.set_defaults(func=run_create)
+    create.set_defaults(func=run_create, user_errors=(ValueError, OSError))
 
     serve = commands.add_parser("serve", help="serve a study (and the 'try the model' page at /app)")
     serve.add_argument("study", metavar="STUDY")
     serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; 0.0.0.0 for a lab network)")
     serve.add_argument("--port", type=int, default=8000)
-    serve.set_defaults(func=run_serve)
+    serve.set_defaults(func=run_serve, user_errors=(ValueError, OSError))
 
     report = commands.add_parser("report", help="preference of each model over each other, as markdown + JSON")
     report.add_argument("study", metavar="STUDY")
     report.add_argument("--out", metavar="DIR", help="where to write report.md and report.json (default: STUDY)")
     report.add_argument("--min-attention", type=float, default=1.0,
                         help="keep workers passing at least this fraction of the attention checks (default: 1.0)")
-    report.set_defaults(func=run_report)
-
-
-def _error(text: str) -> int:
-    print(f"affordhub study: error: {text}", file=sys.stderr)
-    return 2
+    report.set_defaults(func=run_report, user_errors=(ValueError, OSError))
 
 
 def run_create(args: argparse.Namespace) -> int:
     """Build the study folder; returns the exit code."""
     from tqdm import tqdm
 
-    from affordhub.study.create import (
-        StudyPlan,
-        create_study,
-        default_image_size,
-        load_models,
-    )
+    from affordhub.study.create import StudyPlan, create_study, default_image_size, load_models
     from affordhub.study.manifest import DEFAULT_INSTRUCTIONS
     from affordhub.study.models import parse_model_specs
     from affordhub.study.scenes import folder_scenes, simulator_scenes
 
-    try:
-        specs = parse_model_specs(args.models)
-        models = load_models(specs)
-        size = args.image_size or default_image_size(models)
-        if size < 8:
-            raise ValueError(f"--image-size must be >= 8, got {size}")
-        scenes = folder_scenes(args.scenes, size) if args.scenes else simulator_scenes(args.sim_scenes, size, args.seed)
-        plan = StudyPlan(models=specs, scenes=scenes, questions=args.questions, image_size=size,
-                         attention_checks=args.attention_checks, seed=args.seed, temperature=args.temperature,
-                         initial_seconds=args.initial_seconds, display_seconds=args.display_seconds,
-                         instructions=args.instructions or DEFAULT_INSTRUCTIONS, command=sys.argv[1:])
-        out = create_study(plan, args.out, models, progress=tqdm)
-    except (ValueError, OSError) as error:
-        return _error(str(error))
+    specs = parse_model_specs(args.models)
+    models = load_models(specs)
+    size = args.image_size or default_image_size(models)
+    if size < 8:
+        raise ValueError(f"--image-size must be >= 8, got {size}")
+    scenes = folder_scenes(args.scenes, size) if args.scenes else simulator_scenes(args.sim_scenes, size, args.seed)
+    plan = StudyPlan(models=specs, scenes=scenes, questions=args.questions, image_size=size,
+                     attention_checks=args.attention_checks, seed=args.seed, temperature=args.temperature,
+                     initial_seconds=args.initial_seconds, display_seconds=args.display_seconds,
+                     instructions=args.instructions or DEFAULT_INSTRUCTIONS, command=sys.argv[1:])
+    out = create_study(plan, args.out, models, progress=tqdm)
     print(f"study with {args.questions} questions + {args.attention_checks} attention checks on {len(scenes)} scenes "
           f"({', '.join(s.name for s in specs)}) -> {out}\n"
           f"serve it with: affordhub study serve {out}")
@@ -103,11 +90,8 @@ def run_serve(args: argparse.Namespace) -> int:
     from affordhub.study.manifest import Study
     from affordhub.study.server import create_app
 
-    try:
-        study = Study.open(args.study)
-        app = create_app(study)
-    except (ValueError, OSError) as error:
-        return _error(str(error))
+    study = Study.open(args.study)
+    app = create_app(study)
     base = f"http://{args.host}:{args.port}"
     print(f"study {study.root}: {len(study.questions)} questions, answers in {study.answers_path}\n"
           f"  workers: {base}/study?worker=WORKER_ID\n  try the model: {base}/app", flush=True)
@@ -120,13 +104,10 @@ def run_report(args: argparse.Namespace) -> int:
     from affordhub.study.manifest import Study
     from affordhub.study.report import write_report
 
-    try:
-        if not 0 <= args.min_attention <= 1:
-            raise ValueError(f"--min-attention must be in [0, 1], got {args.min_attention}")
-        study = Study.open(args.study)
-        markdown, json_path, _ = write_report(study, args.out, args.min_attention)
-    except (ValueError, OSError) as error:
-        return _error(str(error))
+    if not 0 <= args.min_attention <= 1:
+        raise ValueError(f"--min-attention must be in [0, 1], got {args.min_attention}")
+    study = Study.open(args.study)
+    markdown, json_path, _ = write_report(study, args.out, args.min_attention)
     print(markdown.read_text())
     print(f"-> {markdown} and {json_path}")
     return 0

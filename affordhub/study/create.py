@@ -128,7 +128,7 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
     import torch
     from PIL import Image
 
-    from dataset_builders.image import center_crop_resize
+    from affordhub.data.frames import center_crop_resize
 
     plan.check()
     out = Path(out)

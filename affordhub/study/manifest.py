@@ -13,6 +13,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from affordhub.errors import AffordhubError
+
 MANIFEST_NAME = "study.json"
 ANSWERS_NAME = "answers.sqlite"
 FORMAT = "affordhub-study"
@@ -28,7 +30,7 @@ DEFAULT_INSTRUCTIONS = (
 )
 
 
-class StudyError(ValueError):
+class StudyError(AffordhubError, ValueError):
     """A study folder that cannot be used; the message names the file and what is wrong."""
 
 

@@ -15,7 +15,7 @@ def read_square_image(source, size: int) -> np.ndarray:
     dataset builders do; raises ValueError when it is not a readable image."""
     from PIL import Image, UnidentifiedImageError
 
-    from dataset_builders.image import center_crop_resize
+    from affordhub.data.frames import center_crop_resize
 
     try:
         with Image.open(source) as image:

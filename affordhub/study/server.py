@@ -162,7 +162,7 @@ def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = 
         else:
             if scene not in scenes:
                 raise HTTPException(404, f"unknown scene {scene!r}")
-            from dataset_builders.image import center_crop_resize
+            from affordhub.data.frames import center_crop_resize
 
             pixels = center_crop_resize(scenes[scene][1], size)
         started = time.perf_counter()
