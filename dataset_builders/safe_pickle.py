@@ -1,15 +1,31 @@
-"""Load `.npy` files that hold pickled object arrays without executing arbitrary code.
+"""Load `.npy` files that hold pickled object arrays without executing code or trusting raw memory.
 
 `np.save` of a list of dicts writes an npy header followed by a pickle of an object ndarray.
 `np.load(allow_pickle=True)` would run whatever that pickle asks for; `load_npy_restricted`
 rebuilds only plain data (numpy arrays/scalars/dtypes, dict, list, tuple, set, numbers, strings)
-and refuses every other global with `UnsafePickleError`.
+and refuses everything else with `UnsafePickleError`.
+
+Allow-listing names is not enough on its own: numpy's own `dtype.__setstate__` and
+`ndarray.__setstate__` trust their state, so a pickle made only of allow-listed names can give an
+object dtype flags that make `ndarray.__setstate__` take 8 raw bytes as a `PyObject*` (a forged
+pointer: a crash, or worse). So the unpickler here also checks every step that builds numpy data:
+- `numpy.dtype(...)` only for simple type strings (bool, integers, floats, complex, bytes, str,
+  void, object), and a dtype's BUILD state may only set the byte order: its flags, size,
+  alignment, fields and sub-array must be what numpy computed itself;
+- an object array is only filled from a list of Python objects (never from raw bytes), any other
+  array only from a byte string of exactly the announced size;
+- `_reconstruct` only makes the empty placeholder numpy pickles start from (no allocation from a
+  declared shape), and `numpy.ndarray` itself can never be called;
+- NEWOBJ / OBJ / INST opcodes (instances of arbitrary classes) are refused.
 """
 
 from __future__ import annotations
 
+import _compat_pickle
 import io
+import math
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -17,44 +33,144 @@ import numpy as np
 
 from affordhub.errors import AffordhubError
 
+
+class UnsafePickleError(AffordhubError, pickle.UnpicklingError):
+    """The pickle asked for something outside plain data (a global, a raw object buffer, forged dtype state)."""
+
+
+# Type strings `numpy.dtype` may be rebuilt from: what numpy pickles plain dtypes as ('f8', 'O8', 'S10', 'b1', ...).
+_SIMPLE_DTYPE = re.compile(r"[biufcSUVO][0-9]{0,10}")
+
+
+def _plain_dtype(obj: Any, align: bool = False, copy: bool = False) -> np.dtype:
+    """`numpy.dtype` as pickles call it, for simple (non-structured, non-datetime) type strings only."""
+    if not isinstance(obj, str) or not _SIMPLE_DTYPE.fullmatch(obj):
+        raise UnsafePickleError(f"refusing numpy.dtype({obj!r}): only simple numeric, string and object dtypes are allowed")
+    return np.dtype(obj, align=bool(align), copy=bool(copy))
+
+
+def _empty_array(subtype: Any, shape: Any, typecode: Any) -> np.ndarray:
+    """`numpy._core.multiarray._reconstruct`: the empty ndarray a pickle then fills with BUILD."""
+    if subtype is not np.ndarray:
+        raise UnsafePickleError(f"refusing _reconstruct of {subtype!r}: only numpy.ndarray")
+    if not isinstance(shape, tuple) or any(not isinstance(n, int) for n in shape) or math.prod(shape) != 0:
+        raise UnsafePickleError(f"refusing _reconstruct with shape {shape!r}: numpy pickles start from an empty array")
+    return np.ndarray.__new__(np.ndarray, shape, np.uint8)
+
+
+def _scalar(dtype: Any, data: Any = None) -> Any:
+    """`numpy._core.multiarray.scalar`: a numpy scalar from its exact bytes (object scalars: the object itself)."""
+    if not isinstance(dtype, np.dtype):
+        raise UnsafePickleError("refusing numpy scalar without a dtype")
+    if dtype == np.dtype(object):
+        return data
+    if dtype.hasobject or not isinstance(data, bytes | str) or len(data) != dtype.itemsize:
+        raise UnsafePickleError(f"refusing numpy scalar of {dtype} from {type(data).__name__}")
+    return np._core.multiarray.scalar(dtype, data)
+
+
+def _frombuffer(buffer: Any, dtype: Any, shape: Any, order: Any) -> np.ndarray:
+    """`numpy._core.numeric._frombuffer` (protocol 5 pickles), for non-object dtypes of matching size only."""
+    if not isinstance(dtype, np.dtype) or dtype.hasobject:
+        raise UnsafePickleError("refusing an object array rebuilt from a raw buffer")
+    if not isinstance(buffer, bytes | bytearray) or not isinstance(shape, tuple) or len(buffer) != math.prod(shape) * dtype.itemsize:
+        raise UnsafePickleError("refusing _frombuffer whose buffer does not match its shape")
+    return np._core.numeric._frombuffer(buffer, dtype, shape, order)
+
+
+def _bytes(data: Any = b"") -> bytes:
+    """`bytes` from bytes only (`bytes(10**12)` would allocate a terabyte)."""
+    if not isinstance(data, bytes | bytearray):
+        raise UnsafePickleError(f"refusing bytes({type(data).__name__})")
+    return bytes(data)
+
+
+def _bytearray(data: Any = b"") -> bytearray:
+    """`bytearray` from bytes only, like `_bytes`."""
+    return bytearray(_bytes(data))
+
+
+def _codecs_encode(text: str, encoding: str = "utf-8") -> bytes:
+    """`_codecs.encode` as protocol-2 pickles use it to rebuild bytes, limited to text codecs."""
+    if not isinstance(text, str) or encoding not in ("latin1", "latin-1", "utf-8", "utf8"):
+        raise UnsafePickleError(f"refusing _codecs.encode with encoding {encoding!r}")
+    return text.encode(encoding)
+
+
 # (module, name) pairs a data-only numpy pickle needs. NumPy 1.x pickles say `numpy.core`,
-# NumPy 2.x pickles say `numpy._core`; both resolve to the same functions.
+# NumPy 2.x pickles say `numpy._core`; both resolve to the same checked replacements.
 _NUMPY_GLOBALS = {
-    ("multiarray", "_reconstruct"): np._core.multiarray._reconstruct,
-    ("multiarray", "scalar"): np._core.multiarray.scalar,
-    ("numeric", "_frombuffer"): np._core.numeric._frombuffer,
+    ("multiarray", "_reconstruct"): _empty_array,
+    ("multiarray", "scalar"): _scalar,
+    ("numeric", "_frombuffer"): _frombuffer,
 }
 _SAFE_GLOBALS: dict[tuple[str, str], Any] = {
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
+    ("numpy", "ndarray"): np.ndarray,  # only as `_reconstruct`'s argument: calling it is refused
+    ("numpy", "dtype"): _plain_dtype,
     ("builtins", "dict"): dict,
     ("builtins", "list"): list,
     ("builtins", "tuple"): tuple,
     ("builtins", "set"): set,
     ("builtins", "frozenset"): frozenset,
     ("builtins", "complex"): complex,
-    ("builtins", "bytearray"): bytearray,
+    ("builtins", "bytes"): _bytes,
+    ("builtins", "bytearray"): _bytearray,
     ("collections", "OrderedDict"): dict,
+    ("_codecs", "encode"): _codecs_encode,
 }
+_CALLABLE = {id(value) for value in (*_NUMPY_GLOBALS.values(), *_SAFE_GLOBALS.values()) if value is not np.ndarray}
+_DTYPE_BYTE_ORDERS = ("<", ">", "|", "=")
 
 
-class UnsafePickleError(AffordhubError, pickle.UnpicklingError):
-    """The pickle asked for a global outside the plain-data allow-list."""
+def _check_dtype_state(dtype: np.dtype, state: Any) -> None:
+    """Allow a dtype BUILD only when it changes nothing but the byte order of a simple dtype."""
+    if not isinstance(state, tuple) or len(state) not in (8, 9) or state[0] not in (3, 4):
+        raise UnsafePickleError("refusing numpy.dtype state of an unknown layout")
+    _, byte_order, subarray, names, fields, itemsize, alignment, flags = state[:8]
+    metadata = state[8] if len(state) == 9 else None
+    if byte_order not in _DTYPE_BYTE_ORDERS or subarray is not None or names is not None or fields is not None or metadata is not None:
+        raise UnsafePickleError("refusing numpy.dtype state with fields, sub-arrays or metadata")
+    if flags != dtype.flags or itemsize not in (-1, dtype.itemsize) or alignment not in (-1, dtype.alignment):
+        raise UnsafePickleError(
+            f"refusing numpy.dtype state that changes {dtype}'s flags/size/alignment ({flags}, {itemsize}, {alignment})"
+        )
 
 
-def _codecs_encode(text: str, encoding: str = "utf-8") -> bytes:
-    """`_codecs.encode` as protocol-2 pickles use it to rebuild bytes, limited to text codecs."""
-    if encoding not in ("latin1", "latin-1", "utf-8", "utf8"):
-        raise UnsafePickleError(f"refusing _codecs.encode with encoding {encoding!r}")
-    return text.encode(encoding)
+def _build_array(array: np.ndarray, state: Any) -> None:
+    """Fill the empty array from `_reconstruct` with checked BUILD state (version, shape, dtype, fortran, data)."""
+    if not isinstance(state, tuple) or len(state) != 5:
+        raise UnsafePickleError("refusing ndarray state of an unknown layout")
+    version, shape, dtype, fortran_order, data = state
+    if array.size != 0 or version != 1 or not isinstance(dtype, np.dtype) or not isinstance(fortran_order, bool):
+        raise UnsafePickleError("refusing ndarray state of an unknown layout")
+    if not isinstance(shape, tuple) or any(not isinstance(n, int) or n < 0 for n in shape):
+        raise UnsafePickleError(f"refusing ndarray shape {shape!r}")
+    count = math.prod(shape)
+    if dtype.hasobject:
+        if dtype != np.dtype(object) or not isinstance(data, list):
+            raise UnsafePickleError("refusing an object array that is not rebuilt from a list of objects")
+        if len(data) != count:
+            raise UnsafePickleError(f"object array of shape {shape} holds {len(data)} objects")
+    elif not isinstance(data, bytes | bytearray | str) or len(data) != count * dtype.itemsize:
+        raise UnsafePickleError(f"ndarray data of {len(data) if hasattr(data, '__len__') else '?'} bytes for {shape} {dtype}")
+    array.__setstate__(state)
 
 
-class RestrictedUnpickler(pickle.Unpickler):
-    """An unpickler whose `find_class` only returns allow-listed plain-data constructors."""
+class RestrictedUnpickler(pickle._Unpickler):
+    """The pure-Python unpickler with an allow-list of plain-data constructors and checked numpy state.
+
+    The pure-Python implementation is used because its opcode table can be overridden: REDUCE may only
+    call the allow-listed constructors, BUILD only fills numpy dtypes and arrays (checked), and the
+    opcodes that instantiate classes are refused.
+    """
+
+    dispatch = dict(pickle._Unpickler.dispatch)
 
     def find_class(self, module: str, name: str) -> Any:
-        if (module, name) == ("_codecs", "encode"):
-            return _codecs_encode
+        if self.proto < 3 and (module, name) in _compat_pickle.NAME_MAPPING:
+            module, name = _compat_pickle.NAME_MAPPING[(module, name)]
+        elif self.proto < 3 and module in _compat_pickle.IMPORT_MAPPING:
+            module = _compat_pickle.IMPORT_MAPPING[module]
         if (module, name) in _SAFE_GLOBALS:
             return _SAFE_GLOBALS[(module, name)]
         for prefix in ("numpy.core.", "numpy._core."):
@@ -62,11 +178,40 @@ class RestrictedUnpickler(pickle.Unpickler):
                 return _NUMPY_GLOBALS[(module[len(prefix) :], name)]
         raise UnsafePickleError(f"refusing to load {module}.{name}: only plain data (numpy arrays, dicts, lists, numbers, strings) is allowed")
 
+    def load_reduce(self) -> None:
+        args = self.stack.pop()
+        func = self.stack[-1]
+        if id(func) not in _CALLABLE or not isinstance(args, tuple):
+            raise UnsafePickleError(f"refusing to call {getattr(func, '__name__', type(func).__name__)}")
+        self.stack[-1] = func(*args)
+
+    dispatch[pickle.REDUCE[0]] = load_reduce
+
+    def load_build(self) -> None:
+        state = self.stack.pop()
+        target = self.stack[-1]
+        if isinstance(target, np.dtype):
+            _check_dtype_state(target, state)
+            target.__setstate__(state)
+        elif type(target) is np.ndarray:
+            _build_array(target, state)
+        else:
+            raise UnsafePickleError(f"refusing to set the state of a {type(target).__name__}")
+
+    dispatch[pickle.BUILD[0]] = load_build
+
+    def _refuse_instance(self) -> None:
+        raise UnsafePickleError("refusing to instantiate a class (NEWOBJ/OBJ/INST): only plain data is allowed")
+
+    for _opcode in (pickle.NEWOBJ, pickle.NEWOBJ_EX, pickle.OBJ, pickle.INST):
+        dispatch[_opcode[0]] = _refuse_instance
+    del _opcode
+
 
 def load_npy_restricted(path: str | Path) -> np.ndarray:
     """Read an `.npy` file; object arrays are rebuilt with `RestrictedUnpickler`.
 
-    Raises UnsafePickleError for a pickle that references anything but plain data, and
+    Raises UnsafePickleError for a pickle that asks for anything but plain data, and
     ValueError / pickle.UnpicklingError / EOFError for corrupt or truncated files.
     """
     with open(path, "rb") as handle:

@@ -18,6 +18,59 @@ from affordhub.keys import OBS_IMAGE
 
 STAGES = ("vqvae", "prior", "action")
 
+# Accepted ranges of the size fields, checked before any module is built (a checkpoint's config.json is input):
+# generous for real models, but they keep a hostile or mistyped value from allocating gigabytes.
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "image_size": (8, 1024),
+    "vq_num_downsamples": (0, 8),
+    "vq_hidden_channels": (1, 4096),
+    "vq_res_channels": (1, 4096),
+    "vq_num_res_blocks": (0, 64),
+    "codebook_size": (2, 65536),
+    "codebook_dim": (1, 4096),
+    "prior_n_layer": (1, 128),
+    "prior_n_head": (1, 256),
+    "prior_n_embd": (1, 16384),
+    "prior_ffn_dim": (1, 65536),
+    "action_code_channels": (1, 4096),
+    "action_dim": (1, 1024),
+    "batch_size": (1, 65536),
+}
+FLOAT_RANGES: dict[str, tuple[float, float]] = {  # closed intervals
+    "ema_decay": (0.0, 1.0),
+    "ema_epsilon": (0.0, 1.0),
+    "commitment_beta": (0.0, 100.0),
+    "dead_code_threshold": (0.0, 1e6),
+    "prior_dropout": (0.0, 1.0),
+    "vqvae_lr": (0.0, 10.0),
+    "prior_lr": (0.0, 10.0),
+    "action_lr": (0.0, 10.0),
+}
+MAX_ACTION_HIDDEN_LAYERS = 16
+
+
+def check_field_values(config) -> None:
+    """Raise ValueError naming the first field whose type or value is outside what a model can be built from."""
+    import math
+
+    for name, (low, high) in INT_RANGES.items():
+        value = getattr(config, name)
+        if type(value) is not int or not low <= value <= high:
+            raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    for name, (low, high) in FLOAT_RANGES.items():
+        value = getattr(config, name)
+        if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
+            raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
+    if type(config.prior_copy_current) is not bool:
+        raise ValueError(f"prior_copy_current must be true or false, got {config.prior_copy_current!r}")
+    hidden = config.action_hidden_dims
+    if (
+        not isinstance(hidden, list | tuple)
+        or len(hidden) > MAX_ACTION_HIDDEN_LAYERS
+        or any(type(width) is not int or not 1 <= width <= 65536 for width in hidden)
+    ):
+        raise ValueError(f"action_hidden_dims must be at most {MAX_ACTION_HIDDEN_LAYERS} integers in [1, 65536], got {hidden!r}")
+
 PRESETS: dict[str, dict] = {
     # Appendix of the paper: 64x64x3 -> 32x32 codes, codebook 1024 x 256, EMA gamma 0.99, Adam 5e-4, batch 32;
     # prior 16 layers, 4 heads, width 512, feed-forward 2048, vocab 1024, Adam 2e-4, batch 32;
@@ -157,6 +210,7 @@ class AffordanceConfig(PreTrainedConfig):
         super().__post_init__()
         if self.stage not in STAGES:
             raise ValueError(f"stage must be one of {STAGES}, got {self.stage!r}")
+        check_field_values(self)
         if self.image_size % (2**self.vq_num_downsamples) != 0:
             raise ValueError(
                 f"image_size {self.image_size} is not divisible by 2**vq_num_downsamples = {2**self.vq_num_downsamples}"

@@ -320,6 +320,9 @@ class AffordancePolicy(PreTrainedPolicy):
         weights_path = _resolve_file(source, WEIGHTS_NAME, hub_kwargs, required=True)
         if config is None:
             config = _load_config(config_path)
+        # Every tensor's name and shape is checked against a model built on the meta device (no memory) before
+        # the real one is built, so a config that does not fit its weights never allocates anything.
+        _check_weights_fit(cls, config, weights_path, strict)
         policy = cls(config, **kwargs)
         _load_weights(policy, weights_path, strict)
 
@@ -384,28 +387,54 @@ def _load_config(config_path: str) -> AffordanceConfig:
     try:
         return AffordanceConfig.from_pretrained(str(Path(config_path).parent))
     except Exception as e:  # draccus reports unknown or ill-typed fields with its own exception types
-        raise CheckpointError(f"{config_path}: invalid affordance config: {e}") from e
+        cause = e
+        while cause.__cause__ or cause.__context__:  # draccus wraps the field check's ValueError: report that
+            cause = cause.__cause__ or cause.__context__
+        raise CheckpointError(f"{config_path}: invalid affordance config: {cause}") from e
 
 
-def _load_weights(policy: AffordancePolicy, weights_path: str, strict: bool) -> None:
-    """Check names and shapes of every tensor in `weights_path` against `policy`, then load them (no pickle)."""
-    expected = policy.state_dict()
+def _weight_shapes(weights_path: str) -> dict[str, tuple[int, ...]]:
+    """Name -> shape of every tensor in a safetensors file, read from its header only (no tensor is loaded)."""
     try:
         with safe_open(weights_path, framework="pt", device="cpu") as f:
-            tensors = {name: f.get_tensor(name) for name in f.keys()}
+            return {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}
     except (SafetensorError, OSError, ValueError) as e:
         raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
-    missing = sorted(set(expected) - set(tensors))
-    unexpected = sorted(set(tensors) - set(expected))
+
+
+def _check_weights_fit(cls: type[AffordancePolicy], config: AffordanceConfig, weights_path: str, strict: bool) -> None:
+    """Raise CheckpointError unless the tensors in `weights_path` have the names and shapes `config` describes."""
+    shapes = _weight_shapes(weights_path)
+    try:
+        with torch.device("meta"):
+            expected = {name: tuple(t.shape) for name, t in cls(config).state_dict().items()}
+    except (ValueError, TypeError, RuntimeError) as e:
+        raise CheckpointError(f"{weights_path}: no model can be built from its config.json ({type(e).__name__}: {e})") from e
+    missing = sorted(set(expected) - set(shapes))
+    unexpected = sorted(set(shapes) - set(expected))
     if strict and (missing or unexpected):
         raise CheckpointError(
             f"{weights_path}: tensors do not match the model described by its config.json"
             + (f"; missing: {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}" if missing else "")
             + (f"; unexpected: {', '.join(unexpected[:5])}{' ...' if len(unexpected) > 5 else ''}" if unexpected else "")
         )
+    for name, shape in shapes.items():
+        if name in expected and shape != expected[name]:
+            raise CheckpointError(f"{weights_path}: tensor {name} has shape {shape}, the model expects {expected[name]}")
+
+
+def _load_weights(policy: AffordancePolicy, weights_path: str, strict: bool) -> None:
+    """Load the tensors of `weights_path` (checked by `_check_weights_fit`) into `policy`; no pickle is involved.
+
+    Floating-point tensors must be finite: NaN or infinite weights are refused here, naming the tensor.
+    """
+    expected = policy.state_dict()
+    try:
+        with safe_open(weights_path, framework="pt", device="cpu") as f:
+            tensors = {name: f.get_tensor(name) for name in f.keys() if name in expected}
+    except (SafetensorError, OSError, ValueError) as e:
+        raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
     for name, tensor in tensors.items():
-        if name in expected and tuple(tensor.shape) != tuple(expected[name].shape):
-            raise CheckpointError(
-                f"{weights_path}: tensor {name} has shape {tuple(tensor.shape)}, the model expects {tuple(expected[name].shape)}"
-            )
-    policy.load_state_dict({k: v for k, v in tensors.items() if k in expected}, strict=strict)
+        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
+            raise CheckpointError(f"{weights_path}: tensor {name} has NaN or infinite values")
+    policy.load_state_dict(tensors, strict=strict)

@@ -1,0 +1,93 @@
+"""Builders of hostile and malformed inputs in the exact on-disk formats (no tests here).
+
+Each writes a file an attacker or a careless user could hand to affordhub: forged numpy pickles,
+JPEGs whose header lies about their size, SSv2 annotations of the wrong shape, and so on.
+"""
+
+from __future__ import annotations
+
+import pickle
+import struct
+from pathlib import Path
+
+import numpy as np
+
+
+def _global(module: str, name: str) -> bytes:
+    return pickle.GLOBAL + f"{module}\n{name}\n".encode()
+
+
+def _int(value: int) -> bytes:
+    return pickle.BININT + struct.pack("<i", value)
+
+
+def _text(value: str) -> bytes:
+    data = value.encode()
+    return pickle.SHORT_BINUNICODE + bytes([len(data)]) + data
+
+
+def _raw(value: bytes) -> bytes:
+    return pickle.SHORT_BINBYTES + bytes([len(value)]) + value
+
+
+def object_dtype_op(flags: int = 63) -> bytes:
+    """Pickle ops that push `numpy.dtype('O8')` and BUILD it with `flags` (63 is what numpy itself pickles)."""
+    state = pickle.MARK + _int(3) + _text("|") + pickle.NONE * 3 + _int(-1) + _int(-1) + _int(flags) + pickle.TUPLE
+    return _global("numpy", "dtype") + _text("O8") + pickle.NEWFALSE + pickle.NEWTRUE + pickle.TUPLE3 + pickle.REDUCE + state + pickle.BUILD
+
+
+def array_pickle(dtype_op: bytes, shape: tuple[int, ...], data_op: bytes) -> bytes:
+    """A protocol-3 pickle of `_reconstruct(ndarray, (0,), b'b')` BUILT with (1, shape, dtype, False, data)."""
+    shape_op = pickle.MARK + b"".join(_int(n) for n in shape) + pickle.TUPLE
+    return (
+        pickle.PROTO + b"\x03"
+        + _global("numpy._core.multiarray", "_reconstruct") + _global("numpy", "ndarray")
+        + _int(0) + pickle.TUPLE1 + _raw(b"b") + pickle.TUPLE3 + pickle.REDUCE
+        + pickle.MARK + _int(1) + shape_op + dtype_op + pickle.NEWFALSE + data_op + pickle.TUPLE + pickle.BUILD
+        + pickle.STOP
+    )
+
+
+def forged_pointer_pickle(pointer: int = 0x4141414141414141) -> bytes:
+    """Only allow-listed names, but the object dtype loses NPY_LIST_PICKLE, so 8 raw bytes become a `PyObject*`."""
+    return array_pickle(object_dtype_op(flags=63 & ~0x02), (1,), _raw(struct.pack("<Q", pointer)))
+
+
+def write_object_npy(path: Path, pickle_bytes: bytes, shape: tuple[int, ...] = (1,)) -> Path:
+    """An `.npy` file with an object-array header followed by `pickle_bytes`, as `np.save` lays it out."""
+    with open(path, "wb") as handle:
+        np.lib.format.write_array_header_1_0(handle, {"descr": "|O", "fortran_order": False, "shape": shape})
+        handle.write(pickle_bytes)
+    return path
+
+
+def hostile_pickles() -> dict[str, bytes]:
+    """Named pickles that only use allow-listed names yet must be refused (memory safety or allocation).
+
+    The forged pointer itself is left out: loaded by a broken unpickler it would crash the test process, so
+    it is only ever loaded in a subprocess.
+    """
+    reconstruct = _global("numpy._core.multiarray", "_reconstruct") + _global("numpy", "ndarray")
+    return {
+        # a genuine object dtype, but the "objects" come as raw bytes instead of a list
+        "object_from_bytes": array_pickle(object_dtype_op(), (1,), _raw(b"\x41" * 8)),
+        # numpy.ndarray called directly with a huge shape: 8 TB
+        "ndarray_call": pickle.PROTO + b"\x03" + _global("numpy", "ndarray") + pickle.MARK + _int(2**30) + _int(2**13)
+        + pickle.TUPLE + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP,
+        # _reconstruct asked for a huge placeholder instead of numpy's (0,)
+        "reconstruct_huge": pickle.PROTO + b"\x03" + reconstruct + pickle.MARK + _int(2**30) + _int(2**13) + pickle.TUPLE
+        + _raw(b"b") + pickle.TUPLE3 + pickle.REDUCE + pickle.STOP,
+        # bytearray(10**12): allocation from a small integer
+        "bytearray_alloc": pickle.PROTO + b"\x03" + _global("builtins", "bytearray") + pickle.LONG1 + b"\x05"
+        + (10**12).to_bytes(5, "little") + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP,
+        # a structured dtype whose fields an attacker could make overlap an object field
+        "structured_dtype": pickle.PROTO + b"\x03" + _global("numpy", "dtype") + _text("V16") + pickle.NEWFALSE
+        + pickle.NEWTRUE + pickle.TUPLE3 + pickle.REDUCE + pickle.MARK + _int(3) + _text("|") + pickle.NONE
+        + _text("a") + pickle.TUPLE1 + pickle.EMPTY_DICT + _int(16) + _int(1) + _int(0x10) + pickle.TUPLE + pickle.BUILD
+        + pickle.STOP,
+        # NEWOBJ of an allow-listed class (ndarray.__new__ with a huge shape)
+        "newobj": pickle.PROTO + b"\x03" + _global("numpy", "ndarray") + pickle.MARK + _int(2**30) + _int(2**13)
+        + pickle.TUPLE + pickle.TUPLE1 + pickle.NEWOBJ + pickle.STOP,
+        # object array whose shape claims more objects than the list holds
+        "object_count_mismatch": array_pickle(object_dtype_op(), (1000,), pickle.EMPTY_LIST),
+    }

@@ -1,0 +1,92 @@
+"""Issue 10 (1): the restricted unpickler is memory-safe: forged numpy state is refused, the conversion goes on."""
+
+import json
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
+from dataset_builders.samples import make_berkeley_sample
+from hostile_inputs import forged_pointer_pickle, hostile_pickles, write_object_npy
+
+TESTS_DIR = Path(__file__).parent
+REPO = TESTS_DIR.parent
+
+
+def run_python(code: str, timeout: int = 240, **kwargs) -> subprocess.CompletedProcess:
+    """Run Python in a fresh process: a crash (SIGSEGV) shows up as a return code instead of killing pytest."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]),
+           "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+
+
+def test_forged_object_pointer_is_refused_in_a_process_that_survives(tmp_path):
+    path = write_object_npy(tmp_path / "forged.npy", forged_pointer_pickle())
+    code = (
+        "from dataset_builders.safe_pickle import load_npy_restricted, UnsafePickleError\n"
+        f"try:\n    array = load_npy_restricted({str(path)!r})\n    print('loaded', repr(array[0]))\n"
+        "except UnsafePickleError as error:\n    print('refused:', error)\n"
+    )
+    result = run_python(code)
+    assert result.returncode == 0, f"the process died (return code {result.returncode}): {result.stderr[-2000:]}"
+    assert result.stdout.startswith("refused:") and "flags" in result.stdout
+
+
+def test_plain_data_checks_refuse_each_hostile_pickle(tmp_path):
+    # One subprocess loads them all, so a regression shows up as a failed test instead of a crashed run.
+    paths = {name: str(write_object_npy(tmp_path / f"{name}.npy", data)) for name, data in hostile_pickles().items()}
+    code = (
+        "import sys\nfrom dataset_builders.safe_pickle import load_npy_restricted, UnsafePickleError\n"
+        f"for name, path in {paths!r}.items():\n"
+        "    try:\n        load_npy_restricted(path)\n        print(name, 'loaded', flush=True)\n"
+        "    except UnsafePickleError as error:\n        print(name, 'refused', flush=True)\n"
+        "    except Exception as error:\n        print(name, type(error).__name__, flush=True)\n"
+    )
+    result = run_python(code)
+    outcomes = dict(line.split(" ", 1) for line in result.stdout.splitlines())
+    assert result.returncode == 0, f"the process died (return code {result.returncode}) after {outcomes}"
+    assert outcomes == {name: "refused" for name in paths}
+
+
+@pytest.mark.parametrize("protocol", [2, 3, 4, 5])
+def test_plain_data_of_every_protocol_still_loads(tmp_path, protocol):
+    record = {
+        "floats": np.arange(6.0).reshape(2, 3), "fortran": np.asfortranarray(np.arange(6).reshape(2, 3)),
+        "big_endian": np.arange(3, dtype=">i4"), "image": np.full((4, 5, 3), 7, np.uint8), "empty": np.zeros(0, np.float32),
+        "strings": np.array(["ab", "c"]), "bytes_array": np.array([b"xy"]), "scalar": np.float32(2.5), "flag": np.bool_(True),
+        "nested": np.array([np.arange(2), "x"], dtype=object), "text": "x", "raw": b"y", "no_bytes": b"", "set": {1, 2},
+        "frozen": frozenset([3]), "complex": 1 + 2j, "bytearray": bytearray(b"zz"), "none": None, "list": [1, 2.0, [3]],
+    }
+    array = np.empty(1, dtype=object)
+    array[0] = record
+    with open(tmp_path / "plain.npy", "wb") as handle:
+        np.lib.format.write_array_header_1_0(handle, np.lib.format.header_data_from_array_1_0(array))
+        pickle.dump(array, handle, protocol=protocol)
+    loaded = load_npy_restricted(tmp_path / "plain.npy")[0]
+    assert loaded.keys() == record.keys()
+    for key, value in record.items():
+        if isinstance(value, np.ndarray):
+            assert loaded[key].shape == value.shape and loaded[key].dtype.kind == value.dtype.kind, key
+            assert [str(x) for x in loaded[key].ravel()] == [str(x) for x in value.ravel()], key
+        else:
+            assert type(loaded[key]) is type(value) and loaded[key] == value, key
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_convert_skips_the_forged_file_and_converts_the_rest(tmp_path, workers):
+    src = make_berkeley_sample(tmp_path / "src", variant="small", num_files=2, num_steps=3)
+    write_object_npy(src / "forged.npy", forged_pointer_pickle())
+    out = tmp_path / "out"
+    argv = ["convert", "berkeley", str(src), str(out), "--size", "32", "--image-format", "png", "--no-progress", "--workers", str(workers)]
+    result = run_python(f"import sys\nfrom affordhub.cli import main\nsys.exit(main({argv!r}))")
+    assert result.returncode == 0, f"return code {result.returncode}: {result.stderr[-2000:]}"
+    report = json.loads((out / "meta" / "conversion_report.json").read_text())
+    assert report["episodes_written"] == 2
+    (skipped,) = report["skipped"]
+    assert skipped["path"].endswith("forged.npy") and "refusing" in skipped["reason"]
+    assert "Traceback" not in result.stderr
