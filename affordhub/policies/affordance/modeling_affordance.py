@@ -388,7 +388,8 @@ def _load_config(config_path: str) -> AffordanceConfig:
         return AffordanceConfig.from_pretrained(str(Path(config_path).parent))
     except Exception as e:  # draccus reports unknown or ill-typed fields with its own exception types
         cause = e
-        while cause.__cause__ or cause.__context__:  # draccus wraps the field check's ValueError: report that
+        # draccus wraps the field checks' ValueError in a generic "Couldn't instantiate class": report the check.
+        while str(cause).startswith("Couldn't instantiate") and (cause.__cause__ or cause.__context__):
             cause = cause.__cause__ or cause.__context__
         raise CheckpointError(f"{config_path}: invalid affordance config: {cause}") from e
 
