@@ -38,6 +38,33 @@ class Episode:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class DecodeLimits:
+    """How much one work item may decode: checked by the sources before (and while) decoding.
+
+    max_frame_pixels: width x height a frame may declare (a tiny JPEG or video header can claim 20000 x 20000).
+    max_episode_mb: decoded RGB frames of one episode, in MiB (frames x height x width x 3 bytes).
+    Set from `--max-frame-pixels` / `--max-episode-mb`; an item over a limit is skipped with the reason.
+    """
+
+    max_frame_pixels: int = 4096 * 4096
+    max_episode_mb: int = 2048
+
+    @property
+    def max_episode_bytes(self) -> int:
+        """`max_episode_mb` in bytes."""
+        return self.max_episode_mb * 2**20
+
+    def check_episode(self, path: str | Path, num_frames: int, height: int, width: int) -> None:
+        """Raise SourceError when `num_frames` RGB frames of height x width would exceed `max_episode_mb`."""
+        if num_frames * height * width * 3 > self.max_episode_bytes:
+            raise SourceError(
+                path,
+                f"{num_frames} frames of {width}x{height} need {num_frames * height * width * 3 / 2**20:.0f} MiB decoded, "
+                f"above the limit of {self.max_episode_mb} MiB (--max-episode-mb)",
+            )
+
+
 class SourceError(AffordhubError):
     """Bad input in one work item: the writer records `path` and `reason` and goes on."""
 
@@ -65,6 +92,8 @@ class Source(abc.ABC):
     action_names: ClassVar[tuple[str, ...]] = ()
     fps: ClassVar[float | None] = None
     robot_type: ClassVar[str | None] = None
+    # What one work item may decode; the writer sets it from the conversion's options before reading.
+    limits: DecodeLimits = DecodeLimits()
 
     def __init__(self, src: Path, args: argparse.Namespace):
         self.src = Path(src)

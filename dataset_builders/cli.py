@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from dataset_builders.base import DecodeLimits
 from dataset_builders.writer import ConvertOptions
 
 
@@ -25,6 +26,11 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--push-to-hub", action="store_true", help="upload the result to the Hugging Face Hub as --repo-id")
     group.add_argument("--private", action="store_true", help="with --push-to-hub: create a private repo")
     group.add_argument("--no-progress", action="store_true", help="no progress bar")
+    limits = parser.add_argument_group("input limits (an item over a limit is skipped with the reason)")
+    limits.add_argument("--max-frame-pixels", type=int, default=DecodeLimits.max_frame_pixels, metavar="N",
+                        help=f"largest width x height a frame (JPEG, PNG, video) may declare (default: {DecodeLimits.max_frame_pixels})")
+    limits.add_argument("--max-episode-mb", type=int, default=DecodeLimits.max_episode_mb, metavar="MB",
+                        help=f"largest decoded size of one episode's RGB frames in MiB (default: {DecodeLimits.max_episode_mb})")
 
 
 def options_from_args(args: argparse.Namespace) -> ConvertOptions:
@@ -44,6 +50,8 @@ def options_from_args(args: argparse.Namespace) -> ConvertOptions:
         items_per_part=args.items_per_part,
         push_to_hub=args.push_to_hub,
         private=args.private,
+        max_frame_pixels=args.max_frame_pixels,
+        max_episode_mb=args.max_episode_mb,
     )
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from dataset_builders.base import Episode, Source, SourceError, register_source
+from dataset_builders.image import decode_image_rgb
 
 NOMINAL_FPS = 10
 OUTCOMES = ("success", "failure", "all")
@@ -29,16 +30,6 @@ def outcome_of(name: str) -> str:
     if "failure" in name:
         return "task_failure"
     return "unknown"
-
-
-def decode_jpeg_rgb(data: bytes) -> np.ndarray:
-    """Decode JPEG bytes into (H, W, 3) uint8 RGB (cv2 decodes to BGR, so the channels are swapped back)."""
-    import cv2
-
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise ValueError("not a decodable JPEG")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def _text(value) -> str:
@@ -77,21 +68,32 @@ class CostarSource(Source):
         self._splits: dict[str, str] | None = None
 
     def _official_splits(self) -> dict[str, str]:
-        """File name -> 'train' / 'val' / 'test' from the dataset's `*_{train,val,test}_files.txt` lists."""
+        """File name -> 'train' / 'val' / 'test' from the dataset's `*_{train,val,test}_files.txt` lists.
+
+        Raises SourceError naming the list when one cannot be read as UTF-8 text (the conversion then stops
+        with that one-line error instead of dropping good episodes).
+        """
         if self._splits is None:
-            self._splits = {}
+            splits: dict[str, str] = {}
             for listing in sorted(self.src.rglob("*_files.txt")):
                 split = listing.stem.rsplit("_", 2)[-2]
-                if split in ("train", "val", "test"):
-                    for line in listing.read_text().splitlines():
-                        if line.strip():
-                            self._splits.setdefault(line.strip().rsplit("/", 1)[-1], split)
+                if split not in ("train", "val", "test"):
+                    continue
+                try:
+                    lines = listing.read_text(encoding="utf-8").splitlines()
+                except (UnicodeDecodeError, OSError) as error:
+                    raise SourceError(listing, f"split list cannot be read as UTF-8 text ({type(error).__name__}: {error})") from None
+                for line in lines:
+                    if line.strip():
+                        splits.setdefault(line.strip().rsplit("/", 1)[-1], split)
+            self._splits = splits
         return self._splits
 
     def list_items(self) -> list[str]:
         if not self.src.is_dir():
             raise SourceError(self.src, "not a folder")
         wanted = getattr(self.args, "outcome", "success")
+        self._official_splits()  # an unreadable split list stops the conversion here, naming the list
         items = []
         for path in self.src.rglob("*.h5f"):
             if wanted == "all" or wanted in path.name:
@@ -107,6 +109,7 @@ class CostarSource(Source):
                 missing = [key for key in ("image", "pose", "gripper") if key not in data]
                 if missing:
                     raise SourceError(path, f"missing HDF5 keys {missing}")
+                self._check_sizes(path, data)
                 encoded = data["image"][()]
                 if len(encoded) == 0:
                     raise SourceError(path, "0 frames")
@@ -116,21 +119,19 @@ class CostarSource(Source):
                 label_names = [_text(name) for name in data["labels_to_name"][()]] if "labels_to_name" in data else []
         except SourceError:
             raise
-        except (OSError, KeyError, ValueError) as error:
+        except (OSError, KeyError, ValueError, TypeError) as error:
             raise SourceError(path, f"unreadable HDF5 file ({type(error).__name__}: {error})") from error
         num_frames = len(encoded)
         if pose.shape != (num_frames, 7) or gripper.shape[0] != num_frames:
             raise SourceError(path, f"pose {pose.shape} / gripper {gripper.shape} do not match {num_frames} frames")
-        try:
-            frames = np.stack([decode_jpeg_rgb(bytes(raw)) for raw in encoded])
-        except ValueError as error:
-            raise SourceError(path, f"frame cannot be decoded: {error}") from error
+        frames = self._decode_frames(path, encoded)
         actions_seen = []
         if action_labels is not None and label_names:
             for label in dict.fromkeys(int(x) for x in action_labels):
                 if 0 <= label < len(label_names):
                     actions_seen.append(label_names[label])
         outcome = outcome_of(path.name)
+        split = self._official_splits().get(path.name)  # None when no split list names the file
         yield Episode(
             key=f"costar/{item}",
             frames=frames,
@@ -142,7 +143,37 @@ class CostarSource(Source):
                 "source_file": item,
                 "outcome": outcome,
                 "subset": path.parent.name,
-                "split": self._official_splits().get(path.name),  # None when no split list names the file
+                "split": split,
                 "actions": actions_seen,
             },
         )
+
+    def _check_sizes(self, path: Path, data) -> None:
+        """Refuse datasets whose declared size is out of proportion before reading them (HDF5 data may be compressed)."""
+        limit = self.limits.max_episode_bytes
+        for key in ("image", "pose", "gripper", "label", "labels_to_name"):
+            if key in data:
+                dataset = data[key]
+                if not hasattr(dataset, "shape") or dataset.shape is None:
+                    raise SourceError(path, f"HDF5 key {key!r} is not a dataset")
+                declared = int(np.prod(dataset.shape, dtype=np.int64)) * dataset.dtype.itemsize
+                if declared > limit:
+                    raise SourceError(path, f"HDF5 dataset {key!r} declares {declared / 2**20:.0f} MiB, above the limit of "
+                                            f"{self.limits.max_episode_mb} MiB (--max-episode-mb)")
+        if data["image"].ndim != 1 or data["image"].dtype.kind not in "SO":
+            raise SourceError(path, f"'image' must be a 1-D array of encoded frames, found {data['image'].shape} {data['image'].dtype}")
+
+    def _decode_frames(self, path: Path, encoded) -> np.ndarray:
+        """Decode every JPEG with the declared-size and episode-size limits checked before the pixels are decoded."""
+        frames = []
+        for index, raw in enumerate(encoded):
+            try:
+                frame = decode_image_rgb(bytes(raw), self.limits.max_frame_pixels)
+            except ValueError as error:
+                raise SourceError(path, f"frame {index} cannot be decoded: {error}") from error
+            if index == 0:
+                self.limits.check_episode(path, len(encoded), *frame.shape[:2])
+            elif frame.shape != frames[0].shape:
+                raise SourceError(path, f"frame {index} is {frame.shape[1]}x{frame.shape[0]}, frame 0 is {frames[0].shape[1]}x{frames[0].shape[0]}")
+            frames.append(frame)
+        return np.stack(frames)

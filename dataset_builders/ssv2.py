@@ -11,12 +11,15 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from dataset_builders.base import Episode, Source, SourceError, register_source
+from dataset_builders.base import DecodeLimits, Episode, Source, SourceError, register_source
+from dataset_builders.image import check_frame_size
 
 VIDEO_DIR = "20bn-something-something-v2"
 SPLITS = ("train", "validation", "test")
@@ -27,10 +30,18 @@ def _strip_brackets(template: str) -> str:
     return template.replace("[", "").replace("]", "")
 
 
-def decode_video(path: Path) -> tuple[np.ndarray, float]:
+# A container may declare a little more than its frames cover (rounding, a dropped last frame): what is
+# allowed before a video counts as truncated, in frame intervals.
+TRUNCATION_TOLERANCE_FRAMES = 3
+PLAIN_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+
+
+def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.ndarray, float]:
     """Decode every frame of a video with PyAV into (T, H, W, 3) uint8 RGB plus its frame rate.
 
-    Raises SourceError for unreadable, truncated-to-nothing or frame-less files.
+    The declared frame size and the declared duration are checked against `limits` before decoding (and
+    the decoded size while decoding). Raises SourceError for unreadable, oversized, frame-less or truncated
+    files; truncated means the frames end earlier than the duration the container declares.
     """
     import av
 
@@ -39,18 +50,51 @@ def decode_video(path: Path) -> tuple[np.ndarray, float]:
             if not container.streams.video:
                 raise SourceError(path, "no video stream")
             stream = container.streams.video[0]
-            stream.thread_type = "AUTO"
+            width, height = stream.codec_context.width, stream.codec_context.height
+            try:
+                check_frame_size(width, height, limits.max_frame_pixels)
+            except ValueError as error:
+                raise SourceError(path, str(error)) from None
             rate = float(stream.average_rate or stream.guessed_rate or 0) or float(NOMINAL_FPS)
-            frames = [frame.to_ndarray(format="rgb24") for frame in container.decode(stream)]
+            declared_s = container.duration / av.time_base if container.duration and container.duration > 0 else None
+            if declared_s is not None:
+                limits.check_episode(path, math.ceil(declared_s * rate), height, width)
+            # The decoder itself refuses frames larger than the limit, should the bitstream disagree with the container.
+            stream.codec_context.options = {"max_pixels": str(limits.max_frame_pixels)}
+            stream.thread_type = "AUTO"
+            frames, end_s = [], None
+            for frame in container.decode(stream):
+                if (frame.width, frame.height) != (width, height):
+                    raise SourceError(path, f"frame {len(frames)} is {frame.width}x{frame.height}, the stream declares {width}x{height}")
+                limits.check_episode(path, len(frames) + 1, height, width)
+                frames.append(frame.to_ndarray(format="rgb24"))
+                if frame.time is not None:
+                    end_s = frame.time + 1.0 / rate
     except SourceError:
         raise
     except (av.error.FFmpegError, OSError, ValueError) as error:
         raise SourceError(path, f"cannot decode video ({type(error).__name__}: {error})") from error
     if not frames:
         raise SourceError(path, "video has no decodable frames")
-    if len({frame.shape for frame in frames}) != 1:
-        raise SourceError(path, "frame size changes inside the video")
+    if declared_s is not None and end_s is not None and end_s < declared_s - TRUNCATION_TOLERANCE_FRAMES / rate:
+        raise SourceError(path, f"truncated video: the container declares {declared_s:.2f} s, its {len(frames)} frames end at {end_s:.2f} s")
     return np.stack(frames), rate
+
+
+def _parse_entry(entry: dict, labels: dict, test_answer: str | None) -> dict:
+    """The annotation kept for one video (label, template, its class index, placeholders); ValueError if malformed."""
+    label, template, placeholders = entry.get("label"), entry.get("template") or test_answer, entry.get("placeholders", [])
+    for name, value in (("label", label), ("template", template)):
+        if value is not None and not isinstance(value, str):
+            raise ValueError(f"'{name}' is a {type(value).__name__}, not text")
+    if not isinstance(placeholders, list) or not all(isinstance(p, str) for p in placeholders):
+        raise ValueError("'placeholders' is not a list of text")
+    index = labels.get(_strip_brackets(template)) if template else None
+    if index is not None:
+        if isinstance(index, bool) or not (isinstance(index, int) or (isinstance(index, str) and index.strip().isdigit())):
+            raise ValueError(f"labels maps {_strip_brackets(template)!r} to {index!r}, not a class index")
+        index = int(index)
+    return {"label": label, "template": template, "template_index": index, "placeholders": list(placeholders)}
 
 
 @register_source
@@ -78,10 +122,11 @@ class SSv2Source(Source):
         self.split = getattr(args, "split", "train")
         self._annotations: dict[str, dict] | None = None
         self._annotated_anywhere: set[str] = set()
+        self._bad_entries: dict[str, tuple[Path, str]] = {}  # work item -> (annotation file, why it is skipped)
 
     def __getstate__(self) -> dict:
         # Worker processes reload the annotations themselves instead of receiving them pickled.
-        return {**self.__dict__, "_annotations": None, "_annotated_anywhere": set()}
+        return {**self.__dict__, "_annotations": None, "_annotated_anywhere": set(), "_bad_entries": {}}
 
     # -- annotations -------------------------------------------------------------------------
     def _annotation_files(self) -> tuple[dict[str, Path], Path | None]:
@@ -100,38 +145,59 @@ class SSv2Source(Source):
         )
 
     @staticmethod
-    def _load_json(path: Path):
+    def _load_json(path: Path, expected: type):
+        """A whole annotation file, which must hold a JSON `expected` (dict or list); SourceError otherwise."""
         try:
-            return json.loads(path.read_text())
+            data = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise SourceError(path, "annotation file is missing") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise SourceError(path, f"annotation file is not valid JSON ({error})") from error
+        if not isinstance(data, expected):
+            what = {dict: "an object", list: "a list"}[expected]
+            raise SourceError(path, f"annotation file must hold {what}, found {type(data).__name__ if data is not None else 'null'}")
+        return data
+
+    @staticmethod
+    def _load_test_answers(path: Path) -> dict[str, str]:
+        """`id;Template name` rows of the Qualcomm `test-answers.csv`."""
+        try:
+            with path.open(newline="", encoding="utf-8") as handle:
+                return {row[0]: row[1] for row in csv.reader(handle, delimiter=";") if len(row) >= 2}
+        except (UnicodeDecodeError, csv.Error) as error:
+            raise SourceError(path, f"test answers are not UTF-8 'id;template' text ({type(error).__name__}: {error})") from None
 
     def _load_annotations(self) -> dict[str, dict]:
+        """Video id -> annotation of the chosen split; an unusable annotation file raises SourceError.
+
+        A single malformed entry (wrong types, an id that is not a plain name, a label index that is not a
+        number) does not stop the conversion: its video is skipped with the reason (`_bad_entries`).
+        """
         if self._annotations is not None:
             return self._annotations
         files, answers_path = self._annotation_files()
-        labels = self._load_json(files["labels"])
-        test_answers: dict[str, str] = {}
-        if answers_path is not None:
-            with answers_path.open(newline="") as handle:
-                test_answers = {row[0]: row[1] for row in csv.reader(handle, delimiter=";") if len(row) >= 2}
+        labels = self._load_json(files["labels"], dict)
+        test_answers = self._load_test_answers(answers_path) if answers_path is not None else {}
         by_split: dict[str, dict[str, dict]] = {}
+        bad: dict[str, tuple[Path, str]] = {}
         for split in SPLITS:
-            entries = self._load_json(files[split]) if files[split].is_file() else []
-            by_split[split] = {str(entry["id"]): entry for entry in entries if isinstance(entry, dict) and "id" in entry}
+            entries = self._load_json(files[split], list) if files[split].is_file() else []
+            by_split[split] = {}
+            for position, entry in enumerate(entries):
+                video_id = entry.get("id") if isinstance(entry, dict) else None
+                if isinstance(video_id, bool) or not isinstance(video_id, str | int):
+                    if split == self.split:
+                        bad[f"{files[split].name}#{position}"] = (files[split], f"entry {position} has no string or integer 'id'")
+                    continue
+                by_split[split][str(video_id)] = entry
         self._annotated_anywhere = {vid for entries in by_split.values() for vid in entries}
         annotations = {}
         for video_id, entry in by_split[self.split].items():
-            template = entry.get("template") or test_answers.get(video_id)
-            index = labels.get(_strip_brackets(template)) if template else None
-            annotations[video_id] = {
-                "label": entry.get("label"),
-                "template": template,
-                "template_index": int(index) if index is not None else None,
-                "placeholders": list(entry.get("placeholders", [])),
-            }
+            try:
+                annotations[video_id] = _parse_entry(entry, labels, test_answers.get(video_id))
+            except ValueError as error:
+                bad[video_id] = (files[self.split], f"entry of video {video_id!r}: {error}")
+        self._bad_entries = bad
         self._annotations = annotations
         return annotations
 
@@ -143,16 +209,22 @@ class SSv2Source(Source):
             raise SourceError(video_dir, "video folder is missing")
         on_disk = {path.stem for path in video_dir.glob("*.webm")}
         orphans = on_disk - self._annotated_anywhere
-        return sorted(set(annotations) | orphans, key=lambda vid: (not vid.isdigit(), int(vid) if vid.isdigit() else 0, vid))
+        items = set(annotations) | orphans | set(self._bad_entries)
+        return sorted(items, key=lambda vid: (not vid.isdigit(), int(vid) if vid.isdigit() else 0, vid))
 
     def read_item(self, item: str) -> Iterator[Episode]:
         annotations = self._load_annotations()
+        if item in self._bad_entries:
+            raise SourceError(*self._bad_entries[item])
+        if not PLAIN_ID.fullmatch(item):
+            # Ids are joined to the video folder: `../../elsewhere/7` would read a video outside SRC.
+            raise SourceError(self.src / VIDEO_DIR, f"video id {item!r} is not a plain name (letters, digits, '_', '-', '.')")
         path = self.src / VIDEO_DIR / f"{item}.webm"
         if item not in annotations:
             raise SourceError(path, "video has no annotation entry in any split")
         if not path.is_file():
             raise SourceError(path, f"annotated video of the {self.split} split is missing")
-        frames, rate = decode_video(path)
+        frames, rate = decode_video(path, self.limits)
         annotation = annotations[item]
         task = annotation["label"] or (
             _strip_brackets(annotation["template"]) if annotation["template"] else "unlabelled something-something-v2 video"

@@ -33,7 +33,7 @@ from typing import Any, Literal
 import numpy as np
 
 from affordhub.errors import AffordhubError
-from dataset_builders.base import Episode, Source, SourceError
+from dataset_builders.base import DecodeLimits, Episode, Source, SourceError
 from dataset_builders.image import center_crop_resize, subsample_indices
 
 IMAGE_KEY = "observation.image"
@@ -43,6 +43,8 @@ WORK_DIR = ".affordhub_work"
 REPORT_FILE = "conversion_report.json"
 PROVENANCE_FILE = "provenance.jsonl"
 MIN_VIDEO_SIZE = 32  # libsvtav1 dies with SIGFPE on smaller frames
+MAX_SIZE = 1024  # output side; 64 is the paper's, a 100000-pixel side would only fail item by item out of memory
+MAX_WORKERS = 64
 
 
 class ConversionError(AffordhubError):
@@ -67,26 +69,37 @@ class ConvertOptions:
     items_per_part: int = 200
     push_to_hub: bool = False
     private: bool = False
+    max_frame_pixels: int = DecodeLimits.max_frame_pixels
+    max_episode_mb: int = DecodeLimits.max_episode_mb
+
+    @property
+    def decode_limits(self) -> DecodeLimits:
+        """What one work item may decode (given to the source)."""
+        return DecodeLimits(max_frame_pixels=self.max_frame_pixels, max_episode_mb=self.max_episode_mb)
 
     def validate(self) -> None:
         """Raise ConversionError for values no conversion can use."""
         problems = []
-        if self.size < 8:
-            problems.append(f"--size must be at least 8, got {self.size}")
+        if not 8 <= self.size <= MAX_SIZE:
+            problems.append(f"--size must be in [8, {MAX_SIZE}], got {self.size}")
         if self.fps is not None and self.fps <= 0:
             problems.append(f"--fps must be positive, got {self.fps}")
         if self.limit is not None and self.limit < 1:
             problems.append(f"--limit must be at least 1, got {self.limit}")
-        if self.workers < 1:
-            problems.append(f"--workers must be at least 1, got {self.workers}")
+        if not 1 <= self.workers <= MAX_WORKERS:
+            problems.append(f"--workers must be in [1, {MAX_WORKERS}], got {self.workers}")
+        if not 1 <= self.max_frame_pixels <= 2**28:
+            problems.append(f"--max-frame-pixels must be in [1, {2**28}], got {self.max_frame_pixels}")
+        if not 1 <= self.max_episode_mb <= 2**16:
+            problems.append(f"--max-episode-mb must be in [1, {2**16}], got {self.max_episode_mb}")
         if self.image_format == "video" and self.size < MIN_VIDEO_SIZE:
             problems.append(f"--size {self.size} is below {MIN_VIDEO_SIZE}, the smallest frame the AV1 encoder takes: use --image-format png")
         if self.image_format not in ("video", "png"):
             problems.append(f"--image-format must be video or png, got {self.image_format!r}")
         if self.num_shards < 1 or not 0 <= self.shard_index < self.num_shards:
             problems.append(f"--shard-index must be in [0, {self.num_shards}), got {self.shard_index}")
-        if self.items_per_part < 1:
-            problems.append(f"items_per_part must be at least 1, got {self.items_per_part}")
+        if not 1 <= self.items_per_part <= 10**6:
+            problems.append(f"--items-per-part must be in [1, {10**6}], got {self.items_per_part}")
         if self.resume and self.overwrite:
             problems.append("--resume and --overwrite exclude each other")
         if problems:
@@ -383,6 +396,8 @@ def _fingerprint(source: Source, options: ConvertOptions) -> dict:
         "image_format": options.image_format,
         "num_shards": options.num_shards,
         "shard_index": options.shard_index,
+        "max_frame_pixels": options.max_frame_pixels,
+        "max_episode_mb": options.max_episode_mb,
     }
     return json.loads(json.dumps(fingerprint, default=_json_default))
 
@@ -451,6 +466,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
     Raises ConversionError when the conversion cannot start (bad options, unusable SRC, OUT exists).
     """
     options.validate()
+    source.limits = options.decode_limits
     out = Path(out)
     started = time.time()
     finished = _prepare_out(out, options)

@@ -91,3 +91,13 @@ def hostile_pickles() -> dict[str, bytes]:
         # object array whose shape claims more objects than the list holds
         "object_count_mismatch": array_pickle(object_dtype_op(), (1000,), pickle.EMPTY_LIST),
     }
+
+
+def jpeg_declaring_size(jpeg: bytes, width: int, height: int) -> bytes:
+    """The same JPEG bytes with the frame header (SOF0) claiming width x height pixels."""
+    position = jpeg.find(b"\xff\xc0")
+    assert position > 0, "no baseline SOF0 marker"
+    data = bytearray(jpeg)
+    data[position + 5 : position + 7] = height.to_bytes(2, "big")
+    data[position + 7 : position + 9] = width.to_bytes(2, "big")
+    return bytes(data)

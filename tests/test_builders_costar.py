@@ -49,7 +49,7 @@ def test_conversion_content_state_and_skips(costar_root, tmp_path):
     report = convert(CostarSource(costar_root, argparse.Namespace(outcome="all")), tmp_path / "out", ConvertOptions(progress=False))
     assert report.episodes_written == 3 and report.frames_written == 15 and report.fps == 10
     reasons = sorted(entry["reason"].split(" (")[0] for entry in report.skipped)
-    assert reasons == ["0 frames", "frame cannot be decoded: not a decodable JPEG", "unreadable HDF5 file"]
+    assert reasons == ["0 frames", "frame 0 cannot be decoded: not a decodable JPEG or PNG image", "unreadable HDF5 file"]
     dataset = open_dataset(tmp_path / "out")
     assert dataset.meta.features["observation.state"]["names"] == ["x", "y", "z", "qx", "qy", "qz", "qw", "gripper"]
     assert "action" not in dataset.meta.features
