@@ -71,3 +71,25 @@ def test_non_finite_weights_are_refused_at_load(saved, tmp_path):
     save_file(weights, folder / "model.safetensors")
     with pytest.raises(CheckpointError, match=r"nan/model\.safetensors: tensor prior\.head\.weight has NaN or infinite values"):
         AffordancePolicy.from_pretrained(folder)
+
+
+def test_eval_refuses_a_policy_whose_action_head_was_never_trained(saved, tmp_path, capsys):
+    from affordhub.cli import main
+
+    code = main(["eval", "--policy", str(saved), "--tasks", "push", "--episodes", "1", "--no-progress", "--out", str(tmp_path / "eval")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "action head was never trained (stage 'prior')" in err and str(saved) in err
+    assert not (tmp_path / "eval" / "eval_info.json").exists()
+
+
+def test_sample_scales_16_bit_greyscale_input(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from affordhub.commands.sample import _load_image
+
+    grey16 = np.full((32, 32), 32768, np.uint16)  # mid-grey in 16 bits
+    Image.fromarray(grey16).save(tmp_path / "grey16.png")
+    assert Image.open(tmp_path / "grey16.png").mode == "I;16"
+    image = _load_image(tmp_path / "grey16.png", 32)
+    assert image.shape == (1, 3, 32, 32) and abs(float(image.mean()) - 0.5) < 0.01  # not saturated to white

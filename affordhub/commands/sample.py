@@ -37,10 +37,12 @@ def _load_image(path: Path, size: int):
     import torch
     from PIL import Image, UnidentifiedImageError
 
+    from dataset_builders.image import image_to_rgb
+
     try:
         with Image.open(path) as image:
-            rgb = np.asarray(image.convert("RGB"))
-    except (FileNotFoundError, UnidentifiedImageError, OSError) as e:
+            rgb = image_to_rgb(image)  # 16-bit greyscale is scaled to 8 bits, not saturated
+    except (FileNotFoundError, UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"{path}: cannot read the image ({e})") from e
     if rgb.shape[:2] != (size, size):
         rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)

@@ -151,10 +151,14 @@ def load_policy_config(directory: Path):
     if not (directory / "config.json").is_file():
         raise PolicyLoadError(f"{directory}: no config.json; pass a `save_pretrained` directory (e.g. .../pretrained_model)")
     try:
-        return PreTrainedConfig.from_pretrained(directory)
+        config = PreTrainedConfig.from_pretrained(directory)
     except Exception as err:
         raise PolicyLoadError(f"{directory / 'config.json'}: cannot be read as a LeRobot policy config "
                               f"({_one_line(err)})") from None
+    if getattr(config, "action_head_trained", True) is False:  # e.g. an affordance model after its prior stage
+        raise PolicyLoadError(f"{directory}: its action head was never trained (stage {getattr(config, 'stage', '?')!r}), "
+                              "so every episode would fail; evaluate a policy trained to act")
+    return config
 
 
 class PretrainedPolicy:

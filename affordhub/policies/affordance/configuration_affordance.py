@@ -254,6 +254,11 @@ class AffordanceConfig(PreTrainedConfig):
         return dataclasses.replace(self, **taken, preset=other.preset, batch_size=other.batch_size)
 
     @property
+    def action_head_trained(self) -> bool:
+        """Whether the goal-conditioned action head was trained (`stage` "action"); only then can the policy act."""
+        return self.stage == "action"
+
+    @property
     def latent_size(self) -> int:
         """Side of the square grid of codes (image_size / 2**vq_num_downsamples)."""
         return self.image_size // (2**self.vq_num_downsamples)
