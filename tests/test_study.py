@@ -7,6 +7,7 @@ import io
 import json
 import math
 import re
+import time
 import warnings
 
 import httpx
@@ -311,30 +312,60 @@ def test_report_cli_writes_markdown_and_json(study_dir, tmp_path, capsys):
 
 
 def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
+    """Four workers answer at once; SIGKILL lands while answers are in flight: every acknowledged one is stored."""
     import shutil
+    import threading
 
     shutil.copytree(study_dir, tmp_path / "study")
     server = ServerProcess(tmp_path / "study", free_port(), tmp_path / "server.log").start()
-    acknowledged = []
+    acknowledged, lock, stop = set(), threading.Lock(), threading.Event()
+
+    def worker(worker_id):
+        with httpx.Client(base_url=server.url, timeout=10) as http:
+            while not stop.is_set():
+                try:
+                    step = http.get(f"/api/workers/{worker_id}/next").json()
+                    if step["done"]:
+                        return
+                    qid = step["question"]["id"]
+                    if http.post("/api/answers", json={"worker_id": worker_id, "question_id": qid,
+                                                       "choice": "left"}).status_code == 200:
+                        with lock:
+                            acknowledged.add((worker_id, qid))
+                except httpx.TransportError:
+                    return  # the server is gone
+
+    threads = [threading.Thread(target=worker, args=(f"w{i}",)) for i in range(4)]
     try:
-        for _ in range(5):
-            qid = httpx.get(f"{server.url}/api/workers/w1/next").json()["question"]["id"]
-            response = httpx.post(f"{server.url}/api/answers", json={"worker_id": "w1", "question_id": qid, "choice": "left"})
-            assert response.status_code == 200
-            acknowledged.append(qid)
+        for thread in threads:
+            thread.start()
+        deadline = time.monotonic() + 120
+        while len(acknowledged) < 12:
+            assert time.monotonic() < deadline and any(t.is_alive() for t in threads), server.log.read_text()[-2000:]
+            time.sleep(0.01)
         server.kill()
-        stored = AnswerStore(tmp_path / "study" / "answers.sqlite").answers()
-        assert [a.question_id for a in stored] == acknowledged
-        server.start()
-        step = httpx.get(f"{server.url}/api/workers/w1/next").json()
-        assert step["answered"] == 5
-        order = worker_question_order(0, "w1", [q.id for q in Study.open(tmp_path / "study").questions])
-        assert step["question"]["id"] == order[5]
-        again = httpx.post(f"{server.url}/api/answers", json={"worker_id": "w1", "question_id": acknowledged[0], "choice": "left"})
+        stop.set()
+        for thread in threads:
+            thread.join()
+        stored = {(a.worker_id, a.question_id) for a in AnswerStore(tmp_path / "study" / "answers.sqlite").answers()}
+        assert acknowledged <= stored and len(acknowledged) >= 12
+        assert len(stored) - len(acknowledged) <= len(threads)  # at most the one in flight per worker is extra
+
+        server.start()  # after the restart each worker resumes at its first unanswered question
+        questions = [q.id for q in Study.open(tmp_path / "study").questions]
+        for worker_id in {w for w, _ in stored}:
+            answered = {q for w, q in stored if w == worker_id}
+            step = httpx.get(f"{server.url}/api/workers/{worker_id}/next").json()
+            assert step["answered"] == len(answered)
+            order = worker_question_order(0, worker_id, questions)
+            assert step["done"] or step["question"]["id"] == next(q for q in order if q not in answered)
+        w, qid = sorted(acknowledged)[0]
+        again = httpx.post(f"{server.url}/api/answers", json={"worker_id": w, "question_id": qid, "choice": "left"})
         assert again.json()["recorded"] is False
     finally:
+        stop.set()
         server.kill()
-    assert build_report(Study.open(tmp_path / "study"))["n_answers"] == 5
+    assert build_report(Study.open(tmp_path / "study"))["n_answers"] == len(stored)
 
 
 def test_create_from_simulator_scenes(tmp_path):

@@ -28,7 +28,7 @@ async function request(url, options = {}) {
         return { status: response.status, body: await response.json() };
       }
     } catch (error) { /* network error: the server is down or restarting */ }
-    setStatus("Connection to the server lost; retrying (your answers so far are saved)…", true);
+    setStatus("Connection to the server lost; retrying until it is back (your earlier answers are saved)…", true);
     await sleep(RETRY_MS);
   }
 }
