@@ -203,6 +203,13 @@ def test_pages_load_nothing_from_the_internet(client):
         assert not re.search(r"""(src|href)=["'](?!/static/)""", text), asset
 
 
+def test_the_app_page_can_be_left_out(study_dir):
+    with TestClient(create_app(Study.open(study_dir), with_app=False)) as client:
+        assert client.get("/app").status_code == 404
+        assert client.post("/api/app/sample", data={"model": "copy", "scene": "s000"}).status_code == 404
+        assert client.get("/study").status_code == 200
+
+
 def grid_cells(png: bytes, count: int, size: int = 32):
     grid = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
     assert grid.shape == (size + 4, count * (size + 2) + 2, 3)
@@ -278,6 +285,7 @@ def test_report_statistics_on_known_answers(study_dir, tmp_path):
     assert ours["mean"] == pytest.approx(mean, abs=0.01) and ours["std"] == pytest.approx(std, abs=0.01)
     assert ours["ci95"] == pytest.approx([mean - half, 100.0], abs=0.01)
     assert (ours["chosen"], ours["trials"], ours["n_workers"]) == (12, 18, 3)
+    assert ours["per_worker"]["carol"] == {"chosen": 3, "trials": 6}
     assert ours["pooled"] == pytest.approx(66.67, abs=0.01) and ours["pooled_ci95"][0] < 66.67 < ours["pooled_ci95"][1]
     assert copy["mean"] == pytest.approx(100 - mean, abs=0.01) and copy["std"] == pytest.approx(std, abs=0.01)
 
@@ -379,3 +387,24 @@ def test_create_from_simulator_scenes(tmp_path):
     _, rendered = evaluation_scenes(0, image_size=64)
     expected = (rendered[0].permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8)
     assert np.array_equal(pixels(out / "scenes" / "s000.png"), expected)
+
+
+def test_questions_are_balanced_over_pairs_scenes_and_sides():
+    from collections import Counter
+
+    from affordhub.study.create import StudyPlan, plan_questions
+    from affordhub.study.models import ModelSpec
+
+    scenes = [(f"scene {i}", np.zeros((8, 8, 3), np.uint8)) for i in range(4)]
+    plan = StudyPlan(models=[ModelSpec(n, "copy") for n in ("a", "b", "c")], scenes=scenes, questions=24,
+                     image_size=8, attention_checks=4)
+    planned = plan_questions(plan)
+    pairs = [q for q in planned if q["kind"] == "pair"]
+    assert Counter(frozenset((q["left"], q["right"])) for q in pairs) == {frozenset(p): 8 for p in ("ab", "ac", "bc")}
+    assert Counter(q["left"] for q in pairs) == {"a": 8, "b": 8, "c": 8}  # each model left in half its questions
+    for pair in ("ab", "ac", "bc"):
+        assert Counter(q["scene"] for q in pairs if {q["left"], q["right"]} == set(pair)) == {0: 2, 1: 2, 2: 2, 3: 2}
+    checks = [q for q in planned if q["kind"] == "attention"]
+    assert Counter(q["expected"] for q in checks) == {"left": 2, "right": 2}
+    assert all(q[q["expected"]] != "noise" and "noise" in (q["left"], q["right"]) for q in checks)
+    assert plan_questions(plan) == planned  # seeded

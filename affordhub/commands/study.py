@@ -47,6 +47,8 @@ def register(subparsers) -> None:
     serve.add_argument("study", metavar="STUDY")
     serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; 0.0.0.0 for a lab network)")
     serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--no-app", action="store_true",
+                       help="leave out the 'try the model' page (e.g. when the study is open to a crowd)")
     serve.set_defaults(func=run_serve, user_errors=(ValueError, OSError))
 
     report = commands.add_parser("report", help="preference of each model over each other, as markdown + JSON")
@@ -91,10 +93,11 @@ def run_serve(args: argparse.Namespace) -> int:
     from affordhub.study.server import create_app
 
     study = Study.open(args.study)
-    app = create_app(study)
+    app = create_app(study, with_app=not args.no_app)
     base = f"http://{args.host}:{args.port}"
     print(f"study {study.root}: {len(study.questions)} questions, answers in {study.answers_path}\n"
-          f"  workers: {base}/study?worker=WORKER_ID\n  try the model: {base}/app", flush=True)
+          f"  workers: {base}/study?worker=WORKER_ID" + ("" if args.no_app else f"\n  try the model: {base}/app"),
+          flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0
 

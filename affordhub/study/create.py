@@ -1,8 +1,9 @@
 """`affordhub study create`: build a pairwise study folder with every goal sampled once and stored as PNG.
 
 Each question is one scene and two goals from two different models; the left/right order is random and
-recorded. Pairs of models take turns, each pair's questions go through the scenes in a shuffled order, and a
-model samples all the goals it needs for a scene in one seeded call, so the same command makes the same study.
+recorded (balanced: within every two questions of a pair, each model is on the left once). Pairs of models take
+turns, each pair's questions go through the scenes in a shuffled order, and a model samples all the goals it
+needs for a scene in one seeded call, so the same command makes the same study.
 Attention checks show one model goal against pure noise; the expected answer is the model goal.
 """
 
@@ -74,15 +75,17 @@ def plan_questions(plan: StudyPlan) -> list[dict]:
     names = [m.name for m in plan.models]
     pairs = list(itertools.combinations(names, 2))
     scene_cycles = {pair: _shuffled_cycle(len(plan.scenes), rng) for pair in pairs}
+    swap_cycles = {pair: _shuffled_cycle(2, rng) for pair in pairs}  # each model left half the time, random order
     planned = []
     for i in range(plan.questions):
         pair = pairs[i % len(pairs)]
-        left, right = pair if rng.random() < 0.5 else pair[::-1]
+        left, right = pair[::-1] if next(swap_cycles[pair]) else pair
         planned.append(dict(id=f"q{i:04d}", kind="pair", scene=next(scene_cycles[pair]), left=left, right=right))
     attention_scenes = _shuffled_cycle(len(plan.scenes), rng)
+    noise_sides = _shuffled_cycle(2, rng)
     for i in range(plan.attention_checks):
         model = names[i % len(names)]
-        noise_side = rng.choice(("left", "right"))
+        noise_side = ("left", "right")[next(noise_sides)]
         left, right = (NOISE_MODEL, model) if noise_side == "left" else (model, NOISE_MODEL)
         planned.append(dict(id=f"a{i:04d}", kind="attention", scene=next(attention_scenes), left=left, right=right,
                             expected="right" if noise_side == "left" else "left"))

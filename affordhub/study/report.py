@@ -48,7 +48,8 @@ def pair_preferences(study: Study, answers, workers: set[str]) -> list[dict]:
         chose = sum(c for c, _ in counts.values())
         trials = sum(t for _, t in counts.values())
         entry = {"model": model, "over": other, "n_workers": len(shares), "chosen": chose, "trials": trials,
-                 "mean": None, "std": None, "ci95": None, "pooled": None, "pooled_ci95": None}
+                 "mean": None, "std": None, "ci95": None, "pooled": None, "pooled_ci95": None,
+                 "per_worker": {w: {"chosen": c, "trials": t} for w, (c, t) in sorted(counts.items())}}
         if shares:
             mean = sum(shares) / len(shares)
             entry["mean"] = round(mean, 2)

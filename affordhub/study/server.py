@@ -94,14 +94,29 @@ def _png(pixels: np.ndarray) -> bytes:
 
 
 def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = None,
-               app_scenes: list[tuple[str, np.ndarray]] | None = None) -> FastAPI:
-    """The web app: the study routes when `study` is given, and the "try the model" page for `app_models`
-    (default: the study's models) on `app_scenes` (default: the study's scenes)."""
-    from PIL import Image
-
+               app_scenes: list[tuple[str, np.ndarray]] | None = None, with_app: bool = True) -> FastAPI:
+    """The web app: the study routes when `study` is given, and (`with_app`) the "try the model" page for
+    `app_models` (default: the study's models) on `app_scenes` (default: the study's scenes)."""
     app = FastAPI(title="affordhub study", docs_url=None, redoc_url=None, openapi_url=None)
     app.add_exception_handler(RequestValidationError, _one_line_errors)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/", include_in_schema=False)
+    def index(request: Request):
+        target = "/study" if study else "/app"
+        query = request.url.query
+        return RedirectResponse(f"{target}?{query}" if query else target)
+
+    if study is not None:
+        _add_study_routes(app, study)
+    if with_app:
+        _add_app_routes(app, study, app_models, app_scenes)
+    return app
+
+
+def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpec] | None,
+                    app_scenes: list[tuple[str, np.ndarray]] | None) -> None:
+    from PIL import Image
 
     if app_models is None:
         app_models = [ModelSpec(m["name"], m["source"]) for m in study.manifest["models"]] if study else []
@@ -113,12 +128,6 @@ def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = 
                     app_scenes.append((scene["origin"], np.asarray(image.convert("RGB"))))
     models = GoalModels(app_models)
     scenes = {f"s{i:03d}": (origin, pixels) for i, (origin, pixels) in enumerate(app_scenes)}
-
-    @app.get("/", include_in_schema=False)
-    def index(request: Request):
-        target = "/study" if study else "/app"
-        query = request.url.query
-        return RedirectResponse(f"{target}?{query}" if query else target)
 
     @app.get("/app", include_in_schema=False)
     def app_page():
@@ -174,10 +183,6 @@ def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = 
         grid = image_grid(torch.cat([inputs, goals[0].cpu()])[None])
         return Response(_png(grid), media_type="image/png",
                         headers={"X-Sample-Seconds": f"{time.perf_counter() - started:.2f}"})
-
-    if study is not None:
-        _add_study_routes(app, study)
-    return app
 
 
 def _declared_size(models: GoalModels, name: str, study: Study | None) -> int | None:
