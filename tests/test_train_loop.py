@@ -133,3 +133,18 @@ def test_augmentation_applies_to_training_pairs_only(squares):
     kwargs = {**DATA, "hflip": True}
     assert _pair_dataset([squares], "train", 0, 32, kwargs).hflip
     assert not _pair_dataset([squares], "holdout", 0, 32, kwargs).hflip
+
+
+def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
+    out = tmp_path / "cli_set"
+    args = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--batch-size", "4", "--out", str(out),
+            "--image-size", "32", "--first-last-goal", "--set", "codebook_size=16", "--set", "commitment_beta=0.5",
+            "--no-progress"]
+    assert cli_main(args) == 0
+    config = json.loads((out / "policy" / "config.json").read_text())
+    assert config["codebook_size"] == 16 and config["commitment_beta"] == 0.5
+    bad = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--out", str(tmp_path / "bad")]
+    assert cli_main([*bad, "--set", "no_such_field=1"]) == 2
+    assert "AffordanceConfig field" in capsys.readouterr().err
+    assert cli_main([*bad, "--last-frame-goal", "--first-last-goal"]) == 2
+    assert "exclude each other" in capsys.readouterr().err

@@ -38,7 +38,12 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-gap", type=float, help="goal at most this many seconds after the frame (default: episode end)")
     parser.add_argument("--last-frame-goal", action="store_true",
                         help="goal = the episode's last frame for every earlier frame (instead of --min-gap/--max-gap)")
+    parser.add_argument("--first-last-goal", action="store_true",
+                        help="one pair per episode: its first frame and its last frame (the scene before and after)")
     parser.add_argument("--hflip", action="store_true", help="mirror training pairs left-right with probability 1/2")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
+                        help="override one AffordanceConfig field (JSON value), e.g. --set prior_copy_current=false")
+    parser.add_argument("--keep-checkpoints", type=int, default=2, help="checkpoints kept (default: 2)")
     parser.add_argument("--num-workers", type=int, default=0, help="data loader workers")
     parser.add_argument("--image-size", type=int, help="override the preset's image size (e.g. 128)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -58,21 +63,51 @@ def register(subparsers) -> None:
     prior.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
 
+def parse_overrides(entries: list[str]) -> dict:
+    """`FIELD=VALUE` entries -> {field: value}; VALUE is read as JSON (numbers, true/false, lists), else a string."""
+    import dataclasses
+    import json
+
+    from affordhub.policies.affordance import AffordanceConfig
+
+    known = {f.name for f in dataclasses.fields(AffordanceConfig)}
+    overrides = {}
+    for entry in entries:
+        name, sep, value = entry.partition("=")
+        if not sep or name not in known:
+            raise ValueError(f"--set {entry!r}: use FIELD=VALUE with an AffordanceConfig field (e.g. codebook_size=256)")
+        try:
+            overrides[name] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[name] = value
+    return overrides
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one training stage; returns the exit code."""
     from affordhub.data import PairGap
     from affordhub.training import train_prior, train_vqvae
 
-    overrides = {"image_size": args.image_size} if args.image_size else {}
+    overrides = parse_overrides(args.overrides)
+    if args.image_size:
+        overrides["image_size"] = args.image_size
     if args.stage == "vqvae":
         overrides["image_key"] = args.camera_key  # the checkpoint remembers its camera (lerobot-train reads it)
-    gap = PairGap.last() if args.last_frame_goal else PairGap.seconds(args.min_gap, args.max_gap)
+    if args.last_frame_goal and args.first_last_goal:
+        raise ValueError("--last-frame-goal and --first-last-goal exclude each other")
+    if args.last_frame_goal:
+        gap = PairGap.last()
+    elif args.first_last_goal:
+        gap = PairGap.first_last()
+    else:
+        gap = PairGap.seconds(args.min_gap, args.max_gap)
     dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
                       "hflip": args.hflip, "camera_key": args.camera_key, "revision": args.revision}
     common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
                   batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
                   config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,
-                  eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers)
+                  eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers,
+                  keep_checkpoints=args.keep_checkpoints)
     if args.stage == "vqvae":
         result = train_vqvae(args.dataset, **common)
     else:
