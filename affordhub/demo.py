@@ -34,14 +34,15 @@ class DemoSizes:
     prior_steps: int
     prior_batch_size: int
     num_goals: int
+    metric_scenes: int
     eval_episodes: int
     videos: int
 
 
 FULL = DemoSizes(sim_episodes=400, sample_clips=4, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600,
-                 prior_batch_size=32, num_goals=8, eval_episodes=10, videos=2)
+                 prior_batch_size=32, num_goals=8, metric_scenes=24, eval_episodes=10, videos=2)
 QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_size=8, prior_steps=30,
-                  prior_batch_size=8, num_goals=4, eval_episodes=1, videos=1)
+                  prior_batch_size=8, num_goals=4, metric_scenes=2, eval_episodes=1, videos=1)
 
 
 class DemoError(AffordhubError):
@@ -221,10 +222,25 @@ def _stage_goals(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     rows = torch.cat([scenes[:, None], goals], dim=1)
     enlarged = torch.nn.functional.interpolate(rows.flatten(0, 1), scale_factor=GRID_SCALE, mode="nearest")
     grid = save_image_grid(enlarged.unflatten(0, rows.shape[:2]), out / "goals.png")
-    changed = (goals - scenes[:, None]).abs().mean(dim=(2, 3, 4))
     print(f"  {len(names)} evaluation scenes (objects unseen in training) x {sizes.num_goals} goals -> {grid}")
-    print(f"  mean |goal - input| per scene: " + ", ".join(f"{n}: {c:.3f}" for n, c in zip(names, changed.mean(1))))
-    return {"grid": str(grid), "scenes": names, "mean_abs_change": [round(float(c), 4) for c in changed.mean(1)]}
+    quality = _goal_quality(out, policy, state.stages["prior"]["policy_dir"], sizes, seed)
+    return {"grid": str(grid), "scenes": names, "goal_quality": quality}
+
+
+def _goal_quality(out: Path, policy, policy_dir: str, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+    """`affordhub metrics` on held-out simulator scenes; the table goes to OUT/metrics and into the model card."""
+    from affordhub.metrics import SamplingOptions, make_scenes, run_metrics
+    from affordhub.metrics.evaluate import markdown_table, record_goal_quality
+
+    command = (f"affordhub metrics --model {policy_dir} --scenes {sizes.metric_scenes} --samples {sizes.num_goals} "
+               f"--seed {seed} --out {out / 'metrics'}")
+    scenes = make_scenes(sizes.metric_scenes)
+    rows = run_metrics({"affordance": policy_dir}, scenes, SamplingOptions(num_samples=sizes.num_goals, seed=seed),
+                       out=out / "metrics", command=command)
+    record_goal_quality(policy, policy_dir, rows, command, sizes.num_goals)
+    print(f"  goal quality on {len(scenes)} held-out simulator scenes -> {out / 'metrics' / 'metrics.md'}")
+    print("  " + markdown_table(rows).replace("\n", "\n  "))
+    return rows
 
 
 def _stage_eval(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
@@ -294,7 +310,8 @@ How to read the figures:
   VQ-VAE PSNR / SSIM   reconstruction quality of held-out frames (higher is better; {_fmt(vq, "psnr")} dB here)
   codebook usage       share of codes the held-out frames use (a collapsed codebook uses few)
   prior bits/code      held-out negative log-likelihood of goal codes given current codes ({_fmt(prior, "bits_per_code")})
-  mean |goal - input|  how much the imagined goals differ from the scene (0 = the model copies its input)
+  goal quality         metrics/metrics.md: objects kept in colour, objects invented, change rate (an object
+                       moved >= 2 cm), diversity; against copying the input and the real interactions' own figures
   success rates        scripted expert (an upper reference) {rows["scripted"]["pc_success"]["overall"]:.0f}% and random
                        actions (a floor) {rows["random"]["pc_success"]["overall"]:.0f}%; the affordance policy's action head
                        is trained by affordance-guided exploration, which is not part of this demo.

@@ -37,6 +37,12 @@ def test_quick_demo_produces_every_artefact(quick_demo):
     cell = 64 * 3  # cells are enlarged 3x
     assert grid.shape[0] >= scenes * cell and grid.shape[1] >= (1 + QUICK.num_goals) * cell
 
+    quality = json.loads((out / "metrics" / "metrics.json").read_text())
+    assert quality["rows"]["affordance"]["goals"] == QUICK.metric_scenes * QUICK.num_goals
+    assert quality["rows"]["copy the input"]["change_rate"] == 0.0
+    card = (Path(stages["prior"]["policy_dir"]) / "README.md").read_text()
+    assert "## Goal quality (held-out simulator scenes)" in card and "| copy the input |" in card
+
     results = (out / "results.md").read_text()
     assert "scripted" in results and "random" in results
     for policy_name in ("scripted", "random"):

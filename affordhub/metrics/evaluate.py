@@ -133,13 +133,18 @@ def _cell(value, kind: str) -> str:
     return f"{value:.3f}" if abs(value) < 1 else f"{value:.1f}"
 
 
+def table_cells(row: dict) -> list[str]:
+    """One row's figures formatted as in the markdown table (column order of `COLUMNS`)."""
+    return [_cell(row.get(key), kind) for key, _, kind in COLUMNS]
+
+
 def markdown_table(rows: dict[str, dict]) -> str:
     """The rows as a markdown table, one row per model or reference."""
     header = "| model | " + " | ".join(title for _, title, _ in COLUMNS) + " |"
     rule = "|---|" + "---|" * len(COLUMNS)
     lines = [header, rule]
     for name, row in rows.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(row.get(key), kind) for key, _, kind in COLUMNS) + " |")
+        lines.append(f"| {name} | " + " | ".join(table_cells(row)) + " |")
     return "\n".join(lines)
 
 
@@ -205,3 +210,28 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def record_goal_quality(policy, policy_dir: str | Path, rows: dict[str, dict], command: str, samples: int) -> None:
+    """Store the table in the `policy` folder's `training_metadata.json` and re-render its model card (README.md).
+
+    `rows` are `run_metrics` rows (the model's own, its reconstruction and the references).
+    """
+    from affordhub.policies.affordance.model_card import render_model_card
+    from affordhub.policies.affordance.modeling_affordance import METADATA_NAME
+
+    folder = Path(policy_dir)
+    metadata_path = folder / METADATA_NAME
+    metadata = json.loads(metadata_path.read_text()) if metadata_path.exists() else {}
+    scenes = next(iter(rows.values()))["scenes"]
+    metadata["goal_quality"] = {
+        "command": command, "scenes": scenes, "samples": samples,
+        "columns": [title for _, title, _ in COLUMNS],
+        "rows": {name: table_cells(row) for name, row in rows.items()},
+        "figures": rows,
+    }
+    tmp = metadata_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(metadata, indent=2))
+    tmp.replace(metadata_path)
+    policy.training_metadata = metadata
+    render_model_card(policy.config, metadata).save(str(folder / "README.md"))

@@ -15,7 +15,8 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
     """Model card with Hub YAML (library_name lerobot, tags, datasets, metrics) and the trained numbers.
 
     `training_metadata` holds what training recorded: `datasets` (names), `metrics` ({name: value}),
-    `training` (one dict per stage: stage, steps, batch_size, lr, seed), `repo_id`.
+    `training` (one dict per stage: stage, steps, batch_size, lr, seed), `repo_id`, and optionally
+    `goal_quality` (`affordhub metrics` figures: `rows` {name: markdown cell per column}, `columns`, `command`).
     """
     metrics = training_metadata.get("metrics", {})
     preset = config.matching_preset()
@@ -65,4 +66,5 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         datasets=training_metadata.get("datasets", []),
         training=training_metadata.get("training", []),
         metrics={k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in metrics.items()},
+        goal_quality=training_metadata.get("goal_quality"),
     )
