@@ -163,3 +163,21 @@ def test_metrics_cli_errors(tmp_path, capsys):
     assert "affordhub metrics: error:" in capsys.readouterr().err
     assert cli_main(["metrics", "--model", "a=x", "--model", "a=y", "--scenes", "1", "--out", str(tmp_path)]) == 2
     assert "given twice" in capsys.readouterr().err
+
+
+def test_goal_quality_goes_into_the_model_card(scenes, model_dir, tmp_path):
+    import shutil
+
+    from affordhub.metrics import run_metrics
+    from affordhub.metrics.evaluate import record_goal_quality
+
+    folder = tmp_path / "policy"
+    shutil.copytree(model_dir, folder)
+    rows = run_metrics({"tiny": str(folder)}, scenes[:1], SamplingOptions(num_samples=2))
+    policy = AffordancePolicy.from_pretrained(folder)
+    record_goal_quality(policy, folder, rows, "affordhub metrics --model x", samples=2)
+    card = (folder / "README.md").read_text()
+    assert "## Goal quality (held-out simulator scenes)" in card and "`affordhub metrics --model x`" in card
+    assert "| tiny |" in card and "| copy the input | 100 % | 0 % | 0 % |" in card
+    reloaded = AffordancePolicy.from_pretrained(folder)
+    assert reloaded.training_metadata["goal_quality"]["figures"]["tiny"]["goals"] == 2
