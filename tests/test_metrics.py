@@ -153,6 +153,8 @@ def test_metrics_cli_writes_table_per_model(model_dir, tmp_path, capsys):
     report = json.loads((out / "metrics.json").read_text())
     assert set(report["rows"]) == {"tiny", "tiny (reconstruction)", COPY_ROW, PAIRS_ROW}
     assert report["rows"][COPY_ROW]["change_rate"] == 0.0 and report["rows"][PAIRS_ROW]["goals"] == 2
+    true_state = report["rows"][PAIRS_ROW]["true_state"]  # the real interactions, from the simulator's poses
+    assert true_state["episodes"] == 2 and true_state["moved"] == report["rows"][PAIRS_ROW]["change_rate"] == 1.0
     assert len(report["goals"]["tiny"]) == 4 and report["rows"]["tiny"]["goals"] == 4
     assert "| tiny |" in (out / "metrics.md").read_text()
     assert (out / "goals_tiny.png").exists()

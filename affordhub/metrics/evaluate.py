@@ -105,10 +105,17 @@ def evaluate_goals(scenes: list[Scene], goals: np.ndarray) -> tuple[dict, list[d
 
 
 def reference_rows(scenes: list[Scene], num_samples: int) -> dict[str, dict]:
-    """The `copy the input` and `held-out pairs` rows."""
+    """The `copy the input` and `held-out pairs` rows; the latter also carries `true_state`, the same pairs'
+    interaction statistics from the simulator's true object poses (`affordhub.sim.interaction`)."""
+    from affordhub.sim.interaction import interaction_stats, summarize_interactions
+
     copies = np.stack([np.repeat(s.image[None], num_samples, 0) for s in scenes])
     real = np.stack([s.real_goal[None] for s in scenes])
-    return {COPY_ROW: evaluate_goals(scenes, copies)[0], PAIRS_ROW: evaluate_goals(scenes, real)[0]}
+    pairs = evaluate_goals(scenes, real)[0]
+    pairs["true_state"] = summarize_interactions(
+        interaction_stats(np.stack([s.start_poses[:, :3], s.end_poses[:, :3]]), [o["half_size"] for o in s.objects])
+        for s in scenes)
+    return {COPY_ROW: evaluate_goals(scenes, copies)[0], PAIRS_ROW: pairs}
 
 
 COLUMNS = (
@@ -161,6 +168,9 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
             "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
             "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
             "configurations, *vs input's own* divides it by the input's distance to the same bank. "
+            f"From the simulator's true poses, the held-out pairs moved an object in "
+            f"{100 * rows[PAIRS_ROW]['true_state']['moved']:.0f} % and stacked one in "
+            f"{100 * rows[PAIRS_ROW]['true_state']['stacked']:.0f} % of the scenes. "
             f"Sampling: {meta['sampling']}. Wall time {meta['seconds']:.0f} s.\n")
     tmp = md_path.with_suffix(".md.tmp")
     tmp.write_text(text)
