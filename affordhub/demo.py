@@ -101,17 +101,6 @@ def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
     return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
 
 
-def _sample_source_args(name: str):
-    """The default source-specific options of source `name`, as its CLI would parse them."""
-    import argparse
-
-    from dataset_builders.base import SOURCES
-
-    parser = argparse.ArgumentParser()
-    SOURCES[name].add_arguments(parser)
-    return parser.parse_args([])
-
-
 def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
     import dataset_builders  # noqa: F401  (registers the built-in sources)
     from dataset_builders import samples
@@ -128,7 +117,7 @@ def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
     for name in SAMPLE_SOURCES:
         src = makers[name](out / "sources" / name)
         root = out / "data" / name
-        source = SOURCES[name](src, _sample_source_args(name))
+        source = SOURCES[name](src)  # each source's default options
         report = convert(source, root, ConvertOptions(size=64, workers=workers, resume=root.exists(), progress=False))
         skipped = f", {len(report.skipped)} skipped" if report.skipped else ""
         print(f"  {name:9s} {report.episodes_written} episodes, {report.frames_written} frames{skipped} -> {root}")

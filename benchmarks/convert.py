@@ -68,7 +68,7 @@ def decode_only(root: Path, num_videos: int) -> tuple[int, float]:
 def convert_run(root: Path, out: Path, workers: int, size: int) -> tuple[int, float]:
     shutil.rmtree(out, ignore_errors=True)
     start = time.perf_counter()
-    report = convert(SSv2Source(root, argparse.Namespace(split="train")), out, ConvertOptions(size=size, workers=workers, progress=False))
+    report = convert(SSv2Source(root), out, ConvertOptions(size=size, workers=workers, progress=False))
     return report.frames_written, time.perf_counter() - start
 
 

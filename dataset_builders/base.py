@@ -3,13 +3,13 @@
 A source module only knows how to find its work items and read one of them into `Episode`s.
 Everything else (resizing, LeRobot writing, sharding, parallel workers, resume, the error report)
 belongs to `dataset_builders.writer`. Adding a source is one new module that subclasses `Source`
-and decorates it with `@register_source`.
+and decorates it with `@register_source`; its options are a small frozen dataclass (`options_class`), from
+which the CLI makes its arguments (`affordhub.utils.options`) and the writer its resume fingerprint.
 """
 
 from __future__ import annotations
 
 import abc
-import argparse
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,14 +74,20 @@ class SourceError(AffordhubError):
         self.reason = reason
 
 
+@dataclass(frozen=True)
+class NoOptions:
+    """The options of a source that has none of its own."""
+
+
 class Source(abc.ABC):
     """A reader for one on-disk format.
 
     Subclasses set `name`, `license` (an SPDX id or "other"), `citation`, and the per-frame
     `state_names` / `action_names` they emit (empty tuple when none). `fps` is the nominal frame
     rate of the source (None: the writer reads it from the first readable episode); `robot_type`
-    goes into the LeRobot metadata. A source must be picklable: `--workers N` sends it to worker
-    processes.
+    goes into the LeRobot metadata. `options_class` is the frozen dataclass of its options (fields made with
+    `affordhub.utils.options.option`, so each has its `--help`). A source must be picklable: `--workers N`
+    sends it to worker processes.
     """
 
     name: ClassVar[str]
@@ -92,16 +98,15 @@ class Source(abc.ABC):
     action_names: ClassVar[tuple[str, ...]] = ()
     fps: ClassVar[float | None] = None
     robot_type: ClassVar[str | None] = None
+    options_class: ClassVar[type] = NoOptions
     # What one work item may decode; the writer sets it from the conversion's options before reading.
     limits: DecodeLimits = DecodeLimits()
 
-    def __init__(self, src: Path, args: argparse.Namespace):
+    def __init__(self, src: Path, options: Any = None):
         self.src = Path(src)
-        self.args = args
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Add the source-specific CLI options (the shared ones are added by the CLI)."""
+        self.options = self.options_class() if options is None else options
+        if not isinstance(self.options, self.options_class):
+            raise TypeError(f"{type(self).__name__} takes {self.options_class.__name__}, got {type(self.options).__name__}")
 
     @abc.abstractmethod
     def list_items(self) -> list[str]:

@@ -10,19 +10,30 @@ The small files may carry a uint8 wrap-around (x -> 256 - x) from a bug in the r
 
 from __future__ import annotations
 
-import argparse
 import pickle
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from affordhub.utils.options import option
 from dataset_builders.base import Episode, Source, SourceError, register_source
 from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
 
 NOMINAL_FPS = 5
 SMALL_SIDE = 48
 CATEGORIES = ("fixed_pnp", "fixed_tray", "fixed_pot", "fixed_drawer")
+
+
+@dataclass(frozen=True)
+class BerkeleyValOptions:
+    """Options of the Berkeley VAL source."""
+
+    trust_pickle: bool = option(
+        False, "load the .npy pickles with numpy's full unpickler (runs code from the file: only for files you trust)")
+    val_inverted: bool = option(
+        False, "undo the uint8 colour wrap-around (x -> 256 - x) some released 48x48 files carry")
 
 
 def decode_val_image(image: np.ndarray, inverted: bool = False) -> np.ndarray:
@@ -71,19 +82,7 @@ class BerkeleyValSource(Source):
     robot_type = "sawyer"
     state_names = ("ee_x", "ee_y", "ee_z")
     action_names = ("delta_x", "delta_y", "delta_z", "gripper")
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--trust-pickle",
-            action="store_true",
-            help="load the .npy pickles with numpy's full unpickler (runs code from the file: only for files you trust)",
-        )
-        parser.add_argument(
-            "--val-inverted",
-            action="store_true",
-            help="undo the uint8 colour wrap-around (x -> 256 - x) some released 48x48 files carry",
-        )
+    options_class = BerkeleyValOptions
 
     def list_items(self) -> list[str]:
         if not self.src.is_dir():
@@ -92,7 +91,7 @@ class BerkeleyValSource(Source):
 
     def _load(self, path: Path) -> np.ndarray:
         try:
-            if getattr(self.args, "trust_pickle", False):
+            if self.options.trust_pickle:
                 return np.load(path, allow_pickle=True)
             return load_npy_restricted(path)
         except UnsafePickleError as error:
@@ -105,7 +104,7 @@ class BerkeleyValSource(Source):
         trajectories = self._load(path)
         if trajectories.dtype != object:
             raise SourceError(path, f"expected an object array of trajectory dicts, found dtype {trajectories.dtype}")
-        inverted = bool(getattr(self.args, "val_inverted", False))
+        inverted = self.options.val_inverted
         # Read every trajectory before yielding, so a bad one leaves no episode of this file behind.
         episodes = [self._episode(path, item, index, traj, inverted) for index, traj in enumerate(trajectories.ravel())]
         yield from episodes

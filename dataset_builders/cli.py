@@ -3,9 +3,22 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from dataset_builders.base import DecodeLimits
+from affordhub.utils import options as typed_options
+from dataset_builders.base import DecodeLimits, Source
 from dataset_builders.writer import ConvertOptions
+
+
+def add_source_arguments(parser: argparse.ArgumentParser, source_cls: type[Source], title: str | None = None) -> None:
+    """Add the arguments of `source_cls.options_class`, one per field, in a group of the help."""
+    group = parser.add_argument_group(title or f"{source_cls.name} options")
+    typed_options.add_arguments(group, source_cls.options_class)
+
+
+def source_options_from_args(source_cls: type[Source], args: argparse.Namespace) -> Any:
+    """The `source_cls.options_class` instance of arguments parsed with `add_source_arguments`."""
+    return typed_options.from_arguments(source_cls.options_class, args)
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:

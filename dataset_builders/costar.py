@@ -8,17 +8,27 @@ file name: `success` in the name is a success (as the official readers decide); 
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from affordhub.utils.options import option
 from dataset_builders.base import Episode, Source, SourceError, register_source
 from dataset_builders.image import decode_image_rgb
 
 NOMINAL_FPS = 10
 OUTCOMES = ("success", "failure", "all")
+
+
+@dataclass(frozen=True)
+class CostarOptions:
+    """Options of the CoSTAR source."""
+
+    outcome: str = option(
+        "success", "attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
+        choices=OUTCOMES)
 
 
 def outcome_of(name: str) -> str:
@@ -54,17 +64,10 @@ class CostarSource(Source):
     robot_type = "ur5"
     state_names = ("x", "y", "z", "qx", "qy", "qz", "qw", "gripper")
 
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--outcome",
-            choices=OUTCOMES,
-            default="success",
-            help="attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
-        )
+    options_class = CostarOptions
 
-    def __init__(self, src: Path, args: argparse.Namespace):
-        super().__init__(src, args)
+    def __init__(self, src: Path, options: CostarOptions | None = None):
+        super().__init__(src, options)
         self._splits: dict[str, str] | None = None
 
     def _official_splits(self) -> dict[str, str]:
@@ -92,7 +95,7 @@ class CostarSource(Source):
     def list_items(self) -> list[str]:
         if not self.src.is_dir():
             raise SourceError(self.src, "not a folder")
-        wanted = getattr(self.args, "outcome", "success")
+        wanted = self.options.outcome
         self._official_splits()  # an unreadable split list stops the conversion here, naming the list
         items = []
         for path in self.src.rglob("*.h5f"):

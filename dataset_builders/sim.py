@@ -6,18 +6,35 @@ One work item per episode (`000000`, `000001`, ...); episode i is generated from
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 from affordhub.sim.registry import TASK_NAMES
+from affordhub.utils.options import option
 from dataset_builders.base import Episode, Source, SourceError, register_source
 from dataset_builders.writer import ConversionReport, ConvertOptions, convert
 
 
+@dataclass(frozen=True)
+class SimOptions:
+    """Options of the simulated source (`affordhub simdata`); `objects` and `behaviours` are comma-separated."""
+
+    episodes: int = option(help="number of episodes to generate")
+    seed: int = option(0, "base seed; episode i uses (seed, i) (default: 0)")
+    objects: str | None = option(None, "comma-separated shapes (cube,cylinder,bar), colours or colour_shape pairs to "
+                                       "draw objects from (default: all)")
+    exclude_eval_objects: bool = option(False, "leave out the objects of the evaluation scenes (red and blue cubes)")
+    behaviours: str | None = option(None, f"comma-separated subset of {','.join(TASK_NAMES)} (default: all of them)")
+
+
 @register_source
 class SimSource(Source):
-    """Scripted pushes, pick-and-places and stacks rendered from the overhead camera at 10 Hz."""
+    """Scripted pushes, pick-and-places and stacks rendered from the overhead camera at 10 Hz.
+
+    `image_size` is the side the episodes are rendered at: the conversion's `--size` (rendering at the output
+    size needs no resizing).
+    """
 
     name = "sim"
     license = "Apache-2.0"
@@ -27,19 +44,21 @@ class SimSource(Source):
     action_names = ("delta_x", "delta_y", "delta_z", "gripper")
     fps = 10
     robot_type = "franka_panda_sim"
+    options_class = SimOptions
 
-    def __init__(self, src: Path, args: argparse.Namespace):
-        super().__init__(src, args)
+    def __init__(self, src: Path, options: SimOptions, image_size: int = 64):
+        super().__init__(src, options)
         from affordhub.sim.simdata import object_pool
 
-        if getattr(args, "episodes", None) is None or args.episodes < 1:
-            raise ValueError(f"--episodes must be at least 1, got {getattr(args, 'episodes', None)}")
-        objects = [entry for entry in (args.objects or "").split(",") if entry.strip()] or None
-        self.pool = object_pool(objects, exclude_eval_objects=bool(args.exclude_eval_objects))
-        self.behaviours = tuple(b.strip() for b in (args.behaviours or ",".join(TASK_NAMES)).split(",") if b.strip())
+        if options.episodes < 1:
+            raise ValueError(f"--episodes must be at least 1, got {options.episodes}")
+        objects = [entry for entry in (options.objects or "").split(",") if entry.strip()] or None
+        self.pool = object_pool(objects, exclude_eval_objects=options.exclude_eval_objects)
+        self.behaviours = tuple(b.strip() for b in (options.behaviours or ",".join(TASK_NAMES)).split(",") if b.strip())
         unknown = [b for b in self.behaviours if b not in TASK_NAMES]
         if unknown or not self.behaviours:
             raise ValueError(f"--behaviours: unknown {unknown or 'empty list'}; choose from {', '.join(TASK_NAMES)}")
+        self.image_size = int(image_size)
 
     @staticmethod
     def default_src() -> Path:
@@ -48,23 +67,9 @@ class SimSource(Source):
 
         return ASSET_DIR
 
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        """Add --episodes, --seed, --objects, --exclude-eval-objects and --behaviours."""
-        group = parser.add_argument_group("simulation")
-        group.add_argument("--episodes", type=int, required=True, help="number of episodes to generate")
-        group.add_argument("--seed", type=int, default=0, help="base seed; episode i uses (seed, i) (default: 0)")
-        group.add_argument("--objects", default=None,
-                           help="comma-separated shapes (cube,cylinder,bar), colours or colour_shape pairs to draw "
-                                "objects from (default: all)")
-        group.add_argument("--exclude-eval-objects", action="store_true",
-                           help="leave out the objects of the evaluation scenes (red and blue cubes)")
-        group.add_argument("--behaviours", default=None,
-                           help="comma-separated subset of push,pick_place,stack (default: all three)")
-
     def list_items(self) -> list[str]:
         """One item per episode index."""
-        return [f"{index:06d}" for index in range(self.args.episodes)]
+        return [f"{index:06d}" for index in range(self.options.episodes)]
 
     def read_item(self, item: str) -> Iterator[Episode]:
         """Simulate the episode; an unstable simulation becomes a SourceError (the writer skips it)."""
@@ -72,12 +77,12 @@ class SimSource(Source):
 
         index = int(item)
         try:
-            episode = simulate_episode(self.args.seed, index, int(getattr(self.args, "size", 64)), self.pool,
+            episode = simulate_episode(self.options.seed, index, self.image_size, self.pool,
                                        self.behaviours)
         except UnstableEpisodeError as error:
-            raise SourceError(f"sim episode {item} (seed {self.args.seed})", str(error)) from error
+            raise SourceError(f"sim episode {item} (seed {self.options.seed})", str(error)) from error
         yield Episode(
-            key=f"sim-{self.args.seed}-{item}",
+            key=f"sim-{self.options.seed}-{item}",
             frames=episode.frames,
             fps=float(self.fps),
             task=episode.task,
@@ -98,11 +103,9 @@ def generate(
     Same schema as the dataset builders (`observation.image`, `observation.state`, `action`, `task`), written
     by the shared writer (parallel workers, resume, report in `out/meta/conversion_report.json`).
     """
-    args = argparse.Namespace(
-        episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
-        exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours), size=size,
-    )
-    source = SimSource(SimSource.default_src(), args)
-    options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
-                             progress=progress, image_format=image_format)
-    return convert(source, Path(out), options)
+    options = SimOptions(episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
+                         exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours))
+    source = SimSource(SimSource.default_src(), options, image_size=size)
+    convert_options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
+                                     progress=progress, image_format=image_format)
+    return convert(source, Path(out), convert_options)

@@ -8,21 +8,29 @@ with the videos in `20bn-something-something-v2/<id>.webm` (VP9, height 240, var
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
 import re
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from affordhub.utils.options import option
 from dataset_builders.base import DecodeLimits, Episode, Source, SourceError, register_source
 from dataset_builders.image import check_frame_size
 
 VIDEO_DIR = "20bn-something-something-v2"
 SPLITS = ("train", "validation", "test")
+
+
+@dataclass(frozen=True)
+class SSv2Options:
+    """Options of the SSv2 source."""
+
+    split: str = option("train", "annotation split to convert", choices=SPLITS)
 NOMINAL_FPS = 12
 
 
@@ -112,14 +120,11 @@ class SSv2Source(Source):
         "evaluating visual common sense}, author={Goyal, Raghav and others}, booktitle={ICCV}, year={2017}}"
     )
     fps = NOMINAL_FPS
+    options_class = SSv2Options
 
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--split", choices=SPLITS, default="train", help="annotation split to convert")
-
-    def __init__(self, src: Path, args: argparse.Namespace):
-        super().__init__(src, args)
-        self.split = getattr(args, "split", "train")
+    def __init__(self, src: Path, options: SSv2Options | None = None):
+        super().__init__(src, options)
+        self.split = self.options.split
         self._annotations: dict[str, dict] | None = None
         self._annotated_anywhere: set[str] = set()
         self._bad_entries: dict[str, tuple[Path, str]] = {}  # work item -> (annotation file, why it is skipped)

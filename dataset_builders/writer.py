@@ -17,7 +17,6 @@ How a conversion runs (and why it survives SIGKILL):
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import json
@@ -159,10 +158,8 @@ def _json_default(value: Any) -> Any:
 
 
 def source_option_values(source: Source) -> dict:
-    """The values of the source-specific CLI options (those its `add_arguments` declares)."""
-    parser = argparse.ArgumentParser(add_help=False)
-    type(source).add_arguments(parser)
-    return {action.dest: getattr(source.args, action.dest, action.default) for action in parser._actions}
+    """The source's options as plain data (its `options_class` fields, in declaration order)."""
+    return dataclasses.asdict(source.options)
 
 
 def dataset_features(source_cls: type[Source], size: int, image_format: str) -> dict:

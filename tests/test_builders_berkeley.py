@@ -1,12 +1,11 @@
 """Berkeley VAL builder: raw BGR and released 48x48 C,W,H files, colour inversion, and pickle safety."""
 
-import argparse
 import pickle
 
 import numpy as np
 import pytest
 
-from dataset_builders.berkeley import BerkeleyValSource, decode_val_image
+from dataset_builders.berkeley import BerkeleyValOptions, BerkeleyValSource, decode_val_image
 from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
 from dataset_builders.samples import draw_scene, make_berkeley_sample, write_hostile_npy
 from dataset_builders.writer import ConvertOptions, convert
@@ -14,7 +13,7 @@ from test_builders_helpers import assert_scene_layout, episode_frames, open_data
 
 
 def val_args(**overrides):
-    return argparse.Namespace(**{"trust_pickle": False, "val_inverted": False, **overrides})
+    return BerkeleyValOptions(**overrides)
 
 
 @pytest.fixture(scope="module")

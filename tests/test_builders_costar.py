@@ -1,13 +1,12 @@
 """CoSTAR builder: h5f files with the real key set, outcome filters, JPEG colour order, broken files."""
 
-import argparse
 import json
 
 import h5py
 import numpy as np
 import pytest
 
-from dataset_builders.costar import CostarSource, outcome_of
+from dataset_builders.costar import CostarOptions, CostarSource, outcome_of
 from dataset_builders.samples import make_costar_sample
 from dataset_builders.writer import ConvertOptions, convert
 from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
@@ -30,7 +29,7 @@ def test_outcome_names():
     [("success", 4, 2), ("failure", 2, 1), ("all", 6, 3)],  # broken files are 'success'-named; the error failure has 0 frames
 )
 def test_outcome_filter(costar_root, outcome, items, episodes):
-    source = CostarSource(costar_root, argparse.Namespace(outcome=outcome))
+    source = CostarSource(costar_root, CostarOptions(outcome=outcome))
     listed = source.list_items()
     assert len(listed) == items
     assert sum(1 for item in listed for _ in _episodes_or_nothing(source, item)) == episodes
@@ -46,7 +45,7 @@ def _episodes_or_nothing(source, item):
 
 
 def test_conversion_content_state_and_skips(costar_root, tmp_path):
-    report = convert(CostarSource(costar_root, argparse.Namespace(outcome="all")), tmp_path / "out", ConvertOptions(progress=False))
+    report = convert(CostarSource(costar_root, CostarOptions(outcome="all")), tmp_path / "out", ConvertOptions(progress=False))
     assert report.episodes_written == 3 and report.frames_written == 15 and report.fps == 10
     reasons = sorted(entry["reason"].split(" (")[0] for entry in report.skipped)
     assert reasons == ["0 frames", "frame 0 cannot be decoded: not a decodable JPEG or PNG image", "unreadable HDF5 file"]

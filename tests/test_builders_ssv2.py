@@ -11,9 +11,9 @@ from test_builders_helpers import assert_scene_layout, episode_frames, open_data
 
 
 def ssv2_args(split="train"):
-    import argparse
+    from dataset_builders.ssv2 import SSv2Options
 
-    return argparse.Namespace(split=split)
+    return SSv2Options(split=split)
 
 
 @pytest.fixture(scope="module")

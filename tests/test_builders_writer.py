@@ -1,12 +1,12 @@
 """The shared writer: OUT policy, exact resume after crashes and SIGKILL, workers, shards + merge, features."""
 
-import argparse
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,11 @@ from test_builders_helpers import assert_scene_layout, dataset_content, episode_
 TESTS_DIR = Path(__file__).parent
 
 
+@dataclass(frozen=True)
+class ToyOptions:
+    count: int = 7
+
+
 class ToySource(Source):
     """Synthetic clips with state and action; clip 3 is broken. `delay` slows each item down."""
 
@@ -29,17 +34,18 @@ class ToySource(Source):
     fps = 10
     state_names = ("a", "b")
     action_names = ("u",)
+    options_class = ToyOptions
 
-    @classmethod
-    def add_arguments(cls, parser):
-        parser.add_argument("--count", type=int, default=7)  # `delay` is deliberately not an option: no effect on content
+    def __init__(self, src, options=None, delay=0.0):
+        super().__init__(src, options)
+        self.delay = delay  # deliberately not an option: no effect on content
 
     def list_items(self):
-        return [f"clip{i:02d}" for i in range(self.args.count)]
+        return [f"clip{i:02d}" for i in range(self.options.count)]
 
     def read_item(self, item):
         index = int(item[4:])
-        time.sleep(getattr(self.args, "delay", 0.0))
+        time.sleep(self.delay)
         if index == 3:
             raise SourceError(item, "broken on purpose")
         length = 4 + index % 3
@@ -57,7 +63,7 @@ class ImageOnlySource(ToySource):
 
 
 def toy(count=7, delay=0.0, cls=ToySource):
-    return cls("toy-src", argparse.Namespace(count=count, delay=delay))
+    return cls("toy-src", ToyOptions(count=count), delay=delay)
 
 
 OPTIONS = dict(progress=False, size=16, image_format="png", items_per_part=3)
@@ -66,9 +72,9 @@ OPTIONS = dict(progress=False, size=16, image_format="png", items_per_part=3)
 def start_toy_conversion(out, options, delay):
     """A conversion of 7 ToySource items into `out` in a child process (to be SIGKILLed by the test)."""
     script = (
-        "import argparse, sys; from test_builders_writer import ToySource;"
+        "import sys; from test_builders_writer import ToyOptions, ToySource;"
         "from dataset_builders.writer import ConvertOptions, convert;"
-        f"convert(ToySource('toy-src', argparse.Namespace(count=7, delay={delay})), sys.argv[1], ConvertOptions(**{options!r}))"
+        f"convert(ToySource('toy-src', ToyOptions(count=7), delay={delay}), sys.argv[1], ConvertOptions(**{options!r}))"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, "-c", script, str(out)], env=env)
@@ -217,7 +223,7 @@ def test_features_follow_the_source_and_bad_episodes_are_skipped(tmp_path):
             for episode in super().read_item(item):
                 yield Episode(episode.key, episode.frames, episode.fps, episode.task, state=episode.state[:, :1], action=episode.action)
 
-    wrong = WrongState("src", argparse.Namespace(count=2, delay=0.0))
+    wrong = WrongState("src", ToyOptions(count=2))
     report = convert(wrong, tmp_path / "wrong", ConvertOptions(**OPTIONS))
     assert report.episodes_written == 0 and len(report.skipped) == 2
     assert all("state has shape" in entry["reason"] for entry in report.skipped)

@@ -1,6 +1,6 @@
 """FramePairDataset: pairs from one episode, gap policies, episode-level split, mixing weights, resizing."""
 
-import argparse
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -12,6 +12,11 @@ from dataset_builders.samples import draw_scene
 from dataset_builders.writer import ConvertOptions, convert
 
 
+@dataclass(frozen=True)
+class ClipOptions:
+    lengths: tuple[int, ...] = (12, 25, 8, 30, 15, 20, 4)
+
+
 class ClipSource(Source):
     """Episodes whose every frame is stamped with (episode, frame) in its pixel values, to check pairing exactly."""
 
@@ -19,15 +24,13 @@ class ClipSource(Source):
     license = "mit"
     fps = 10
 
-    @classmethod
-    def add_arguments(cls, parser):
-        parser.add_argument("--lengths", default="12,25,8,30,15,20,4")
+    options_class = ClipOptions
 
     def list_items(self):
-        return [str(i) for i in range(len(self.args.lengths.split(",")))]
+        return [str(i) for i in range(len(self.options.lengths))]
 
     def read_item(self, item):
-        episode, length = int(item), int(self.args.lengths.split(",")[int(item)])
+        episode, length = int(item), self.options.lengths[int(item)]
         frames = np.zeros((length, 32, 32, 3), np.uint8)
         frames[..., 0] = 10 * episode
         frames[..., 1] = 5 * np.arange(length)[:, None, None]
@@ -38,15 +41,15 @@ class ClipSource(Source):
 def clips(tmp_path_factory):
     """Two lossless datasets (different lengths, sizes 32 and 16) and one video dataset of sample scenes."""
     root = tmp_path_factory.mktemp("pairs")
-    convert(ClipSource("x", argparse.Namespace(lengths="12,25,8,30,15,20,4")), root / "a", ConvertOptions(progress=False, size=32, image_format="png"))
-    convert(ClipSource("x", argparse.Namespace(lengths="9,40")), root / "b", ConvertOptions(progress=False, size=16, image_format="png"))
+    convert(ClipSource("x", ClipOptions((12, 25, 8, 30, 15, 20, 4))), root / "a", ConvertOptions(progress=False, size=32, image_format="png"))
+    convert(ClipSource("x", ClipOptions((9, 40))), root / "b", ConvertOptions(progress=False, size=16, image_format="png"))
 
     class SceneSource(ClipSource):
         def read_item(self, item):
             frames = np.stack([draw_scene(48, 64, t, 10, seed=int(item)) for t in range(10)])
             yield Episode(f"scene{item}", frames, 10.0, "push the red block", metadata={})
 
-    convert(SceneSource("x", argparse.Namespace(lengths="1,1")), root / "video", ConvertOptions(progress=False, size=32))
+    convert(SceneSource("x", ClipOptions((1, 1))), root / "video", ConvertOptions(progress=False, size=32))
     return root
 
 

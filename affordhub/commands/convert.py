@@ -12,7 +12,7 @@ def register(subparsers) -> None:
     """Add the `convert` (one sub-subcommand per registered source) and `merge` subcommands."""
     import dataset_builders  # noqa: F401  (registers the built-in sources)
     from dataset_builders.base import SOURCES
-    from dataset_builders.cli import add_common_arguments
+    from dataset_builders.cli import add_common_arguments, add_source_arguments
 
     convert = subparsers.add_parser(
         "convert",
@@ -24,7 +24,7 @@ def register(subparsers) -> None:
         parser = sources.add_parser(name, help=source_cls.description.split(":")[0], description=source_cls.description)
         parser.add_argument("src", type=Path, metavar="SRC", help="the source dataset folder")
         parser.add_argument("out", type=Path, metavar="OUT", help="the LeRobot dataset folder to write")
-        source_cls.add_arguments(parser)
+        add_source_arguments(parser, source_cls)
         add_common_arguments(parser)
         parser.set_defaults(func=run_convert, source_cls=source_cls)
 
@@ -42,11 +42,11 @@ def register(subparsers) -> None:
 
 def run_convert(args: argparse.Namespace) -> int:
     """Run one conversion; 0 when episodes were written, 1 when nothing usable came out or the push failed."""
-    from dataset_builders.cli import options_from_args, print_summary
+    from dataset_builders.cli import options_from_args, print_summary, source_options_from_args
     from dataset_builders.hub import HubPushError
     from dataset_builders.writer import convert
 
-    source = args.source_cls(args.src, args)
+    source = args.source_cls(args.src, source_options_from_args(args.source_cls, args))
     try:
         report = convert(source, args.out, options_from_args(args))
     except HubPushError as error:

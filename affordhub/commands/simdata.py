@@ -10,7 +10,7 @@ from affordhub.commands import report_error
 
 def register(subparsers) -> None:
     """Add the `simdata` subcommand (the shared writer options plus the simulation options)."""
-    from dataset_builders.cli import add_common_arguments
+    from dataset_builders.cli import add_common_arguments, add_source_arguments
     from dataset_builders.sim import SimSource
 
     parser = subparsers.add_parser(
@@ -21,7 +21,7 @@ def register(subparsers) -> None:
         "action, task).",
     )
     parser.add_argument("out", type=Path, metavar="OUT", help="the LeRobot dataset folder to write")
-    SimSource.add_arguments(parser)
+    add_source_arguments(parser, SimSource, title="simulation")
     add_common_arguments(parser)
     parser.set_defaults(func=run_simdata, user_errors=(ValueError,))
 
@@ -30,11 +30,11 @@ def run_simdata(args: argparse.Namespace) -> int:
     """Generate the dataset; 0 when episodes were written, 1 when none could be, 2 on bad arguments."""
     import time
 
-    from dataset_builders.cli import options_from_args, print_summary
+    from dataset_builders.cli import options_from_args, print_summary, source_options_from_args
     from dataset_builders.sim import SimSource
     from dataset_builders.writer import convert
 
-    source = SimSource(SimSource.default_src(), args)
+    source = SimSource(SimSource.default_src(), source_options_from_args(SimSource, args), image_size=args.size)
     started = time.perf_counter()
     report = convert(source, args.out, options_from_args(args))
     elapsed = time.perf_counter() - started

@@ -1,0 +1,7 @@
+"""Small helpers shared by every layer above (the lowest layer: nothing here imports another affordhub package).
+
+- `affordhub.utils.options`: dataclass options <-> argparse arguments (the CLI of a typed options class);
+- `affordhub.utils.files`: atomic file writes and the refuse / `--resume` / `--overwrite` output-folder policy;
+- `affordhub.utils.pool`: the `spawn` process pool every parallel stage uses;
+- `affordhub.utils.images`: uint8 channels-last <-> float channels-first images, centre-crop resizing, grids.
+"""
