@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
+from affordhub.utils.files import prepare_output_dir, write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -66,9 +67,7 @@ class DemoState:
     def record(self, stage: str, result: dict[str, Any]) -> None:
         """Mark `stage` complete, atomically (a crash never leaves a half-written state file)."""
         self.stages[stage] = result
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"stages": self.stages}, indent=2))
-        tmp.replace(self.path)
+        write_json_atomic(self.path, {"stages": self.stages}, indent=2)
 
 
 def run_stage(state: DemoState, name: str, title: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
@@ -181,8 +180,9 @@ def evaluation_scenes(seed: int, image_size: int = 64):
     import gymnasium as gym
     import torch
 
-    import affordhub  # noqa: F401  (registers the environments)
+    import affordhub.sim.registration  # noqa: F401  (registers the environments)
     from affordhub.sim import TASK_NAMES, env_id
+    from affordhub.utils.images import to_float
 
     names, images = [], []
     for task in TASK_NAMES:
@@ -192,7 +192,7 @@ def evaluation_scenes(seed: int, image_size: int = 64):
             env = gym.make(env_id(task), goal_index=goal_index, image_size=image_size)
             obs, _ = env.reset(seed=seed)
             names.append(f"{task} goal {goal_index}")
-            images.append(torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255)
+            images.append(to_float(obs["pixels"]))
         env.close()
     return names, torch.stack(images)
 
@@ -201,7 +201,7 @@ def _stage_goals(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     import torch
 
     from affordhub.policies.affordance import AffordancePolicy
-    from affordhub.training.images import save_image_grid
+    from affordhub.utils.images import save_image_grid
 
     policy = AffordancePolicy.from_pretrained(state.stages["prior"]["policy_dir"])
     names, scenes = evaluation_scenes(seed)
@@ -259,8 +259,7 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     """
     sizes = QUICK if quick else FULL
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not resume:
-        raise DemoError(f"{out} exists; pass --resume to continue that run or choose another --out")
+    prepare_output_dir(out, resume=resume, can_overwrite=False, error=DemoError)
     out.mkdir(parents=True, exist_ok=True)
     state = DemoState.load(out)
     started = time.perf_counter()

@@ -1,12 +1,13 @@
-"""Image operations shared by every source: bounded decoding of encoded frames, the paper's square RGB frames."""
+"""Image operations shared by every source: bounded decoding of encoded frames, frame-rate resampling.
+
+The square crop every frame gets is `affordhub.utils.images.center_crop_resize`.
+"""
 
 from __future__ import annotations
 
 import io
 
 import numpy as np
-
-from affordhub.data.frames import center_crop_resize  # noqa: F401  (the builders' crop, shared with training)
 
 
 def decode_image_rgb(data: bytes, max_pixels: int) -> np.ndarray:

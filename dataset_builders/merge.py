@@ -8,6 +8,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from affordhub.utils.files import prepare_output_dir
 from dataset_builders.writer import PROVENANCE_FILE, REPORT_FILE, ConversionError, ConversionReport
 
 
@@ -28,12 +29,8 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     for path in inputs:
         if not (path / "meta" / "info.json").is_file() and not (path / "meta" / REPORT_FILE).is_file():
             raise ConversionError(f"{path} is not a LeRobot dataset (no meta/info.json)")
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            raise ConversionError(f"{out} already exists: pass --overwrite to replace it")
-        if not (out / "meta" / "info.json").is_file():
-            raise ConversionError(f"{out} is not a dataset folder: refusing to delete it for --overwrite")
-        shutil.rmtree(out)
+    prepare_output_dir(out, overwrite=overwrite, can_resume=False, is_ours=lambda out: (out / "meta" / "info.json").is_file(),
+                       what="dataset", error=ConversionError)
     started = time.time()
     reports = [_load_report(path) for path in inputs]
     # A shard whose items were all skipped has a report but no dataset: it adds only its skipped items.

@@ -32,8 +32,11 @@ from typing import Any, Literal
 import numpy as np
 
 from affordhub.errors import AffordhubError
+from affordhub.utils.files import prepare_output_dir, write_json_atomic
+from affordhub.utils.images import center_crop_resize
+from affordhub.utils.pool import spawn_context, spawn_pool
 from dataset_builders.base import DecodeLimits, Episode, Source, SourceError
-from dataset_builders.image import center_crop_resize, subsample_indices
+from dataset_builders.image import subsample_indices
 
 IMAGE_KEY = "observation.image"
 STATE_KEY = "observation.state"
@@ -141,10 +144,7 @@ class ConversionReport:
 
 
 def _write_json_atomic(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_json_default))
-    os.replace(tmp, path)
+    write_json_atomic(path, data, indent=2, default=_json_default)
 
 
 def _json_default(value: Any) -> Any:
@@ -399,18 +399,17 @@ def _fingerprint(source: Source, options: ConvertOptions) -> dict:
     return json.loads(json.dumps(fingerprint, default=_json_default))
 
 
+def _is_dataset_folder(out: Path) -> bool:
+    """Whether `out` holds a conversion (finished or not), so `--overwrite` may delete it."""
+    return (out / WORK_DIR).exists() or (out / "meta" / "info.json").exists() or (out / "meta" / REPORT_FILE).exists()
+
+
 def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
     """Apply the OUT policy; returns the saved report when a resumed conversion is already complete."""
     work = out / WORK_DIR
-    if not out.exists() or not any(out.iterdir()):
+    if prepare_output_dir(out, resume=options.resume, overwrite=options.overwrite, is_ours=_is_dataset_folder,
+                          what="dataset", error=ConversionError) != "resume":
         return None
-    if options.overwrite:
-        if not ((out / WORK_DIR).exists() or (out / "meta" / "info.json").exists() or (out / "meta" / REPORT_FILE).exists()):
-            raise ConversionError(f"{out} is not a dataset folder: refusing to delete it for --overwrite")
-        shutil.rmtree(out)
-        return None
-    if not options.resume:
-        raise ConversionError(f"{out} already exists: pass --resume to continue it or --overwrite to replace it")
     if work.exists():
         return None
     report_path = out / "meta" / REPORT_FILE
@@ -532,14 +531,11 @@ def _run_parts(source: Source, specs: list[_PartSpec], options: ConvertOptions) 
 
 
 def _run_parts_in_workers(source: Source, todo: list[_PartSpec], workers: int, bar) -> dict[int, dict]:
-    import multiprocessing as mp
     import queue
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    # spawn: the parent has torch/lerobot threads running, which fork does not copy safely.
-    context = mp.get_context("spawn")
-    progress = context.Queue()  # handed to the workers at start-up (no manager process to outlive us)
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(source, progress)) as pool:
+    progress = spawn_context().Queue()  # handed to the workers at start-up (no manager process to outlive us)
+    with spawn_pool(min(workers, len(todo)), _init_worker, (source, progress)) as pool:
         pending = {pool.submit(_write_part_in_worker, spec) for spec in todo}
         results = {}
         while pending:

@@ -10,7 +10,7 @@ import torch
 from affordhub.cli import main as cli_main
 from affordhub.data import FramePairDataset, PairGap
 from affordhub.data.sources import resolve_dataset_root
-from dataset_builders.image import center_crop_resize
+from affordhub.utils.images import center_crop_resize
 
 CAMERA = "observation.images.front"
 SNAPSHOT = "c" * 40

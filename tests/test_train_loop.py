@@ -95,7 +95,7 @@ def test_resume_continues_exactly(squares, tmp_path):
     kwargs = dict(batch_size=4, config_overrides=TINY, dataset_kwargs=DATA, progress=False, save_every=3)
     straight = train_vqvae([squares], out_dir=tmp_path / "a", steps=6, **kwargs)
     train_vqvae([squares], out_dir=tmp_path / "b", steps=3, **kwargs)
-    with pytest.raises(TrainingError, match="already holds a run"):
+    with pytest.raises(TrainingError, match="already exists"):
         train_vqvae([squares], out_dir=tmp_path / "b", steps=6, **kwargs)
     resumed = train_vqvae([squares], out_dir=tmp_path / "b", steps=6, resume=True, **kwargs)
     assert resumed.steps == straight.steps == 6
@@ -113,12 +113,12 @@ def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys
     assert cli_main(args) == 0
     assert "policy folder:" in capsys.readouterr().out and (out / "policy" / "model.safetensors").exists()
     assert cli_main(args) == 2  # the run exists and --resume was not given
-    assert "already holds a run" in capsys.readouterr().err
+    assert "already exists" in capsys.readouterr().err
     assert cli_main([*args[:9], str(tmp_path / "cli_last"), "--image-size", "32", "--last-frame-goal", "--hflip",
                      "--no-progress"]) == 0
     assert (tmp_path / "cli_last" / "policy" / "model.safetensors").exists()
     assert cli_main(args) == 2
-    assert "already holds a run" in capsys.readouterr().err
+    assert "already exists" in capsys.readouterr().err
     assert cli_main(["train", "prior", "--vqvae", str(tmp_path / "missing"), "--dataset", str(squares),
                      "--steps", "2", "--out", str(tmp_path / "p")]) == 2
     assert "missing" in capsys.readouterr().err

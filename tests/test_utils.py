@@ -48,3 +48,55 @@ def test_every_source_declares_typed_options():
                                             "behaviours": "push"}
     with pytest.raises(TypeError, match="SimOptions"):
         SimSource(SimSource.default_src(), argparse.Namespace(episodes=2))
+
+
+def test_sample_crops_a_wide_scene_like_the_builders(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from affordhub.commands.sample import _load_image
+    from affordhub.utils.images import center_crop_resize, to_float
+
+    wide = np.zeros((40, 80, 3), np.uint8)
+    wide[:, 20:60] = 200  # the centre square is bright, the sides dark
+    Image.fromarray(wide).save(tmp_path / "wide.png")
+    image = _load_image(tmp_path / "wide.png", 20)
+    assert image.shape == (1, 3, 20, 20) and float(image.min()) > 0.7  # no squashed-in dark sides
+    assert (image[0] == to_float(center_crop_resize(wide, 20))).all()
+
+
+def test_to_float_and_back():
+    import numpy as np
+    import torch
+
+    from affordhub.utils.images import to_float, to_uint8
+
+    images = np.random.default_rng(0).integers(0, 256, (2, 5, 6, 3), dtype=np.uint8)
+    floats = to_float(images)
+    assert floats.shape == (2, 3, 5, 6) and floats.dtype == torch.float32 and floats.is_contiguous()
+    assert torch.equal(floats, torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255)
+    assert (to_uint8(floats) == images).all()
+
+
+def test_output_folder_policy(tmp_path):
+    from affordhub.errors import AffordhubError
+    from affordhub.utils.files import prepare_output_dir, write_json_atomic
+
+    class Refused(AffordhubError):
+        pass
+
+    out = tmp_path / "out"
+    assert prepare_output_dir(out, error=Refused) == "new"  # missing
+    out.mkdir()
+    assert prepare_output_dir(out, error=Refused) == "new"  # empty
+    write_json_atomic(out / "result.json", {"a": 1}, indent=2)
+    assert not list(out.glob("*.tmp"))
+    with pytest.raises(Refused, match="already exists: pass --resume to continue it or --overwrite to replace it"):
+        prepare_output_dir(out, error=Refused)
+    with pytest.raises(Refused, match="already exists: pass --overwrite to replace it$"):
+        prepare_output_dir(out, can_resume=False, error=Refused)
+    assert prepare_output_dir(out, resume=True, error=Refused) == "resume" and (out / "result.json").exists()
+    with pytest.raises(Refused, match="not a dataset folder"):
+        prepare_output_dir(out, overwrite=True, is_ours=lambda p: (p / "meta").exists(), what="dataset", error=Refused)
+    assert (out / "result.json").exists()  # refused: nothing deleted
+    assert prepare_output_dir(out, overwrite=True, error=Refused) == "overwrite" and not out.exists()

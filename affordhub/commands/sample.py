@@ -3,8 +3,9 @@
     affordhub sample --model RUN2/policy --image scene.png --num 8 --seed 0 --out goals.png [--individual DIR]
 
 `--model` is any goal sampler `affordhub.goals.load_goal_sampler` loads: the affordance policy, or the CVAE /
-Pix2Pix baselines (`affordhub train cvae|pix2pix`). The grid shows the input first, then the goals. The image
-is resized to the model's input size. `--top-k` / `--top-p` apply to the affordance policy only.
+Pix2Pix baselines (`affordhub train cvae|pix2pix`). The grid shows the input first, then the goals. A
+non-square image is centre-cropped to a square, then resized to the model's input size: the framing the dataset
+builders give the training frames. `--top-k` / `--top-p` apply to the affordance policy only.
 """
 
 from __future__ import annotations
@@ -32,11 +33,11 @@ def register(subparsers) -> None:
 
 
 def _load_image(path: Path, size: int):
-    import cv2
+    """The scene as the model's input: (1, 3, size, size) in [0, 1], centre-cropped and resized like the builders."""
     import numpy as np
-    import torch
     from PIL import Image, UnidentifiedImageError
 
+    from affordhub.utils.images import center_crop_resize, to_float
     from dataset_builders.image import image_to_rgb
 
     try:
@@ -44,9 +45,7 @@ def _load_image(path: Path, size: int):
             rgb = image_to_rgb(image)  # 16-bit greyscale is scaled to 8 bits, not saturated
     except (FileNotFoundError, UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"{path}: cannot read the image ({e})") from e
-    if rgb.shape[:2] != (size, size):
-        rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-    return torch.from_numpy(rgb).permute(2, 0, 1).float().div(255)[None]
+    return to_float(center_crop_resize(rgb, size))[None]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     from affordhub.goals import load_goal_sampler
     from affordhub.policies.affordance import AffordancePolicy
-    from affordhub.training.images import save_image_grid, to_uint8
+    from affordhub.utils.images import save_image_grid, to_uint8
 
     if args.num < 1:
         raise ValueError(f"--num must be >= 1, got {args.num}")

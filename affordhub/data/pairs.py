@@ -29,10 +29,10 @@ from typing import Literal
 import numpy as np
 import torch
 
-from affordhub.data.frames import center_crop_resize_tensor
 from affordhub.data.relabel import PairGap, hindsight_goal_frames
 from affordhub.data.sources import is_hub_repo_id, resolve_dataset_root
 from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
+from affordhub.utils.images import center_crop_resize_tensor
 
 
 @dataclass

@@ -30,6 +30,7 @@ from lerobot.processor.pipeline import ObservationProcessorStep, ProcessorStepRe
 from affordhub.evaluation.envs import PandaSuite
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 from affordhub.sim.registry import TASK_NAMES, task_info
+from affordhub.utils.images import to_float
 
 
 @dataclass
@@ -41,7 +42,7 @@ class GoalImageToPolicyFormat(ObservationProcessorStep):
         goal = observation.get(OBS_GOAL_IMAGE)
         if goal is not None and goal.ndim == 4 and goal.shape[-1] == 3:
             observation = dict(observation)
-            observation[OBS_GOAL_IMAGE] = goal.permute(0, 3, 1, 2).contiguous().float() / 255.0
+            observation[OBS_GOAL_IMAGE] = to_float(goal)
         return observation
 
     def transform_features(self, features):

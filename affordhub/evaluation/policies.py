@@ -198,12 +198,14 @@ class PretrainedPolicy:
 
     def act(self, obs: dict, task: str) -> np.ndarray:
         """Run `select_action` on the observation mapped to the policy's features; returns a (4,) action."""
+        from affordhub.utils.images import to_float
+
         torch = self._torch
         batch: dict[str, Any] = {}
         for key, source in self.match.sources.items():
             value = torch.from_numpy(np.ascontiguousarray(obs[source]))
             if source in ENV_IMAGE_KEYS:
-                value = value.permute(2, 0, 1).float().div_(255.0)
+                value = to_float(value)
             batch[key] = value.float().unsqueeze(0).to(self.device)
         batch["task"] = [task]
         with torch.inference_mode():

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 from affordhub.evaluation.results import EpisodeResult, TaskSummary
 from affordhub.evaluation.stats import wilson_interval
 from affordhub.sim.registry import TASKS
+from affordhub.utils.files import write_json_atomic, write_text_atomic
 
 
 def task_title(task: str) -> str:
@@ -106,16 +106,9 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
     }
 
 
-def _write_atomic(text: str, path: Path) -> Path:
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    os.replace(partial, path)
-    return path
-
-
 def write_eval_info(info: dict, path: Path) -> Path:
     """Write `eval_info.json` (all or nothing: a temp file renamed into place)."""
-    return _write_atomic(json.dumps(info, indent=2, allow_nan=False) + "\n", path)
+    return write_json_atomic(path, info, indent=2, allow_nan=False, newline=True)
 
 
 def _cell(group: dict | None) -> str:
@@ -178,4 +171,4 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
                 mark = "success" if ep["success"] else "failure"
                 parts.append(f"- {ep['task']} goal {ep['goal_index']} trial {ep['trial']} ({mark}): [{video}]({video})"
                              + (f" · ![]({sheet})" if sheet else ""))
-    return _write_atomic("\n".join(parts) + "\n", path)
+    return write_text_atomic(path, "\n".join(parts) + "\n")

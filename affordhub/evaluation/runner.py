@@ -10,13 +10,9 @@ survive `fork`), each building its envs and loading its policy lazily, once.
 from __future__ import annotations
 
 import itertools
-import multiprocessing
-import signal
-import threading
 import time
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +24,8 @@ from affordhub.evaluation.policies import PolicySpec, parse_policy_spec
 from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
 from affordhub.evaluation.results import EpisodeResult, EvalResult
 from affordhub.evaluation.stats import episode_seed
+from affordhub.utils.files import prepare_output_dir
+from affordhub.utils.pool import spawn_pool, workers_ignore_ctrl_c
 
 
 class EvalError(AffordhubError, ValueError):
@@ -197,23 +195,6 @@ def _run_in_worker(spec: EpisodeSpec) -> EpisodeResult:
     return _WORKER.run(spec)
 
 
-@contextmanager
-def _workers_ignore_ctrl_c():
-    """Ignore SIGINT while worker processes start, so they inherit it (Python keeps an inherited SIG_IGN).
-
-    Ctrl-C then reaches only this process, which stops queueing episodes and keeps the finished ones,
-    instead of every worker dying with its own traceback.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -> Iterator[EpisodeResult]:
     """Yield the result of every planned episode (in completion order) using `workers` processes.
 
@@ -224,10 +205,9 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
         for spec in plan:
             yield runner.run(spec)
         return
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(plan)), mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker, initargs=(runner.policy_spec, runner.suite, runner.video_dir))
+    pool = spawn_pool(min(workers, len(plan)), _init_worker, (runner.policy_spec, runner.suite, runner.video_dir))
     try:
-        with _workers_ignore_ctrl_c():  # workers are spawned during the submits
+        with workers_ignore_ctrl_c():  # workers are spawned during the submits
             futures = {pool.submit(_run_in_worker, spec): spec for spec in plan}
         for future in as_completed(futures):
             spec = futures[future]
@@ -273,8 +253,8 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     if episodes < 1 or workers < 1 or videos < 0:
         raise EvalError(f"--episodes ({episodes}) and --workers ({workers}) must be >= 1 and --videos ({videos}) >= 0")
     out = Path(out)
-    if (out / "eval_info.json").exists() and not overwrite:
-        raise EvalError(f"{out / 'eval_info.json'} exists; pick another --out or pass --overwrite")
+    prepare_output_dir(out, overwrite=overwrite, can_resume=False, occupied=lambda out: (out / "eval_info.json").exists(),
+                       delete_on_overwrite=False, error=EvalError)  # --overwrite replaces the files, keeps the rest
     spec = policy_spec if isinstance(policy_spec, PolicySpec) else parse_policy_spec(policy_spec, device, label)
     policy = spec.build(suite)  # loads weights now: a broken checkpoint fails before any episode
     runner = EpisodeRunner(spec, suite, out / "videos", policy=policy if workers == 1 else None)

@@ -14,7 +14,6 @@ input, which separates what the autoencoder loses (colours, sizes) from what the
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np
 from affordhub.metrics.goal_quality import readback_dict, score_scene, summarize
 from affordhub.metrics.scenes import Scene
 from affordhub.metrics.segmentation import rendered_palette
+from affordhub.utils.files import write_json_atomic, write_text_atomic
 
 COPY_ROW = "copy the input"
 PAIRS_ROW = "held-out pairs"
@@ -50,7 +50,9 @@ def _to_model_input(images: np.ndarray, size: int):
     """uint8 (B, H, W, 3) scene images -> float (B, 3, size, size) in [0, 1] (area-resized when needed)."""
     import torch
 
-    tensor = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div(255)
+    from affordhub.utils.images import to_float
+
+    tensor = to_float(images)
     if tensor.shape[-1] != size:
         tensor = torch.nn.functional.interpolate(tensor, size=(size, size), mode="area")
     return tensor
@@ -60,7 +62,7 @@ def _to_scene_images(images, size: int) -> np.ndarray:
     """float (B, 3, h, w) model outputs -> uint8 (B, size, size, 3) at the scenes' size."""
     import torch
 
-    from affordhub.training.images import to_uint8
+    from affordhub.utils.images import to_uint8
 
     if images.shape[-1] != size:
         images = torch.nn.functional.interpolate(images.float(), size=(size, size), mode="area")
@@ -160,9 +162,7 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
     out.mkdir(parents=True, exist_ok=True)
     json_path, md_path = out / "metrics.json", out / "metrics.md"
     payload = {"meta": meta, "rows": rows, "goals": details}
-    tmp = json_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    tmp.replace(json_path)
+    write_json_atomic(json_path, payload, indent=1)
     text = (f"# Goal quality on {meta['scenes']} held-out simulator scenes\n\n"
             f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
             "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
@@ -172,9 +172,7 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
             f"{100 * rows[PAIRS_ROW]['true_state']['moved']:.0f} % and stacked one in "
             f"{100 * rows[PAIRS_ROW]['true_state']['stacked']:.0f} % of the scenes. "
             f"Sampling: {meta['sampling']}. Wall time {meta['seconds']:.0f} s.\n")
-    tmp = md_path.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(md_path)
+    write_text_atomic(md_path, text)
     return json_path, md_path
 
 
@@ -182,10 +180,10 @@ def save_goal_grid(path: Path, scenes: list[Scene], goals: np.ndarray, scale: in
     """A PNG grid: one row per scene, the input first, then its goals; cells `scale`× nearest-neighbour."""
     import torch
 
-    from affordhub.training.images import save_image_grid
+    from affordhub.utils.images import save_image_grid, to_float
 
     rows = np.stack([np.concatenate([s.image[None], g]) for s, g in zip(scenes, goals)])  # (S, 1 + N, H, W, 3)
-    cells = torch.from_numpy(rows).permute(0, 1, 4, 2, 3).float().div(255)
+    cells = to_float(rows)
     enlarged = torch.nn.functional.interpolate(cells.flatten(0, 1), scale_factor=scale, mode="nearest")
     return save_image_grid(enlarged.unflatten(0, cells.shape[:2]), path)
 

@@ -154,7 +154,7 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
         import torch
 
         from affordhub.study.scenes import read_square_image, to_model_input
-        from affordhub.training.images import image_grid
+        from affordhub.utils.images import image_grid
 
         if (scene is None) == (image is None):
             raise HTTPException(400, "send exactly one of `scene` (a scene id) or `image` (an uploaded file)")

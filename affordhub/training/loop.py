@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from affordhub.errors import AffordhubError
 from affordhub.keys import OBS_IMAGE
+from affordhub.utils.files import prepare_output_dir
 
 LATEST = "latest"
 
@@ -216,8 +217,8 @@ def _prepare_out_dir(out_dir: Path, resume: bool) -> Path | None:
             print(f"{out_dir}: no checkpoint to resume from yet, starting from step 0")
             out_dir.mkdir(parents=True, exist_ok=True)
         return checkpoint
-    if out_dir.exists() and (checkpoint is not None or (out_dir / "policy").exists()):
-        raise TrainingError(f"{out_dir} already holds a run; pass --resume to continue it or choose another --out")
+    prepare_output_dir(out_dir, can_overwrite=False, error=TrainingError,
+                       occupied=lambda out: checkpoint is not None or (out / "policy").exists())
     out_dir.mkdir(parents=True, exist_ok=True)
     return None
 
@@ -368,7 +369,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
 
 def _write_preview(policy, stage: str, batches: list[dict], out_dir: Path, seed: int) -> None:
     """reconstructions.png (vqvae) or samples.png (prior) from up to 4 held-out frames."""
-    from .images import save_image_grid
+    from affordhub.utils.images import save_image_grid
 
     images = batches[0][OBS_IMAGE][:4].to(policy.device)
     if stage == "vqvae":

@@ -24,8 +24,8 @@ from lerobot.processor.converters import TransitionKey
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
 from affordhub.data.relabel import pick_goal_candidates
-from affordhub.data.frames import center_crop_resize_tensor
 from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
+from affordhub.utils.images import center_crop_resize_tensor
 
 from .configuration_affordance import AffordanceConfig
 

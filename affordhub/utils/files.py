@@ -1,0 +1,66 @@
+"""Files written all or nothing, and the one policy for an output folder that already exists.
+
+Atomic writes go to a temporary sibling that `os.replace` moves into place, so a reader (or a resumed run)
+sees the old file or the new one, never half of one.
+
+The output-folder policy of every command that writes a folder (`convert`, `merge`, `simdata`, `train`,
+`eval`, `demo`): a missing or empty folder is used; an existing one is refused unless `--resume` continues what
+is in it or `--overwrite` deletes it first, and `--overwrite` deletes only a folder the command recognises as
+its own output.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal
+
+from affordhub.errors import AffordhubError
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write `text` to `path` atomically (creating its folder); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+def write_json_atomic(path: str | Path, data: Any, *, newline: bool = False, **dumps_kwargs: Any) -> Path:
+    """Write `json.dumps(data, **dumps_kwargs)` (plus a final newline if asked) to `path` atomically."""
+    return write_text_atomic(path, json.dumps(data, **dumps_kwargs) + ("\n" if newline else ""))
+
+
+def prepare_output_dir(out: str | Path, *, error: type[AffordhubError], resume: bool = False, overwrite: bool = False,
+                       can_resume: bool = True, can_overwrite: bool = True,
+                       occupied: Callable[[Path], bool] | None = None, is_ours: Callable[[Path], bool] | None = None,
+                       what: str = "output", delete_on_overwrite: bool = True) -> Literal["new", "resume", "overwrite"]:
+    """Apply the output-folder policy to `out`; returns what to do: "new", "resume" or "overwrite".
+
+    `occupied(out)`: whether `out` holds an earlier output (default: it is a non-empty folder). With
+    `overwrite`, a folder that `is_ours` (default: always) is deleted first (unless `delete_on_overwrite` is
+    False: the command replaces its files itself). Raises `error` (the command's `AffordhubError`) naming the
+    flag to pass.
+    """
+    out = Path(out)
+    if resume and overwrite:
+        raise error("--resume and --overwrite exclude each other")
+    is_occupied = occupied(out) if occupied is not None else out.is_dir() and any(out.iterdir())
+    if not out.exists() or not is_occupied:
+        return "new"
+    if overwrite and can_overwrite:
+        if is_ours is not None and not is_ours(out):
+            raise error(f"{out} is not a {what} folder: refusing to delete it for --overwrite")
+        if delete_on_overwrite:
+            shutil.rmtree(out)
+        return "overwrite"
+    if resume and can_resume:
+        return "resume"
+    flags = [flag for flag, allowed in (("--resume to continue it", can_resume), ("--overwrite to replace it", can_overwrite))
+             if allowed]
+    raise error(f"{out} already exists: pass {' or '.join(flags)}" if flags else f"{out} already exists: choose another folder")

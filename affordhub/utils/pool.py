@@ -1,0 +1,43 @@
+"""The process pool of every parallel stage (dataset writing, evaluation): `spawn`ed workers.
+
+`spawn`, not `fork`: the parent has torch / lerobot threads and possibly a MuJoCo EGL context, which a forked
+child does not inherit safely. `workers_ignore_ctrl_c` lets a stage keep Ctrl-C to the parent process.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from typing import Any
+
+
+def spawn_context() -> multiprocessing.context.SpawnContext:
+    """The multiprocessing context every affordhub worker process (and its queues) is made with."""
+    return multiprocessing.get_context("spawn")
+
+
+def spawn_pool(workers: int, initializer: Callable[..., Any] | None = None, initargs: tuple = ()) -> ProcessPoolExecutor:
+    """A `ProcessPoolExecutor` of up to `workers` spawned processes, each running `initializer(*initargs)` first."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=spawn_context(), initializer=initializer,
+                               initargs=initargs)
+
+
+@contextmanager
+def workers_ignore_ctrl_c() -> Iterator[None]:
+    """Ignore SIGINT while worker processes start (submit the work inside), so they inherit SIG_IGN.
+
+    Ctrl-C then reaches only this process, which can stop queueing work and keep what finished, instead of
+    every worker dying with its own traceback.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
