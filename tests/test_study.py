@@ -17,7 +17,7 @@ from PIL import Image
 from study_helpers import ServerProcess, free_port, make_scene_folder, make_tiny_policy
 
 from affordhub.cli import main as cli_main
-from affordhub.data.frames import center_crop_resize
+from affordhub.utils.images import center_crop_resize
 from affordhub.study.manifest import Study
 from affordhub.study.report import build_report, render_markdown
 from affordhub.study.server import STATIC, create_app, worker_question_order

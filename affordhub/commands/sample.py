@@ -34,7 +34,6 @@ def register(subparsers) -> None:
 
 def _load_image(path: Path, size: int):
     """The scene as the model's input: (1, 3, size, size) in [0, 1], centre-cropped and resized like the builders."""
-    import numpy as np
     from PIL import Image, UnidentifiedImageError
 
     from affordhub.utils.images import center_crop_resize, to_float

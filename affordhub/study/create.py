@@ -31,8 +31,8 @@ from affordhub.study.manifest import (
     StudyError,
 )
 from affordhub.study.models import ModelSpec, load_goal_model
-from affordhub.study.scenes import to_model_input
 from affordhub.study.store import AnswerStore
+from affordhub.utils.images import center_crop_resize, to_float, to_uint8
 
 
 @dataclass
@@ -131,8 +131,6 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
     import torch
     from PIL import Image
 
-    from affordhub.data.frames import center_crop_resize
-
     plan.check()
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -167,13 +165,13 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
                     bar.update(1)
                 if not slots:
                     continue
-                scene = to_model_input(center_crop_resize(pixels, size))
+                scene = to_float(center_crop_resize(pixels, size))[None]
                 generator = torch.Generator(device).manual_seed(plan.seed * 1_000_003 + model_index * 10_007 + scene_index)
                 with torch.no_grad():
                     sampled = model.sample_goals(scene.to(device), num_samples=len(slots),
                                                  temperature=plan.temperature, generator=generator)
                 for slot, goal in zip(slots, sampled[0]):
-                    goals[slot] = (goal.detach().float().clamp(0, 1).permute(1, 2, 0).cpu().numpy() * 255 + 0.5).astype(np.uint8)
+                    goals[slot] = to_uint8(goal)
         if bar:
             bar.close()
         noise = np.random.default_rng(plan.seed)

@@ -15,7 +15,7 @@ def read_square_image(source, size: int) -> np.ndarray:
     dataset builders do; raises ValueError when it is not a readable image."""
     from PIL import Image, UnidentifiedImageError
 
-    from affordhub.data.frames import center_crop_resize
+    from affordhub.utils.images import center_crop_resize
 
     try:
         with Image.open(source) as image:
@@ -24,13 +24,6 @@ def read_square_image(source, size: int) -> np.ndarray:
         reason = error if isinstance(source, (str, Path)) else f"{type(error).__name__}: not an image format PIL reads"
         raise ValueError(f"cannot read the image ({reason})") from None
     return center_crop_resize(rgb, size)
-
-
-def to_model_input(pixels: np.ndarray):
-    """(H, W, 3) uint8 -> a float tensor (1, 3, H, W) in [0, 1], as `sample_goals` takes."""
-    import torch
-
-    return torch.from_numpy(np.array(pixels, dtype=np.float32)).div_(255).permute(2, 0, 1)[None]
 
 
 def folder_scenes(folder: str | Path, size: int) -> list[tuple[str, np.ndarray]]:
@@ -56,6 +49,7 @@ def simulator_scenes(count: int, size: int, seed: int = 0) -> list[tuple[str, np
     """`count` first observations of the simulator's evaluation scenes (every test goal of every task, seeds
     `seed`, `seed + 1`, ... until there are enough) as (name, (size, size, 3) uint8)."""
     from affordhub.demo import evaluation_scenes
+    from affordhub.utils.images import to_uint8
 
     if count < 1:
         raise ValueError(f"--sim-scenes must be >= 1, got {count}")
@@ -63,7 +57,7 @@ def simulator_scenes(count: int, size: int, seed: int = 0) -> list[tuple[str, np
     while len(scenes) < count:
         names, images = evaluation_scenes(scene_seed, image_size=size)
         for name, image in zip(names, images):
-            pixels = (image.permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8)
+            pixels = to_uint8(image)
             scenes.append((f"{name} (seed {scene_seed})", pixels))
         scene_seed += 1
     return scenes[:count]

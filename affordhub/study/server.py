@@ -153,8 +153,8 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
                scene: Annotated[str | None, Form()] = None, image: Annotated[UploadFile | None, File()] = None):
         import torch
 
-        from affordhub.study.scenes import read_square_image, to_model_input
-        from affordhub.utils.images import image_grid
+        from affordhub.study.scenes import read_square_image
+        from affordhub.utils.images import image_grid, to_float
 
         if (scene is None) == (image is None):
             raise HTTPException(400, "send exactly one of `scene` (a scene id) or `image` (an uploaded file)")
@@ -171,11 +171,11 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
         else:
             if scene not in scenes:
                 raise HTTPException(404, f"unknown scene {scene!r}")
-            from affordhub.data.frames import center_crop_resize
+            from affordhub.utils.images import center_crop_resize
 
             pixels = center_crop_resize(scenes[scene][1], size)
         started = time.perf_counter()
-        inputs = to_model_input(pixels)
+        inputs = to_float(pixels)[None]
         device = getattr(goal_model, "device", torch.device("cpu"))
         with torch.no_grad():
             goals = goal_model.sample_goals(inputs.to(device), num_samples=num, temperature=temperature,

@@ -15,8 +15,10 @@ from PIL import Image
 
 def to_float(images: np.ndarray | torch.Tensor) -> torch.Tensor:
     """uint8 channels-last images (..., H, W, 3) -> float32 channels-first (..., 3, H, W) in [0, 1]."""
-    tensor = torch.from_numpy(np.ascontiguousarray(images)) if isinstance(images, np.ndarray) else images
-    return tensor.movedim(-1, -3).contiguous().float().div(255)
+    if isinstance(images, np.ndarray):
+        array = np.ascontiguousarray(images)
+        images = torch.from_numpy(array if array.flags.writeable else array.copy())
+    return images.movedim(-1, -3).contiguous().float().div(255)
 
 
 def to_uint8(image: torch.Tensor) -> np.ndarray:
