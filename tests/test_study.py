@@ -240,6 +240,11 @@ def test_try_the_model_page_samples_seeded_goals(client, scenes_dir):
     assert uploaded.status_code == 200
     assert np.array_equal(grid_cells(uploaded.content, 2)[1], center_crop_resize(pixels(scenes_dir / "scene_2.png"), 32))
 
+    grey16 = io.BytesIO()
+    Image.fromarray(np.full((40, 40), 32768, np.uint16)).save(grey16, format="PNG")  # 16-bit: scaled, not saturated
+    uploaded = sample(model="copy", num=1, files={"image": ("grey16.png", grey16.getvalue(), "image/png")})
+    assert np.all(grid_cells(uploaded.content, 2)[1] == 128)
+
     bad = [
         (sample(model="ours", num=1, files={"image": ("notes.png", b"hello", "image/png")}), 400, "notes.png: cannot read the image"),
         (sample(model="ours", num=1), 400, "exactly one of"),

@@ -7,22 +7,20 @@ from pathlib import Path
 
 import numpy as np
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+MAX_IMAGE_PIXELS = 50_000_000  # checked on the declared size, before decoding (an upload can claim anything)
 
 
-def read_square_image(source, size: int) -> np.ndarray:
-    """Read an image (path or file object) as RGB uint8, centre-cropped and resized to (size, size, 3) like the
-    dataset builders do; raises ValueError when it is not a readable image."""
-    from PIL import Image, UnidentifiedImageError
-
+def read_square_image(data: bytes, size: int) -> np.ndarray:
+    """Decode JPEG / PNG bytes as RGB uint8, centre-cropped and resized to (size, size, 3) like the dataset
+    builders do; raises ValueError("cannot read the image (...)") when it is not a decodable, bounded image."""
     from affordhub.utils.images import center_crop_resize
+    from dataset_builders.image import decode_image_rgb
 
     try:
-        with Image.open(source) as image:
-            rgb = np.asarray(image.convert("RGB"))
-    except (UnidentifiedImageError, OSError, ValueError) as error:
-        reason = error if isinstance(source, (str, Path)) else f"{type(error).__name__}: not an image format PIL reads"
-        raise ValueError(f"cannot read the image ({reason})") from None
+        rgb = decode_image_rgb(data, MAX_IMAGE_PIXELS)  # 16-bit scaled to 8 bits, truncated files refused
+    except ValueError as error:
+        raise ValueError(f"cannot read the image ({error})") from None
     return center_crop_resize(rgb, size)
 
 
@@ -37,8 +35,8 @@ def folder_scenes(folder: str | Path, size: int) -> list[tuple[str, np.ndarray]]
     scenes = []
     for path in sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
         try:
-            scenes.append((path.name, read_square_image(path, size)))
-        except ValueError as error:
+            scenes.append((path.name, read_square_image(path.read_bytes(), size)))
+        except (ValueError, OSError) as error:
             print(f"warning: skipping {path}: {error}", file=sys.stderr)
     if not scenes:
         raise ValueError(f"{folder}: no readable image ({', '.join(IMAGE_SUFFIXES)})")

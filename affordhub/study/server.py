@@ -165,7 +165,7 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
             if len(data) > MAX_UPLOAD_BYTES:
                 raise HTTPException(413, f"{image.filename}: larger than {MAX_UPLOAD_BYTES // 2**20} MiB")
             try:
-                pixels = read_square_image(io.BytesIO(data), size)
+                pixels = read_square_image(data, size)
             except ValueError as error:
                 raise HTTPException(400, f"{image.filename}: {error}") from None
         else:
