@@ -184,6 +184,7 @@ def test_bad_requests_get_clear_4xx(client):
         (answer(client, "w1", qid, surprise=1), 422, "surprise"),
         (client.post("/api/answers", content=b"{not json", headers={"content-type": "application/json"}), 422, "JSON"),
         (client.get("/api/workers/bad%20id/next"), 422, "worker id"),
+        (client.get("/api/workers/trailing%0A/next"), 422, "worker id"),
         (client.get("/media/answers.sqlite"), 404, ""),
         (client.get("/media/study.json"), 404, ""),
     ]

@@ -135,7 +135,7 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
 
     @app.get("/api/app/models")
     def list_models():
-        return [{"name": name, "image_size": _declared_size(models, name, study)} for name in models.specs]
+        return [{"name": name, "image_size": _declared_size(name, study)} for name in models.specs]
 
     @app.get("/api/app/scenes")
     def list_scenes():
@@ -185,7 +185,7 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
                         headers={"X-Sample-Seconds": f"{time.perf_counter() - started:.2f}"})
 
 
-def _declared_size(models: GoalModels, name: str, study: Study | None) -> int | None:
+def _declared_size(name: str, study: Study | None) -> int | None:
     """The image size a study recorded for a model (shown before the model is loaded)."""
     if study:
         for entry in study.manifest["models"]:
@@ -209,7 +209,7 @@ def _add_study_routes(app: FastAPI, study: Study) -> None:
         return store.worker_order(worker_id, lambda: worker_question_order(manifest["seed"], worker_id, list(questions)))
 
     def check_worker(worker_id: str) -> None:
-        if not re.match(WORKER_ID_PATTERN, worker_id):
+        if not re.fullmatch(WORKER_ID_PATTERN, worker_id):
             raise HTTPException(422, f"worker id {worker_id!r}: use 1-64 letters, digits, '_', '.' or '-'")
 
     @app.get("/study", include_in_schema=False)
