@@ -92,6 +92,7 @@ def test_fresh_process_from_folder_and_offline_hf_cache_gives_identical_samples(
     (cache / "models--someone--affordance-tiny" / "refs" / "main").write_text("a" * 40)
     script = textwrap.dedent(f"""
         import sys, torch
+        torch.set_num_threads({torch.get_num_threads()})  # same float reduction order as this process
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from safetensors.torch import save_file
         from test_policy_packaging import seeded_goals
