@@ -14,6 +14,7 @@ input, which separates what the autoencoder loses (colours, sizes) from what the
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
