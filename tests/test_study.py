@@ -17,11 +17,11 @@ from PIL import Image
 from study_helpers import ServerProcess, free_port, make_scene_folder, make_tiny_policy
 
 from affordhub.cli import main as cli_main
-from affordhub.utils.images import center_crop_resize
 from affordhub.study.manifest import Study
 from affordhub.study.report import build_report, render_markdown
 from affordhub.study.server import STATIC, create_app, worker_question_order
 from affordhub.study.store import AnswerStore
+from affordhub.utils.images import center_crop_resize
 
 with warnings.catch_warnings():  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
     warnings.simplefilter("ignore")
@@ -118,7 +118,8 @@ def test_create_errors_are_one_line_and_leave_nothing(policy_dir, scenes_dir, tm
     (out / "keep.txt").write_text("mine")
     assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--scenes", str(scenes_dir), "--questions", "2",
                      "--out", str(out)]) == 2
-    assert "not empty" in capsys.readouterr().err and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert "already exists: choose another folder" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
 
 
 @pytest.fixture
@@ -414,3 +415,20 @@ def test_questions_are_balanced_over_pairs_scenes_and_sides():
     assert Counter(q["expected"] for q in checks) == {"left": 2, "right": 2}
     assert all(q[q["expected"]] != "noise" and "noise" in (q["left"], q["right"]) for q in checks)
     assert plan_questions(plan) == planned  # seeded
+
+
+def test_app_without_a_study(scenes_dir, capsys):
+    from affordhub.study.models import ModelSpec
+    from affordhub.study.scenes import folder_scenes
+
+    scenes = folder_scenes(scenes_dir, 48)
+    assert "broken.png" in capsys.readouterr().err
+    with TestClient(create_app(app_models=[ModelSpec("same", "copy")], app_scenes=scenes)) as client:
+        assert client.get("/", follow_redirects=False).headers["location"] == "/app"
+        assert client.get("/study").status_code == 404 and client.get("/api/study").status_code == 404
+        assert client.get("/api/app/models").json() == [{"name": "same", "image_size": None}]
+        response = client.post("/api/app/sample", data={"model": "same", "scene": "s002", "num": "2"})
+        cells = grid_cells(response.content, 3, size=64)  # `copy` takes any size: the page's default 64
+        assert all(np.array_equal(c, center_crop_resize(scenes[2][1], 64)) for c in cells)
+    assert cli_main(["app", "--models", "x=copy", "--scenes", str(scenes_dir / "nowhere")]) == 2
+    assert "nowhere: no such scene folder" in capsys.readouterr().err

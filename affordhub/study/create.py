@@ -32,6 +32,7 @@ from affordhub.study.manifest import (
 )
 from affordhub.study.models import ModelSpec, load_goal_model
 from affordhub.study.store import AnswerStore
+from affordhub.utils.files import prepare_output_dir
 from affordhub.utils.images import center_crop_resize, to_float, to_uint8
 
 
@@ -133,8 +134,9 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
 
     plan.check()
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise StudyError(f"{out}: already exists and is not empty (choose a new --out)")
+    if out.exists() and not out.is_dir():
+        raise StudyError(f"{out}: exists and is not a folder")
+    prepare_output_dir(out, error=StudyError, can_resume=False, can_overwrite=False)  # a study's answers are precious
     planned = plan_questions(plan)
     if models is None:
         models = load_models(plan.models)

@@ -10,9 +10,7 @@ noise) are left out of the main table and reported separately.
 from __future__ import annotations
 
 import itertools
-import json
 import math
-import os
 import sqlite3
 from collections import defaultdict
 from pathlib import Path
@@ -20,6 +18,7 @@ from pathlib import Path
 from affordhub.evaluation.stats import wilson_interval
 from affordhub.study.manifest import Study, StudyError
 from affordhub.study.store import AnswerStore
+from affordhub.utils.files import write_json_atomic, write_text_atomic
 
 
 def _t_quantile_975(dof: int) -> float:
@@ -169,12 +168,6 @@ def write_report(study: Study, out: str | Path | None = None, min_attention: flo
     """Write `report.md` and `report.json` into `out` (default: the study folder), each atomically."""
     report = build_report(study, min_attention)
     folder = Path(out) if out else study.root
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, text in (("report.md", render_markdown(report)), ("report.json", json.dumps(report, indent=2) + "\n")):
-        path = folder / name
-        partial = path.with_name(path.name + ".partial")
-        partial.write_text(text)
-        os.replace(partial, path)
-        paths.append(path)
-    return paths[0], paths[1], report
+    markdown = write_text_atomic(folder / "report.md", render_markdown(report))
+    json_path = write_json_atomic(folder / "report.json", report, indent=2, newline=True)
+    return markdown, json_path, report
