@@ -138,7 +138,7 @@ class FakeSuite:
     def task_names(self) -> tuple[str, ...]:
         return tuple(TEST_GOALS)
 
-    def make_env(self, task, goal_index, image_size):
+    def make_env(self, task, goal_index, image_size, action_mode="delta"):
         env = FakeGoalEnv(task, goal_index, image_size, self.unstable_seeds, self.crash_seeds, self.interrupt_seeds)
         return TimeLimit(env, max_episode_steps=MAX_STEPS)
 

@@ -165,7 +165,7 @@ def test_random_goal_variant_runs_episodes_randomized_goals(tmp_path):
 
 
 class _BrokenSuite(FakeSuite):
-    def make_env(self, task, goal_index, image_size):
+    def make_env(self, task, goal_index, image_size, action_mode="delta"):
         raise RuntimeError("no OpenGL platform could be loaded\nsecond line")
 
 

@@ -49,6 +49,7 @@ def test_position_targets_are_reached_over_the_whole_box():
             z_axis = sim.data.site_xmat[sim.ee_site].reshape(3, 3)[:, 2]
             assert z_axis[2] < -0.999  # gripper still pointing down
         assert sim.instability() == ""
+        assert np.isnan(sim.object_visibility()[0])  # out of the camera's view, not occluded
     finally:
         sim.close()
 
@@ -123,7 +124,7 @@ def test_retreat_leaves_objects_in_place_and_unoccluded(task, action_mode):
         assert np.linalg.norm(after - expected, axis=1).max() < 0.005
         # ... and near where they were (a held object is put down straight below first, so compare xy)
         assert np.linalg.norm((after - before)[:, :2], axis=1).max() < 0.01
-        assert sim.object_visibility().min() == 1.0
+        assert sim.object_visibility().min() == 1.0  # every object in view, none of it hidden by the arm
         assert env.unwrapped.task.is_success(sim, env.unwrapped.episode)
     finally:
         env.close()

@@ -23,12 +23,16 @@ def test_episode_is_deterministic_and_well_formed():
     np.testing.assert_array_equal(first.action, second.action)
     assert first.metadata == second.metadata
     T = len(first.frames)
-    assert 10 <= T <= 60
+    assert 10 <= T <= 100
     assert first.frames.shape == (T, 64, 64, 3) and first.frames.dtype == np.uint8
     assert first.state.shape == (T, 4) and first.action.shape == (T, 4)
     assert np.all(np.abs(first.action) <= 1.0)
     assert first.metadata["behaviour"] in ("push", "pick_place", "stack")
     assert first.metadata["seed"] == 3 and first.metadata["episode_index"] == 5
+    retreat_from = first.metadata["retreat_from_frame"]
+    assert 5 <= retreat_from <= T - 4  # the retreat frames follow the expert's and are marked
+    np.testing.assert_allclose(first.state[-1, :3], [0.36, 0.0, 0.20], atol=0.003)  # the arm out of view
+    assert set(first.metadata["interaction"]) >= {"moved", "lifted", "stacked", "final_displacement"}
     other = simulate_episode(3, 6)
     assert other.metadata["objects"] != first.metadata["objects"] or not np.array_equal(other.frames[0], first.frames[0])
 
@@ -39,6 +43,9 @@ def test_scripted_interactions_mostly_succeed_and_move_objects():
     assert {e.metadata["behaviour"] for e in episodes} == {"push", "pick_place", "stack"}
     for episode in episodes:
         assert np.abs(episode.frames[-1].astype(int) - episode.frames[0].astype(int)).sum() > 500
+        if episode.metadata["success"]:
+            assert episode.metadata["interaction"]["moved"]
+            assert episode.metadata["interaction"]["stacked"] == (episode.metadata["behaviour"] == "stack")
 
 
 def test_object_pool_selection_and_eval_exclusion():
@@ -101,7 +108,8 @@ def test_cli_writes_and_resumes(tmp_path, capsys):
 
     out = tmp_path / "sim"
     assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png"]) == 0
-    assert "2 episodes" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "2 episodes" in printed and "interaction over 2 episodes (true simulator state): moved" in printed
     assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png",
                  "--resume"]) == 0
     assert main(["simdata", str(out), "--episodes", "2", "--no-progress"]) == 2  # OUT exists, no --resume

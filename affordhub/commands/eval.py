@@ -33,6 +33,9 @@ def register(subparsers) -> None:
     parser.add_argument("--device", default="cpu", help="torch device for a learned policy (default: cpu)")
     parser.add_argument("--random-goals", action="store_true",
                         help="evaluate --episodes randomized goals per task instead of the fixed test goals")
+    parser.add_argument("--action-mode", choices=("delta", "position"),
+                        help="the env's action mode (default: the one the policy folder records, 'delta' for "
+                             "scripted / random and for folders that record none); a mismatch is an error")
     parser.add_argument("--label", help="row name in results.md (default: derived from --policy)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing DIR/eval_info.json")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -52,12 +55,16 @@ def register(subparsers) -> None:
 
 def _print_summary(result) -> None:
     from affordhub.evaluation.report import task_title
+    from affordhub.sim.interaction import format_interaction, summarize_interactions
 
     print(f"\n{result.policy}: {len(result.episodes)} episodes in {result.eval_s:.1f} s")
     for task, summary in [*result.per_task.items(), ("Overall", result.overall)]:
         low, high = summary.ci95
+        stats = summarize_interactions([ep.interaction for ep in result.episodes
+                                        if ep.interaction and task in (ep.task, "Overall")])
         print(f"  {task_title(task):<15} {summary.pc_success:5.1f}%  95% CI [{low:5.1f}, {high:5.1f}]"
-              f"  ({summary.n_successes}/{summary.n_episodes})")
+              f"  ({summary.n_successes}/{summary.n_episodes})"
+              + (f"  interaction: {format_interaction(stats)}" if stats["episodes"] else ""))
     for ep in result.problem_episodes:
         why = f"unstable ({ep.unstable_reason})" if ep.unstable else f"error ({ep.error})"
         print(f"  ! {ep.task} goal {ep.goal_index} trial {ep.trial} seed {ep.seed}: {why} -> counted as failure")
@@ -73,7 +80,7 @@ def run_eval(args: argparse.Namespace) -> int:
         result = evaluate(args.policy, args.tasks.split(","), episodes=args.episodes, seed=args.seed,
                           workers=args.workers, out=args.out, videos=args.videos, progress=not args.no_progress,
                           device=args.device, random_goals=args.random_goals, label=args.label,
-                          overwrite=args.overwrite)
+                          overwrite=args.overwrite, action_mode=args.action_mode)
     except KeyboardInterrupt:
         print("affordhub eval: interrupted before any episode finished; nothing written", file=sys.stderr)
         return 130

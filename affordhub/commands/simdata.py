@@ -44,4 +44,9 @@ def run_simdata(args: argparse.Namespace) -> int:
         return 1
     if not report.resumed:
         print(f"{report.episodes_written / max(elapsed, 1e-9):.2f} episodes/s with {args.workers} worker(s)")
+    from affordhub.sim.interaction import format_interaction
+    from affordhub.sim.simdata import dataset_interactions
+
+    stats = dataset_interactions(args.out)
+    print(f"interaction over {stats['episodes']} episodes (true simulator state): {format_interaction(stats)}")
     return 0

@@ -19,8 +19,9 @@ class EnvSuite(Protocol):
     def task_names(self) -> tuple[str, ...]:
         """Names of the tasks this suite can build (e.g. `("push", "pick_place", "stack")`)."""
 
-    def make_env(self, task: str, goal_index: int | None, image_size: int) -> Any:
-        """A gymnasium env for `task` at test goal `goal_index` (None: randomized goal), `render_mode="rgb_array"`.
+    def make_env(self, task: str, goal_index: int | None, image_size: int, action_mode: str = "delta") -> Any:
+        """A gymnasium env for `task` at test goal `goal_index` (None: randomized goal), `render_mode="rgb_array"`,
+        taking actions in `action_mode` (the Panda envs: "delta" or "position").
 
         The env ends every episode by itself: terminated, or truncated by a `TimeLimit`.
         """
@@ -36,12 +37,13 @@ class PandaSuite:
     def task_names(self) -> tuple[str, ...]:
         return TASK_NAMES
 
-    def make_env(self, task: str, goal_index: int | None, image_size: int):
+    def make_env(self, task: str, goal_index: int | None, image_size: int, action_mode: str = "delta"):
         import gymnasium as gym
 
         import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
 
-        return gym.make(task_info(task).env_id, goal_index=goal_index, image_size=image_size, render_mode="rgb_array")
+        return gym.make(task_info(task).env_id, goal_index=goal_index, image_size=image_size, render_mode="rgb_array",
+                        action_mode=action_mode)
 
     def make_expert(self, env):
         from affordhub.sim.experts import make_expert

@@ -57,9 +57,27 @@ class TaskDescription(gym.Wrapper):
         self.task_description = description
 
 
-def make_task_env(task: str, goal_index: int | None, image_size: int) -> gym.Env:
+def make_task_env(task: str, goal_index: int | None, image_size: int, action_mode: str = "delta") -> gym.Env:
     """One Panda env with a `task_description` (module level so async vector-env workers can unpickle it)."""
-    return TaskDescription(PandaSuite().make_env(task, goal_index, image_size), task_info(task).description)
+    env = PandaSuite().make_env(task, goal_index, image_size, action_mode=action_mode)
+    return TaskDescription(env, task_info(task).description)
+
+
+def policy_action_mode(policy_path: str | None) -> str | None:
+    """The action mode recorded in the `config.json` of a local policy folder (`delta` if it records none);
+    None without a local folder (e.g. a Hub repo id: then `--env.action_mode` decides, default delta)."""
+    import json
+    from pathlib import Path
+
+    from affordhub.evaluation.policies import DEFAULT_ACTION_MODE
+
+    config = Path(policy_path).expanduser() / "config.json" if policy_path else None
+    if config is None or not config.is_file():
+        return None
+    try:
+        return json.loads(config.read_text()).get("action_mode") or DEFAULT_ACTION_MODE
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{config}: cannot be read ({type(err).__name__}: {err})") from None
 
 
 @EnvConfig.register_subclass("affordhub")
@@ -71,11 +89,25 @@ class AffordhubEnvConfig(EnvConfig):
     fps: int = 10
     image_size: int = 64
     random_goals: bool = False  # one randomized-goal env per task instead of one env per test goal
+    # "delta" | "position"; None: the mode recorded by --policy.path's config.json (delta if none). A mode given
+    # here that differs from the policy's is an error.
+    action_mode: str | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=lambda: {
         ACTION: ACTION, "pixels": OBS_IMAGE, "agent_pos": OBS_STATE, "goal_image": OBS_GOAL_IMAGE})
 
     def __post_init__(self):
+        from lerobot.configs.parser import get_path_arg
+
+        from affordhub.evaluation.policies import DEFAULT_ACTION_MODE, check_action_mode
+
+        recorded = policy_action_mode(get_path_arg("policy"))
+        if recorded is not None:
+            self.action_mode = check_action_mode(recorded, self.action_mode, "--policy.path")
+        else:
+            self.action_mode = check_action_mode(self.action_mode or DEFAULT_ACTION_MODE, None, "--env.action_mode")
+        if self.action_mode == "position":
+            self.fps = 2  # one 0.5 s position step per frame
         image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
         self.features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)), "pixels": image,
                          "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)), "goal_image": image}
@@ -100,7 +132,7 @@ class AffordhubEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {"goal_index": None if self.random_goals else 0, "image_size": self.image_size,
-                "render_mode": "rgb_array"}
+                "render_mode": "rgb_array", "action_mode": self.action_mode}
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """`{task: {goal_index: VectorEnv of n_envs}}` over the requested tasks and their test goals."""
@@ -113,11 +145,12 @@ class AffordhubEnvConfig(EnvConfig):
             if self.random_goals:
                 goals: list[int | None] = [None]
             else:
-                probe = make_task_env(task, 0, self.image_size)
+                probe = make_task_env(task, 0, self.image_size, self.action_mode)
                 goals = list(range(int(probe.unwrapped.task.num_test_goals)))
                 probe.close()
             suites[task] = {
-                -1 if goal is None else goal: env_cls([partial(make_task_env, task, goal, self.image_size)] * n_envs,
+                -1 if goal is None else goal: env_cls([partial(make_task_env, task, goal, self.image_size,
+                                                               self.action_mode)] * n_envs,
                                                       autoreset_mode=AutoresetMode.SAME_STEP, **extra)
                 for goal in goals
             }

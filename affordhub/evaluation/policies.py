@@ -28,6 +28,7 @@ ACTION_DIM = 4
 ENV_IMAGE_KEYS = ("pixels", "goal_image")
 ENV_STATE_KEY = "agent_pos"
 PREPROCESSOR_FILE = "policy_preprocessor.json"
+DEFAULT_ACTION_MODE = "delta"  # what a policy folder without a recorded `action_mode` was trained in
 
 
 class PolicyLoadError(AffordhubError, ValueError):
@@ -55,6 +56,27 @@ class ScriptedPolicy:
     def act(self, obs: dict, task: str) -> np.ndarray:
         """The expert's next action; it reads the simulator state, not `obs`."""
         return np.asarray(self._expert.act(), dtype=np.float32)
+
+
+def recorded_action_mode(config) -> str:
+    """The env action mode a policy config records (`action_mode`); `DEFAULT_ACTION_MODE` when it has none."""
+    return getattr(config, "action_mode", None) or DEFAULT_ACTION_MODE
+
+
+def check_action_mode(recorded: str, requested: str | None, where: str) -> str:
+    """The action mode to evaluate in: `requested` if given (it must equal `recorded`), else `recorded`.
+
+    Raises `PolicyLoadError` on a mismatch: a policy is never silently run in another action space.
+    """
+    from affordhub.sim import ACTION_MODES
+
+    for mode in (recorded, requested):
+        if mode is not None and mode not in ACTION_MODES:
+            raise PolicyLoadError(f"{where}: unknown action mode {mode!r}; choose one of {', '.join(ACTION_MODES)}")
+    if requested is not None and requested != recorded:
+        raise PolicyLoadError(f"{where}: the policy was trained with action_mode={recorded!r}; refusing to evaluate "
+                              f"it with action_mode={requested!r} (actions are not converted between modes)")
+    return recorded
 
 
 class RandomPolicy:
@@ -231,6 +253,7 @@ class PolicySpec:
     image_size: int = DEFAULT_IMAGE_SIZE
     label: str = field(default="")
     config_module: str = ""  # module defining the policy's config class, imported again in each worker
+    action_mode: str = DEFAULT_ACTION_MODE  # the env action mode to evaluate in (the policy's own)
 
     def build(self, suite: EnvSuite):
         """The policy adapter (`reset(env, seed)`, `act(obs, task)`)."""
@@ -252,17 +275,22 @@ def _label_for(source: str, directory: Path) -> str:
     return parts[-1]
 
 
-def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None) -> PolicySpec:
+def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None,
+                      action_mode: str | None = None) -> PolicySpec:
     """Turn `--policy` into a `PolicySpec`, checking the checkpoint's config against the env (no weights loaded).
 
-    Raises `PolicyLoadError` with a one-line reason for a missing path, an unknown Hub repo, an unreadable
-    config, or features that do not fit the env. Weights are checked when the policy is built.
+    `action_mode`: None evaluates a checkpoint in the mode its config records (`recorded_action_mode`) and the
+    built-in policies in "delta"; a given mode must match the checkpoint's. Raises `PolicyLoadError` with a
+    one-line reason for a missing path, an unknown Hub repo, an unreadable config, features that do not fit the
+    env, or an action-mode mismatch. Weights are checked when the policy is built.
     """
     if policy in BUILTIN_POLICIES:
-        return PolicySpec(kind=policy, label=label or policy)
+        mode = check_action_mode(action_mode or DEFAULT_ACTION_MODE, action_mode, f"--policy {policy}")
+        return PolicySpec(kind=policy, label=label or policy, action_mode=mode)
     directory = resolve_pretrained_dir(policy)
     config = load_policy_config(directory)
     match = match_policy_features(config.input_features, config.output_features, str(directory))
+    mode = check_action_mode(recorded_action_mode(config), action_mode, str(directory / "config.json"))
     return PolicySpec(kind="pretrained", source=policy, directory=str(directory), device=device,
                       image_size=match.image_size, label=label or _label_for(policy, directory),
-                      config_module=type(config).__module__)
+                      config_module=type(config).__module__, action_mode=mode)

@@ -6,10 +6,12 @@
   (the `per_group` keys below);
 - `per_group`: per task, `avg_sum_reward`, `avg_max_reward`, `pc_success`, `n_episodes`, `video_paths`,
   plus ours: `n_successes`, `ci95_low`/`ci95_high` (percent, Wilson score), `n_unstable`, `n_errors`,
-  `avg_steps`;
+  `avg_steps`, `interaction` (`affordhub.sim.interaction.summarize_interactions` over its episodes: shares
+  of episodes that moved / lifted / stacked an object, final displacement);
 - `overall`: the same over every episode, plus `eval_s`, `eval_ep_s`;
 - `per_episode`: lerobot's single-env records (`episode_ix`, `sum_reward`, `max_reward`, `success`, `seed`)
-  plus `task`, `goal_index`, `trial`, `steps`, `ever_success`, `unstable`, `unstable_reason`, `error`.
+  plus `task`, `goal_index`, `trial`, `steps`, `ever_success`, `unstable`, `unstable_reason`, `error`,
+  `interaction` (that episode's `InteractionStats.as_dict()`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from affordhub.evaluation.results import EpisodeResult, TaskSummary
 from affordhub.evaluation.stats import wilson_interval
+from affordhub.sim.interaction import format_interaction, summarize_interactions
 from affordhub.sim.registry import TASKS
 from affordhub.utils.files import write_json_atomic, write_text_atomic
 
@@ -59,6 +62,7 @@ def _group_metrics(summary: TaskSummary, episodes: list[EpisodeResult]) -> dict:
         "n_errors": summary.n_errors,
         "avg_steps": sum(ep.steps for ep in episodes) / n,
         "video_paths": [ep.video_path for ep in episodes if ep.video_path],
+        "interaction": summarize_interactions([ep.interaction for ep in episodes if ep.interaction]),
     }
 
 
@@ -95,7 +99,8 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
         "policy_source": policy_spec.source or policy_spec.kind,
         "config": {"tasks": tasks, "episodes_per_goal": episodes, "test_goals": goals_per_task,
                    "random_goals": random_goals, "seed": seed, "workers": workers,
-                   "image_size": policy_spec.image_size, "success": "task predicate at the last step",
+                   "image_size": policy_spec.image_size, "action_mode": policy_spec.action_mode,
+                   "success": "task predicate at the last step",
                    "interval": "95% Wilson score"},
         "interrupted": len(results) < n_planned,
         "n_planned_episodes": n_planned,
@@ -156,6 +161,11 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
                     f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "
                     f"{sum(t['metrics']['successes'])}/{len(t['metrics']['successes'])}" for t in info["per_task"]]
         parts.append(f"{info['policy']}, per goal: " + ", ".join(per_goal))
+        interactions = [f"{task_title(t)} {format_interaction(g['interaction'])}"
+                        for t, g in info["per_group"].items() if g.get("interaction", {}).get("episodes")]
+        if interactions:
+            parts.append(f"\n{info['policy']}, interaction ({info['config'].get('action_mode', 'delta')} actions; "
+                         "true simulator state): " + "; ".join(interactions))
         problems = [ep for ep in info["per_episode"] if ep["unstable"] or ep["error"]]
         if problems:
             parts.append(f"\n**{info['policy']}: {len(problems)} episode(s) without an honest score**\n")

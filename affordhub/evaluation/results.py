@@ -29,6 +29,7 @@ class EpisodeResult:
     error: str = ""  # an exception in the policy or env; the episode counts as a failure
     video_path: str = ""
     contact_sheet_path: str = ""
+    interaction: dict = field(default_factory=dict)  # `affordhub.sim.interaction` stats from the final step's info
 
     @property
     def failed_to_run(self) -> bool:

@@ -20,7 +20,7 @@ import numpy as np
 
 from affordhub.errors import AffordhubError
 from affordhub.evaluation.envs import EnvSuite, PandaSuite
-from affordhub.evaluation.policies import PolicySpec, parse_policy_spec
+from affordhub.evaluation.policies import PolicySpec, check_action_mode, parse_policy_spec
 from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
 from affordhub.evaluation.results import EpisodeResult, EvalResult
 from affordhub.evaluation.stats import episode_seed
@@ -82,7 +82,8 @@ class EpisodeRunner:
         """The cached env of (task, goal), built on first use."""
         key = (task, goal_index)
         if key not in self._envs:
-            self._envs[key] = self.suite.make_env(task, goal_index, self.policy_spec.image_size)
+            self._envs[key] = self.suite.make_env(task, goal_index, self.policy_spec.image_size,
+                                                  action_mode=self.policy_spec.action_mode)
         return self._envs[key]
 
     def _drop_env(self, key: tuple[str, int | None]) -> None:
@@ -141,6 +142,7 @@ class EpisodeRunner:
             raise
         result.success = success and not result.unstable
         result.ever_success = ever_success and not result.unstable
+        result.interaction = dict(info.get("interaction", {}))
         result.sum_reward = float(np.sum(rewards)) if rewards else 0.0
         result.max_reward = float(np.max(rewards)) if rewards else 0.0
         if recorder:
@@ -239,12 +241,15 @@ def validate_tasks(tasks: Iterable[str], suite: EnvSuite) -> list[str]:
 
 def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, seed: int, workers: int, out: Path,
              videos: int = 2, progress: bool = True, *, device: str = "cpu", random_goals: bool = False,
-             label: str | None = None, overwrite: bool = False, suite: EnvSuite | None = None) -> EvalResult:
+             label: str | None = None, overwrite: bool = False, suite: EnvSuite | None = None,
+             action_mode: str | None = None) -> EvalResult:
     """Evaluate a policy on the test goals of `tasks` and write `out/eval_info.json`, `out/results.md`, videos.
 
     `policy_spec`: "scripted", "random", a local `save_pretrained` directory or a Hub repo id (or a parsed
     `PolicySpec`). `episodes` trials per test goal (the paper: 2 goals x 10); `random_goals` instead runs
     `episodes` randomized goals per task. `videos` episodes per task get an mp4 and a PNG contact sheet.
+    `action_mode`: the env's action mode; None takes the policy's own (`parse_policy_spec`), a different one
+    is refused.
     Raises `EvalError` / `PolicyLoadError` before running anything for bad requests. On Ctrl-C the episodes
     that finished are still written (marked interrupted) and returned; `KeyboardInterrupt` if none had.
     """
@@ -255,7 +260,11 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     out = Path(out)
     prepare_output_dir(out, overwrite=overwrite, can_resume=False, occupied=lambda out: (out / "eval_info.json").exists(),
                        delete_on_overwrite=False, error=EvalError)  # --overwrite replaces the files, keeps the rest
-    spec = policy_spec if isinstance(policy_spec, PolicySpec) else parse_policy_spec(policy_spec, device, label)
+    if isinstance(policy_spec, PolicySpec):
+        spec = policy_spec
+        check_action_mode(spec.action_mode, action_mode, f"--policy {spec.source or spec.kind}")
+    else:
+        spec = parse_policy_spec(policy_spec, device, label, action_mode)
     policy = spec.build(suite)  # loads weights now: a broken checkpoint fails before any episode
     runner = EpisodeRunner(spec, suite, out / "videos", policy=policy if workers == 1 else None)
     del policy  # with workers, each loads its own copy

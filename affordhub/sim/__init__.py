@@ -6,9 +6,10 @@ Importing this package is cheap (no MuJoCo). The tasks are listed in `affordhub.
 
 from affordhub.sim.registry import EXPLORE, TASK_NAMES, TASKS
 
-__all__ = ["ENV_IDS", "EXPLORE", "TASKS", "TASK_NAMES", "env_id"]
+__all__ = ["ACTION_MODES", "ENV_IDS", "EXPLORE", "TASKS", "TASK_NAMES", "env_id"]
 
 ENV_IDS = {name: info.env_id for name, info in (*TASKS.items(), (EXPLORE.name, EXPLORE))}
+ACTION_MODES = ("delta", "position")  # the Panda envs' action modes (docs/sim.md); "delta" is the default
 
 
 def env_id(task: str) -> str:

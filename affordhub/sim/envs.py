@@ -26,10 +26,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from affordhub.sim import ACTION_MODES
 from affordhub.sim.interaction import interaction_stats
 from affordhub.sim.registry import EXPLORE, make_task, task_info
 from affordhub.sim.scene import (
-    ACTION_MODES,
     CONTROL_HZ,
     PHYSICS_TIMESTEP,
     POSITION_SUBSTEPS,

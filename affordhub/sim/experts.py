@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from affordhub.sim import ACTION_MODES
 from affordhub.sim.scene import (
-    ACTION_MODES,
     MAX_EE_STEP,
     POSITION_BOX_HIGH,
     WORKSPACE_HIGH,

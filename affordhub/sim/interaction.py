@@ -125,6 +125,12 @@ def interaction_stats(
     )
 
 
+def format_interaction(summary: dict) -> str:
+    """`moved 85%, lifted 10%, stacked 0%, final displacement 6.1 cm` from `summarize_interactions` output."""
+    return (f"moved {100 * summary['moved']:.0f}%, lifted {100 * summary['lifted']:.0f}%, stacked "
+            f"{100 * summary['stacked']:.0f}%, final displacement {100 * summary['mean_final_displacement']:.1f} cm")
+
+
 def summarize_interactions(episodes: Iterable[InteractionStats | dict]) -> dict:
     """Shares over episodes: `moved`, `lifted`, `stacked` (fractions in [0, 1]), the mean and median final
     displacement (max over objects, m) and `episodes`. Accepts `InteractionStats` or their `as_dict()`."""

@@ -42,7 +42,6 @@ START_EE_POSITION = np.array([0.36, 0.0, 0.20])  # retreated, so the overhead ca
 # "position" action mode: a[:3] in [-1, 1] maps linearly onto this box (the object area + 5 cm, table contact
 # height to a low ceiling), and each step drives the end effector there along a straight line in
 # POSITION_MOVE_SUBSTEPS substeps (minimum-jerk timing), then holds it for the rest of POSITION_SUBSTEPS.
-ACTION_MODES = ("delta", "position")
 POSITION_BOX_LOW = np.array([0.37, -0.20, 0.012])
 POSITION_BOX_HIGH = np.array([0.70, 0.20, 0.18])
 POSITION_SUBSTEPS = 250  # 0.5 s per position-mode step (2 Hz)
@@ -60,6 +59,9 @@ TABLE_HALF_SIZE = np.array([0.55, 0.6, 0.02])
 TABLE_CENTER = np.array([0.35, 0.0, -0.02])
 MAX_OBJECT_SPEED = 5.0  # m/s; faster means the contact solver blew up
 OBJECT_MASS = 0.05
+# Rolling friction (m) of the objects; only cylinders use it (condim 6): knocked over, one would otherwise roll
+# off the table. Boxes keep condim 4 (sliding + torsional friction).
+CYLINDER_ROLLING_FRICTION = 0.002
 
 COLORS: dict[str, tuple[float, float, float, float]] = {
     "red": (0.92, 0.12, 0.10, 1.0),
@@ -210,7 +212,8 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
         geom_type = mujoco.mjtGeom.mjGEOM_CYLINDER if obj.shape == "cylinder" else mujoco.mjtGeom.mjGEOM_BOX
         body.add_geom(
             name=f"object{index}_geom", type=geom_type, size=object_geom_size(obj), mass=OBJECT_MASS, rgba=COLORS[obj.color],
-            condim=4, friction=(1, 0.005, 0.0001), solref=(0.01, 1), solimp=(0.95, 0.99, 0.001, 0.5, 2),
+            condim=6 if obj.shape == "cylinder" else 4, friction=(1, 0.005, CYLINDER_ROLLING_FRICTION),
+            solref=(0.01, 1), solimp=(0.95, 0.99, 0.001, 0.5, 2),
         )
         world.add_site(name=f"goal{index}", pos=(0, 0, -1), size=(s, 0, 0), group=4,
                        type=mujoco.mjtGeom.mjGEOM_SPHERE, rgba=(*COLORS[obj.color][:3], 0.35))
@@ -578,8 +581,9 @@ class TableTopSim:
     def object_visibility(self, camera: str = "overhead", size: int = 64) -> np.ndarray:
         """(n,) share of each object's pixels that `camera` sees with the arm, of those it sees without the arm.
 
-        Segmentation renders at `size` x `size`, with and without the Panda's geoms (group 2); 1.0 = unoccluded.
-        An object that is out of view even without the arm counts as 0.
+        Segmentation renders at `size` x `size`, with and without the Panda's geoms (group 2): 1.0 = the arm hides
+        nothing of it. NaN for an object out of the camera's view even without the arm (off the table, or pushed
+        out of the picture): the arm does not occlude it, it is simply not there.
         """
         renderer = self._renderers.get((size, size))
         if renderer is None:
@@ -597,7 +601,7 @@ class TableTopSim:
         finally:
             renderer.disable_segmentation_rendering()
         with_arm, without_arm = counts
-        return np.divide(with_arm, without_arm, out=np.zeros_like(with_arm), where=without_arm > 0)
+        return np.divide(with_arm, without_arm, out=np.full_like(with_arm, np.nan), where=without_arm > 0)
 
     def close(self) -> None:
         """Release the OpenGL contexts."""

@@ -7,10 +7,14 @@ always the same, whatever the number of workers or a resume. An episode:
   first goes on the second);
 - a behaviour, one of the registered tasks (`affordhub.sim.registry`): its `Task.scripted_interaction` (push
   to a random spot 8-20 cm away, pick up and put down elsewhere, or stack) run by the scripted expert until
-  `Task.interaction_done`, then a few frames of retreat so the last frame shows the result; at most
-  `MAX_STEPS` steps;
+  `Task.interaction_done` (at most `MAX_STEPS` steps), then the arm's retreat (`TableTopSim.retreat`, as the
+  envs' `retreat=True`), so the last frame shows the result with the arm out of view;
 - frames from the same overhead camera as the evaluation envs, at 10 Hz, with the state (ee xyz, gripper
-  opening) and the executed action per frame.
+  opening) and the executed action per frame. The retreat frames, from `metadata["retreat_from_frame"]` on,
+  are not expert actions: their action is the displacement the retreat made (as a delta action, gripper open),
+  the last frame's is "hold still";
+- per-episode provenance: the objects, their true start and end poses, and the interaction statistics
+  (`metadata["interaction"]`, `affordhub.sim.interaction`).
 
 `exclude_eval_objects` removes the (shape, colour) pairs of the evaluation scenes (red and blue cubes), so a
 model trained on the data can be tested on scenes with unseen objects.
@@ -18,21 +22,21 @@ model trained on the data can be tested on scenes with unseen objects.
 
 from __future__ import annotations
 
+import json
 from collections import OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from affordhub.errors import AffordhubError
-from affordhub.sim.experts import move_toward
+from affordhub.sim.interaction import interaction_stats, summarize_interactions
 from affordhub.sim.registry import TASK_NAMES, make_task
-from affordhub.sim.scene import COLORS, SHAPES, START_EE_POSITION, ObjectSpec, TableTopSim
+from affordhub.sim.scene import COLORS, MAX_EE_STEP, SHAPES, ObjectSpec, TableTopSim
 from affordhub.sim.tasks import on_table, sample_free_positions
 
 BEHAVIOURS = TASK_NAMES  # each episode shows one registered task's scripted interaction
-MAX_STEPS = 72
-RETREAT_MAX_STEPS = 12
-RETREAT_DONE_DISTANCE = 0.03
+MAX_STEPS = 72  # expert steps; the retreat adds its own frames (typically 10-17)
 
 
 def eval_object_pairs() -> set[tuple[str, str]]:
@@ -116,36 +120,47 @@ def simulate_episode(
     start_poses = _object_poses(sim)
     scripted_task = make_task(behaviour)
     interaction = scripted_task.scripted_interaction(rng, sim, positions, target_index, other_index)
-    retreat_gripper = interaction.retreat_gripper
-    frames, states, actions = [], [], []
-    succeeded_at = None
-    for step in range(MAX_STEPS):
+    frames, states, actions, track = [], [], [], []
+
+    def record() -> None:
         frames.append(sim.render("overhead", image_size, image_size))
         states.append([*sim.ee_position(), sim.gripper_opening()])
-        if succeeded_at is None:
-            action = interaction.expert.act()
-        else:  # done: go back to the start pose, out of view, so the last frame shows the result unoccluded
-            action = move_toward(sim, START_EE_POSITION, retreat_gripper)
+        track.append(sim.object_positions().copy())
+
+    succeeded = False
+    for _ in range(MAX_STEPS):
+        record()
+        action = interaction.expert.act()
         actions.append(action)
         sim.step(action)
         reason = sim.instability()
         if reason:
             raise UnstableEpisodeError(reason)
-        if succeeded_at is None and scripted_task.interaction_done(sim, interaction):
-            succeeded_at = step
-        if succeeded_at is not None and (step - succeeded_at >= RETREAT_MAX_STEPS or np.linalg.norm(
-                sim.ee_position() - START_EE_POSITION) < RETREAT_DONE_DISTANCE):
-            frames.append(sim.render("overhead", image_size, image_size))
-            states.append([*sim.ee_position(), sim.gripper_opening()])
-            actions.append(np.array([0.0, 0.0, 0.0, retreat_gripper], np.float32))  # the last frame: hold still
+        if scripted_task.interaction_done(sim, interaction):
+            succeeded = True
             break
+    record()
+    retreat_from = len(frames) - 1  # the retreat starts from this frame: the rest are not expert actions
+    for _ in sim.retreat():
+        record()
+    reason = sim.instability()
+    if reason:
+        raise UnstableEpisodeError(reason)
+    moves = np.diff(np.asarray(states)[retreat_from:, :3], axis=0)
+    for move in moves:  # what the retreat did, as a delta action with the gripper open
+        actions.append(np.array([*np.clip(move / MAX_EE_STEP, -1.0, 1.0), -1.0], np.float32))
+    actions.append(np.array([0.0, 0.0, 0.0, -1.0], np.float32))  # the last frame: hold still
+    stats = interaction_stats(np.stack(track), [o.half_size for o in objects],
+                              touched_at_end=[sim.fingers_touch(i) for i in range(len(objects))])
     metadata = {
         "seed": int(seed),
         "episode_index": int(index),
         "behaviour": behaviour,
         "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in objects],
         "target_object": target_index,
-        "success": succeeded_at is not None,
+        "success": succeeded,
+        "retreat_from_frame": retreat_from,
+        "interaction": stats.as_dict(),
         "start_poses": start_poses,  # per object (x, y, z, yaw) in the first frame, after settling
         "end_poses": _object_poses(sim),  # and in the last frame
     }
@@ -153,6 +168,13 @@ def simulate_episode(
         frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
         task=interaction.instruction, metadata=metadata,
     )
+
+
+def dataset_interactions(root: str | Path) -> dict:
+    """`summarize_interactions` over the episodes of a simulated dataset, from its `meta/provenance.jsonl`."""
+    path = Path(root) / "meta" / "provenance.jsonl"
+    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return summarize_interactions([r["interaction"] for r in records if "interaction" in r])
 
 
 def _object_poses(sim) -> list[list[float]]:

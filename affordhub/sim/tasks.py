@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from affordhub.sim.experts import CLOSE, OPEN, PickPlaceExpert, PushExpert, StackExpert
+from affordhub.sim.experts import PickPlaceExpert, PushExpert, StackExpert
 from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, ObjectSpec, TableTopSim
 
 START_JITTER = 0.015  # metres, per axis, on the test-goal start positions
@@ -55,7 +55,6 @@ class ScriptedInteraction:
     target: int  # index of the object acted on
     other: int  # index of a second object (stack: the bottom one)
     goal: np.ndarray | None  # push: xy; pick_place: xyz; stack: None (the other object)
-    retreat_gripper: float  # gripper command while the arm backs out of view after the interaction
 
 
 def sample_free_positions(
@@ -193,7 +192,7 @@ class PushTask(Task):
             if 0.08 <= np.linalg.norm(goal - positions[target, :2]) <= 0.20:
                 break
         return ScriptedInteraction(PushExpert(sim, target, goal), f"push the {sim.objects[target].description}",
-                                   target, other, goal, retreat_gripper=CLOSE)
+                                   target, other, goal)
 
     def interaction_done(self, sim, interaction):
         position = sim.object_positions()[interaction.target]
@@ -246,7 +245,7 @@ class PickPlaceTask(Task):
         goal = np.array([*goal_xy, obj.half_size])
         return ScriptedInteraction(PickPlaceExpert(sim, target, goal, release=True),
                                    f"pick up the {obj.description} and put it down elsewhere",
-                                   target, other, goal, retreat_gripper=OPEN)
+                                   target, other, goal)
 
     def interaction_done(self, sim, interaction):
         position = sim.object_positions()[interaction.target]
@@ -301,7 +300,7 @@ class StackTask(Task):
         objects = sim.objects
         return ScriptedInteraction(StackExpert(sim, target, other),
                                    f"stack the {objects[target].description} on the {objects[other].description}",
-                                   target, other, None, retreat_gripper=OPEN)
+                                   target, other, None)
 
     def interaction_done(self, sim, interaction):
         return self.is_stacked(sim, interaction.target, interaction.other)

@@ -15,6 +15,7 @@ from lerobot.optim import AdamConfig
 
 from affordhub.data.relabel import PairGap, goal_candidate_offsets
 from affordhub.keys import OBS_IMAGE
+from affordhub.sim import ACTION_MODES
 
 STAGES = ("vqvae", "prior", "action")
 
@@ -153,6 +154,8 @@ class AffordanceConfig(PreTrainedConfig):
             ahead of each frame (`affordhub.data.relabel.goal_candidate_offsets`).
         imagine_goals: `select_action` pursues a goal sampled from the prior even when the observation has one.
         save_predicted_video: `lerobot-eval` writes the goals the prior imagined as predicted videos.
+        action_mode: the Panda env's action mode the action head was trained in, "delta" or "position"
+            (`affordhub.sim`); `affordhub eval` and `lerobot-eval` run the env in this mode and refuse another.
     """
 
     stage: str = "vqvae"
@@ -182,6 +185,7 @@ class AffordanceConfig(PreTrainedConfig):
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
     action_dim: int = 4
+    action_mode: str = "delta"
 
     vqvae_lr: float = 1e-3
     prior_lr: float = 1e-3
@@ -211,6 +215,8 @@ class AffordanceConfig(PreTrainedConfig):
         if self.stage not in STAGES:
             raise ValueError(f"stage must be one of {STAGES}, got {self.stage!r}")
         check_field_values(self)
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.image_size % (2**self.vq_num_downsamples) != 0:
             raise ValueError(
                 f"image_size {self.image_size} is not divisible by 2**vq_num_downsamples = {2**self.vq_num_downsamples}"
