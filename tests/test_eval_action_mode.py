@@ -13,9 +13,9 @@ from affordhub.policies.affordance.configuration_affordance import AffordanceCon
 
 
 def save_config(directory, **fields):
-    """A policy folder with only its config.json (parse_policy_spec reads no weights)."""
+    """A policy folder with only its config.json, as after the action stage (parse_policy_spec reads no weights)."""
     directory.mkdir(parents=True)
-    AffordanceConfig.from_preset("small", **fields)._save_pretrained(directory)
+    AffordanceConfig.from_preset("small", stage="action", **fields)._save_pretrained(directory)
     return directory
 
 
