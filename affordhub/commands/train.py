@@ -1,17 +1,20 @@
-"""`affordhub train vqvae|prior`: train the two stages of the affordance model.
+"""`affordhub train vqvae|prior|cvae|pix2pix`: train the affordance model (two stages) or a baseline goal model.
 
     affordhub train vqvae --dataset SOURCE [SOURCE...] --preset small --steps 1500 --out RUN
     affordhub train prior --vqvae RUN --dataset SOURCE [SOURCE...] --preset small --steps 600 --out RUN2
+    affordhub train cvae|pix2pix --dataset DIR [DIR...] --steps 1500 --out RUN3
 
 A SOURCE is a LeRobot dataset folder or a Hub repo id (`--camera-key` picks its camera).
 
-The prior run ends with the complete policy folder in RUN2/policy (AffordancePolicy.from_pretrained).
-Multi-GPU: `accelerate launch -m affordhub.cli train ...`.
+The prior run ends with the complete policy folder in RUN2/policy (AffordancePolicy.from_pretrained); a baseline
+run ends with its goal model in RUN3/model (affordhub.goals.load_goal_sampler, affordhub sample --model).
+Multi-GPU (affordance model): `accelerate launch -m affordhub.cli train ...`.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -50,8 +53,8 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers) -> None:
-    """Add `affordhub train vqvae` and `affordhub train prior`."""
-    parser = subparsers.add_parser("train", help="train the affordance model (vqvae, then prior)",
+    """Add `affordhub train vqvae|prior` (the affordance model) and `affordhub train cvae|pix2pix` (baselines)."""
+    parser = subparsers.add_parser("train", help="train the affordance model (vqvae, then prior) or a baseline",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     stages = parser.add_subparsers(dest="stage", metavar="STAGE", required=True)
     vqvae = stages.add_parser("vqvae", help="stage 1: VQ-VAE on the dataset frames")
@@ -61,6 +64,33 @@ def register(subparsers) -> None:
     prior.add_argument("--vqvae", required=True, help="VQ-VAE run folder, policy folder or Hub repo id")
     _add_common(prior)
     prior.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
+    for kind, help_text in (("cvae", "baseline: conditional VAE goal model (Sohn et al. 2015)"),
+                            ("pix2pix", "baseline: U-Net + PatchGAN goal model (Isola et al. 2017)")):
+        baseline = stages.add_parser(kind, help=help_text, description=f"{help_text}; trained on (any frame, the "
+                                     "episode's last frame) pairs, mirrored left-right half of the time")
+        baseline.add_argument("--dataset", nargs="+", required=True, metavar="DIR", help="LeRobot dataset folder(s)")
+        baseline.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
+        baseline.add_argument("--steps", type=int, required=True, help="optimisation steps")
+        baseline.add_argument("--out", required=True, help="run folder (model/, metrics.jsonl, preview.png)")
+        baseline.add_argument("--batch-size", type=int, default=32, help="pairs per step (default: 32)")
+        baseline.add_argument("--lr", type=float, help="learning rate (default: cvae 3e-4, pix2pix 2e-4)")
+        baseline.add_argument("--seed", type=int, default=0)
+        baseline.add_argument("--image-size", type=int, default=64, help="image side (default: 64)")
+        baseline.add_argument("--no-progress", action="store_true", help="no progress bar")
+        baseline.set_defaults(func=run_baseline, user_errors=(ValueError, FileNotFoundError))
+
+
+def run_baseline(args: argparse.Namespace) -> int:
+    """Train a CVAE or Pix2Pix goal model; returns the exit code."""
+    from affordhub.baselines import train_goal_model
+
+    if (Path(args.out) / "model" / "config.json").exists():
+        raise ValueError(f"{args.out}/model already exists; pick another --out")
+    model_dir = train_goal_model(args.stage, args.dataset, args.out, steps=args.steps, batch_size=args.batch_size,
+                                 lr=args.lr, seed=args.seed, image_size=args.image_size,
+                                 progress=not args.no_progress, weights=args.weights)
+    print(f"trained {args.stage} for {args.steps} steps; goal model: {model_dir}")
+    return 0
 
 
 def parse_overrides(entries: list[str]) -> dict:

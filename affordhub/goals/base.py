@@ -40,6 +40,8 @@ class GoalSampler(Protocol):
 # Imported lazily, so loading one kind never imports the others.
 _TYPES: dict[str, str] = {
     "affordance": "affordhub.policies.affordance.modeling_affordance:AffordancePolicy",
+    "cvae": "affordhub.baselines.cvae:CVAEGoalModel",
+    "pix2pix": "affordhub.baselines.pix2pix:Pix2PixGoalModel",
 }
 
 

@@ -16,7 +16,8 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
 
     `training_metadata` holds what training recorded: `datasets` (names), `metrics` ({name: value}),
     `training` (one dict per stage: stage, steps, batch_size, lr, seed), `repo_id`, and optionally
-    `goal_quality` (`affordhub metrics` figures: `rows` {name: markdown cell per column}, `columns`, `command`).
+    `goal_quality` (`affordhub metrics` figures: `rows` {name: markdown cell per column}, `columns`, `command`) and,
+    for a head trained by exploration, `exploration` (goal sampler, budget, and the Table II row once evaluated).
     """
     metrics = training_metadata.get("metrics", {})
     preset = config.matching_preset()
@@ -67,4 +68,5 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         training=training_metadata.get("training", []),
         metrics={k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in metrics.items()},
         goal_quality=training_metadata.get("goal_quality"),
+        exploration=training_metadata.get("exploration"),
     )

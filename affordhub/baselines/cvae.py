@@ -1,0 +1,135 @@
+"""CVAE goal model (Sohn et al. 2015): p(o_g | o_c) = E_{z ~ p(z | o_c)} p(o_g | o_c, z).
+
+As MODELS.md specifies, with x = the current image o_c and y = the goal o_g:
+- posterior q(z | x, y) and prior p(z | x): conv 4x4 stride 2 trunks (32 -> 64 -> 128 -> 256 channels, GroupNorm,
+  LeakyReLU) down to 4x4, then FC -> 2 z_dim (mean, log-variance);
+- decoder p(y | x, z): FC([z, h_x]) -> 4x4x256, transposed convs 4x4 stride 2 back to the image, sigmoid;
+  U-Net skips from x at the coarse levels only (`skip_levels`), so the decoder sees the scene's layout but
+  must take what changes from z;
+- loss: per-image summed squared error + beta * KL(q || p), beta warmed up linearly over `kl_warmup_steps`,
+  with `free_bits` nats per latent dimension (against posterior collapse, which makes samples copies of x).
+Sampling draws z from the learned prior p(z | x) with its standard deviation times `temperature`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings
+
+
+@dataclass
+class CVAEConfig:
+    """Hyper-parameters of the CVAE goal model (saved as its config.json; `type` says what loads it)."""
+
+    type: str = "cvae"
+    image_size: int = 64
+    z_dim: int = 32
+    channels: tuple[int, ...] = (32, 64, 128, 256)
+    skip_levels: int = 2  # decoder levels (coarsest first) that get the current image's features
+    beta: float = 1.0
+    kl_warmup_steps: int = 500
+    free_bits: float = 0.05
+    lr: float = 3e-4
+
+
+def _trunk(in_channels: int, channels: tuple[int, ...]) -> nn.ModuleList:
+    layers, previous = [], in_channels
+    for width in channels:
+        layers.append(nn.Sequential(nn.Conv2d(previous, width, 4, 2, 1), nn.GroupNorm(8, width), nn.LeakyReLU(0.2)))
+        previous = width
+    return nn.ModuleList(layers)
+
+
+class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags=["affordhub", "goal-model", "cvae"]):
+    """Conditional VAE over goal images; `sample_goals` implements `affordhub.goals.GoalSampler`."""
+
+    def __init__(self, config: CVAEConfig | None = None):
+        super().__init__()
+        config = config or CVAEConfig()
+        if isinstance(config, dict):
+            config = CVAEConfig(**config)
+        config.channels = tuple(config.channels)
+        if num_halvings(config.image_size, 4) != len(config.channels):
+            raise ValueError(f"cvae: {len(config.channels)} downsamplings take {config.image_size}px to "
+                             f"{config.image_size >> len(config.channels)}px, not 4px; give log2(size/4) channels")
+        self.config = config
+        channels = config.channels
+        flat = channels[-1] * 16
+        self.context = _trunk(3, channels)  # x -> features for the prior and the decoder's skips
+        self.posterior_trunk = _trunk(6, channels)
+        self.prior_head = nn.Linear(flat, 2 * config.z_dim)
+        self.posterior_head = nn.Linear(flat, 2 * config.z_dim)
+        self.context_head = nn.Linear(flat, 256)
+        self.decoder_input = nn.Linear(config.z_dim + 256, flat)
+        ups, widths = [], list(reversed(channels))
+        for level, width in enumerate(widths):
+            skip = widths[level] if level < config.skip_levels else 0
+            out = widths[level + 1] if level + 1 < len(widths) else 32
+            last = level == len(widths) - 1
+            ups.append(nn.Sequential(nn.ConvTranspose2d(width + skip, out, 4, 2, 1),
+                                     nn.Identity() if last else nn.GroupNorm(8, out),
+                                     nn.Identity() if last else nn.LeakyReLU(0.2)))
+        self.ups = nn.ModuleList(ups)
+        self.to_image = nn.Conv2d(32, 3, 3, padding=1)
+
+    @property
+    def image_size(self) -> int:
+        return self.config.image_size
+
+    @staticmethod
+    def _run(trunk: nn.ModuleList, x: torch.Tensor) -> list[torch.Tensor]:
+        features = []
+        for layer in trunk:
+            x = layer(x)
+            features.append(x)
+        return features
+
+    def _gaussian(self, head: nn.Linear, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_var = head(features.flatten(1)).chunk(2, dim=1)
+        return mean, log_var.clamp(-10, 6)
+
+    def _decode(self, z: torch.Tensor, context: list[torch.Tensor]) -> torch.Tensor:
+        h_x = F.leaky_relu(self.context_head(context[-1].flatten(1)), 0.2)
+        x = self.decoder_input(torch.cat([z, h_x], 1)).view(len(z), self.config.channels[-1], 4, 4)
+        skips = list(reversed(context))
+        for level, up in enumerate(self.ups):
+            if level < self.config.skip_levels:
+                x = torch.cat([x, skips[level]], 1)
+            x = up(x)
+        return torch.sigmoid(self.to_image(F.leaky_relu(x, 0.2)))
+
+    def loss(self, current: torch.Tensor, goal: torch.Tensor, step: int) -> tuple[torch.Tensor, dict]:
+        """Negative ELBO of a batch (summed squared error per image + warmed-up beta * free-bits KL)."""
+        context = self._run(self.context, current)
+        prior_mean, prior_log_var = self._gaussian(self.prior_head, context[-1])
+        post = self._run(self.posterior_trunk, torch.cat([current, goal], 1))[-1]
+        mean, log_var = self._gaussian(self.posterior_head, post)
+        z = mean + torch.randn_like(mean) * (0.5 * log_var).exp()
+        reconstruction = self._decode(z, context)
+        recon = ((reconstruction - goal) ** 2).sum(dim=(1, 2, 3)).mean()
+        kl = 0.5 * (prior_log_var - log_var + (log_var.exp() + (mean - prior_mean) ** 2) / prior_log_var.exp() - 1)
+        kl_per_dim = kl.mean(0)
+        kl_total = torch.clamp(kl_per_dim, min=self.config.free_bits).sum()
+        beta = self.config.beta * min(1.0, (step + 1) / max(1, self.config.kl_warmup_steps))
+        return recon + beta * kl_total, {"reconstruction": recon.item(), "kl": kl_per_dim.sum().item(), "beta": beta}
+
+    @torch.no_grad()
+    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S): z ~ p(z | x) with std x temperature."""
+        images = check_images(images, self.image_size).to(next(self.parameters()).device)
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        b = len(images)
+        repeated = images.repeat_interleave(num_samples, 0)
+        context = self._run(self.context, repeated)
+        mean, log_var = self._gaussian(self.prior_head, context[-1])
+        noise = torch.randn(mean.shape, generator=generator, device=mean.device) if generator is not None else torch.randn_like(mean)
+        z = mean + temperature * noise * (0.5 * log_var).exp()
+        goals = self._decode(z, context)
+        return goals.view(b, num_samples, *goals.shape[1:])

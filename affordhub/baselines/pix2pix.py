@@ -1,0 +1,130 @@
+"""Pix2Pix goal model (Isola et al. 2017): a U-Net generator o_c -> o_g trained against a PatchGAN.
+
+Following `junyanz/pytorch-CycleGAN-and-pix2pix` (`models/networks.py`, `models/pix2pix_model.py`):
+- generator `UnetGenerator(3, 3, num_downs=log2(image_size), ngf)`: nested skip blocks, 4x4 stride-2 convs,
+  BatchNorm, LeakyReLU 0.2 down / ReLU up, dropout 0.5 in the `ngf*8` blocks, tanh output;
+- discriminator `NLayerDiscriminator(6, ndf, n_layers=3)` on cat(o_c, o_g): the "70x70 PatchGAN" (at 64x64 a
+  6x6 map of patch logits whose fields cover the whole image);
+- losses: vanilla GAN (BCE with logits), generator + lambda_L1 (100) * L1, discriminator loss x 0.5;
+  Adam 2e-4, beta1 0.5; no image pool.
+There is no latent z: as in pix2pix, dropout is the only noise, and it stays on when sampling (BatchNorm uses its
+running statistics), seeded from the `generator`. `temperature` has no meaning here and is ignored. The saved
+goal model is the generator; the discriminator is only used for training.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings, seeded_global_rng
+
+
+@dataclass
+class Pix2PixConfig:
+    """Hyper-parameters of the Pix2Pix goal model (its config.json)."""
+
+    type: str = "pix2pix"
+    image_size: int = 64
+    ngf: int = 32
+    ndf: int = 32
+    n_layers_d: int = 3
+    lambda_l1: float = 100.0
+    dropout: float = 0.5
+    lr: float = 2e-4
+
+
+class UnetSkipBlock(nn.Module):
+    """One level of the U-Net: down, the inner block, up, concatenated with the input (pix2pix's skip block)."""
+
+    def __init__(self, outer: int, inner: int, input_channels: int | None = None, submodule: nn.Module | None = None,
+                 outermost: bool = False, innermost: bool = False, dropout: float = 0.0):
+        super().__init__()
+        self.outermost = outermost
+        input_channels = input_channels or outer
+        down = nn.Conv2d(input_channels, inner, 4, 2, 1, bias=False)
+        if outermost:
+            layers = [down, submodule, nn.ReLU(True), nn.ConvTranspose2d(inner * 2, outer, 4, 2, 1), nn.Tanh()]
+        elif innermost:
+            layers = [nn.LeakyReLU(0.2, True), down, nn.ReLU(True),
+                      nn.ConvTranspose2d(inner, outer, 4, 2, 1, bias=False), nn.BatchNorm2d(outer)]
+        else:
+            layers = [nn.LeakyReLU(0.2, True), down, nn.BatchNorm2d(inner), submodule, nn.ReLU(True),
+                      nn.ConvTranspose2d(inner * 2, outer, 4, 2, 1, bias=False), nn.BatchNorm2d(outer)]
+            if dropout:
+                layers.append(nn.Dropout(dropout))
+        self.model = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x) if self.outermost else torch.cat([x, self.model(x)], 1)
+
+
+def unet_generator(num_downs: int, ngf: int, dropout: float) -> nn.Module:
+    """pix2pix's `UnetGenerator(3, 3, num_downs, ngf, use_dropout=True)`."""
+    block = UnetSkipBlock(ngf * 8, ngf * 8, innermost=True)
+    for _ in range(num_downs - 5):
+        block = UnetSkipBlock(ngf * 8, ngf * 8, submodule=block, dropout=dropout)
+    # At 32x32 (5 downs) there is no ngf*8 middle block: its dropout goes one level up, so sampling stays noisy.
+    block = UnetSkipBlock(ngf * 4, ngf * 8, submodule=block, dropout=dropout if num_downs == 5 else 0.0)
+    block = UnetSkipBlock(ngf * 2, ngf * 4, submodule=block)
+    block = UnetSkipBlock(ngf, ngf * 2, submodule=block)
+    return UnetSkipBlock(3, ngf, input_channels=3, submodule=block, outermost=True)
+
+
+def patch_discriminator(ndf: int, n_layers: int) -> nn.Module:
+    """pix2pix's `NLayerDiscriminator(6, ndf, n_layers)` with BatchNorm."""
+    layers: list[nn.Module] = [nn.Conv2d(6, ndf, 4, 2, 1), nn.LeakyReLU(0.2, True)]
+    multiplier = 1
+    for n in range(1, n_layers):
+        previous, multiplier = multiplier, min(2**n, 8)
+        layers += [nn.Conv2d(ndf * previous, ndf * multiplier, 4, 2, 1, bias=False), nn.BatchNorm2d(ndf * multiplier),
+                   nn.LeakyReLU(0.2, True)]
+    previous, multiplier = multiplier, min(2**n_layers, 8)
+    layers += [nn.Conv2d(ndf * previous, ndf * multiplier, 4, 1, 1, bias=False), nn.BatchNorm2d(ndf * multiplier),
+               nn.LeakyReLU(0.2, True), nn.Conv2d(ndf * multiplier, 1, 4, 1, 1)]
+    return nn.Sequential(*layers)
+
+
+class Pix2PixGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub",
+                       tags=["affordhub", "goal-model", "pix2pix"]):
+    """The U-Net generator; `sample_goals` implements `affordhub.goals.GoalSampler` (dropout noise)."""
+
+    def __init__(self, config: Pix2PixConfig | None = None):
+        super().__init__()
+        config = config or Pix2PixConfig()
+        if isinstance(config, dict):
+            config = Pix2PixConfig(**config)
+        num_downs = num_halvings(config.image_size, 1)
+        if num_downs < 5:
+            raise ValueError(f"pix2pix: image_size must be at least 32, got {config.image_size}")
+        self.config = config
+        self.generator = unet_generator(num_downs, config.ngf, config.dropout)
+
+    @property
+    def image_size(self) -> int:
+        return self.config.image_size
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """[0, 1] images -> generated goals in [0, 1]."""
+        return (self.generator(images * 2 - 1) + 1) / 2
+
+    @torch.no_grad()
+    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S); each sample draws its own dropout masks."""
+        images = check_images(images, self.image_size).to(next(self.parameters()).device)
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        was_training = self.training
+        self.eval()
+        for module in self.modules():
+            if isinstance(module, nn.Dropout):
+                module.train()  # pix2pix's noise source stays on at test time
+        try:
+            with seeded_global_rng(generator):
+                goals = self(images.repeat_interleave(num_samples, 0))
+        finally:
+            self.train(was_training)
+        return goals.view(len(images), num_samples, *goals.shape[1:])

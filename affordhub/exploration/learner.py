@@ -1,0 +1,82 @@
+"""Goal-conditioned behaviour cloning with hindsight relabelling on the replay buffer.
+
+The policy is the affordance policy's head (`ActionHead`: codebook vectors of o_t and o_g -> MLP -> 4-D
+action) on the frozen VQ-VAE of the affordance model; only the head is trained, by MSE between its output and
+the executed action (actions are position-mode targets in [-1, 1]). Batches come from `sample_relabelled`
+with a generator seeded per round, so training is a pure function of the buffer and the seed.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.exploration.relabel import sample_relabelled
+
+
+def reset_parameters(module: nn.Module, seed: int) -> None:
+    """Re-initialize every layer of `module` from `seed` (the untrained starting policy)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        for layer in module.modules():
+            if hasattr(layer, "reset_parameters") and layer is not module:
+                layer.reset_parameters()
+
+
+class BehaviourCloning:
+    """Relabelled BC of `policy.action_head` on the code grids and actions of the buffer's episodes."""
+
+    def __init__(self, policy, lr: float, batch_size: int, relabel: str):
+        self.policy = policy
+        self.head = policy.action_head
+        self.batch_size = int(batch_size)
+        self.relabel = relabel
+        self.optimizer = torch.optim.Adam(self.head.parameters(), lr=lr)
+        self._codes: list[torch.Tensor] = []  # per episode (T+1, h, w) int64
+        self._actions: list[torch.Tensor] = []  # per episode (T, 4)
+        self._flat_codes: torch.Tensor | None = None
+        self._flat_actions: torch.Tensor | None = None
+
+    def add(self, episode: EpisodeRecord) -> None:
+        """Make an episode's transitions available to the updates."""
+        self._codes.append(torch.from_numpy(episode.codes.astype("int64")))
+        self._actions.append(torch.from_numpy(episode.actions.astype("float32")))
+        self._flat_codes = self._flat_actions = None
+
+    def _flat(self):
+        if self._flat_codes is None:
+            self._flat_codes = torch.cat(self._codes)
+            self._flat_actions = torch.cat(self._actions)
+            self._lengths = torch.tensor([len(a) for a in self._actions])
+            frames = torch.tensor([len(c) for c in self._codes])
+            self._frame_offsets = torch.cumsum(frames, 0) - frames
+            self._action_offsets = torch.cumsum(self._lengths, 0) - self._lengths
+        return self._flat_codes, self._flat_actions
+
+    def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
+        """The MSE of one relabelled batch."""
+        codes, actions = self._flat()
+        episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
+        current = codes[self._frame_offsets[episode] + t]
+        goal = codes[self._frame_offsets[episode] + goal_t]
+        target = actions[self._action_offsets[episode] + t]
+        vectors = self.policy.vqvae.code_vectors
+        predicted = self.head(vectors(current).detach(), vectors(goal).detach())
+        return F.mse_loss(predicted, target)
+
+    def update(self, steps: int, generator: torch.Generator) -> float:
+        """`steps` Adam steps on relabelled batches; the mean loss (nan when there is nothing to learn from)."""
+        if not self._codes or steps < 1:
+            return float("nan")
+        self.head.train()
+        total = 0.0
+        for _ in range(steps):
+            loss = self.batch_loss(generator)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            total += loss.item()
+        self.head.eval()
+        return total / steps

@@ -1,0 +1,319 @@
+"""The exploration loop: K episodes with the current policy, then M relabelled BC updates, repeated.
+
+    from affordhub.exploration import ExploreConfig, explore
+    result = explore(ExploreConfig(method="ours", encoder="runs/prior/policy", goal_model="runs/prior/policy",
+                                   episodes=200), out="runs/explore_ours", workers=2)
+    result.policy_dir   # a normal policy folder: affordhub eval --policy runs/explore_ours/policy
+
+Run folder:
+    run.json                 the ExploreConfig (a resume must match it)
+    episodes/episode_*.npz   the replay buffer, one atomic file per episode (`buffer.EpisodeRecord`)
+    state/                   after each round: policy head, ICM, optimizers (safetensors), round metrics
+    snapshots/episodes_N/    policy folders at the requested episode counts (learning curves)
+    policy/                  the final policy folder (with its model card)
+    metrics.jsonl            one line per round
+
+Kill-safety: every file is written to a temporary name and renamed; the state of round r is complete before
+round r+1 starts. `resume=True` reloads the last complete round and the episodes already explored in the next
+one (they depend only on the seed and that round's weights), so a resumed run ends with exactly the buffer and
+policy of an uninterrupted one. Torch runs single-threaded in every process, so `workers` changes nothing but
+the speed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from affordhub.exploration.buffer import EpisodeRecord, episode_path
+from affordhub.exploration.rollout import ExploreConfig, RolloutContext
+
+STATE_DIR = "state"
+RUN_FILE = "run.json"
+
+
+class ExploreError(ValueError):
+    """An exploration run that cannot start or resume (bad options, a run folder in the way)."""
+
+
+@dataclass
+class ExploreResult:
+    """Where an exploration run's outputs are and its per-round metrics."""
+
+    out_dir: Path
+    policy_dir: Path
+    config: ExploreConfig
+    history: list[dict] = field(default_factory=list)
+    snapshots: dict[int, Path] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+
+def _write_json_atomic(path: Path, data) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+# -- worker processes -----------------------------------------------------------------------------
+_context: RolloutContext | None = None
+
+
+def _init_worker(config: ExploreConfig) -> None:
+    global _context
+    torch.set_num_threads(1)
+    _context = RolloutContext(config)
+
+
+def _run_in_worker(index: int, head_state: dict, icm_state: dict | None) -> EpisodeRecord:
+    _context.set_weights(head_state, icm_state)
+    return _context.run(index)
+
+
+class _Explorers:
+    """Runs a round's episodes in this process or in `workers` spawned processes (same results)."""
+
+    def __init__(self, config: ExploreConfig, workers: int):
+        self.config, self.workers = config, workers
+        self.pool = None
+        self.local: RolloutContext | None = None
+        if workers > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                            initializer=_init_worker, initargs=(config,))
+        else:
+            self.local = RolloutContext(config)
+
+    def run(self, indices: list[int], head_state: dict, icm_state: dict | None):
+        """Yield the episodes `indices` in order."""
+        if self.local is not None:
+            self.local.set_weights(head_state, icm_state)
+            for index in indices:
+                yield self.local.run(index)
+            return
+        futures = [self.pool.submit(_run_in_worker, index, head_state, icm_state) for index in indices]
+        for future in futures:
+            yield future.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+        if self.local is not None:
+            self.local.close()
+
+
+def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
+    """Create or check the run folder; True when resuming an existing run."""
+    run_file = out / RUN_FILE
+    if run_file.is_file():
+        if not resume:
+            raise ExploreError(f"{out} already holds an exploration run: pass --resume to continue it or pick another --out")
+        saved = json.loads(run_file.read_text())
+        if saved != config.to_dict():
+            changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
+            raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")
+        return True
+    if out.exists() and any(out.iterdir()):
+        raise ExploreError(f"{out} exists and is not an exploration run folder")
+    _write_json_atomic(run_file, config.to_dict())
+    return False
+
+
+def _state_tensors(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone().contiguous() for k, v in module.state_dict().items()}
+
+
+def _save_state(out: Path, round_index: int, bc, curiosity, history: list[dict]) -> None:
+    from lerobot.optim import save_optimizer_state
+    from safetensors.torch import save_file
+
+    root = out / STATE_DIR
+    tmp = root.with_name(root.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    save_file(_state_tensors(bc.head), tmp / "action_head.safetensors")
+    optimizers = {"action_head": bc.optimizer}
+    if curiosity is not None:
+        save_file(_state_tensors(curiosity.icm), tmp / "icm.safetensors")
+        optimizers["icm"] = curiosity.optimizer
+    save_optimizer_state(optimizers, tmp / "optimizers")
+    (tmp / "progress.json").write_text(json.dumps({"round": round_index, "history": history}))
+    old = root.with_name(root.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if root.exists():
+        os.replace(root, old)
+    os.replace(tmp, root)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _load_state(out: Path, bc, curiosity) -> tuple[int, list[dict]]:
+    """The last complete round and the history; -1 when no round finished yet."""
+    from lerobot.optim import load_optimizer_state
+    from safetensors.torch import load_file
+
+    root = out / STATE_DIR
+    if not (root / "progress.json").is_file():
+        old = root.with_name(root.name + ".old")  # killed between the two renames of _save_state
+        if (old / "progress.json").is_file():
+            os.replace(old, root)
+        else:
+            return -1, []
+    bc.head.load_state_dict(load_file(root / "action_head.safetensors"))
+    optimizers = {"action_head": bc.optimizer}
+    if curiosity is not None:
+        curiosity.icm.load_state_dict(load_file(root / "icm.safetensors"))
+        optimizers["icm"] = curiosity.optimizer
+    load_optimizer_state(optimizers, root / "optimizers")
+    progress = json.loads((root / "progress.json").read_text())
+    return int(progress["round"]), list(progress["history"])
+
+
+def round_generator(seed: int, round_index: int, stream: int) -> torch.Generator:
+    """The torch generator of round `round_index`'s updates (0 BC, 1 ICM)."""
+    return torch.Generator().manual_seed(hash_seed(seed, round_index, stream))
+
+
+def hash_seed(*parts: int) -> int:
+    """A 62-bit seed from integers (numpy's SeedSequence mixing)."""
+    import numpy as np
+
+    return int(np.random.default_rng(list(parts)).integers(2**62))
+
+
+def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: list[dict], episodes: int,
+                       extra_metadata: dict | None = None) -> Path:
+    """Save the goal-conditioned policy (encoder + prior + trained head) as a normal policy folder, atomically."""
+    import dataclasses
+
+    from affordhub.exploration.report import exploration_card_metadata
+
+    directory = Path(directory)
+    tmp = directory.with_name(directory.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    previous = dict(policy.training_metadata)
+    policy.config = dataclasses.replace(policy.config, stage="action")
+    # Actions are position-mode targets already in [-1, 1]: min-max stats of [-1, 1] make the (un)normalizer
+    # the identity, so lerobot-eval and affordhub eval feed the env exactly what the head outputs.
+    dim = policy.config.action_dim
+    policy.dataset_stats = {"action": {"min": -torch.ones(dim), "max": torch.ones(dim)}}
+    policy._processor_source = None
+    updates = sum(1 for row in history if row["episodes"] <= episodes) * config.updates_per_round
+    policy.training_metadata = {
+        **previous,
+        "training": [*previous.get("training", []),
+                     {"stage": "action", "steps": updates, "batch_size": config.batch_size, "lr": config.lr,
+                      "seed": config.seed}],
+        "exploration": exploration_card_metadata(config, episodes, extra_metadata or {}),
+    }
+    try:
+        policy.save_pretrained(tmp)
+    finally:
+        policy.training_metadata = previous
+    shutil.rmtree(directory, ignore_errors=True)
+    os.replace(tmp, directory)
+    return directory
+
+
+def explore(config: ExploreConfig, out: str | Path, workers: int = 1, resume: bool = False, progress: bool = True,
+            snapshot_episodes: tuple[int, ...] = ()) -> ExploreResult:
+    """Run (or resume) exploration + relabelled BC; returns where the policy folder and metrics are.
+
+    `snapshot_episodes`: also save a policy folder after these many episodes (learning curves).
+    Raises `ExploreError` for a run folder that cannot be used.
+    """
+    from tqdm import tqdm
+
+    from affordhub.exploration.curiosity import CuriosityTrainer
+    from affordhub.exploration.learner import BehaviourCloning, reset_parameters
+    from affordhub.policies.affordance import AffordancePolicy
+
+    if workers < 1:
+        raise ExploreError(f"--workers must be >= 1, got {workers}")
+    started = time.perf_counter()
+    out = Path(out)
+    resumed = _prepare_run_dir(out, config, resume)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        policy = AffordancePolicy.from_pretrained(config.encoder)
+        if policy.config.image_size != config.image_size:
+            raise ExploreError(f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
+                               f"the run was configured for {config.image_size}px")
+        reset_parameters(policy.action_head, hash_seed(config.seed, 7))
+        bc = BehaviourCloning(policy, config.lr, config.batch_size, config.relabel)
+        curiosity = None
+        if config.method == "curiosity":
+            from affordhub.exploration.curiosity import ICM
+
+            icm = ICM(config.image_size)
+            reset_parameters(icm, hash_seed(config.seed, 8))
+            curiosity = CuriosityTrainer(icm)
+        last_round, history = _load_state(out, bc, curiosity) if resumed else (-1, [])
+        done_episodes = config.round_episodes(last_round).stop if last_round >= 0 else 0
+        for index in range(done_episodes):
+            _add_episode(EpisodeRecord.load(episode_path(out, index)), bc, curiosity)
+        snapshots = {n: out / "snapshots" / f"episodes_{n:06d}" for n in snapshot_episodes if 0 < n <= config.episodes}
+        bar = tqdm(total=config.episodes, initial=done_episodes, unit="ep", desc=f"explore {config.method}",
+                   disable=not progress, dynamic_ncols=True)
+        explorers = None
+        try:
+            for round_index in range(last_round + 1, config.num_rounds):
+                indices = list(config.round_episodes(round_index))
+                todo = [i for i in indices if not episode_path(out, i).is_file()]
+                if todo and explorers is None:
+                    explorers = _Explorers(config, workers)
+                fresh = {}
+                if todo:
+                    icm_state = _state_tensors(curiosity.icm) if curiosity is not None else None
+                    for episode in explorers.run(todo, _state_tensors(bc.head), icm_state):
+                        episode.save(episode_path(out, episode.index))
+                        fresh[episode.index] = episode
+                        bar.update(1)
+                for index in indices:
+                    episode = fresh.get(index) or EpisodeRecord.load(episode_path(out, index))
+                    if index not in fresh:
+                        bar.update(1)
+                    _add_episode(episode, bc, curiosity)
+                loss = bc.update(config.updates_per_round, round_generator(config.seed, round_index, 0))
+                icm_logs = {}
+                if curiosity is not None:
+                    icm_logs = curiosity.update(config.curiosity_updates_per_round,
+                                                round_generator(config.seed, round_index, 1))
+                row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, **icm_logs}
+                history.append(row)
+                _save_state(out, round_index, bc, curiosity, history)
+                bar.set_postfix(bc_loss=f"{loss:.4g}")
+                for count, directory in snapshots.items():
+                    if indices[0] < count <= indices[-1] + 1 and not (directory / "config.json").is_file():
+                        save_policy_folder(policy, directory, config, history, count)
+        finally:
+            bar.close()
+            if explorers is not None:
+                explorers.close()
+        with (out / "metrics.jsonl.tmp").open("w") as handle:
+            for row in history:
+                handle.write(json.dumps(row) + "\n")
+        os.replace(out / "metrics.jsonl.tmp", out / "metrics.jsonl")
+        for count, directory in snapshots.items():  # a resume after the last round: make any missing one now
+            if not (directory / "config.json").is_file() and count == config.episodes:
+                save_policy_folder(policy, directory, config, history, count)
+        policy_dir = save_policy_folder(policy, out / "policy", config, history, config.episodes)
+    finally:
+        torch.set_num_threads(threads)
+    return ExploreResult(out, policy_dir, config, history, snapshots, time.perf_counter() - started)
+
+
+def _add_episode(episode: EpisodeRecord, bc, curiosity) -> None:
+    if episode.metadata.get("unstable"):
+        return  # a blown-up simulation teaches nothing; the episode stays on disk, flagged
+    bc.add(episode)
+    if curiosity is not None:
+        curiosity.add(episode)

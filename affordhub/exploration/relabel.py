@@ -1,0 +1,38 @@
+"""Hindsight relabelling: (o_t, a_t) tuples from the replay buffer with a goal from the same trajectory.
+
+- `final` (the paper's): o_g = o_T, the episode's last frame (after the arm's retreat);
+- `future` (GCSL / HER-future): o_g = a frame drawn uniformly from o_{t+1} .. o_T of the same episode.
+
+Tuples are drawn uniformly over all transitions of the buffer with a seeded `torch.Generator`, so a batch
+depends only on the buffer and the generator state.
+"""
+
+from __future__ import annotations
+
+import torch
+
+RELABEL_STRATEGIES = ("final", "future")
+
+
+def sample_relabelled(lengths: torch.Tensor, batch_size: int, strategy: str, generator: torch.Generator
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Indices of a relabelled batch: (episode, t, goal_t) each (batch_size,) int64.
+
+    `lengths[e]` is the number of actions T_e of episode e (its frames are 0 .. T_e, frame T_e the final one);
+    t is in [0, T_e) and goal_t in (t, T_e] (`final`: always T_e).
+    """
+    if strategy not in RELABEL_STRATEGIES:
+        raise ValueError(f"unknown relabelling {strategy!r}; choose one of {', '.join(RELABEL_STRATEGIES)}")
+    lengths = torch.as_tensor(lengths, dtype=torch.int64)
+    if lengths.numel() == 0 or int(lengths.min()) < 1:
+        raise ValueError("relabelling needs at least one episode, each with at least one action")
+    offsets = torch.cumsum(lengths, 0)
+    flat = torch.randint(int(offsets[-1]), (batch_size,), generator=generator)
+    episode = torch.searchsorted(offsets, flat, right=True)
+    t = flat - (offsets[episode] - lengths[episode])
+    if strategy == "final":
+        goal_t = lengths[episode]
+    else:  # uniform over t+1 .. T_e
+        span = lengths[episode] - t
+        goal_t = t + 1 + (torch.rand(batch_size, generator=generator) * span).long().clamp(max=span - 1)
+    return episode, t, goal_t

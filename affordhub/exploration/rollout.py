@@ -1,0 +1,220 @@
+"""One exploration episode: pick a goal, roll out the current policy with exploration noise, retreat, record.
+
+Explorers (the rows of the experiment; everything else is shared):
+- `ours`, `cvae`, `pix2pix`: a goal image sampled from the goal model for the first frame o_1
+  (`affordhub.goals.load_goal_sampler`);
+- `oracle`: a really reachable configuration of the same scene rendered by the simulator (`world.draw_oracle_goal`);
+- `none`: no goal (the policy's goal input is o_1 itself), noise only;
+- `curiosity`: no goal either; each step executes the candidate action with the highest predicted ICM
+  forward error (`curiosity.ICM`).
+
+Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
+those at the start of its round, so an episode is the same whichever process runs it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from affordhub.exploration.buffer import EpisodeRecord
+
+GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
+METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """Everything that determines an exploration run (saved as `run.json`; a resume must match it)."""
+
+    method: str
+    encoder: str  # affordance policy folder / repo: its VQ-VAE is the policy's image encoder, its head the policy
+    goal_model: str = ""  # goal sampler folder / repo for ours / cvae / pix2pix
+    episodes: int = 100
+    episode_steps: int = 12  # T position-mode actions per episode (0.5 s each)
+    episodes_per_round: int = 10  # K
+    updates_per_round: int = 50  # M
+    batch_size: int = 128
+    lr: float = 1e-3
+    noise_std: float = 0.5
+    relabel: str = "final"
+    seed: int = 0
+    temperature: float = 1.0
+    curiosity_candidates: int = 16
+    curiosity_updates_per_round: int = 50
+    image_size: int = 64
+
+    def __post_init__(self):
+        from affordhub.exploration.relabel import RELABEL_STRATEGIES
+
+        problems = []
+        if self.method not in METHODS:
+            problems.append(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.method in GOAL_MODEL_METHODS and not self.goal_model:
+            problems.append(f"method {self.method} needs a goal model path")
+        if self.relabel not in RELABEL_STRATEGIES:
+            problems.append(f"relabel must be one of {', '.join(RELABEL_STRATEGIES)}, got {self.relabel!r}")
+        for name in ("episodes", "episode_steps", "episodes_per_round", "batch_size", "curiosity_candidates"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("updates_per_round", "curiosity_updates_per_round"):
+            if getattr(self, name) < 0:
+                problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.noise_std < 0:
+            problems.append(f"noise_std must be >= 0, got {self.noise_std}")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    @property
+    def num_rounds(self) -> int:
+        """Rounds of K episodes then M updates (the last may hold fewer episodes)."""
+        return -(-self.episodes // self.episodes_per_round)
+
+    def round_episodes(self, round_index: int) -> range:
+        """Episode indices explored in round `round_index`."""
+        start = round_index * self.episodes_per_round
+        return range(start, min(start + self.episodes_per_round, self.episodes))
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields."""
+        return dataclasses.asdict(self)
+
+
+def episode_rng(seed: int, index: int, stream: int) -> np.random.Generator:
+    """The random stream `stream` of episode `index` (0 scene, 1 goal, 2 action noise, 3 goal-model sampling)."""
+    return np.random.default_rng([seed, index, stream])
+
+
+def to_tensor_images(images: np.ndarray) -> torch.Tensor:
+    """uint8 (B, S, S, 3) -> float (B, 3, S, S) in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def to_uint8_image(image: torch.Tensor) -> np.ndarray:
+    """float (3, S, S) in [0, 1] -> uint8 (S, S, 3)."""
+    return (image.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).contiguous().numpy()
+
+
+class RolloutContext:
+    """What a process needs to run episodes: the scene, the encoder + policy head, the goal model, the ICM."""
+
+    def __init__(self, config: ExploreConfig):
+        from affordhub.exploration.world import ExplorationWorld
+        from affordhub.policies.affordance import AffordancePolicy
+
+        self.config = config
+        self.policy = AffordancePolicy.from_pretrained(config.encoder)
+        self.world = ExplorationWorld(config.image_size)
+        self.sampler = None
+        if config.method in GOAL_MODEL_METHODS:
+            from affordhub.goals import load_goal_sampler
+
+            self.sampler = load_goal_sampler(config.goal_model)
+            if self.sampler.image_size != config.image_size:
+                raise ValueError(f"{config.goal_model}: goal model takes {self.sampler.image_size}px images, "
+                                 f"the policy {config.image_size}px")
+        self.icm = None
+        if config.method == "curiosity":
+            from affordhub.exploration.curiosity import ICM
+
+            self.icm = ICM(config.image_size)
+            self.icm.eval()
+
+    def set_weights(self, head_state: dict[str, torch.Tensor], icm_state: dict[str, torch.Tensor] | None) -> None:
+        """Load the policy head (and ICM) of the current round."""
+        self.policy.action_head.load_state_dict(head_state)
+        if self.icm is not None and icm_state is not None:
+            self.icm.load_state_dict(icm_state)
+
+    def close(self) -> None:
+        """Release the simulators."""
+        self.world.close()
+
+    def _encode(self, image: np.ndarray) -> torch.Tensor:
+        return self.policy.encode(to_tensor_images(image[None]))
+
+    @torch.no_grad()
+    def run(self, index: int) -> EpisodeRecord:
+        """Explore episode `index` with the weights set by `set_weights`."""
+        from affordhub.exploration.world import draw_oracle_goal, draw_scene
+
+        config, world = self.config, self.world
+        scene = draw_scene(episode_rng(config.seed, index, 0))
+        first = world.reset(scene)
+        metadata: dict = {
+            "method": config.method, "seed": config.seed, "episode_index": index,
+            "round": index // config.episodes_per_round, "noise_std": config.noise_std,
+            "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size}
+                        for o in scene.objects],
+        }
+        oracle_positions = np.full_like(scene.positions, np.nan, dtype=np.float32)
+        if config.method in GOAL_MODEL_METHODS:
+            generator = torch.Generator().manual_seed(int(episode_rng(config.seed, index, 3).integers(2**62)))
+            goal = self.sampler.sample_goals(to_tensor_images(first[None]), num_samples=1,
+                                             temperature=config.temperature, generator=generator)
+            goal_image = to_uint8_image(goal[0, 0])
+            metadata["goal_sampler"] = {"type": config.method, "source": config.goal_model,
+                                        "temperature": config.temperature}
+        elif config.method == "oracle":
+            oracle = draw_oracle_goal(episode_rng(config.seed, index, 1), scene)
+            goal_image = world.render_configuration(oracle.positions, oracle.yaws)
+            oracle_positions = oracle.positions.astype(np.float32)
+            metadata["goal_sampler"] = {"type": "oracle", "behaviour": oracle.behaviour,
+                                        "object_index": oracle.object_index, "other_index": oracle.other_index}
+        else:
+            goal_image = first.copy()
+            metadata["goal_sampler"] = {"type": config.method, "note": "no goal: the goal input is o_1"}
+        metadata["oracle_goal_positions"] = oracle_positions.tolist()
+        goal_codes = self._encode(goal_image)
+        noise = episode_rng(config.seed, index, 2)
+
+        frames, codes, states, actions = [first], [], [world.state()], []
+        positions = [world.object_positions()]
+        image = first
+        unstable = ""
+        for _ in range(config.episode_steps):
+            current = self._encode(image)
+            codes.append(current[0])
+            mean = self.policy._action(current, goal_codes)[0].numpy().astype(np.float64)
+            if self.icm is not None:
+                candidates = np.clip(mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1)
+                scores = self.icm.predicted_error(torch.from_numpy(image[None]), torch.from_numpy(candidates).float())
+                action = candidates[int(torch.argmax(scores))]
+            else:
+                action = np.clip(mean + noise.normal(0.0, config.noise_std, 4), -1.0, 1.0)
+            actions.append(action.astype(np.float32))
+            image = world.step(action)
+            positions.append(world.object_positions())
+            unstable = world.unstable()
+            if unstable:
+                break
+            if len(actions) < config.episode_steps:
+                frames.append(image)
+                states.append(world.state())
+        # Frames, codes and states now hold o_1 .. o_T (fewer if the simulation went unstable); then the final frame.
+        if not unstable:
+            final = world.finish()
+            unstable = world.unstable()
+        else:
+            final = image
+        positions.append(world.object_positions())
+        frames.append(final)
+        states.append(world.state())
+        codes.append(self._encode(final)[0])
+        metadata["unstable"] = unstable
+        return EpisodeRecord(
+            index=index,
+            frames=np.stack(frames),
+            codes=torch.stack(codes).numpy().astype(np.int16),
+            states=np.stack(states).astype(np.float32),
+            actions=np.stack(actions),
+            goal_image=goal_image,
+            goal_codes=goal_codes[0].numpy().astype(np.int16),
+            object_positions=np.stack(positions).astype(np.float32),
+            metadata=json.loads(json.dumps(metadata)),
+        )
