@@ -58,9 +58,9 @@ class DemoState:
     stages: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @classmethod
-    def load(cls, out: Path) -> DemoState:
+    def load(cls, out: Path, filename: str = "demo_state.json") -> DemoState:
         """Read the state of an earlier run in OUT (empty when there is none)."""
-        path = out / "demo_state.json"
+        path = out / filename
         stages = json.loads(path.read_text())["stages"] if path.exists() else {}
         return cls(path=path, stages=stages)
 

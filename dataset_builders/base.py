@@ -27,6 +27,8 @@ class Episode:
     frames: (T, H, W, 3) uint8, RGB order.
     state / action: (T, D) float32 or None when the source has none.
     metadata: provenance kept per episode (source file or id, labels, outcome, ...); JSON-serialisable.
+    images: further per-frame images, (T, H, W, 3) uint8 each, keyed by the feature name the source declares in
+        `extra_image_keys` (e.g. `observation.goal_image`).
     """
 
     key: str
@@ -36,6 +38,7 @@ class Episode:
     state: np.ndarray | None = None
     action: np.ndarray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    images: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -86,8 +89,9 @@ class Source(abc.ABC):
     `state_names` / `action_names` they emit (empty tuple when none). `fps` is the nominal frame
     rate of the source (None: the writer reads it from the first readable episode); `robot_type`
     goes into the LeRobot metadata. `options_class` is the frozen dataclass of its options (fields made with
-    `affordhub.utils.options.option`, so each has its `--help`). A source must be picklable: `--workers N`
-    sends it to worker processes.
+    `affordhub.utils.options.option`, so each has its `--help`). `extra_image_keys` names further image features
+    every episode carries in `Episode.images` (written like the main image, same size and format). A source must
+    be picklable: `--workers N` sends it to worker processes.
     """
 
     name: ClassVar[str]
@@ -99,6 +103,7 @@ class Source(abc.ABC):
     fps: ClassVar[float | None] = None
     robot_type: ClassVar[str | None] = None
     options_class: ClassVar[type] = NoOptions
+    extra_image_keys: ClassVar[tuple[str, ...]] = ()
     # What one work item may decode; the writer sets it from the conversion's options before reading.
     limits: DecodeLimits = DecodeLimits()
 

@@ -163,14 +163,10 @@ def source_option_values(source: Source) -> dict:
 
 
 def dataset_features(source_cls: type[Source], size: int, image_format: str) -> dict:
-    """LeRobot feature spec: the square RGB image, plus state / action when the source declares them."""
-    features = {
-        IMAGE_KEY: {
-            "dtype": "video" if image_format == "video" else "image",
-            "shape": (size, size, 3),
-            "names": ["height", "width", "channels"],
-        }
-    }
+    """LeRobot feature spec: the square RGB image (and the source's extra images), plus state / action when declared."""
+    image = {"dtype": "video" if image_format == "video" else "image", "shape": (size, size, 3),
+             "names": ["height", "width", "channels"]}
+    features = {key: dict(image) for key in (IMAGE_KEY, *source_cls.extra_image_keys)}
     if source_cls.state_names:
         features[STATE_KEY] = {"dtype": "float32", "shape": (len(source_cls.state_names),), "names": list(source_cls.state_names)}
     if source_cls.action_names:
@@ -208,11 +204,19 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
         if not np.isfinite(value).all():
             raise ValueError(f"{key} has non-finite values")
         arrays[key] = value
+    if sorted(episode.images) != sorted(source_cls.extra_image_keys):
+        raise ValueError(f"the episode has images {sorted(episode.images)}, the source declares {list(source_cls.extra_image_keys)}")
+    for key, images in episode.images.items():
+        images = np.asarray(images)
+        if images.shape[0] != len(frames) or images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+            raise ValueError(f"{key} must be ({len(frames)}, H, W, 3) uint8, got {images.shape} {images.dtype}")
     keep = subsample_indices(len(frames), episode.fps, fps) if abs(episode.fps - fps) > 1e-3 else np.arange(len(frames))
     resized = np.stack([center_crop_resize(frames[i], size) for i in keep])
     return dataclasses.replace(
         episode,
         frames=resized,
+        images={key: np.stack([center_crop_resize(np.asarray(images)[i], size) for i in keep])
+                for key, images in episode.images.items()},
         fps=float(fps),
         state=arrays["state"][keep] if "state" in arrays else None,
         action=arrays["action"][keep] if "action" in arrays else None,
@@ -326,6 +330,8 @@ def _write_part_locked(source: Source, spec: _PartSpec, on_item, in_worker: bool
                 )
             for t in range(len(episode.frames)):
                 frame = {IMAGE_KEY: episode.frames[t], "task": episode.task}
+                for key, images in episode.images.items():
+                    frame[key] = images[t]
                 if episode.state is not None:
                     frame[STATE_KEY] = episode.state[t]
                 if episode.action is not None:

@@ -42,3 +42,70 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "seed": config.seed,
         **extra,
     }
+
+
+def exploration_statistics(run_dir, code_vectors=None) -> dict:
+    """Per-run statistics over its exploration episodes, from the true simulator state recorded in each episode.
+
+    - `moved` / `lifted` / `stacked`: shares of episodes in which an object moved > 2 cm, was lifted > 3 cm, ended
+      resting on another (`affordhub.sim.interaction`);
+    - `final_displacement_spread_cm`: sqrt of the trace of the covariance of the final xy displacements of all
+      objects over all episodes (how widely exploration scattered the objects);
+    - `oracle_goal_distance_cm` / `oracle_goal_reached`: for oracle goals, the moved object's final distance to its
+      goal position and the share of episodes ending within 5 cm of it;
+    - `goal_closeness`: with `code_vectors` (the encoder's codebook lookup), the mean over episodes of
+      d(final frame, goal) / d(first frame, goal), d the mean distance between the frames' code vectors:
+      below 1 means episodes ended closer to their sampled goal than they started (only for explorers with goals).
+    """
+    from pathlib import Path
+
+    import numpy as np
+    import torch
+
+    from affordhub.exploration.buffer import EpisodeRecord
+    from affordhub.sim.interaction import interaction_stats, summarize_interactions
+
+    files = sorted((Path(run_dir) / "episodes").glob("episode_*.npz"))
+    stats, displacements, oracle_distances, closeness = [], [], [], []
+    unstable = 0
+    method = None
+    for path in files:
+        episode = EpisodeRecord.load(path)
+        method = episode.metadata.get("method")
+        if episode.metadata.get("unstable"):
+            unstable += 1
+            continue
+        half = [obj["half_size"] for obj in episode.metadata["objects"]]
+        positions = episode.object_positions.astype(np.float64)
+        stats.append(interaction_stats(positions, half))
+        displacements.append(positions[-1, :, :2] - positions[0, :, :2])
+        oracle = np.asarray(episode.metadata.get("oracle_goal_positions"), dtype=np.float64)
+        sampler = episode.metadata.get("goal_sampler", {})
+        if sampler.get("type") == "oracle" and np.isfinite(oracle).all():
+            index = int(sampler["object_index"])
+            oracle_distances.append(float(np.linalg.norm(positions[-1, index] - oracle[index])))
+        if code_vectors is not None and method not in ("none", "curiosity"):
+            codes = torch.from_numpy(np.stack([episode.codes[0], episode.codes[-1], episode.goal_codes]).astype(np.int64))
+            with torch.no_grad():
+                first, final, goal = code_vectors(codes)
+            start = float((first - goal).norm(dim=0).mean())
+            end = float((final - goal).norm(dim=0).mean())
+            if start > 0:
+                closeness.append(end / start)
+    summary = summarize_interactions(stats)
+    flat = np.concatenate(displacements) if displacements else np.zeros((0, 2))
+    result = {
+        "episodes": len(files),
+        "unstable_episodes": unstable,
+        "moved": summary["moved"],
+        "lifted": summary["lifted"],
+        "stacked": summary["stacked"],
+        "mean_final_displacement_cm": 100 * summary["mean_final_displacement"],
+        "final_displacement_spread_cm": 100 * float(np.sqrt(np.trace(np.cov(flat.T)))) if len(flat) > 1 else 0.0,
+    }
+    if oracle_distances:
+        result["oracle_goal_distance_cm"] = 100 * float(np.mean(oracle_distances))
+        result["oracle_goal_reached"] = float(np.mean(np.array(oracle_distances) < 0.05))
+    if closeness:
+        result["goal_closeness"] = float(np.mean(closeness))
+    return result

@@ -1,0 +1,449 @@
+"""`affordhub experiment table2`: the paper's Table II in the simulator, from passive data to the table.
+
+Stages (each recorded in OUT/table2_state.json when it completes; `--resume` reuses them and resumes the
+interrupted one where its tool can):
+1. `data`: simulated passive interactions (scripted pushes, lifts, stacks), the evaluation cubes held out;
+2. `affordance`: the affordance model (VQ-VAE, then prior, `small` preset) on those pairs, or `--model`;
+3. `cvae`, `pix2pix`: the baseline goal models on the same pairs, or `--cvae` / `--pix2pix`;
+4. `goals`: a goal grid per generative method for the evaluation scenes (objects never seen in training);
+5. per method and seed, `explore`: exploration + relabelled BC (`affordhub.exploration`), the same encoder,
+   head, BC recipe and budget for every method; then `eval`: the final policy on every task's test goals,
+   and its snapshots (learning curves) on fewer trials;
+6. `references`: the scripted expert and random actions on the same trials;
+7. the report: table2.md, table2.json, learning_curves.png, exploration videos.
+
+One goal-conditioned policy per method and seed is trained and evaluated on all three tasks, as in the paper.
+Success per task = mean over seeds of the per-seed success rate, with a 95 % interval: Student-t over seeds when
+there are several, Wilson over the pooled trials for one seed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+METHOD_ORDER = ("ours", "cvae", "pix2pix", "curiosity", "oracle", "none")
+REFERENCES = ("scripted", "random")
+STATE_FILE = "table2_state.json"
+
+
+class ExperimentError(ValueError):
+    """An experiment request that cannot run (bad options, an output folder in the way)."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How big every stage of the experiment is."""
+
+    name: str
+    seeds: int
+    sim_episodes: int
+    vqvae_steps: int
+    prior_steps: int
+    baseline_steps: int
+    explore_episodes: int
+    episode_steps: int
+    episodes_per_round: int
+    updates_per_round: int
+    eval_episodes_per_goal: int
+    curve_points: tuple[int, ...]
+    curve_episodes_per_goal: int
+
+
+BUDGETS = {
+    # Sized for <= 15 minutes on a quiet 2-core machine with 2 workers (the measured time is in README.md).
+    "small": Budget("small", seeds=1, sim_episodes=120, vqvae_steps=500, prior_steps=250, baseline_steps=300,
+                    explore_episodes=60, episode_steps=12, episodes_per_round=10, updates_per_round=40,
+                    eval_episodes_per_goal=10, curve_points=(30,), curve_episodes_per_goal=5),
+    # Sized for <= 2 hours: the demo's affordance model, 3 seeds, the paper's >= 25 trials per test goal.
+    # The test suite's: every stage at toy size.
+    "toy": Budget("toy", seeds=1, sim_episodes=4, vqvae_steps=4, prior_steps=4, baseline_steps=4, explore_episodes=4,
+                  episode_steps=3, episodes_per_round=2, updates_per_round=2, eval_episodes_per_goal=1,
+                  curve_points=(2,), curve_episodes_per_goal=1),
+    "full": Budget("full", seeds=3, sim_episodes=400, vqvae_steps=1500, prior_steps=600, baseline_steps=1500,
+                   explore_episodes=300, episode_steps=12, episodes_per_round=20, updates_per_round=60,
+                   eval_episodes_per_goal=25, curve_points=(75, 150, 225), curve_episodes_per_goal=5),
+}
+
+
+def _t_quantile_975(dof: int) -> float:
+    table = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+    return table.get(dof, 1.96 if dof > 30 else 2.2)
+
+
+def seed_interval(rates: list[float], successes: int, trials: int) -> tuple[float, float, float]:
+    """(mean, low, high) in percent: mean of per-seed rates, t interval over seeds (Wilson for one seed)."""
+    from affordhub.evaluation import wilson_interval
+
+    mean = sum(rates) / len(rates)
+    if len(rates) == 1:
+        low, high = wilson_interval(successes, trials)
+        return mean, 100 * low, 100 * high
+    sd = math.sqrt(sum((r - mean) ** 2 for r in rates) / (len(rates) - 1))
+    half = _t_quantile_975(len(rates) - 1) * sd / math.sqrt(len(rates))
+    return mean, max(0.0, mean - half), min(100.0, mean + half)
+
+
+def run_table2(out: str | Path, budget: str = "small", seeds: int | None = None, workers: int = 2,
+               resume: bool = False, model: str | None = None, cvae: str | None = None, pix2pix: str | None = None,
+               methods: tuple[str, ...] = METHOD_ORDER, relabel: str = "final", progress: bool = True,
+               command: str = "") -> dict[str, Any]:
+    """Run the experiment into `out`; returns the table2.json document."""
+    from affordhub.demo import DemoState, run_stage
+
+    if budget not in BUDGETS:
+        raise ExperimentError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
+    sizes = BUDGETS[budget]
+    seeds = sizes.seeds if seeds is None else seeds
+    unknown = [m for m in methods if m not in METHOD_ORDER]
+    if unknown or not methods:
+        raise ExperimentError(f"unknown methods {unknown}; choose from {', '.join(METHOD_ORDER)}")
+    if seeds < 1 or workers < 1:
+        raise ExperimentError(f"--seeds ({seeds}) and --workers ({workers}) must be >= 1")
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise ExperimentError(f"{out} exists; pass --resume to continue that run or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    state = DemoState.load(out, STATE_FILE)
+    started = time.perf_counter()
+    settings = {"budget": asdict(sizes), "seeds": seeds, "workers": workers, "methods": list(methods),
+                "relabel": relabel, "model": model, "cvae": cvae, "pix2pix": pix2pix}
+    if "settings" in state.stages and {k: v for k, v in state.stages["settings"].items() if k != "seconds"} != \
+            json.loads(json.dumps(settings)):
+        raise ExperimentError(f"{out} was started with other settings ({out / STATE_FILE}); use another --out")
+    run_stage(state, "settings", "experiment settings", lambda: json.loads(json.dumps(settings)))
+
+    needs_data = model is None or ("cvae" in methods and cvae is None) or ("pix2pix" in methods and pix2pix is None)
+    if needs_data:
+        run_stage(state, "data", f"simulated passive data: {sizes.sim_episodes} episodes, evaluation cubes held out",
+                  lambda: _stage_data(out, sizes, workers))
+    if model is None:
+        run_stage(state, "affordance", f"affordance model (small preset): VQ-VAE {sizes.vqvae_steps} + prior "
+                  f"{sizes.prior_steps} steps", lambda: _stage_affordance(out, state, sizes))
+        model = state.stages["affordance"]["policy_dir"]
+    goal_models = {"ours": model}
+    for kind, given in (("cvae", cvae), ("pix2pix", pix2pix)):
+        if kind not in methods:
+            continue
+        if given is None:
+            run_stage(state, kind, f"{kind} goal model, {sizes.baseline_steps} steps",
+                      lambda kind=kind: _stage_baseline(out, state, kind, sizes, progress))
+            given = state.stages[kind]["model_dir"]
+        goal_models[kind] = given
+    run_stage(state, "goals", "goal grids for the evaluation scenes", lambda: _stage_goal_grids(out, goal_models, methods))
+
+    for seed in range(seeds):
+        for method in methods:
+            key = f"{method}_seed{seed}"
+            run_stage(state, f"explore_{key}", f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
+                      lambda m=method, s=seed: _stage_explore(out, m, s, model, goal_models, sizes, workers,
+                                                              relabel, progress))
+            run_stage(state, f"eval_{key}", f"evaluate {method} (seed {seed})",
+                      lambda m=method, s=seed: _stage_eval(out, state, m, s, sizes, workers, progress))
+    run_stage(state, "references", "scripted expert and random actions on the same test goals",
+              lambda: _stage_references(out, sizes, seeds, workers, progress))
+    run_stage(state, "videos", "exploration videos", lambda: _stage_videos(out, methods))
+    return _report(out, state, sizes, seeds, methods, model, goal_models, command, time.perf_counter() - started)
+
+
+# -- stages ------------------------------------------------------------------------------------------------
+def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
+    from affordhub.sim.simdata import generate
+
+    root = out / "data" / "sim"
+    report = generate(root, episodes=sizes.sim_episodes, seed=0, exclude_eval_objects=True, workers=workers,
+                      resume=root.exists(), image_format="png")
+    return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
+
+
+def _pairs() -> dict:
+    from affordhub.data import PairGap
+
+    return {"gap": PairGap.last(), "hflip": True}
+
+
+def _stage_affordance(out: Path, state, sizes: Budget) -> dict:
+    from affordhub.training import train_prior, train_vqvae
+
+    roots = [state.stages["data"]["root"]]
+    vq = train_vqvae(roots, out_dir=out / "runs" / "vqvae", preset="small", steps=sizes.vqvae_steps, seed=0,
+                     resume=(out / "runs" / "vqvae").exists(), dataset_kwargs=_pairs())
+    prior = train_prior(vq.out_dir, roots, out_dir=out / "runs" / "prior", preset="small", steps=sizes.prior_steps,
+                        seed=0, batch_size=32, resume=(out / "runs" / "prior").exists(), dataset_kwargs=_pairs())
+    return {"policy_dir": str(prior.policy_dir), "vqvae_metrics": vq.metrics, "prior_metrics": prior.metrics}
+
+
+def _stage_baseline(out: Path, state, kind: str, sizes: Budget, progress: bool) -> dict:
+    from affordhub.baselines import train_goal_model
+
+    model_dir = train_goal_model(kind, [state.stages["data"]["root"]], out / "runs" / kind, steps=sizes.baseline_steps,
+                                 batch_size=16, seed=0, progress=progress)
+    return {"model_dir": str(model_dir)}
+
+
+def _stage_goal_grids(out: Path, goal_models: dict[str, str], methods) -> dict:
+    import torch
+
+    from affordhub.demo import evaluation_scenes
+    from affordhub.goals import load_goal_sampler
+    from affordhub.training.images import save_image_grid
+
+    names, scenes = evaluation_scenes(0)
+    grids, rows = {}, []
+    for method in [m for m in METHOD_ORDER if m in goal_models and m in methods]:
+        sampler = load_goal_sampler(goal_models[method])
+        goals = sampler.sample_goals(scenes, num_samples=6, generator=torch.Generator().manual_seed(0))
+        grid = torch.cat([scenes[:, None], goals], 1)
+        grids[method] = str(save_image_grid(_enlarge(grid), out / "goals" / f"goals_{method}.png"))
+        rows.append(goals[:, :3])
+    if rows:  # Fig. 4 style: scene, then 3 goals of each method side by side
+        combined = torch.cat([scenes[:, None], *rows], 1)
+        grids["all"] = str(save_image_grid(_enlarge(combined), out / "goals" / "goals_all.png"))
+    return {"scenes": names, "grids": grids, "methods_in_all": [m for m in METHOD_ORDER if m in goal_models and m in methods]}
+
+
+def _enlarge(rows):
+    import torch
+
+    return torch.nn.functional.interpolate(rows.flatten(0, 1), scale_factor=2, mode="nearest").unflatten(0, rows.shape[:2])
+
+
+def _stage_explore(out: Path, method: str, seed: int, encoder: str, goal_models: dict, sizes: Budget, workers: int,
+                   relabel: str, progress: bool) -> dict:
+    from affordhub.exploration.dataset import export_dataset
+    from affordhub.exploration.loop import explore
+    from affordhub.exploration.report import exploration_statistics
+    from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.policies.affordance import AffordancePolicy
+
+    run = out / "runs" / f"explore_{method}_seed{seed}"
+    config = ExploreConfig(method=method, encoder=encoder, goal_model=goal_models.get(method, ""),
+                           episodes=sizes.explore_episodes, episode_steps=sizes.episode_steps,
+                           episodes_per_round=sizes.episodes_per_round, updates_per_round=sizes.updates_per_round,
+                           relabel=relabel, seed=seed)
+    result = explore(config, run, workers=workers, resume=run.exists(), progress=progress,
+                     snapshot_episodes=sizes.curve_points)
+    report = export_dataset(run, workers=1, progress=False)
+    vectors = AffordancePolicy.from_pretrained(encoder).vqvae.code_vectors
+    return {"run": str(run), "policy_dir": str(result.policy_dir), "dataset": str(run / "dataset"),
+            "dataset_episodes": report.episodes_written, "history": result.history,
+            "snapshots": {str(k): str(v) for k, v in result.snapshots.items()},
+            "statistics": exploration_statistics(run, vectors)}
+
+
+def _evaluate(policy: str, out: Path, episodes: int, seed: int, workers: int, videos: int, progress: bool,
+              label: str) -> dict:
+    from affordhub.evaluation import evaluate
+    from affordhub.sim import TASK_NAMES
+
+    result = evaluate(policy, list(TASK_NAMES), episodes=episodes, seed=seed, workers=workers, out=out,
+                      videos=videos, progress=progress, overwrite=True, label=label)
+    return {
+        "eval_info": str(result.eval_info_path),
+        "tasks": {task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}
+                  for task, s in result.per_task.items()},
+        "overall": {"successes": result.overall.n_successes, "episodes": result.overall.n_episodes,
+                    "pc_success": result.pc_success},
+        "videos": [str(p) for p in result.video_paths],
+        "problems": len(result.problem_episodes),
+    }
+
+
+def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
+    explored = state.stages[f"explore_{method}_seed{seed}"]
+    base = out / "eval" / f"{method}_seed{seed}"
+    final = _evaluate(explored["policy_dir"], base / "final", sizes.eval_episodes_per_goal, seed, workers,
+                      videos=2 if seed == 0 else 0, progress=progress, label=method)
+    curve = {}
+    for count, directory in sorted(explored["snapshots"].items(), key=lambda kv: int(kv[0])):
+        if int(count) == sizes.explore_episodes:
+            continue
+        curve[count] = _evaluate(directory, base / f"episodes_{int(count):06d}", sizes.curve_episodes_per_goal, seed,
+                                 workers, videos=0, progress=progress, label=f"{method}@{count}")
+    return {"final": final, "curve": curve}
+
+
+def _stage_references(out: Path, sizes: Budget, seeds: int, workers: int, progress: bool) -> dict:
+    rows = {}
+    for policy in REFERENCES:
+        rows[policy] = {f"seed{seed}": _evaluate(policy, out / "eval" / f"{policy}_seed{seed}",
+                                                 sizes.eval_episodes_per_goal, seed, workers,
+                                                 videos=1 if seed == 0 else 0, progress=progress, label=policy)
+                        for seed in range(seeds)}
+    return rows
+
+
+def _stage_videos(out: Path, methods) -> dict:
+    """Per method (seed 0): the first two and the last two exploration episodes, observation | goal."""
+    from affordhub.evaluation.video import Mp4Writer, compose_frame
+    from affordhub.exploration.buffer import EpisodeRecord
+
+    videos = {}
+    for method in methods:
+        files = sorted((out / "runs" / f"explore_{method}_seed0" / "episodes").glob("episode_*.npz"))
+        if not files:
+            continue
+        chosen = files[:2] + files[-2:] if len(files) > 4 else files
+        writer = Mp4Writer(out / "videos" / f"explore_{method}.mp4", fps=4)
+        for path in chosen:
+            episode = EpisodeRecord.load(path)
+            for t, frame in enumerate(episode.frames):
+                last = t == len(episode.frames) - 1
+                caption = f"{method} episode {episode.index} " + ("final (arm retreated)" if last else f"step {t}")
+                writer.add(compose_frame(frame, episode.goal_image, None, caption))
+        videos[method] = str(writer.close())
+    return {"videos": videos}
+
+
+# -- report ------------------------------------------------------------------------------------------------
+def _summarize(evals: list[dict]) -> dict:
+    """Per task and overall: mean over seeds with the 95 % interval, from per-seed evaluation summaries."""
+    from affordhub.sim import TASK_NAMES
+
+    row = {}
+    for task in [*TASK_NAMES, "overall"]:
+        cells = [e["overall"] if task == "overall" else e["tasks"][task] for e in evals]
+        rates = [c["pc_success"] for c in cells]
+        successes, trials = sum(c["successes"] for c in cells), sum(c["episodes"] for c in cells)
+        mean, low, high = seed_interval(rates, successes, trials)
+        row[task] = {"pc_success": mean, "ci95": [low, high], "successes": successes, "episodes": trials,
+                     "per_seed": rates}
+    return row
+
+
+def _cell(entry: dict) -> str:
+    return f"{entry['pc_success']:.0f}% [{entry['ci95'][0]:.0f}, {entry['ci95'][1]:.0f}] ({entry['successes']}/{entry['episodes']})"
+
+
+def _report(out: Path, state, sizes: Budget, seeds: int, methods, model: str, goal_models: dict, command: str,
+            wall_s: float) -> dict:
+    from affordhub.exploration.report import METHOD_TITLES
+    from affordhub.sim import TASK_NAMES
+
+    stages = state.stages
+    rows, stats, curves = {}, {}, {}
+    for method in methods:
+        evals = [stages[f"eval_{method}_seed{s}"]["final"] for s in range(seeds)]
+        rows[method] = _summarize(evals)
+        per_seed_stats = [stages[f"explore_{method}_seed{s}"]["statistics"] for s in range(seeds)]
+        stats[method] = {key: sum(s[key] for s in per_seed_stats if key in s) / max(1, sum(key in s for s in per_seed_stats))
+                         for key in per_seed_stats[0]}
+        points = {}
+        for s in range(seeds):
+            for count, entry in stages[f"eval_{method}_seed{s}"]["curve"].items():
+                points.setdefault(int(count), []).append(entry["overall"]["pc_success"])
+            points.setdefault(sizes.explore_episodes, []).append(stages[f"eval_{method}_seed{s}"]["final"]["overall"]["pc_success"])
+        curves[method] = {count: sum(v) / len(v) for count, v in sorted(points.items())}
+    for reference in REFERENCES:
+        rows[reference] = _summarize([stages["references"][reference][f"seed{s}"] for s in range(seeds)])
+    curve_png = _plot_curves(curves, out / "learning_curves.png", sizes)
+    total_s = sum(v.get("seconds", 0.0) for v in stages.values() if isinstance(v, dict))
+    document = {
+        "command": command,
+        "budget": asdict(sizes),
+        "seeds": seeds,
+        "goal_models": goal_models,
+        "encoder": model,
+        "rows": rows,
+        "exploration_statistics": stats,
+        "learning_curves": {m: {str(k): v for k, v in c.items()} for m, c in curves.items()},
+        "goal_grids": stages["goals"]["grids"],
+        "videos": stages["videos"]["videos"],
+        "stage_seconds": {k: v.get("seconds") for k, v in stages.items() if isinstance(v, dict)},
+        "total_stage_seconds": round(total_s, 1),
+    }
+    (out / "table2.json").write_text(json.dumps(document, indent=2))
+    titles = {**METHOD_TITLES, "scripted": "scripted expert (reference)", "random": "random actions (reference)"}
+    task_titles = {"push": "Pushing", "pick_place": "Pick and Place", "stack": "Stacking"}
+    lines = [
+        "# Table II in simulation",
+        "",
+        f"Budget `{sizes.name}`: {sizes.explore_episodes} exploration episodes x {sizes.episode_steps} position-mode "
+        f"actions per method and seed, {sizes.updates_per_round} BC updates after every {sizes.episodes_per_round} "
+        f"episodes; {seeds} seed(s); evaluation {sizes.eval_episodes_per_goal} trials per test goal (2 per task). "
+        "Success: mean over seeds [95% interval] (successes/trials).",
+        "",
+        "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
+        "|---|" + "---|" * (len(TASK_NAMES) + 1),
+    ]
+    for name in [*methods, *REFERENCES]:
+        lines.append(f"| {titles[name]} | " + " | ".join(_cell(rows[name][t]) for t in [*TASK_NAMES, "overall"]) + " |")
+    lines += [
+        "",
+        "## Exploration statistics (true simulator state, all exploration episodes)",
+        "",
+        "| Method | moved > 2 cm | lifted > 3 cm | resting on another | final displacement spread | goal closeness | oracle goal reached |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method in methods:
+        s = stats[method]
+        closeness = f"{s['goal_closeness']:.2f}" if "goal_closeness" in s else "-"
+        reached = (f"{100 * s['oracle_goal_reached']:.0f}% ({s['oracle_goal_distance_cm']:.1f} cm)"
+                   if "oracle_goal_reached" in s else "-")
+        lines.append(f"| {titles[method]} | {100 * s['moved']:.0f}% | {100 * s['lifted']:.0f}% | {100 * s['stacked']:.0f}% "
+                     f"| {s['final_displacement_spread_cm']:.1f} cm | {closeness} | {reached} |")
+    lines += [
+        "",
+        "Goal closeness: mean over episodes of d(final frame, goal) / d(first frame, goal) in the encoder's code-vector "
+        "space (< 1: the episode ended closer to its goal than it started). Oracle goal reached: the moved object "
+        "ended within 5 cm of its goal position (mean distance in brackets).",
+        "",
+        f"Learning curves: `{curve_png.name}`. Goal grids: " + ", ".join(f"`goals/{Path(p).name}`" for p in stages['goals']['grids'].values())
+        + ". Exploration videos: " + ", ".join(f"`videos/{Path(p).name}`" for p in stages['videos']['videos'].values()) + ".",
+        "",
+        f"Command: `{command}`" if command else "",
+        f"Wall time: {total_s / 60:.1f} min summed over the stages ({wall_s / 60:.1f} min in the last invocation).",
+    ]
+    (out / "table2.md").write_text("\n".join(lines) + "\n")
+    _update_model_cards(stages, methods, seeds, rows, sizes)
+    return document
+
+
+def _update_model_cards(stages, methods, seeds, rows, sizes: Budget) -> None:
+    """Write each trained policy's Table II row (and the budget) into its training metadata and model card."""
+    from affordhub.policies.affordance import AffordancePolicy
+    from affordhub.policies.affordance.model_card import render_model_card
+    from affordhub.sim import TASK_NAMES
+
+    for method in methods:
+        for seed in range(seeds):
+            policy_dir = Path(stages[f"explore_{method}_seed{seed}"]["policy_dir"])
+            evaluation = stages[f"eval_{method}_seed{seed}"]["final"]
+            metadata = json.loads((policy_dir / "training_metadata.json").read_text())
+            metadata["exploration"]["budget"] = sizes.name
+            metadata["exploration"]["table2_row"] = {
+                "episodes_per_goal": sizes.eval_episodes_per_goal,
+                "tasks": {t: f"{evaluation['tasks'][t]['pc_success']:.0f}%" for t in TASK_NAMES},
+                "overall": f"{evaluation['overall']['pc_success']:.0f}%",
+            }
+            (policy_dir / "training_metadata.json").write_text(json.dumps(metadata, indent=2))
+            config = AffordancePolicy.config_class.from_pretrained(str(policy_dir))
+            render_model_card(config, metadata).save(str(policy_dir / "README.md"))
+
+
+def _plot_curves(curves: dict[str, dict[int, float]], path: Path, sizes: Budget) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from affordhub.exploration.report import METHOD_TITLES
+
+    figure, axis = plt.subplots(figsize=(6, 4), dpi=120)
+    for method, points in curves.items():
+        xs = sorted(points)
+        axis.plot(xs, [points[x] for x in xs], marker="o", label=METHOD_TITLES[method])
+    axis.set_xlabel("exploration episodes")
+    axis.set_ylabel("success on the test goals, all tasks (%)")
+    axis.set_title(f"Table II learning curves (budget {sizes.name})")
+    axis.set_ylim(-2, 102)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path)
+    plt.close(figure)
+    return path
