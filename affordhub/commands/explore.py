@@ -67,15 +67,14 @@ def run(args: argparse.Namespace) -> int:
     from affordhub.exploration.loop import ExploreError, explore
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.goals import GoalSamplerError
+    from affordhub.policies.affordance import AffordanceConfig
+    from affordhub.policies.affordance.modeling_affordance import CheckpointError
 
     try:
         method, path = parse_goals(args.goals)
         encoder = args.encoder or (path if method == "ours" else "")
         if not encoder:
             raise ValueError(f"--goals {method}: pass --encoder (an affordance policy folder whose VQ-VAE encodes images)")
-        from affordhub.policies.affordance import AffordanceConfig
-        from affordhub.policies.affordance.modeling_affordance import CheckpointError
-
         try:
             image_size = AffordanceConfig.from_pretrained(encoder).image_size
         except Exception as error:

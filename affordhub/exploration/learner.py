@@ -55,13 +55,17 @@ class BehaviourCloning:
             self._action_offsets = torch.cumsum(self._lengths, 0) - self._lengths
         return self._flat_codes, self._flat_actions
 
-    def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
-        """The MSE of one relabelled batch."""
+    def relabelled_batch(self, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One relabelled batch: code grids of o_t (B, h, w), of its goal o_g from the same episode, and a_t (B, 4)."""
         codes, actions = self._flat()
         episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
         current = codes[self._frame_offsets[episode] + t]
         goal = codes[self._frame_offsets[episode] + goal_t]
-        target = actions[self._action_offsets[episode] + t]
+        return current, goal, actions[self._action_offsets[episode] + t]
+
+    def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
+        """The MSE of one relabelled batch."""
+        current, goal, target = self.relabelled_batch(generator)
         vectors = self.policy.vqvae.code_vectors
         predicted = self.head(vectors(current).detach(), vectors(goal).detach())
         return F.mse_loss(predicted, target)

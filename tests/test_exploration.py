@@ -1,0 +1,194 @@
+"""Exploration + relabelled BC: relabelling, learning, every method through the CLI, resume, workers, packaging."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from affordhub.cli import main as cli_main
+from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.exploration.learner import BehaviourCloning
+from affordhub.exploration.relabel import sample_relabelled
+from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+
+TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
+            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TOY = ["--episodes", "4", "--episode-steps", "3", "--episodes-per-round", "2", "--updates-per-round", "3",
+       "--batch-size", "8", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """A tiny affordance policy (encoder + 'ours' goals) and untrained tiny CVAE / Pix2Pix goal models."""
+    from affordhub.baselines import CVAEConfig, CVAEGoalModel, Pix2PixConfig, Pix2PixGoalModel
+
+    root = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior", **TINY)).save_pretrained(root / "ours")
+    CVAEGoalModel(CVAEConfig(image_size=32, channels=(32, 64, 128))).save_pretrained(root / "cvae")
+    Pix2PixGoalModel(Pix2PixConfig(image_size=32, ngf=8, ndf=8)).save_pretrained(root / "pix2pix")
+    return root
+
+
+def synthetic_episode(index: int, steps: int, rng: np.random.Generator) -> EpisodeRecord:
+    """An episode whose code grids say (episode, frame) and whose actions are a function of o_t and o_T."""
+    codes = np.zeros((steps + 1, 2, 2), np.int16)
+    codes[:, 0, 0] = index
+    codes[:, 0, 1] = np.arange(steps + 1)
+    codes[:, 1] = rng.integers(0, 32, (steps + 1, 2))
+    actions = np.tanh(np.stack([codes[:-1, 1, 0] / 16 - 1, codes[:-1, 1, 1] / 16 - 1,
+                                np.full(steps, codes[-1, 1, 0] / 16 - 1), np.full(steps, index % 2 * 2 - 1.0)], 1))
+    return EpisodeRecord(index=index, frames=np.zeros((steps + 1, 4, 4, 3), np.uint8), codes=codes,
+                         states=np.zeros((steps + 1, 4), np.float32), actions=actions.astype(np.float32),
+                         goal_image=np.zeros((4, 4, 3), np.uint8), goal_codes=codes[0], object_positions=np.zeros((steps + 2, 1, 3), np.float32))
+
+
+def test_relabelled_goals_are_later_frames_of_the_same_trajectory():
+    lengths = torch.tensor([1, 5, 2, 9])
+    generator = torch.Generator().manual_seed(0)
+    episode, t, goal = sample_relabelled(lengths, 4000, "final", generator)
+    assert torch.equal(goal, lengths[episode]) and bool(((0 <= t) & (t < lengths[episode])).all())
+    episode, t, goal = sample_relabelled(lengths, 4000, "future", generator)
+    assert bool(((t < goal) & (goal <= lengths[episode])).all())
+    assert set(torch.unique(episode).tolist()) == {0, 1, 2, 3}
+    assert set(goal[episode == 3].tolist()) == set(range(1, 10))  # every later frame can be the goal
+    with pytest.raises(ValueError, match="unknown relabelling"):
+        sample_relabelled(lengths, 4, "past", generator)
+
+    # Through the learner's batches: the goal code grid comes from the same episode, a later frame.
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    rng = np.random.default_rng(0)
+    for strategy in ("final", "future"):
+        bc = BehaviourCloning(policy, lr=1e-3, batch_size=512, relabel=strategy)
+        steps = [3, 7, 1, 4]
+        for index, n in enumerate(steps):
+            bc.add(synthetic_episode(index, n, rng))
+        current, goal, _ = bc.relabelled_batch(torch.Generator().manual_seed(1))
+        assert torch.equal(current[:, 0, 0], goal[:, 0, 0])  # same episode, never another
+        assert bool((goal[:, 0, 1] > current[:, 0, 1]).all())
+        if strategy == "final":
+            assert torch.equal(goal[:, 0, 1], torch.tensor(steps)[current[:, 0, 0].long()])
+
+
+def test_bc_loss_falls_on_a_tiny_buffer():
+    torch.manual_seed(0)
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    bc = BehaviourCloning(policy, lr=3e-3, batch_size=64, relabel="final")
+    rng = np.random.default_rng(0)
+    for index in range(4):
+        episode = synthetic_episode(index, 6, rng)
+        codes = rng.integers(0, 32, (7, 4, 4)).astype(np.int16)  # the tiny model's 4x4 code grids
+        bc.add(EpisodeRecord(**{**episode.__dict__, "codes": codes}))
+    generator = torch.Generator().manual_seed(0)
+    first = bc.update(5, generator)
+    bc.update(300, generator)
+    last = bc.update(5, generator)
+    assert last < 0.3 * first
+
+
+def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
+    encoder = ["--encoder", str(models / "ours")] if not goals.startswith("ours") else []
+    return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
+
+
+@pytest.mark.parametrize("method", ["ours", "cvae", "pix2pix", "oracle", "none", "curiosity"])
+def test_every_method_explores_and_trains_through_the_cli(method, models, tmp_path, capsys):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    goals = f"{method}:{models / method}" if method in ("ours", "cvae", "pix2pix") else method
+    assert run_explore(tmp_path / "run", goals, models) == 0
+    assert "policy folder" in capsys.readouterr().out
+    history = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [row["episodes"] for row in history] == [2, 4] and all(np.isfinite(row["bc_loss"]) for row in history)
+    dataset = LeRobotDataset("local/run", root=tmp_path / "run" / "dataset")
+    assert dataset.num_episodes == 4 and dataset.num_frames == 4 * 4  # 3 actions + the retreated final frame
+    item = dataset[0]
+    assert item["observation.goal_image"].shape == item["observation.image"].shape == (3, 32, 32)
+    provenance = [json.loads(line) for line in (tmp_path / "run" / "dataset" / "meta" / "provenance.jsonl").read_text().splitlines()]
+    assert [p["method"] for p in provenance] == [method] * 4 and provenance[0]["goal_sampler"]["type"] == method
+    if method in ("ours", "cvae", "pix2pix"):
+        assert provenance[0]["goal_sampler"]["source"] == str(models / method)
+    policy = AffordancePolicy.from_pretrained(tmp_path / "run" / "policy")
+    assert policy.config.stage == "action"
+    card = (tmp_path / "run" / "policy" / "README.md").read_text()
+    assert "## Exploration" in card and "4 exploration episodes" in card
+
+
+def test_bad_explore_requests_are_one_line_errors(models, tmp_path, capsys):
+    assert cli_main(["explore", "--goals", "dreams", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY]) == 2
+    assert "the method must be one of" in capsys.readouterr().err
+    assert cli_main(["explore", "--goals", "cvae", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY]) == 2
+    assert "needs a goal model" in capsys.readouterr().err
+    assert cli_main(["explore", "--goals", "oracle", "--out", str(tmp_path / "a"), *TOY]) == 2
+    assert "pass --encoder" in capsys.readouterr().err
+    assert run_explore(tmp_path / "b", "none", models, "--no-dataset") == 0
+    assert run_explore(tmp_path / "b", "none", models, "--no-dataset") == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume", "--noise-std", "0.1") == 2
+    assert "different noise_std" in capsys.readouterr().err
+
+
+def run_files(run: Path) -> dict[str, bytes]:
+    """The buffer and the policy weights of a run: what must be identical."""
+    files = sorted((run / "episodes").glob("*.npz")) + [run / "policy" / "model.safetensors", run / "metrics.jsonl"]
+    return {p.name: p.read_bytes() for p in files}
+
+
+def test_results_do_not_depend_on_workers(models, tmp_path):
+    assert run_explore(tmp_path / "one", "oracle", models, "--no-dataset") == 0
+    assert run_explore(tmp_path / "two", "oracle", models, "--no-dataset", "--workers", "2") == 0
+    assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path):
+    args = ["--goals", "curiosity", "--encoder", str(models / "ours"), "--episodes", "8", "--episode-steps", "3",
+            "--episodes-per-round", "2", "--updates-per-round", "3", "--batch-size", "8", "--no-progress", "--no-dataset"]
+    assert cli_main(["explore", "--out", str(tmp_path / "whole"), *args]) == 0
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), "OMP_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "affordhub.cli", "explore", "--out", str(tmp_path / "killed"), *args]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((tmp_path / "killed" / "episodes").glob("*.npz"))) < 3:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert not (tmp_path / "killed" / "policy").exists()
+    assert cli_main(["explore", "--out", str(tmp_path / "killed"), *args, "--resume"]) == 0
+    assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
+
+
+def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path):
+    from lerobot.configs.default import EvalConfig
+    from lerobot.configs.eval import EvalPipelineConfig
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.scripts.lerobot_eval import eval_main
+    from safetensors.torch import load_file
+
+    from affordhub.evaluation.lerobot_env import AffordhubEnvConfig
+
+    assert run_explore(tmp_path / "run", "oracle", models, "--no-dataset") == 0
+    directory = tmp_path / "run" / "policy"
+    policy = AffordancePolicy.from_pretrained(directory)
+    head = load_file(tmp_path / "run" / "state" / "action_head.safetensors")
+    assert all(torch.equal(policy.action_head.state_dict()[k], v) for k, v in head.items())
+    metadata = json.loads((directory / "training_metadata.json").read_text())
+    assert metadata["exploration"]["method"] == "oracle" and metadata["exploration"]["episodes"] == 4
+
+    policy_cfg = PreTrainedConfig.from_pretrained(directory)
+    policy_cfg.pretrained_path = directory
+    cfg = EvalPipelineConfig(env=AffordhubEnvConfig(task="push", image_size=32),
+                             eval=EvalConfig(n_episodes=1, batch_size=1, use_async_envs=False),
+                             policy=policy_cfg, output_dir=tmp_path / "eval", seed=0)
+    cfg.policy.device = "cpu"
+    eval_main(cfg)
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["per_group"]["push"]["n_episodes"] == 2
