@@ -104,7 +104,7 @@ LAYERS = [
     ("shared", ["affordhub.errors", "affordhub.keys", "affordhub.utils", "model_cards"]),
     ("core", ["affordhub.sim", "affordhub.policies", "affordhub.data"]),
     ("pipelines", ["affordhub.training", "affordhub.evaluation", "affordhub.goals", "affordhub.metrics",
-                   "dataset_builders"]),
+                   "affordhub.baselines", "dataset_builders"]),
     ("applications", ["affordhub.demo", "affordhub.exploration", "affordhub.study", "affordhub.experiments"]),
     ("commands", ["affordhub.cli", "affordhub.commands"]),
 ]

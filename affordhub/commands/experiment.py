@@ -38,25 +38,18 @@ def register(subparsers) -> None:
     table2.add_argument("--relabel", choices=["final", "future"], default="final",
                         help="hindsight goal for BC: the final frame (the paper's) or a random later frame")
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
-    table2.set_defaults(func=run)
+    table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the experiment; returns the exit code."""
-    from affordhub.evaluation import EvalError, PolicyLoadError
-    from affordhub.experiments import ExperimentError, run_table2
-    from affordhub.exploration.loop import ExploreError
-    from affordhub.goals import GoalSamplerError
+    """Run the experiment; returns the exit code (errors are reported by `affordhub.cli`)."""
+    from affordhub.experiments import run_table2
 
-    command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"] else ""
-    try:
-        methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-        document = run_table2(args.out, budget=args.budget, seeds=args.seeds, workers=args.workers, resume=args.resume,
-                              model=args.model, cvae=args.cvae, pix2pix=args.pix2pix, methods=methods,
-                              relabel=args.relabel, progress=not args.no_progress, command=command)
-    except (ExperimentError, ExploreError, GoalSamplerError, EvalError, PolicyLoadError, FileNotFoundError) as e:
-        print(f"affordhub experiment table2: error: {e}", file=sys.stderr)
-        return 2
+    command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if "experiment" in sys.argv[1:3] else ""
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    document = run_table2(args.out, budget=args.budget, seeds=args.seeds, workers=args.workers, resume=args.resume,
+                          model=args.model, cvae=args.cvae, pix2pix=args.pix2pix, methods=methods,
+                          relabel=args.relabel, progress=not args.no_progress, command=command)
     print(Path(args.out, "table2.md").read_text())
     print(f"total stage time {document['total_stage_seconds'] / 60:.1f} min; outputs in {args.out}/")
     return 0

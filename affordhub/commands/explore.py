@@ -14,7 +14,6 @@ killed run to exactly what an uninterrupted run makes; `--workers` changes only 
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def register(subparsers) -> None:
@@ -45,7 +44,7 @@ def register(subparsers) -> None:
     parser.add_argument("--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots")
     parser.add_argument("--no-dataset", action="store_true", help="do not write RUN/dataset")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
 
 def parse_goals(goals: str) -> tuple[str, str]:
@@ -63,38 +62,32 @@ def parse_goals(goals: str) -> tuple[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the exploration; returns the exit code."""
-    from affordhub.exploration.loop import ExploreError, explore
+    """Run the exploration; returns the exit code (errors are reported by `affordhub.cli`)."""
+    from affordhub.exploration.loop import explore
     from affordhub.exploration.rollout import ExploreConfig
-    from affordhub.goals import GoalSamplerError
     from affordhub.policies.affordance import AffordanceConfig
-    from affordhub.policies.affordance.modeling_affordance import CheckpointError
 
+    method, path = parse_goals(args.goals)
+    encoder = args.encoder or (path if method == "ours" else "")
+    if not encoder:
+        raise ValueError(f"--goals {method}: pass --encoder (an affordance policy folder whose VQ-VAE encodes images)")
     try:
-        method, path = parse_goals(args.goals)
-        encoder = args.encoder or (path if method == "ours" else "")
-        if not encoder:
-            raise ValueError(f"--goals {method}: pass --encoder (an affordance policy folder whose VQ-VAE encodes images)")
-        try:
-            image_size = AffordanceConfig.from_pretrained(encoder).image_size
-        except Exception as error:
-            raise ValueError(f"--encoder {encoder}: not an affordance policy folder ({type(error).__name__})") from None
-        snapshots = tuple(int(x) for x in args.snapshots.split(",") if x.strip())
-        config = ExploreConfig(
-            method=method, encoder=encoder, goal_model=path, episodes=args.episodes, episode_steps=args.episode_steps,
-            episodes_per_round=args.episodes_per_round, updates_per_round=args.updates_per_round,
-            batch_size=args.batch_size, lr=args.lr, noise_std=args.noise_std, relabel=args.relabel, seed=args.seed,
-            temperature=args.temperature, image_size=image_size)
-        result = explore(config, args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress,
-                         snapshot_episodes=snapshots)
-        if not args.no_dataset:
-            from affordhub.exploration.dataset import export_dataset
+        image_size = AffordanceConfig.from_pretrained(encoder).image_size
+    except Exception as error:  # missing folder, unreadable or foreign config: one line, not a traceback
+        raise ValueError(f"--encoder {encoder}: not an affordance policy folder ({type(error).__name__})") from None
+    snapshots = tuple(int(x) for x in args.snapshots.split(",") if x.strip())
+    config = ExploreConfig(
+        method=method, encoder=encoder, goal_model=path, episodes=args.episodes, episode_steps=args.episode_steps,
+        episodes_per_round=args.episodes_per_round, updates_per_round=args.updates_per_round,
+        batch_size=args.batch_size, lr=args.lr, noise_std=args.noise_std, relabel=args.relabel, seed=args.seed,
+        temperature=args.temperature, image_size=image_size)
+    result = explore(config, args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress,
+                     snapshot_episodes=snapshots)
+    if not args.no_dataset:
+        from affordhub.exploration.dataset import export_dataset
 
-            report = export_dataset(args.out, workers=1, progress=not args.no_progress)
-            print(f"dataset: {report.episodes_written} episodes, {report.frames_written} frames -> {args.out}/dataset")
-    except (ValueError, ExploreError, GoalSamplerError, CheckpointError, FileNotFoundError) as e:
-        print(f"affordhub explore: error: {e}", file=sys.stderr)
-        return 2
+        report = export_dataset(args.out, workers=1, progress=not args.no_progress)
+        print(f"dataset: {report.episodes_written} episodes, {report.frames_written} frames -> {args.out}/dataset")
     last = result.history[-1] if result.history else {}
     print(f"explored {config.episodes} episodes ({method}) in {result.elapsed_s:.0f} s; final BC loss "
           f"{last.get('bc_loss', float('nan')):.4g}")

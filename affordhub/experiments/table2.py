@@ -26,13 +26,46 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from affordhub.errors import AffordhubError
+
 METHOD_ORDER = ("ours", "cvae", "pix2pix", "curiosity", "oracle", "none")
 REFERENCES = ("scripted", "random")
 STATE_FILE = "table2_state.json"
 
 
-class ExperimentError(ValueError):
+class ExperimentError(AffordhubError, ValueError):
     """An experiment request that cannot run (bad options, an output folder in the way)."""
+
+
+EVAL_EPISODE_STEPS = 25  # position-mode steps per evaluation episode (the scripted expert needs 5-16)
+
+
+@dataclass(frozen=True)
+class PositionPandaSuite:
+    """The Panda tasks in position action mode (the exploration's), `EVAL_EPISODE_STEPS` steps per episode."""
+
+    max_episode_steps: int = EVAL_EPISODE_STEPS
+
+    def task_names(self) -> tuple[str, ...]:
+        from affordhub.sim import TASK_NAMES
+
+        return tuple(TASK_NAMES)
+
+    def make_env(self, task: str, goal_index: int | None, image_size: int, action_mode: str = "position"):
+        import gymnasium as gym
+
+        import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
+        from affordhub.sim import env_id
+
+        if action_mode != "position":
+            raise ExperimentError(f"Table II policies act in position mode, not {action_mode!r}")
+        return gym.make(env_id(task), goal_index=goal_index, image_size=image_size, render_mode="rgb_array",
+                        action_mode="position", max_episode_steps=self.max_episode_steps)
+
+    def make_expert(self, env):
+        from affordhub.sim.experts import make_expert
+
+        return make_expert(env)
 
 
 @dataclass(frozen=True)
@@ -57,7 +90,7 @@ class Budget:
 BUDGETS = {
     # Sized for <= 15 minutes on a quiet 2-core machine with 2 workers (the measured time is in README.md).
     "small": Budget("small", seeds=1, sim_episodes=120, vqvae_steps=500, prior_steps=250, baseline_steps=300,
-                    explore_episodes=60, episode_steps=12, episodes_per_round=10, updates_per_round=40,
+                    explore_episodes=60, episode_steps=15, episodes_per_round=10, updates_per_round=40,
                     eval_episodes_per_goal=10, curve_points=(30,), curve_episodes_per_goal=5),
     # Sized for <= 2 hours: the demo's affordance model, 3 seeds, the paper's >= 25 trials per test goal.
     # The test suite's: every stage at toy size.
@@ -65,7 +98,7 @@ BUDGETS = {
                   episode_steps=3, episodes_per_round=2, updates_per_round=2, eval_episodes_per_goal=1,
                   curve_points=(2,), curve_episodes_per_goal=1),
     "full": Budget("full", seeds=3, sim_episodes=400, vqvae_steps=1500, prior_steps=600, baseline_steps=1500,
-                   explore_episodes=300, episode_steps=12, episodes_per_round=20, updates_per_round=60,
+                   explore_episodes=300, episode_steps=15, episodes_per_round=20, updates_per_round=60,
                    eval_episodes_per_goal=25, curve_points=(75, 150, 225), curve_episodes_per_goal=5),
 }
 
@@ -152,7 +185,7 @@ def run_table2(out: str | Path, budget: str = "small", seeds: int | None = None,
 
 # -- stages ------------------------------------------------------------------------------------------------
 def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
-    from affordhub.sim.simdata import generate
+    from dataset_builders.sim import generate
 
     root = out / "data" / "sim"
     report = generate(root, episodes=sizes.sim_episodes, seed=0, exclude_eval_objects=True, workers=workers,
@@ -241,7 +274,7 @@ def _evaluate(policy: str, out: Path, episodes: int, seed: int, workers: int, vi
     from affordhub.sim import TASK_NAMES
 
     result = evaluate(policy, list(TASK_NAMES), episodes=episodes, seed=seed, workers=workers, out=out,
-                      videos=videos, progress=progress, overwrite=True, label=label)
+                      videos=videos, progress=progress, overwrite=True, label=label, suite=PositionPandaSuite())
     return {
         "eval_info": str(result.eval_info_path),
         "tasks": {task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}

@@ -31,6 +31,7 @@ class BehaviourCloning:
     def __init__(self, policy, lr: float, batch_size: int, relabel: str):
         self.policy = policy
         self.head = policy.action_head
+        self.head.requires_grad_(True)  # a loaded policy trains only its `config.stage`'s part: here the head
         self.batch_size = int(batch_size)
         self.relabel = relabel
         self.optimizer = torch.optim.Adam(self.head.parameters(), lr=lr)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import torch
 
+from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
 from affordhub.exploration.rollout import ExploreConfig, RolloutContext
 
@@ -38,7 +39,7 @@ STATE_DIR = "state"
 RUN_FILE = "run.json"
 
 
-class ExploreError(ValueError):
+class ExploreError(AffordhubError, ValueError):
     """An exploration run that cannot start or resume (bad options, a run folder in the way)."""
 
 
@@ -199,7 +200,10 @@ def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: 
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     previous = dict(policy.training_metadata)
-    policy.config = dataclasses.replace(policy.config, stage="action")
+    # The head was trained on position-mode actions: the config records it (`action_mode`, read by affordhub eval
+    # and lerobot-eval) where this version of the config has the field.
+    mode = {"action_mode": "position"} if "action_mode" in {f.name for f in dataclasses.fields(policy.config)} else {}
+    policy.config = dataclasses.replace(policy.config, stage="action", **mode)
     # Actions are position-mode targets already in [-1, 1]: min-max stats of [-1, 1] make the (un)normalizer
     # the identity, so lerobot-eval and affordhub eval feed the env exactly what the head outputs.
     dim = policy.config.action_dim

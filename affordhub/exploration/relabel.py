@@ -4,14 +4,20 @@
 - `future` (GCSL / HER-future): o_g = a frame drawn uniformly from o_{t+1} .. o_T of the same episode.
 
 Tuples are drawn uniformly over all transitions of the buffer with a seeded `torch.Generator`, so a batch
-depends only on the buffer and the generator state.
+depends only on the buffer and the generator state. The goal frame itself comes from the project's one
+relabelling rule, `affordhub.data.relabel.hindsight_goal_frames` (also used by `FramePairDataset` and the
+`lerobot-train` action stage).
 """
 
 from __future__ import annotations
 
 import torch
 
+from affordhub.data.relabel import PairGap, hindsight_goal_frames
+
 RELABEL_STRATEGIES = ("final", "future")
+# "future": any later frame, i.e. at least one frame (0 s at 1 frame per step, clipped to one frame) ahead.
+GAPS = {"final": PairGap.last(), "future": PairGap.seconds(0.0, None)}
 
 
 def sample_relabelled(lengths: torch.Tensor, batch_size: int, strategy: str, generator: torch.Generator
@@ -30,9 +36,5 @@ def sample_relabelled(lengths: torch.Tensor, batch_size: int, strategy: str, gen
     flat = torch.randint(int(offsets[-1]), (batch_size,), generator=generator)
     episode = torch.searchsorted(offsets, flat, right=True)
     t = flat - (offsets[episode] - lengths[episode])
-    if strategy == "final":
-        goal_t = lengths[episode]
-    else:  # uniform over t+1 .. T_e
-        span = lengths[episode] - t
-        goal_t = t + 1 + (torch.rand(batch_size, generator=generator) * span).long().clamp(max=span - 1)
+    goal_t = hindsight_goal_frames(t, lengths[episode] + 1, GAPS[strategy], fps=1.0, generator=generator)
     return episode, t, goal_t

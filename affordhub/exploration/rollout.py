@@ -36,7 +36,7 @@ class ExploreConfig:
     encoder: str  # affordance policy folder / repo: its VQ-VAE is the policy's image encoder, its head the policy
     goal_model: str = ""  # goal sampler folder / repo for ours / cvae / pix2pix
     episodes: int = 100
-    episode_steps: int = 12  # T position-mode actions per episode (0.5 s each)
+    episode_steps: int = 15  # T position-mode actions per episode (0.5 s each)
     episodes_per_round: int = 10  # K
     updates_per_round: int = 50  # M
     batch_size: int = 128
