@@ -88,11 +88,10 @@ class Budget:
 
 
 BUDGETS = {
-    # Sized for <= 15 minutes on a quiet 2-core machine with 2 workers (the measured time is in README.md).
-    "small": Budget("small", seeds=1, sim_episodes=120, vqvae_steps=500, prior_steps=250, baseline_steps=300,
-                    explore_episodes=60, episode_steps=15, episodes_per_round=10, updates_per_round=40,
-                    eval_episodes_per_goal=10, curve_points=(30,), curve_episodes_per_goal=5),
-    # Sized for <= 2 hours: the demo's affordance model, 3 seeds, the paper's >= 25 trials per test goal.
+    # Sized for about 15 minutes on a quiet 2-core machine with 2 workers (the measured time is in README.md).
+    "small": Budget("small", seeds=1, sim_episodes=120, vqvae_steps=500, prior_steps=250, baseline_steps=200,
+                    explore_episodes=40, episode_steps=15, episodes_per_round=10, updates_per_round=40,
+                    eval_episodes_per_goal=5, curve_points=(20,), curve_episodes_per_goal=2),
     # The test suite's: every stage at toy size.
     "toy": Budget("toy", seeds=1, sim_episodes=4, vqvae_steps=4, prior_steps=4, baseline_steps=4, explore_episodes=4,
                   episode_steps=3, episodes_per_round=2, updates_per_round=2, eval_episodes_per_goal=1,
