@@ -12,7 +12,6 @@ the simulation went unstable. Frames are lossless PNG: at 64x64 video artefacts 
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -73,7 +72,7 @@ def export_dataset(run_dir: str | Path, out: str | Path | None = None, workers: 
 
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / "dataset"
-    source = ExplorationSource(run_dir, argparse.Namespace())
+    source = ExplorationSource(run_dir)
     size = _image_size(run_dir)
     options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=out.exists(), progress=progress,
                              image_format="png")
