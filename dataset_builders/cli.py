@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from affordhub.utils import options as typed_options
 from dataset_builders.base import DecodeLimits, Source
-from dataset_builders.writer import ConvertOptions
+from dataset_builders.writer import ConversionError, ConvertOptions
+
+if TYPE_CHECKING:
+    from dataset_builders.distributed import ExecutorOptions
 
 
 def add_source_arguments(parser: argparse.ArgumentParser, source_cls: type[Source], title: str | None = None) -> None:
@@ -29,9 +33,10 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--fps", type=float, default=None, help="subsample to this frame rate (default: the source's rate)")
     group.add_argument("--image-format", choices=("video", "png"), default="video", help="AV1 video (default) or lossless PNG images")
     group.add_argument("--limit", type=int, default=None, help="convert only the first N work items (videos or files)")
-    group.add_argument("--workers", type=int, default=1, help="worker processes decoding and writing in parallel (default: 1)")
+    group.add_argument("--workers", type=int, default=None,
+                       help="worker processes decoding and writing in parallel (default: 1); with --executor: ranks running at once (default: local, one per CPU core; slurm, no cap)")
     group.add_argument("--items-per-part", type=int, default=200, help="work items per resumable part (default: 200)")
-    group.add_argument("--num-shards", type=int, default=1, help="split the work items into K contiguous shards (one per machine)")
+    group.add_argument("--num-shards", type=int, default=1, help="convert by hand only contiguous shard I of K (what rank I of --tasks K does); join with `affordhub merge`")
     group.add_argument("--shard-index", type=int, default=0, help="which shard this run converts, 0 <= I < K")
     existing = group.add_mutually_exclusive_group()
     existing.add_argument("--resume", action="store_true", help="continue an interrupted conversion into OUT")
@@ -44,6 +49,74 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"largest width x height a frame (JPEG, PNG, video) may declare (default: {DecodeLimits.max_frame_pixels})")
     limits.add_argument("--max-episode-mb", type=int, default=DecodeLimits.max_episode_mb, metavar="MB",
                         help=f"largest decoded size of one episode's RGB frames in MiB (default: {DecodeLimits.max_episode_mb})")
+    add_executor_arguments(parser)
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --executor, --tasks and the Slurm knobs (a datatrove pipeline, see `dataset_builders.distributed`)."""
+    group = parser.add_argument_group("datatrove pipeline (rank r of K converts shard r, then one task joins the shards into OUT)")
+    group.add_argument("--executor", choices=("local", "slurm"), default=None,
+                       help="run as a datatrove pipeline on this machine or on Slurm (default: one conversion in this process)")
+    group.add_argument("--tasks", type=int, default=None, help="with --executor: number of ranks K (default: 1)")
+    group.add_argument("--partition", default=None, help="slurm: partition (required with --executor slurm)")
+    group.add_argument("--time", default="08:00:00", help="slurm: time limit of each task (default: 08:00:00)")
+    group.add_argument("--cpus-per-task", type=int, default=2, help="slurm: CPUs of each task (default: 2: decoding thread + writer)")
+    group.add_argument("--mem-per-cpu", default="2G", help="slurm: memory per CPU, e.g. 1950M (default: 2G)")
+    group.add_argument("--qos", default=None, help="slurm: quality of service (default: none)")
+    group.add_argument("--job-name", default=None, help="slurm: job name prefix (default: affordhub-<source>)")
+    group.add_argument("--logs-dir", type=Path, default=None, help="slurm: folder for Slurm's output files (default: OUT/.affordhub_work/logs/slurm)")
+    group.add_argument("--sbatch-arg", action="append", default=[], metavar="KEY=VALUE",
+                       help="slurm: extra sbatch directive, e.g. --sbatch-arg account=robots (repeatable)")
+    group.add_argument("--env-command", default=None,
+                       help="slurm: shell command that sets up Python in each task (default: put this Python's bin/ first on PATH)")
+
+
+def executor_options_from_args(args: argparse.Namespace) -> ExecutorOptions | None:
+    """The `ExecutorOptions` for arguments parsed with `add_common_arguments`; None without --executor."""
+    from dataset_builders.distributed import ExecutorOptions
+
+    if args.executor is None:
+        if args.tasks is not None:
+            raise ConversionError("--tasks needs --executor local or --executor slurm")
+        return None
+    sbatch_args = {}
+    for entry in args.sbatch_arg:
+        key, equals, value = entry.partition("=")
+        if not key.strip():
+            raise ConversionError(f"--sbatch-arg takes KEY=VALUE, got {entry!r}")
+        sbatch_args[key.strip().lstrip("-")] = value.strip() if equals else ""
+    return ExecutorOptions(
+        executor=args.executor, tasks=1 if args.tasks is None else args.tasks, workers=args.workers, partition=args.partition, time=args.time,
+        cpus_per_task=args.cpus_per_task, mem_per_cpu=args.mem_per_cpu, qos=args.qos, job_name=args.job_name,
+        logs_dir=args.logs_dir, sbatch_args=sbatch_args, env_command=args.env_command,
+    )
+
+
+def run_conversion(source, args: argparse.Namespace):
+    """Run the conversion the parsed arguments ask for: in this process, or as a datatrove pipeline
+    (`--executor`). Returns the `ConversionReport`, or a `SlurmSubmission` for `--executor slurm`."""
+    from dataset_builders.writer import convert
+
+    options = options_from_args(args)
+    executor = executor_options_from_args(args)
+    if executor is None:
+        return convert(source, args.out, options)
+    from dataset_builders.distributed import run_pipeline
+
+    return run_pipeline(source, args.out, options, executor)
+
+
+def print_submission(submission) -> None:
+    """Print what `--executor slurm` submitted and how to follow it."""
+    if submission.convert_job is None and submission.aggregate_job is None:
+        print(f"nothing to submit: the pipeline into {submission.out} is complete")
+        return
+    print(f"submitted: convert array job {submission.convert_job or '(all ranks already done)'}, "
+          f"aggregation job {submission.aggregate_job} (runs after every rank succeeded)")
+    print(f"{submission.out} holds the dataset once the aggregation job ends; datatrove logs: {submission.logs}")
+    print("a rank failed? run the same command again with --resume: only the unfinished ranks are submitted")
+
+
 
 
 def options_from_args(args: argparse.Namespace) -> ConvertOptions:
@@ -53,7 +126,7 @@ def options_from_args(args: argparse.Namespace) -> ConvertOptions:
         size=args.size,
         fps=args.fps,
         limit=args.limit,
-        workers=args.workers,
+        workers=1 if args.executor or args.workers is None else args.workers,
         resume=args.resume,
         overwrite=args.overwrite,
         image_format=args.image_format,
@@ -81,3 +154,36 @@ def print_summary(report) -> None:
         if len(report.skipped) > 20:
             print(f"  ... and {len(report.skipped) - 20} more")
     print(f"report: {report.out}/meta/conversion_report.json")
+
+
+def print_submission(submission) -> None:
+    """Print what `--executor slurm` submitted and how to follow it."""
+    if submission.convert_job is None and submission.aggregate_job is None:
+        print(f"nothing to submit: the pipeline into {submission.out} is complete")
+        return
+    print(f"submitted: convert array job {submission.convert_job or '(all ranks already done)'}, "
+          f"aggregation job {submission.aggregate_job} (runs after every rank succeeded)")
+    print(f"{submission.out} holds the dataset once the aggregation job ends; datatrove logs: {submission.logs}")
+    print("a rank failed? run the same command again with --resume: only the unfinished ranks are submitted")
+
+
+def options_from_args(args: argparse.Namespace) -> ConvertOptions:
+    """Build the `ConvertOptions` for arguments parsed with `add_common_arguments`."""
+    return ConvertOptions(
+        repo_id=args.repo_id,
+        size=args.size,
+        fps=args.fps,
+        limit=args.limit,
+        workers=1 if args.executor or args.workers is None else args.workers,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        image_format=args.image_format,
+        num_shards=args.num_shards,
+        shard_index=args.shard_index,
+        progress=not args.no_progress,
+        items_per_part=args.items_per_part,
+        push_to_hub=args.push_to_hub,
+        private=args.private,
+        max_frame_pixels=args.max_frame_pixels,
+        max_episode_mb=args.max_episode_mb,
+    )

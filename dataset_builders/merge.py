@@ -16,7 +16,9 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     """Aggregate the datasets in `inputs` (in that order) into `out`, with joined provenance, report and card.
 
     Episodes keep the input order, so merging shards 0..K-1 of a conversion gives the episode order of the
-    unsharded conversion. Raises ConversionError for a missing input, a non-LeRobot folder or an existing OUT.
+    unsharded conversion, and its report is that conversion's (see `_shards_of_one_conversion`). When no
+    input holds an episode (every item skipped), OUT gets only the report. Raises ConversionError for a
+    missing input, a non-LeRobot folder or an existing OUT.
     """
     from lerobot.datasets.aggregate import aggregate_datasets
 
@@ -34,17 +36,19 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     started = time.time()
     reports = [_load_report(path) for path in inputs]
     # A shard whose items were all skipped has a report but no dataset: it adds only its skipped items.
+    sharded = _shards_of_one_conversion(reports)
+    shard_paths = inputs
     inputs = [path for path in inputs if (path / "meta" / "info.json").is_file()]
-    if not inputs:
-        raise ConversionError("none of the inputs holds any episode")
     repo_id = repo_id or f"local/{out.resolve().name}"
     staging = out.with_name(out.name + ".merging")
     shutil.rmtree(staging, ignore_errors=True)
-    try:
-        aggregate_datasets([repo_id] * len(inputs), repo_id, roots=inputs, aggr_root=staging)
-    except (ValueError, KeyError) as error:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise ConversionError(f"cannot merge: {error}") from error
+    if inputs:
+        try:
+            aggregate_datasets([repo_id] * len(inputs), repo_id, roots=inputs, aggr_root=staging)
+        except (ValueError, KeyError) as error:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise ConversionError(f"cannot merge: {error}") from error
+    (staging / "meta").mkdir(parents=True, exist_ok=True)
     episode_offset = 0
     with (staging / "meta" / PROVENANCE_FILE).open("w") as handle:
         for path in inputs:
@@ -58,28 +62,48 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
             episode_offset += count
     names = list(dict.fromkeys(r.source for r in reports))
     fps = {r.fps for r in reports if r.episodes_written}
+    if sharded:  # the report of the unsharded conversion, which these shards together are
+        source, src, items_total = reports[0].source, reports[0].src, reports[0].items_total
+        options = {**reports[0].options, "num_shards": 1, "shard_index": 0, "shards": len(reports)}
+    else:
+        source, src, items_total = "+".join(names), ", ".join(str(p) for p in shard_paths), sum(r.items_total for r in reports)
+        options = {**reports[0].options, "merged_from": [str(p) for p in shard_paths]}
     report = ConversionReport(
-        source="+".join(names),
-        src=", ".join(str(p) for p in inputs),
+        source=source,
+        src=src,
         out=str(out),
         repo_id=repo_id,
         fps=fps.pop() if len(fps) == 1 else None,
-        items_total=sum(r.items_total for r in reports),
+        items_total=items_total,
         episodes_written=sum(r.episodes_written for r in reports),
         frames_written=sum(r.frames_written for r in reports),
         skipped=[entry for r in reports for entry in r.skipped],
-        options={**reports[0].options, "merged_from": [str(p) for p in inputs]},
+        options=options,
         source_options=reports[0].source_options,
-        parts=len(inputs),
+        parts=sum(r.parts for r in reports) if sharded else len(inputs),
+        resumed=any(r.resumed for r in reports) if sharded else False,
         elapsed_s=round(time.time() - started, 3),
         finished_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     )
     report.save(staging / "meta" / REPORT_FILE)
-    write_dataset_card(staging, report)
+    if inputs:
+        write_dataset_card(staging, report)
     if out.exists():
         out.rmdir()  # empty, as checked above
     staging.rename(out)
     return report
+
+
+def _shards_of_one_conversion(reports: Sequence[ConversionReport]) -> bool:
+    """Whether `reports` are, in order, the shards 0..K-1 of one conversion (same source, SRC and options)."""
+    def unsharded(report: ConversionReport) -> tuple:
+        options = {k: v for k, v in report.options.items() if k not in ("shard_index", "workers")}
+        return report.source, report.src, json.dumps(report.source_options, sort_keys=True), json.dumps(options, sort_keys=True)
+
+    return all(
+        r.options.get("num_shards") == len(reports) and r.options.get("shard_index") == index and unsharded(r) == unsharded(reports[0])
+        for index, r in enumerate(reports)
+    )
 
 
 def _load_report(path: Path) -> ConversionReport:

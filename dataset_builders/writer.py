@@ -365,7 +365,7 @@ def _write_part_in_worker(spec: _PartSpec) -> dict:
 
 
 # -- planning -------------------------------------------------------------------------------------
-def _shard(items: list[str], num_shards: int, shard_index: int) -> list[str]:
+def contiguous_shard(items: list[str], num_shards: int, shard_index: int) -> list[str]:
     """Contiguous shard `shard_index` of `num_shards`: shards merged in order give the unsharded item order."""
     bounds = [round(i * len(items) / num_shards) for i in range(num_shards + 1)]
     return items[bounds[shard_index] : bounds[shard_index + 1]]
@@ -387,7 +387,7 @@ def _probe_fps(source: Source, items: Sequence[str]) -> float:
     raise ConversionError("no readable episode to take the frame rate from; pass --fps")
 
 
-def _fingerprint(source: Source, options: ConvertOptions) -> dict:
+def conversion_fingerprint(source: Source, options: ConvertOptions) -> dict:
     """What determines the content of the output (as saved in JSON); a resume must match it exactly."""
     fingerprint = {
         "source": type(source).name,
@@ -410,7 +410,7 @@ def _is_dataset_folder(out: Path) -> bool:
     return (out / WORK_DIR).exists() or (out / "meta" / "info.json").exists() or (out / "meta" / REPORT_FILE).exists()
 
 
-def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
+def prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
     """Apply the OUT policy; returns the saved report when a resumed conversion is already complete."""
     work = out / WORK_DIR
     if prepare_output_dir(out, resume=options.resume, overwrite=options.overwrite, is_ours=_is_dataset_folder,
@@ -426,7 +426,7 @@ def _prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
 
 def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> dict:
     state_path = work / "state.json"
-    fingerprint = _fingerprint(source, options)
+    fingerprint = conversion_fingerprint(source, options)
     try:
         items = list(source.list_items())
     except SourceError as error:
@@ -434,7 +434,7 @@ def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) ->
     if options.limit is not None:
         items = items[: options.limit]
     items_total = len(items)
-    items = _shard(items, options.num_shards, options.shard_index)
+    items = contiguous_shard(items, options.num_shards, options.shard_index)
     if state_path.is_file():
         state = json.loads(state_path.read_text())
         if state["fingerprint"] != fingerprint:
@@ -471,7 +471,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
     source.limits = options.decode_limits
     out = Path(out)
     started = time.time()
-    finished = _prepare_out(out, options)
+    finished = prepare_out(out, options)
     if finished is not None:
         return finished
     work = out / WORK_DIR
@@ -581,7 +581,9 @@ def _assemble(work: Path, summaries: list[dict], report: ConversionReport, start
     meta.mkdir(exist_ok=True)
     with (meta / PROVENANCE_FILE).open("w") as handle:
         for episode_index, record in enumerate(records):
-            handle.write(json.dumps({"episode_index": episode_index, **record}, default=_json_default) + "\n")
+            # the dataset's episode index wins over a source's own (simdata's metadata has its episode number)
+            row = {"episode_index": episode_index, **record, **{"episode_index": episode_index}}
+            handle.write(json.dumps(row, default=_json_default) + "\n")
     report.elapsed_s = round(time.time() - started, 3)
     report.finished_at = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     report.save(meta / REPORT_FILE)

@@ -204,6 +204,7 @@ def test_shards_merged_equal_the_unsharded_conversion(reference, tmp_path):
     assert sum(counts) == 6 and all(counts)
     merged = merge_datasets(shards, tmp_path / "merged")
     assert merged.episodes_written == 6 and len(merged.skipped) == 1
+    assert merged.items_total == 7 and merged.src == "toy-src" and merged.options["shards"] == 2  # the unsharded conversion's report
     assert dataset_content(tmp_path / "merged") == reference[2]
     assert "- lerobot" in (tmp_path / "merged" / "README.md").read_text()
     with pytest.raises(ConversionError, match="already exists"):

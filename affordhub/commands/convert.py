@@ -42,15 +42,18 @@ def register(subparsers) -> None:
 
 def run_convert(args: argparse.Namespace) -> int:
     """Run one conversion; 0 when episodes were written, 1 when nothing usable came out or the push failed."""
-    from dataset_builders.cli import options_from_args, print_summary, source_options_from_args
+    from dataset_builders.cli import print_submission, print_summary, run_conversion, source_options_from_args
     from dataset_builders.hub import HubPushError
-    from dataset_builders.writer import convert
+    from dataset_builders.writer import ConversionReport
 
     source = args.source_cls(args.src, source_options_from_args(args.source_cls, args))
     try:
-        report = convert(source, args.out, options_from_args(args))
+        report = run_conversion(source, args)
     except HubPushError as error:
         raise HubPushError(f"{error} (the dataset itself is complete in {args.out})") from error
+    if not isinstance(report, ConversionReport):  # --executor slurm: submitted, not run
+        print_submission(report)
+        return 0
     print_summary(report)
     if report.episodes_written == 0:
         report_error(args.prog, "no episode could be converted (see the skipped items above)")
@@ -59,10 +62,13 @@ def run_convert(args: argparse.Namespace) -> int:
 
 
 def run_merge(args: argparse.Namespace) -> int:
-    """Merge datasets; 0 on success (bad input: a ConversionError, exit 2)."""
+    """Merge datasets; 0 on success, 1 when no input holds an episode (bad input: a ConversionError, exit 2)."""
     from dataset_builders.cli import print_summary
     from dataset_builders.merge import merge_datasets
 
     report = merge_datasets(args.inputs, args.out, repo_id=args.repo_id, overwrite=args.overwrite)
     print_summary(report)
+    if report.episodes_written == 0:
+        report_error(args.prog, "none of the inputs holds any episode (see the skipped items above)")
+        return 1
     return 0

@@ -30,20 +30,24 @@ def run_simdata(args: argparse.Namespace) -> int:
     """Generate the dataset; 0 when episodes were written, 1 when none could be, 2 on bad arguments."""
     import time
 
-    from dataset_builders.cli import options_from_args, print_summary, source_options_from_args
+    from dataset_builders.cli import print_submission, print_summary, run_conversion, source_options_from_args
     from dataset_builders.sim import SimSource
-    from dataset_builders.writer import convert
+    from dataset_builders.writer import ConversionReport
 
     source = SimSource(SimSource.default_src(), source_options_from_args(SimSource, args), image_size=args.size)
     started = time.perf_counter()
-    report = convert(source, args.out, options_from_args(args))
+    report = run_conversion(source, args)
     elapsed = time.perf_counter() - started
+    if not isinstance(report, ConversionReport):  # --executor slurm: submitted, not run
+        print_submission(report)
+        return 0
     print_summary(report)
     if report.episodes_written == 0:
         report_error(args.prog, "no episode could be generated (see the skipped items above)")
         return 1
     if not report.resumed:
-        print(f"{report.episodes_written / max(elapsed, 1e-9):.2f} episodes/s with {args.workers} worker(s)")
+        how = f"{args.tasks or 1} local task(s)" if args.executor else f"{args.workers or 1} worker(s)"
+        print(f"{report.episodes_written / max(elapsed, 1e-9):.2f} episodes/s with {how}")
     from affordhub.sim.interaction import format_interaction
     from affordhub.sim.simdata import dataset_interactions
 
