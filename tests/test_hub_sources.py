@@ -86,6 +86,6 @@ def test_affordhub_train_takes_a_hub_repo_id(offline_cache, tmp_path):
                      "--no-progress"])
     assert code == 0
     policy = AffordancePolicy.from_pretrained(tmp_path / "vq" / "policy")
-    assert policy.config.image_key == CAMERA
+    assert policy.config.image_key == CAMERA and policy.config.pair_min_gap_s == 0.3  # the config says how pairs were cut
     assert json.loads((tmp_path / "vq" / "policy" / "training_metadata.json").read_text())["datasets"] == ["someone/wide_table"]
     assert "someone/wide_table" in (tmp_path / "vq" / "policy" / "README.md").read_text().split("---")[1]

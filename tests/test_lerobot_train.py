@@ -106,6 +106,31 @@ def test_each_stage_trains_through_lerobot_train_and_loads(stages):
     assert "matches no preset" in card and "lerobot-train" in card
 
 
+def test_affordhub_train_writes_the_same_checkpoint_as_lerobot_train(squares, stages, tmp_path):
+    from safetensors.torch import load_file
+
+    from affordhub.data import PairGap
+    from affordhub.training import train_vqvae
+
+    overrides = {k: v for k, v in TINY.items() if k != "pair_min_gap_s"}  # the gap comes from dataset_kwargs
+    ours = train_vqvae([squares], out_dir=tmp_path / "vq", steps=2, batch_size=4, config_overrides=overrides,
+                       dataset_kwargs={"gap": PairGap.seconds(0.2, None)}, progress=False).policy_dir
+    theirs = stages["vqvae"]
+    assert {p.name for p in ours.iterdir()} == {p.name for p in theirs.iterdir()} - {"train_config.json"}
+    ours_config, theirs_config = (json.loads((d / "config.json").read_text()) for d in (ours, theirs))
+    assert ours_config == theirs_config  # features, sizes and pair gap included
+    assert {k: v.shape for k, v in load_file(ours / "model.safetensors").items()} == \
+           {k: v.shape for k, v in load_file(theirs / "model.safetensors").items()}
+
+
+def test_affordhub_eval_scores_a_lerobot_train_checkpoint(stages, tmp_path):
+    subprocess.run([str(BIN / "affordhub"), "eval", "--policy", str(stages["action"]), "--tasks", "push",
+                    "--episodes", "1", "--videos", "0", "--no-progress", "--out", str(tmp_path / "eval")], check=True,
+                   capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+
+
 def test_a_lerobot_train_checkpoint_samples_goals_with_affordhub(stages, tmp_path):
     from PIL import Image
 

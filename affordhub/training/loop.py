@@ -22,9 +22,10 @@ import math
 import shutil
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
@@ -142,6 +143,29 @@ def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size
         raise TrainingError(f"cannot read the datasets {', '.join(map(str, roots))}: {e}") from e
 
 
+def _describe_datasets(config, train_set) -> dict:
+    """Give `config` the input / output features of the datasets as lerobot-train's `make_policy` does (inputs
+    only if it has none yet) and return their normalization stats, merged over the sources (keys whose shapes
+    differ between sources keep the first source's feature and get no stats)."""
+    from lerobot.configs import FeatureType
+    from lerobot.datasets.compute_stats import aggregate_stats
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    metas = [source.dataset.meta for source in train_set.sources]
+    features: dict = {}
+    for meta in metas:
+        for key, feature in dataset_to_policy_features(meta.features).items():
+            features.setdefault(key, feature)
+    config.output_features = {k: f for k, f in features.items() if f.type is FeatureType.ACTION}
+    if not config.input_features:
+        config.input_features = {k: f for k, f in features.items() if k not in config.output_features}
+    stats_list = [{k: v for k, v in (meta.stats or {}).items() if k in features} for meta in metas]
+    shapes = {key: {tuple(np.shape(stats[key]["mean"])) for stats in stats_list if key in stats and "mean" in stats[key]}
+              for key in features}
+    stats_list = [{k: v for k, v in stats.items() if len(shapes.get(k, ())) == 1} for stats in stats_list]
+    return aggregate_stats(stats_list) if len(stats_list) > 1 else stats_list[0]
+
+
 def _fixed_batches(dataset: Dataset, batch_size: int, limit: int) -> list[dict]:
     """The first `limit` items of `dataset` as batches (a fixed held-out set, same at every evaluation)."""
     count = min(len(dataset), limit)
@@ -256,8 +280,10 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     config = policy.config
     batch_size = options.batch_size or config.batch_size
     if checkpoint is not None:
+        stats = policy.dataset_stats
         policy = AffordancePolicy.from_pretrained(checkpoint / "pretrained_model")
         policy._processor_source = None  # old checkpoints get pruned; the run writes its own processors
+        policy.dataset_stats = stats
         config = policy.config
         if config.stage != stage:
             raise TrainingError(f"{checkpoint}: holds a '{config.stage}' run, not '{stage}'")
@@ -294,7 +320,7 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     save_every = options.save_every or max(options.steps // 4, 1)
     metrics_log = (out_dir / "metrics.jsonl").open("a")
     unwrapped = accelerator.unwrap_model(model)
-    preprocessor, _ = make_affordance_pre_post_processors(config)
+    preprocessor, _ = make_affordance_pre_post_processors(config, policy.dataset_stats)
     tracker = MetricsTracker(batch_size, len(train_set), max(sum(train_set.episodes_per_dataset), 1),
                              {"loss": AverageMeter("loss"), "grad_norm": AverageMeter("grad_norm"),
                               "lr": AverageMeter("lr"), "update_s": AverageMeter("update_s"),
@@ -408,10 +434,13 @@ def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, pre
     `train_prior`. Extra keyword arguments are `TrainOptions` fields (eval_every, save_every, learning_rate, ...);
     `dataset_kwargs` go to `FramePairDataset` (gap, weights, holdout_fraction).
     """
+    from affordhub.data import PairGap
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
     try:
-        config = AffordanceConfig.from_preset(preset, stage="vqvae", device=_device(), **(config_overrides or {}))
+        gap_fields = AffordanceConfig.pair_fields((dataset_kwargs or {}).get("gap") or PairGap.paper_default())
+        config = AffordanceConfig.from_preset(preset, stage="vqvae", device=_device(),
+                                              **{**gap_fields, **(config_overrides or {})})
     except (ValueError, TypeError) as e:
         raise TrainingError(str(e)) from e
     dataset_kwargs = dataset_kwargs or {}
@@ -419,8 +448,9 @@ def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, pre
     holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
     run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
                                progress=progress, resume=resume, **options)
+    stats = _describe_datasets(config, train_set)
     torch.manual_seed(seed)
-    return _run(AffordancePolicy(config), "vqvae", train_set, holdout_set, run_options,
+    return _run(AffordancePolicy(config, dataset_stats=stats), "vqvae", train_set, holdout_set, run_options,
                 [str(r) for r in dataset_roots], {})
 
 
@@ -434,6 +464,7 @@ def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_d
     `preset`, the VQ-VAE's from the checkpoint. The complete policy (VQ-VAE + prior + untrained action head)
     ends up in `out_dir/policy` (= `TrainResult.policy_dir`).
     """
+    from affordhub.data import PairGap
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
     from affordhub.policies.affordance.modeling_affordance import CheckpointError
 
@@ -442,13 +473,15 @@ def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_d
         prior_preset = AffordanceConfig.from_preset(preset, device=_device(), **(config_overrides or {}))
     except (CheckpointError, ValueError, TypeError) as e:
         raise TrainingError(str(e)) from e
-    config = vq_policy.config.with_prior_from(prior_preset)
+    gap_fields = AffordanceConfig.pair_fields((dataset_kwargs or {}).get("gap") or PairGap.paper_default())
+    config = replace(vq_policy.config.with_prior_from(prior_preset), **gap_fields)
     config.stage, config.device = "prior", _device()
-    policy = AffordancePolicy(config)
-    policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
     dataset_kwargs = dataset_kwargs or {}
     train_set = _pair_dataset(dataset_roots, "train", seed, config.image_size, dataset_kwargs)
     holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
+    stats = _describe_datasets(config, train_set)
+    policy = AffordancePolicy(config, dataset_stats=stats)
+    policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
     run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
                                progress=progress, resume=resume, **options)
     previous = vq_policy.training_metadata

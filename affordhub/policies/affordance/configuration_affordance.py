@@ -247,6 +247,13 @@ class AffordanceConfig(PreTrainedConfig):
             return PairGap.last()
         return PairGap.seconds(self.pair_min_gap_s, self.pair_max_gap_s)
 
+    @staticmethod
+    def pair_fields(gap: PairGap) -> dict:
+        """The `pair_*` field values that describe `gap` (the inverse of `pair_gap`; `first_last` has none)."""
+        if gap.mode == "seconds":
+            return {"pair_min_gap_s": gap.min_seconds, "pair_max_gap_s": gap.max_seconds, "pair_last_frame_goal": False}
+        return {"pair_last_frame_goal": True} if gap.mode == "last" else {}
+
     @classmethod
     def from_preset(cls, preset: str, **overrides) -> AffordanceConfig:
         """Build a config from a named preset ("paper" or "small"); keyword arguments override single fields."""
