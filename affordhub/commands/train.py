@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     if args.image_size:
         overrides["image_size"] = args.image_size
     if args.stage == "vqvae":
-        overrides["image_key"] = args.camera_key  # the checkpoint remembers its camera (lerobot-train reads it)
+        overrides.setdefault("image_key", args.camera_key)  # the checkpoint remembers its camera (lerobot-train reads it)
     if args.last_frame_goal and args.first_last_goal:
         raise ValueError("--last-frame-goal and --first-last-goal exclude each other")
     if args.last_frame_goal:
