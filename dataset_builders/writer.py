@@ -32,15 +32,14 @@ from typing import Any, Literal
 import numpy as np
 
 from affordhub.errors import AffordhubError
+from affordhub.keys import ACTION, OBS_IMAGE, OBS_STATE
 from affordhub.utils.files import prepare_output_dir, write_json_atomic
 from affordhub.utils.images import center_crop_resize
 from affordhub.utils.pool import spawn_context, spawn_pool
 from dataset_builders.base import DecodeLimits, Episode, Source, SourceError
 from dataset_builders.image import subsample_indices
 
-IMAGE_KEY = "observation.image"
-STATE_KEY = "observation.state"
-ACTION_KEY = "action"
+IMAGE_KEY, STATE_KEY, ACTION_KEY = OBS_IMAGE, OBS_STATE, ACTION  # the schema every source writes (lerobot's keys)
 WORK_DIR = ".affordhub_work"
 REPORT_FILE = "conversion_report.json"
 PROVENANCE_FILE = "provenance.jsonl"

@@ -54,3 +54,15 @@ def test_sample_errors_are_one_line(model_dir, scene, tmp_path, capsys):
     assert cli_main(["sample", "--model", str(tmp_path / "nothing"), "--image", str(scene), "--out", str(tmp_path / "o.png")]) == 2
     assert "nothing: no such goal model folder" in capsys.readouterr().err
     assert not (tmp_path / "o.png").exists()
+
+
+def test_sample_centre_crops_a_wide_image_like_the_builders(model_dir, tmp_path):
+    from affordhub.utils.images import center_crop_resize
+
+    wide = np.full((48, 80, 3), (150, 150, 150), np.uint8)
+    wide[:, :16], wide[:, -16:] = (230, 30, 30), (30, 30, 230)  # side bands the centre crop removes
+    Image.fromarray(wide).save(tmp_path / "wide.png")
+    out = tmp_path / "goals.png"
+    assert cli_main(["sample", "--model", str(model_dir), "--image", str(tmp_path / "wide.png"), "--num", "1",
+                     "--out", str(out)]) == 0
+    assert np.array_equal(np.asarray(Image.open(out))[2:34, 2:34], center_crop_resize(wide, 32))

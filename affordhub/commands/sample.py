@@ -20,7 +20,8 @@ def register(subparsers) -> None:
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", required=True,
                         help="goal model folder or Hub repo id (affordance policy, cvae, pix2pix; HF cache used offline)")
-    parser.add_argument("--image", required=True, help="scene image (PNG/JPEG)")
+    parser.add_argument("--image", required=True,
+                        help="scene image (PNG/JPEG); centre-cropped to a square and resized to the model's size")
     parser.add_argument("--num", type=int, default=8, help="number of goals (default: 8)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--temperature", type=float, default=1.0)
