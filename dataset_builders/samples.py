@@ -153,8 +153,9 @@ def make_berkeley_sample(
 
     variant "raw": `image_observation` / `hires_image_observation` (480, 640, 3) BGR; "small": the released
     (6912,) C,W,H RGB images; "small_inverted": the same with the uint8 wrap-around. Each trajectory has an
-    empty observation entry at step 1 (VAL has those). `broken` adds a truncated file, a file holding a
-    non-trajectory, and a hostile pickle that would create `root/PWNED` if it were executed. Returns `root`.
+    empty observation entry at step 1 (VAL has those). `broken` adds a truncated file and a file holding a
+    non-trajectory under `root/broken` (the tests add a hostile pickle there: `tests/hostile_inputs.py`).
+    Returns `root`.
     """
     if variant not in ("raw", "small", "small_inverted"):
         raise ValueError(f"variant must be raw, small or small_inverted, got {variant!r}")
@@ -202,28 +203,7 @@ def make_berkeley_sample(
         junk = np.empty(1, dtype=object)
         junk[0] = "not a trajectory"
         np.save(bad / "not_a_trajectory.npy", junk, allow_pickle=True)
-        write_hostile_npy(bad / "hostile.npy", root / "PWNED")
     return root
-
-
-class _Hostile:
-    """Pickles into a call of os.system: what a malicious `.npy` would contain."""
-
-    def __init__(self, marker: Path):
-        self.marker = marker
-
-    def __reduce__(self):
-        import os
-
-        return (os.system, (f"touch {self.marker}",))
-
-
-def write_hostile_npy(path: Path, marker: Path) -> Path:
-    """Write an object `.npy` whose pickle runs `touch marker` when loaded with numpy's full unpickler."""
-    array = np.empty(1, dtype=object)
-    array[0] = _Hostile(marker)
-    np.save(path, array, allow_pickle=True)
-    return path
 
 
 COSTAR_LABELS = [b"grab_blue", b"grab_green", b"grab_red", b"place_red_on_yellowgreen", b"move_to_home"]

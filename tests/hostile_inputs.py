@@ -101,3 +101,23 @@ def jpeg_declaring_size(jpeg: bytes, width: int, height: int) -> bytes:
     data[position + 5 : position + 7] = height.to_bytes(2, "big")
     data[position + 7 : position + 9] = width.to_bytes(2, "big")
     return bytes(data)
+
+
+class _Hostile:
+    """Pickles into a call of os.system: what a malicious `.npy` would contain."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def write_hostile_npy(path: Path, marker: Path) -> Path:
+    """Write an object `.npy` whose pickle runs `touch marker` when loaded with numpy's full unpickler."""
+    array = np.empty(1, dtype=object)
+    array[0] = _Hostile(marker)
+    np.save(path, array, allow_pickle=True)
+    return path

@@ -7,8 +7,9 @@ import pytest
 
 from dataset_builders.berkeley import BerkeleyValOptions, BerkeleyValSource, decode_val_image
 from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
-from dataset_builders.samples import draw_scene, make_berkeley_sample, write_hostile_npy
+from dataset_builders.samples import draw_scene, make_berkeley_sample
 from dataset_builders.writer import ConvertOptions, convert
+from hostile_inputs import write_hostile_npy
 from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
 
 
@@ -18,7 +19,9 @@ def val_args(**overrides):
 
 @pytest.fixture(scope="module")
 def raw_root(tmp_path_factory):
-    return make_berkeley_sample(tmp_path_factory.mktemp("val") / "raw", variant="raw", num_files=2, num_steps=4, broken=True)
+    root = make_berkeley_sample(tmp_path_factory.mktemp("val") / "raw", variant="raw", num_files=2, num_steps=4, broken=True)
+    write_hostile_npy(root / "broken" / "hostile.npy", root / "PWNED")
+    return root
 
 
 def test_raw_variant_bgr_state_action_and_skips(raw_root, tmp_path):

@@ -6,12 +6,15 @@ import pytest
 
 from affordhub.cli import main
 from dataset_builders.samples import make_berkeley_sample, make_costar_sample
+from hostile_inputs import write_hostile_npy
 from test_builders_helpers import open_dataset
 
 
 @pytest.fixture(scope="module")
 def val_root(tmp_path_factory):
-    return make_berkeley_sample(tmp_path_factory.mktemp("val") / "small", variant="small", num_files=2, num_steps=3, broken=True)
+    root = make_berkeley_sample(tmp_path_factory.mktemp("val") / "small", variant="small", num_files=2, num_steps=3, broken=True)
+    write_hostile_npy(root / "broken" / "hostile.npy", root / "PWNED")
+    return root
 
 
 def test_convert_summary_and_exit_code(val_root, tmp_path, capsys):
