@@ -1,10 +1,12 @@
 """affordhub: visual affordance prediction for guiding robot exploration.
 
-Importing the package registers its extensions with the ecosystem:
-- the `affordance` policy type with LeRobot's policy registry (so `make_policy` / `get_policy_class` resolve it),
-- the `affordhub/Panda*-v0` environments with gymnasium.
+Importing `affordhub` itself is cheap: it imports no other library. Each extension registers itself where its
+ecosystem looks for it:
+- `import affordhub.sim` registers the `affordhub/Panda*-v0` environments with gymnasium;
+- `import affordhub.policies.affordance` registers the `affordance` policy type with LeRobot (so `make_policy` /
+  `get_policy_class` resolve it); lerobot's own CLIs import it through the `lerobot_policy_affordance` plugin.
+
+The layers and what each package offers: docs/ARCHITECTURE.md.
 """
 
 __version__ = "0.1.0"
-import affordhub.sim.registration  # noqa: E402,F401  (gymnasium ids affordhub/Panda*-v0)
-import affordhub.policies.affordance  # noqa: E402,F401  (LeRobot policy type "affordance")

@@ -36,7 +36,7 @@ def time_env_and_raw(steps: int, rounds: int) -> dict[str, float]:
     """
     import gymnasium as gym
 
-    import affordhub  # noqa: F401
+    import affordhub.sim  # noqa: F401  (registers the envs)
     from affordhub.sim.rendering import make_renderer, mujoco
     from affordhub.sim.scene import SUBSTEPS
 
@@ -77,7 +77,7 @@ _worker_envs: dict = {}
 def _run_expert_episode(job: tuple[str, int, int]) -> bool:
     import gymnasium as gym
 
-    import affordhub  # noqa: F401
+    import affordhub.sim  # noqa: F401  (registers the envs)
     from affordhub.sim import env_id
     from affordhub.sim.experts import make_expert
 

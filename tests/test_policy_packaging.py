@@ -12,7 +12,7 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-import affordhub  # noqa: F401  (registers the policy type)
+import affordhub.policies.affordance  # noqa: F401  (registers the policy type)
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 from affordhub.policies.affordance.modeling_affordance import CheckpointError
 

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import affordhub  # noqa: F401  (registers the envs)
+import affordhub.sim  # noqa: F401  (registers the envs)
 from affordhub.sim import TASK_NAMES, env_id
 from affordhub.sim.experts import make_expert
 

@@ -5,7 +5,7 @@
     result.pc_success, result.per_task["push"].ci95, result.eval_info_path
 
 Its modules import only numpy at the top (`lerobot_env` excepted); torch / lerobot / mujoco load when a
-policy or env is built. (`import affordhub` itself currently imports lerobot to register the policy type.)
+policy or env is built.
 `affordhub.evaluation.lerobot_env` registers the same envs with `lerobot-eval` (`--env.type=affordhub`).
 """
 

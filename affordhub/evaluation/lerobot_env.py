@@ -27,6 +27,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.processor import PolicyProcessorPipeline
 from lerobot.processor.pipeline import ObservationProcessorStep, ProcessorStepRegistry
 
+import affordhub.policies.affordance  # noqa: F401  (so --env.discover_packages_path also makes `affordance` known)
 from affordhub.evaluation.envs import PandaSuite
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 from affordhub.sim.registry import TASK_NAMES, task_info

@@ -166,7 +166,7 @@ def load_policy_config(directory: Path):
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.utils.import_utils import register_third_party_plugins
 
-    import affordhub  # noqa: F401  (registers the affordance policy type)
+    import affordhub.policies.affordance  # noqa: F401  (registers the affordance policy type)
 
     register_third_party_plugins()  # installed `lerobot_policy_*` packages, as lerobot-eval does
 

@@ -1,9 +1,10 @@
 """MuJoCo Franka Panda table-top simulator: scene, IK control, tasks, gymnasium envs, experts, passive data.
 
-Importing this package is cheap (no MuJoCo). The tasks are listed in `affordhub.sim.registry`;
-`affordhub.sim.registration` registers their gymnasium ids.
+Importing this package registers the gymnasium ids (`affordhub.sim.registration`) and is cheap otherwise (no
+MuJoCo: the env modules load on the first `gym.make`). The tasks are listed in `affordhub.sim.registry`.
 """
 
+import affordhub.sim.registration  # noqa: F401  (gymnasium ids affordhub/Panda*-v0)
 from affordhub.sim.registry import EXPLORE, TASK_NAMES, TASKS
 
 __all__ = ["ACTION_MODES", "ENV_IDS", "EXPLORE", "TASKS", "TASK_NAMES", "env_id"]

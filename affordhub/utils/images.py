@@ -1,20 +1,27 @@
 """Images between the formats in use: uint8 (..., H, W, 3) as datasets, envs and files hold them, float
 (..., 3, H, W) in [0, 1] as the models take them; the one centre crop + resize of the builders, training and
 inference; image grids for previews and `affordhub sample`.
+
+torch is imported by the functions that take or return tensors, so the dataset builders (numpy only) and the
+CLI's `--help` do not load it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import torch
-from PIL import Image
+
+if TYPE_CHECKING:
+    import torch
 
 
 def to_float(images: np.ndarray | torch.Tensor) -> torch.Tensor:
     """uint8 channels-last images (..., H, W, 3) -> float32 channels-first (..., 3, H, W) in [0, 1]."""
+    import torch
+
     if isinstance(images, np.ndarray):
         array = np.ascontiguousarray(images)
         images = torch.from_numpy(array if array.flags.writeable else array.copy())
@@ -47,6 +54,8 @@ def center_crop_resize_tensor(images: torch.Tensor, size: int) -> torch.Tensor:
     uint8 frames are resized as uint8 (the very bytes the builders write), then scaled to [0, 1]; float frames
     are resized in float. Images already at `size` x `size` are only converted.
     """
+    import torch
+
     if images.ndim < 3 or images.shape[-3] != 3:
         raise ValueError(f"images must be (..., 3, H, W), got shape {tuple(images.shape)}")
     if tuple(images.shape[-2:]) != (size, size):
@@ -71,6 +80,8 @@ def image_grid(rows: torch.Tensor, padding: int = 2) -> np.ndarray:
 
 def save_image_grid(rows: torch.Tensor, path: str | Path, padding: int = 2) -> Path:
     """Write a grid of images (R, C, 3, H, W) in [0, 1] as a PNG (white padding between cells)."""
+    from PIL import Image
+
     grid = image_grid(rows, padding)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
