@@ -154,7 +154,7 @@ def _pix2pix_step(model, discriminator, optimizer, d_optimizer, current, goal) -
 
 
 def _write_preview(model, dataset, path: Path, seed: int, scenes: int = 4, samples: int = 4) -> None:
-    from affordhub.training.images import save_image_grid
+    from affordhub.utils.images import save_image_grid
 
     count = min(scenes, len(dataset))
     images = torch.stack([dataset[i]["observation.image"] for i in range(count)])

@@ -222,7 +222,7 @@ def _stage_goal_grids(out: Path, goal_models: dict[str, str], methods) -> dict:
 
     from affordhub.demo import evaluation_scenes
     from affordhub.goals import load_goal_sampler
-    from affordhub.training.images import save_image_grid
+    from affordhub.utils.images import save_image_grid
 
     names, scenes = evaluation_scenes(0)
     grids, rows = {}, []
