@@ -124,6 +124,7 @@ class ConversionReport:
     source_options: dict = field(default_factory=dict)
     parts: int = 0
     resumed: bool = False
+    fingerprint: dict = field(default_factory=dict)  # what a later --resume into this OUT must match
     elapsed_s: float = 0.0
     finished_at: str = ""
 
@@ -191,6 +192,8 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
     frames = np.asarray(episode.frames)
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
         raise ValueError(f"frames must be (T, H, W, 3) uint8 with T > 0, got {frames.shape} {frames.dtype}")
+    if not isinstance(episode.task, str) or not episode.task.strip():
+        raise ValueError(f"the task must be non-empty text, got {type(episode.task).__name__} {episode.task!r:.80}")
     arrays = {}
     for key, names, value in (("state", source_cls.state_names, episode.state), ("action", source_cls.action_names, episode.action)):
         if not names:
@@ -423,6 +426,19 @@ def prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
     raise ConversionError(f"{out} exists but holds no conversion to resume: pass --overwrite to replace it")
 
 
+def _check_finished_matches(report: ConversionReport, source: Source, options: ConvertOptions) -> None:
+    """Refuse `--resume` into a finished OUT with another source or other options, as for an interrupted one."""
+    wanted = _fingerprint(source, options)
+    saved = report.fingerprint or {  # reports written before the fingerprint was saved: what they recorded
+        "source": report.source,
+        "source_options": report.source_options,
+        **{key: report.options[key] for key in wanted if key in report.options},
+    }
+    changed = sorted(key for key in wanted if key in saved and saved[key] != wanted[key])
+    if changed:
+        raise ConversionError(f"cannot resume: the finished conversion in {report.out} used different {', '.join(changed)}")
+
+
 def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> dict:
     state_path = work / "state.json"
     fingerprint = conversion_fingerprint(source, options)
@@ -472,6 +488,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
     started = time.time()
     finished = prepare_out(out, options)
     if finished is not None:
+        _check_finished_matches(finished, source, options)
         return finished
     work = out / WORK_DIR
     resumed = work.exists()
@@ -486,7 +503,10 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
         resumed=resumed,
     )
     out_existed = out.exists()
-    work.mkdir(parents=True, exist_ok=True)
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConversionError(f"{out} cannot be written: {error.strerror or error}") from None
     with _exclusive_lock(work / "conversion.lock", wait=False):
         if not (work / "assembled").is_dir():
             try:
@@ -498,6 +518,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
                         out.rmdir()
                 raise
             report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
+            report.fingerprint = state["fingerprint"]
             specs = [
                 _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)
                 for i, (a, b) in enumerate(state["parts"])
@@ -538,6 +559,7 @@ def _run_parts(source: Source, specs: list[_PartSpec], options: ConvertOptions) 
 def _run_parts_in_workers(source: Source, todo: list[_PartSpec], workers: int, bar) -> dict[int, dict]:
     import queue
     from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     progress = spawn_context().Queue()  # handed to the workers at start-up (no manager process to outlive us)
     with spawn_pool(min(workers, len(todo)), _init_worker, (source, progress)) as pool:
@@ -546,7 +568,13 @@ def _run_parts_in_workers(source: Source, todo: list[_PartSpec], workers: int, b
         while pending:
             done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
             for future in done:
-                summary = future.result()
+                try:
+                    summary = future.result()
+                except BrokenProcessPool:  # a worker died (killed, out of memory, or a crash in a decoder)
+                    raise ConversionError(
+                        "a worker process died while converting; the finished parts are kept: rerun with --resume "
+                        "(with --workers 1 to see which item it was)"
+                    ) from None
                 results[summary["index"]] = summary
             try:
                 while True:

@@ -4,7 +4,8 @@ Atomic writes go to a temporary sibling that `os.replace` moves into place, so a
 sees the old file or the new one, never half of one.
 
 The output-folder policy of every command that writes a folder (`convert`, `merge`, `simdata`, `train`,
-`eval`, `demo`): a missing or empty folder is used; an existing one is refused unless `--resume` continues what
+`eval`, `demo`): a path that is a file, lies under a file or cannot be written is refused; a missing or empty
+folder is used; an existing one is refused unless `--resume` continues what
 is in it or `--overwrite` deletes it first, and `--overwrite` deletes only a folder the command recognises as
 its own output.
 """
@@ -36,6 +37,25 @@ def write_json_atomic(path: str | Path, data: Any, *, newline: bool = False, **d
     return write_text_atomic(path, json.dumps(data, **dumps_kwargs) + ("\n" if newline else ""))
 
 
+def unusable_folder_reason(path: str | Path) -> str | None:
+    """Why `path` cannot be used (or created) as an output folder, or None when it can.
+
+    Catches, before anything is written: `path` is an existing file, `path` lies under a file, or the
+    folder that would hold it is not writable.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        return f"{path} is a file, not a folder"
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{path} cannot be created: {existing} is a file, not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{path} cannot be written: no write permission on {existing}"
+    return None
+
+
 def prepare_output_dir(out: str | Path, *, error: type[AffordhubError], resume: bool = False, overwrite: bool = False,
                        can_resume: bool = True, can_overwrite: bool = True,
                        occupied: Callable[[Path], bool] | None = None, is_ours: Callable[[Path], bool] | None = None,
@@ -50,6 +70,9 @@ def prepare_output_dir(out: str | Path, *, error: type[AffordhubError], resume: 
     out = Path(out)
     if resume and overwrite:
         raise error("--resume and --overwrite exclude each other")
+    problem = unusable_folder_reason(out)
+    if problem:
+        raise error(problem)
     is_occupied = occupied(out) if occupied is not None else out.is_dir() and any(out.iterdir())
     if not out.exists() or not is_occupied:
         return "new"

@@ -1,0 +1,113 @@
+"""Issue 10 (7, 8, 9): careless command lines are one-line errors with exit 2 and leave OUT as it was."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from affordhub.cli import main
+from dataset_builders.samples import make_berkeley_sample, make_costar_sample
+
+CONVERT = ["--size", "32", "--image-format", "png", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def val_root(tmp_path_factory):
+    return make_berkeley_sample(tmp_path_factory.mktemp("val") / "small", variant="small", num_files=2, num_steps=3)
+
+
+@pytest.fixture(scope="module")
+def finished_out(val_root, tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "val"
+    assert main(["convert", "berkeley", str(val_root), str(out), *CONVERT]) == 0
+    return out
+
+
+def snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in sorted(folder.rglob("*"))}
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "argv, changed",
+    [
+        (["convert", "costar", "{costar}", "{out}", *CONVERT], "source, source_options, src"),
+        (["convert", "berkeley", "{val}", "{out}", "--size", "48", "--image-format", "png", "--no-progress"], "size"),
+        (["convert", "berkeley", "{val}", "{out}", "--size", "32", "--no-progress"], "image_format"),
+        (["convert", "berkeley", "{val}", "{out}", *CONVERT, "--val-inverted"], "source_options"),
+    ],
+)
+def test_resume_into_a_finished_out_with_other_source_or_options_is_refused(finished_out, val_root, tmp_path, capsys, argv, changed):
+    costar = make_costar_sample(tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=2)
+    before = snapshot(finished_out)
+    argv = [a.format(costar=costar, out=finished_out, val=val_root) for a in argv]
+    assert main([*argv, "--resume"]) == 2
+    assert f"cannot resume: the finished conversion in {finished_out} used different {changed}" in one_line_error(capsys)
+    assert snapshot(finished_out) == before
+
+
+def test_resume_into_a_finished_out_with_the_same_options_reports_it(finished_out, val_root, capsys):
+    assert main(["convert", "berkeley", str(val_root), str(finished_out), *CONVERT, "--resume"]) == 0
+    assert "berkeley: 2 episodes" in capsys.readouterr().out
+
+
+def unwritable_folder(tmp_path: Path) -> Path:
+    """A folder this process cannot create anything in (root ignores permission bits: use /sys then)."""
+    if os.geteuid() == 0:
+        if not Path("/sys").is_dir():
+            pytest.skip("no unwritable folder available to root")
+        return Path("/sys")
+    folder = tmp_path / "read_only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    return folder
+
+
+@pytest.mark.parametrize("case", ["file", "under_file", "unwritable"])
+def test_out_that_cannot_be_a_folder_is_a_one_line_error(val_root, tmp_path, capsys, case):
+    (tmp_path / "a_file").write_text("mine")
+    out = {"file": tmp_path / "a_file", "under_file": tmp_path / "a_file" / "out",
+           "unwritable": unwritable_folder(tmp_path) / "affordhub_out"}[case]
+    assert main(["convert", "berkeley", str(val_root), str(out), *CONVERT]) == 2
+    assert str(out) in one_line_error(capsys)
+    assert (tmp_path / "a_file").read_text() == "mine" and not out.is_dir()
+
+
+def test_merge_into_a_file_is_a_one_line_error(finished_out, tmp_path, capsys):
+    (tmp_path / "a_file").write_text("mine")
+    assert main(["merge", str(tmp_path / "a_file"), str(finished_out)]) == 2
+    assert "a_file is a file, not a folder" in one_line_error(capsys)
+
+
+def test_eval_out_a_file_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "a_file").write_text("mine")
+    assert main(["eval", "--policy", "random", "--tasks", "push", "--episodes", "1", "--no-progress", "--out", str(tmp_path / "a_file")]) == 2
+    assert "a_file is a file, not a folder" in one_line_error(capsys)
+    assert (tmp_path / "a_file").read_text() == "mine"
+
+
+@pytest.mark.parametrize(
+    "option, message",
+    [
+        (["--size", "100000"], "--size must be in [8, 1024], got 100000"),
+        (["--workers", "100000"], "--workers must be in [1, 64]"),
+        (["--max-frame-pixels", "0"], "--max-frame-pixels must be in [1, "),
+        (["--max-episode-mb", "10000000"], "--max-episode-mb must be in [1, 65536]"),
+        (["--items-per-part", "0"], "--items-per-part must be in [1, "),
+    ],
+)
+def test_unbounded_knobs_are_refused_before_anything_runs(val_root, tmp_path, capsys, option, message):
+    assert main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--no-progress", *option]) == 2
+    assert message in one_line_error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_finished_report_records_what_resume_must_match(finished_out):
+    fingerprint = json.loads((finished_out / "meta" / "conversion_report.json").read_text())["fingerprint"]
+    assert fingerprint["source"] == "berkeley" and fingerprint["size"] == 32 and fingerprint["image_format"] == "png"
