@@ -122,7 +122,7 @@ class CostarSource(Source):
                 label_names = [_text(name) for name in data["labels_to_name"][()]] if "labels_to_name" in data else []
         except SourceError:
             raise
-        except (OSError, KeyError, ValueError, TypeError) as error:
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as error:  # h5py's reactions to corrupt files
             raise SourceError(path, f"unreadable HDF5 file ({type(error).__name__}: {error})") from error
         num_frames = len(encoded)
         if pose.shape != (num_frames, 7) or gripper.shape[0] != num_frames:

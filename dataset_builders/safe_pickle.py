@@ -22,10 +22,12 @@ pointer: a crash, or worse). So the unpickler here also checks every step that b
 from __future__ import annotations
 
 import _compat_pickle
-import io
 import math
+import os
 import pickle
 import re
+import struct
+import tokenize
 from pathlib import Path
 from typing import Any
 
@@ -208,6 +210,38 @@ class RestrictedUnpickler(pickle._Unpickler):
     del _opcode
 
 
+class _BoundedReader:
+    """The file interface the unpickler uses, refusing reads longer than what is left of the file.
+
+    A corrupt or hostile length field (BINBYTES8 says 2**60 bytes) would otherwise make `read(n)` allocate n bytes.
+    """
+
+    def __init__(self, handle):
+        self._handle = handle
+        self._left = os.fstat(handle.fileno()).st_size - handle.tell()
+
+    def _take(self, n: int) -> None:
+        if n > self._left:
+            raise pickle.UnpicklingError(f"the pickle asks for {n} bytes, only {self._left} are left in the file")
+
+    def read(self, n: int = -1) -> bytes:
+        self._take(max(n, 0))
+        data = self._handle.read(n)
+        self._left -= len(data)
+        return data
+
+    def readinto(self, buffer) -> int:
+        self._take(len(buffer))
+        count = self._handle.readinto(buffer)
+        self._left -= count
+        return count
+
+    def readline(self) -> bytes:
+        data = self._handle.readline()
+        self._left -= len(data)
+        return data
+
+
 def load_npy_restricted(path: str | Path) -> np.ndarray:
     """Read an `.npy` file; object arrays are rebuilt with `RestrictedUnpickler`.
 
@@ -215,12 +249,21 @@ def load_npy_restricted(path: str | Path) -> np.ndarray:
     ValueError / pickle.UnpicklingError / EOFError for corrupt or truncated files.
     """
     with open(path, "rb") as handle:
-        version = np.lib.format.read_magic(handle)
-        shape, fortran_order, dtype = np.lib.format._read_array_header(handle, version)
+        try:
+            version = np.lib.format.read_magic(handle)
+            shape, fortran_order, dtype = np.lib.format._read_array_header(handle, version)
+        except (SyntaxError, tokenize.TokenError, TypeError, KeyError) as error:  # the header is a Python literal
+            raise ValueError(f"corrupt .npy header ({type(error).__name__}: {error})") from None
         if not dtype.hasobject:
             handle.seek(0)
             return np.load(handle, allow_pickle=False)
-        array = RestrictedUnpickler(io.BufferedReader(handle), encoding="latin1").load()
+        try:
+            array = RestrictedUnpickler(_BoundedReader(handle), encoding="latin1").load()
+        except (UnsafePickleError, EOFError):
+            raise
+        except (KeyError, IndexError, TypeError, AttributeError, struct.error, UnicodeDecodeError, OverflowError, RecursionError) as error:
+            # the pure-Python unpickler's reaction to unknown opcodes or mangled arguments
+            raise pickle.UnpicklingError(f"corrupt pickle ({type(error).__name__}: {error})") from None
     if not isinstance(array, np.ndarray):
         raise ValueError(f"pickle holds a {type(array).__name__}, not the array the header announces")
     return array

@@ -42,6 +42,7 @@ def _strip_brackets(template: str) -> str:
 # allowed before a video counts as truncated, in frame intervals.
 TRUNCATION_TOLERANCE_FRAMES = 3
 PLAIN_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+MAX_ID_LENGTH = 128
 
 
 def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.ndarray, float]:
@@ -58,6 +59,8 @@ def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.
             if not container.streams.video:
                 raise SourceError(path, "no video stream")
             stream = container.streams.video[0]
+            if stream.codec_context is None:
+                raise SourceError(path, "no decoder for the video stream's codec")
             width, height = stream.codec_context.width, stream.codec_context.height
             try:
                 check_frame_size(width, height, limits.max_frame_pixels)
@@ -221,9 +224,9 @@ class SSv2Source(Source):
         annotations = self._load_annotations()
         if item in self._bad_entries:
             raise SourceError(*self._bad_entries[item])
-        if not PLAIN_ID.fullmatch(item):
+        if len(item) > MAX_ID_LENGTH or not PLAIN_ID.fullmatch(item):
             # Ids are joined to the video folder: `../../elsewhere/7` would read a video outside SRC.
-            raise SourceError(self.src / VIDEO_DIR, f"video id {item!r} is not a plain name (letters, digits, '_', '-', '.')")
+            raise SourceError(self.src / VIDEO_DIR, f"video id {item[:80]!r} is not a plain name (at most {MAX_ID_LENGTH} letters, digits, '_', '-', '.')")
         path = self.src / VIDEO_DIR / f"{item}.webm"
         if item not in annotations:
             raise SourceError(path, "video has no annotation entry in any split")
