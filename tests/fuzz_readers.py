@@ -10,7 +10,6 @@ raises `SourceError` naming the file; anything else is a bug. Memory is capped f
 
 from __future__ import annotations
 
-import argparse
 import json
 import random
 import resource
@@ -106,7 +105,7 @@ def make_samples(root: Path) -> dict[str, Path]:
 def fuzz(workdir: Path, seed: int, cases: int) -> None:
     from dataset_builders.base import DecodeLimits, SourceError
     from dataset_builders.berkeley import BerkeleyValSource
-    from dataset_builders.costar import CostarSource
+    from dataset_builders.costar import CostarOptions, CostarSource
     from dataset_builders.ssv2 import SSv2Source
 
     limits = DecodeLimits(max_frame_pixels=2048 * 2048, max_episode_mb=256)
@@ -114,9 +113,9 @@ def fuzz(workdir: Path, seed: int, cases: int) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
     rng = random.Random(seed)
     readers = {
-        "berkeley": (lambda src: BerkeleyValSource(src, argparse.Namespace(trust_pickle=False, val_inverted=False)), "*.npy", 128),
-        "costar": (lambda src: CostarSource(src, argparse.Namespace(outcome="all")), "*.h5f", 4096),
-        "ssv2": (lambda src: SSv2Source(src, argparse.Namespace(split="train")), "*.webm", 512),
+        "berkeley": (lambda src: BerkeleyValSource(src), "*.npy", 128),
+        "costar": (lambda src: CostarSource(src, CostarOptions(outcome="all")), "*.h5f", 4096),
+        "ssv2": (lambda src: SSv2Source(src), "*.webm", 512),
     }
     for name, (make_source, pattern, header_bytes) in readers.items():
         for case in range(cases):
