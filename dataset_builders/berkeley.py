@@ -133,6 +133,7 @@ class BerkeleyValSource(Source):
             raise SourceError(where, "trajectory has no non-empty observation")
         if len({frame.shape for frame in frames}) != 1:
             raise SourceError(where, "image size changes inside the trajectory")
+        self.limits.check_episode(where, len(frames), *frames[0].shape[:2])
         variant = "raw" if frames[0].shape[0] > SMALL_SIDE else "small"
         category = task_category(path)
         return Episode(

@@ -187,3 +187,12 @@ def test_costar_non_utf8_split_list_names_the_list(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and listing.name in err and "UTF-8" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_berkeley_episode_memory_limit_is_an_option(tmp_path):
+    from dataset_builders.samples import make_berkeley_sample
+
+    root = make_berkeley_sample(tmp_path / "val", variant="raw", num_files=1, num_steps=4)
+    assert main(["convert", "berkeley", str(root), str(tmp_path / "out"), "--max-episode-mb", "1", "--no-progress"]) == 1
+    (skipped,) = read_report(tmp_path / "out")["skipped"]
+    assert "(trajectory 0)" in skipped["path"] and "3 frames of 640x480 need 3 MiB decoded" in skipped["reason"]
