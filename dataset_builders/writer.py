@@ -428,7 +428,7 @@ def prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
 
 def _check_finished_matches(report: ConversionReport, source: Source, options: ConvertOptions) -> None:
     """Refuse `--resume` into a finished OUT with another source or other options, as for an interrupted one."""
-    wanted = _fingerprint(source, options)
+    wanted = conversion_fingerprint(source, options)
     saved = report.fingerprint or {  # reports written before the fingerprint was saved: what they recorded
         "source": report.source,
         "source_options": report.source_options,
