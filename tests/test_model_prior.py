@@ -1,5 +1,6 @@
 """The prior's KV-cached decoding matches full recomputation, and sampling is seeded and well-formed."""
 
+import pytest
 import torch
 
 from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, sample_from_logits
@@ -103,3 +104,21 @@ def test_an_open_copy_gate_reproduces_the_current_codes_and_a_closed_one_ignores
     sequence = torch.cat([current, torch.randint(0, COPY.vocab_size, (2, COPY.num_codes - 1))], 1)
     torch.testing.assert_close(prior(sequence)[:, COPY.num_codes - 1:],
                                plain(sequence)[:, COPY.num_codes - 1:].log_softmax(-1), atol=1e-5, rtol=1e-5)
+
+
+def test_copy_bias_opens_and_closes_the_gate_at_sampling():
+    torch.manual_seed(0)
+    prior = AffordancePrior(COPY).eval()
+    current = torch.randint(0, COPY.vocab_size, (2, COPY.num_codes))
+    with torch.no_grad():
+        prior.copy_gate.weight.zero_()
+        prior.copy_gate.bias.fill_(0.0)  # gate 1/2 as trained; the bias decides at sampling
+    copied = prior.sample(current, num_samples=4, generator=torch.Generator().manual_seed(0), copy_bias=30.0)
+    assert torch.equal(copied, current[:, None].expand_as(copied))
+    sequence = torch.cat([current, torch.randint(0, COPY.vocab_size, (2, COPY.num_codes - 1))], 1)
+    closed = prior(sequence, copy_bias=-30.0)[:, COPY.num_codes - 1:]
+    with torch.no_grad():
+        prior.copy_gate.bias.fill_(-30.0)
+    torch.testing.assert_close(closed, prior(sequence)[:, COPY.num_codes - 1:])
+    with pytest.raises(ValueError, match="copy path"):
+        AffordancePrior(TINY).sample(current, copy_bias=-1.0)

@@ -30,6 +30,9 @@ def register(subparsers) -> None:
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--top-k", type=int)
     parser.add_argument("--top-p", type=float)
+    parser.add_argument("--copy-bias", type=float, default=0.0,
+                        help="add this to the copy gate's logit when sampling (affordance priors with the copy path; "
+                        "< 0 copies the scene less)")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     parser.set_defaults(func=run, user_errors=(ValueError, RuntimeError, OSError))
 
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--scenes and --samples must be >= 1")
     models = parse_models(args.model)
     options = SamplingOptions(num_samples=args.samples, seed=args.seed, temperature=args.temperature,
-                              top_k=args.top_k, top_p=args.top_p)
+                              top_k=args.top_k, top_p=args.top_p, copy_bias=args.copy_bias)
     scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
     command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
     rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)

@@ -39,6 +39,7 @@ class SamplingOptions:
     temperature: float = 1.0
     top_k: int | None = None
     top_p: float | None = None
+    copy_bias: float = 0.0  # shift of the copy gate's logit (affordance priors with the copy path)
 
 
 def _model_size(model, default: int) -> int:
@@ -79,7 +80,8 @@ def sample_scene_goals(sampler, scenes: list[Scene], options: SamplingOptions) -
     goals = []
     for scene in scenes:
         generator = torch.Generator(getattr(sampler, "device", "cpu")).manual_seed(options.seed * 100003 + scene.index)
-        filtering = {k: v for k, v in (("top_k", options.top_k), ("top_p", options.top_p)) if v is not None}
+        filtering = {k: v for k, v in (("top_k", options.top_k), ("top_p", options.top_p),
+                                       ("copy_bias", options.copy_bias or None)) if v is not None}
         with torch.no_grad():
             sampled = sampler.sample_goals(_to_model_input(scene.image[None], size), num_samples=options.num_samples,
                                            temperature=options.temperature, generator=generator, **filtering)[0]
@@ -211,7 +213,7 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
     if out is not None:
         meta = {"command": command, "scenes": len(scenes), "models": models, "seconds": time.perf_counter() - started,
                 "sampling": (f"{options.num_samples} goals per scene, seed {options.seed}, temperature "
-                             f"{options.temperature}, top-k {options.top_k}, top-p {options.top_p}"),
+                             f"{options.temperature}, top-k {options.top_k}, top-p {options.top_p}, copy bias {options.copy_bias}"),
                 "scene_behaviours": [s.behaviour for s in scenes]}
         write_report(out, rows, details, meta)
     return rows

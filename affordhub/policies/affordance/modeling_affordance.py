@@ -148,8 +148,11 @@ class AffordancePolicy(PreTrainedPolicy):
     @torch.no_grad()
     def sample_goal_codes(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
                           top_k: int | None = None, top_p: float | None = None,
-                          generator: torch.Generator | None = None) -> torch.Tensor:
-        """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w)."""
+                          generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
+        """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w).
+
+        `copy_bias` shifts the prior's copy gate (logit; < 0 copies the scene less), for priors with the copy path.
+        """
         if self.config.stage == "vqvae":
             raise RuntimeError("this checkpoint has no trained prior (stage 'vqvae'); train it with `affordhub train prior`")
         if num_samples < 1:
@@ -157,19 +160,19 @@ class AffordancePolicy(PreTrainedPolicy):
         codes = self.encode(images)
         b, h, w = codes.shape
         with self._autocast():
-            goals = self.prior.sample(codes.flatten(1), num_samples, temperature, top_k, top_p, generator)
+            goals = self.prior.sample(codes.flatten(1), num_samples, temperature, top_k, top_p, generator, copy_bias)
         return goals.view(b, num_samples, h, w)
 
     @torch.no_grad()
     def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
                      top_k: int | None = None, top_p: float | None = None,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+                     generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
         """Imagine `num_samples` goal images per input: (B, 3, H, W) in [0, 1] -> (B, num_samples, 3, H, W) in [0, 1].
 
         Seeded through `generator` (sampling happens on the generator's device), so a fixed seed gives the
-        same goals for the same weights.
+        same goals for the same weights. `copy_bias`: see `sample_goal_codes`.
         """
-        goals = self.sample_goal_codes(images, num_samples, temperature, top_k, top_p, generator)
+        goals = self.sample_goal_codes(images, num_samples, temperature, top_k, top_p, generator, copy_bias)
         b, n, h, w = goals.shape
         decoded = self.decode(goals.view(b * n, h, w))
         return decoded.view(b, n, *decoded.shape[1:])

@@ -158,11 +158,12 @@ class AffordancePrior(nn.Module):
     def sequence_length(self) -> int:
         return 2 * self.config.num_codes
 
-    def forward(self, tokens: torch.Tensor, cache: KVCache | None = None) -> torch.Tensor:
+    def forward(self, tokens: torch.Tensor, cache: KVCache | None = None, copy_bias: float = 0.0) -> torch.Tensor:
         """Logits (B, T, vocab) for the next token after each of `tokens` (B, T) of the [current ; goal] sequence.
 
         With a cache, `tokens` continue the sequence at position `cache.length` and the cache advances. With the
-        copy path the logits are normalised log-probabilities (softmax, sampling and cross-entropy are unchanged).
+        copy path the logits are normalised log-probabilities (softmax, sampling and cross-entropy are unchanged);
+        `copy_bias` is added to the copy gate's logit (a sampling-time knob: < 0 copies less, > 0 more).
         """
         start = cache.length if cache is not None else 0
         t = tokens.shape[1]
@@ -191,11 +192,12 @@ class AffordancePrior(nn.Module):
         if not self.config.copy_current or not len(goal_cells):
             return logits
         return torch.cat([logits[:, :predicts_goal.start].float(),
-                          self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current)], 1)
+                          self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current, copy_bias)], 1)
 
-    def _mix_copy(self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-        """log((1 - g) softmax(logits) + g onehot(current)), g = sigmoid(copy_gate(hidden)), in float32."""
-        gate = self.copy_gate(hidden).float()  # (B, T, 1)
+    def _mix_copy(self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor,
+                  copy_bias: float = 0.0) -> torch.Tensor:
+        """log((1 - g) softmax(logits) + g onehot(current)), g = sigmoid(copy_gate(hidden) + copy_bias), in float32."""
+        gate = self.copy_gate(hidden).float() + copy_bias  # (B, T, 1)
         log_probs = torch.log_softmax(logits.float(), -1) + F.logsigmoid(-gate)
         index = current.unsqueeze(-1)
         copied = torch.logaddexp(log_probs.gather(-1, index), F.logsigmoid(gate))
@@ -210,11 +212,14 @@ class AffordancePrior(nn.Module):
     @torch.no_grad()
     def sample(self, current_codes: torch.Tensor, num_samples: int = 1, temperature: float = 1.0,
                top_k: int | None = None, top_p: float | None = None,
-               generator: torch.Generator | None = None) -> torch.Tensor:
+               generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
         """Sample `num_samples` goal code sequences per row of `current_codes` (B, num_codes) -> (B, N, num_codes).
 
         Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache.
+        `copy_bias` shifts the copy gate's logit (see `forward`); it needs the copy path.
         """
+        if copy_bias and not self.config.copy_current:
+            raise ValueError("copy_bias needs a prior with the copy path (prior_copy_current)")
         b, n = current_codes.shape[0], self.config.num_codes
         if current_codes.shape[1] != n:
             raise ValueError(f"expected {n} current codes per image, got {current_codes.shape[1]}")
@@ -224,11 +229,11 @@ class AffordancePrior(nn.Module):
             dtype = torch.get_autocast_dtype(prompt.device.type)
         cache = KVCache(self.config, prompt.shape[0], self.sequence_length - 1, prompt.device, dtype)
         goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
-        logits = self(prompt, cache)[:, -1]
+        logits = self(prompt, cache, copy_bias)[:, -1]
         for i in range(n):
             goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
             if i + 1 < n:
-                logits = self(goal[:, i:i + 1], cache)[:, -1]
+                logits = self(goal[:, i:i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
 
 
