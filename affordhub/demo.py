@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
+from affordhub.training.recipes import RECIPES
 from affordhub.utils.files import prepare_output_dir, write_json_atomic
 
 
@@ -40,8 +41,10 @@ class DemoSizes:
     videos: int
 
 
-FULL = DemoSizes(sim_episodes=400, sample_clips=4, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600,
-                 prior_batch_size=32, num_goals=8, metric_scenes=24, eval_episodes=10, videos=2)
+_SMALL = RECIPES["small"]  # the demo trains the `small` recipe
+FULL = DemoSizes(sim_episodes=_SMALL.sim_episodes, sample_clips=4, vqvae_steps=_SMALL.vqvae_steps,
+                 vqvae_batch_size=_SMALL.vqvae_batch_size, prior_steps=_SMALL.prior_steps,
+                 prior_batch_size=_SMALL.prior_batch_size, num_goals=8, metric_scenes=24, eval_episodes=10, videos=2)
 QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_size=8, prior_steps=30,
                   prior_batch_size=8, num_goals=4, metric_scenes=2, eval_episodes=1, videos=1)
 

@@ -148,3 +148,22 @@ def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
     assert "AffordanceConfig field" in capsys.readouterr().err
     assert cli_main([*bad, "--last-frame-goal", "--first-last-goal"]) == 2
     assert "exclude each other" in capsys.readouterr().err
+
+
+def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
+    import dataclasses
+
+    from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+    from affordhub.training import RECIPES, get_recipe, train_recipe
+    from affordhub.training.recipes import recipe_commands
+
+    assert set(RECIPES) == {"small", "cpu"} and get_recipe("cpu").prior_steps > get_recipe("small").prior_steps
+    with pytest.raises(ValueError, match="unknown recipe"):
+        get_recipe("huge")
+    for name, recipe in RECIPES.items():
+        AffordanceConfig.from_preset(recipe.preset)
+        few = dataclasses.replace(recipe, vqvae_steps=2, vqvae_batch_size=2, prior_steps=2, prior_batch_size=2)
+        result = train_recipe(few, [squares], tmp_path / name, progress=False)
+        assert result.steps == 2 and AffordancePolicy.from_pretrained(result.policy_dir).config.stage == "prior"
+        commands = recipe_commands(recipe)
+        assert f"--episodes {recipe.sim_episodes}" in commands[0] and f"--steps {recipe.prior_steps}" in commands[2]

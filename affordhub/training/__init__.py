@@ -4,8 +4,13 @@
     vq = train_vqvae(["data/sim"], out_dir="runs/vq", preset="small", steps=1500)
     prior = train_prior(vq.out_dir, ["data/sim"], out_dir="runs/prior", preset="small", steps=600)
     prior.policy_dir   # runs/prior/policy: AffordancePolicy.from_pretrained(prior.policy_dir)
+
+Recipes (`RECIPES`: `small` for the demo, `cpu` for the Table II experiment) fix the data and steps as well:
+`train_recipe("cpu", ["data/sim"], out_dir="runs/cpu")`.
 """
 
 from .loop import TrainingError, TrainOptions, TrainResult, latest_checkpoint, train_prior, train_vqvae
+from .recipes import RECIPES, GoalRecipe, get_recipe, train_recipe
 
-__all__ = ["TrainingError", "TrainOptions", "TrainResult", "latest_checkpoint", "train_prior", "train_vqvae"]
+__all__ = ["RECIPES", "GoalRecipe", "TrainingError", "TrainOptions", "TrainResult", "get_recipe", "latest_checkpoint",
+           "train_prior", "train_recipe", "train_vqvae"]
