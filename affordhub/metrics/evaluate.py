@@ -208,7 +208,7 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
         if hasattr(model, "encode") and hasattr(model, "decode"):
             rows[f"{name} (reconstruction)"] = evaluate_goals(scenes, reconstruct_scenes(model, scenes))[0]
         if out is not None and grids:
-            save_goal_grid(out / f"goals_{_slug(name)}.png", scenes[:6], goals[:6])
+            save_goal_grid(out / f"goals_{file_slug(name)}.png", scenes[:6], goals[:6])
     rows.update(reference_rows(scenes, options.num_samples))
     if out is not None:
         meta = {"command": command, "scenes": len(scenes), "models": models, "seconds": time.perf_counter() - started,
@@ -219,7 +219,8 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
     return rows
 
 
-def _slug(name: str) -> str:
+def file_slug(name: str) -> str:
+    """`name` with every character but letters, digits and -_. replaced by _, for file names."""
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
