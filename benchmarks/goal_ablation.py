@@ -18,6 +18,7 @@ import argparse
 import dataclasses
 import json
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     references = {k: table.pop(k) for k in (COPY_ROW, PAIRS_ROW)}
     table.update(references)
     args.out.mkdir(parents=True, exist_ok=True)
-    command = "python benchmarks/goal_ablation.py " + " ".join(sys.argv[1:])
+    command = "python benchmarks/goal_ablation.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     (args.out / "ablation.json").write_text(json.dumps(
         {"command": command, "scenes": len(scenes), "scene_seed": args.scene_seed, "rows": table,
          "settings": settings, "seconds": round(time.perf_counter() - started, 1)}, indent=1))
