@@ -180,6 +180,13 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
     policy = AffordancePolicy.from_pretrained(directory)
     head = load_file(tmp_path / "run" / "state" / "action_head.safetensors")
     assert all(torch.equal(policy.action_head.state_dict()[k], v) for k, v in head.items())
+    from affordhub.evaluation.policies import PretrainedPolicy
+
+    adapter = PretrainedPolicy(directory)  # what `affordhub eval` runs: the env's images reach the head
+    assert adapter.match.sources == {"observation.image": "pixels", "observation.goal_image": "goal_image"}
+    observation = {"pixels": np.zeros((32, 32, 3), np.uint8), "goal_image": np.full((32, 32, 3), 200, np.uint8),
+                   "agent_pos": np.zeros(4, np.float32)}
+    assert adapter.act(observation, "push").shape == (4,)
     metadata = json.loads((directory / "training_metadata.json").read_text())
     assert metadata["exploration"]["method"] == "oracle" and metadata["exploration"]["episodes"] == 4
 

@@ -204,6 +204,14 @@ def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: 
     # and lerobot-eval) where this version of the config has the field.
     mode = {"action_mode": "position"} if "action_mode" in {f.name for f in dataclasses.fields(policy.config)} else {}
     policy.config = dataclasses.replace(policy.config, stage="action", **mode)
+    # The features the evaluators map the env's observation onto (a trained prior's config may list none).
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
+
+    image = PolicyFeature(type=FeatureType.VISUAL, shape=(3, config.image_size, config.image_size))
+    policy.config.input_features = {OBS_IMAGE: image, OBS_GOAL_IMAGE: image}
+    policy.config.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(policy.config.action_dim,))}
     # Actions are position-mode targets already in [-1, 1]: min-max stats of [-1, 1] make the (un)normalizer
     # the identity, so lerobot-eval and affordhub eval feed the env exactly what the head outputs.
     dim = policy.config.action_dim
