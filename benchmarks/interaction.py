@@ -103,11 +103,12 @@ def format_table(results: dict, sigma: float) -> str:
             if any(cell is None for cell in cells):
                 continue
             name = "uniform" if policy == "uniform" else f"N(0, {sigma:g}²)"
+            counts = " / ".join(str(cell["episodes"]) for cell in cells)
 
             def pair(key, scale=100.0, digits=0, cells=cells):
                 return " / ".join(f"{scale * cell[key]:.{digits}f}" for cell in cells)
 
-            lines.append(f"| {scene} ({cells[0]['episodes']} ep) | {name} | {pair('moved')} % | {pair('lifted')} % | "
+            lines.append(f"| {scene} ({counts} ep) | {name} | {pair('moved')} % | {pair('lifted')} % | "
                          f"{pair('stacked')} % | {pair('mean_final_displacement', digits=1)} | {pair('visible')} % | {pair('in_view')} % | "
                          f"{pair('cpu_s_per_episode', scale=1.0, digits=2)} |")
     return "\n".join(lines)
