@@ -273,7 +273,8 @@ def _evaluate(policy: str, out: Path, episodes: int, seed: int, workers: int, vi
     from affordhub.sim import TASK_NAMES
 
     result = evaluate(policy, list(TASK_NAMES), episodes=episodes, seed=seed, workers=workers, out=out,
-                      videos=videos, progress=progress, overwrite=True, label=label, suite=PositionPandaSuite())
+                      videos=videos, progress=progress, overwrite=True, label=label, suite=PositionPandaSuite(),
+                      action_mode="position")
     return {
         "eval_info": str(result.eval_info_path),
         "tasks": {task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}
