@@ -16,8 +16,19 @@ import sys
 from affordhub.commands import report_error
 from affordhub.errors import AffordhubError
 
-COMMAND_MODULES = ["convert", "train", "sample", "simdata", "eval", "explore", "experiment", "demo", "metrics", "study",
-                   "app"]
+COMMAND_MODULES = [
+    "convert",
+    "train",
+    "sample",
+    "simdata",
+    "eval",
+    "explore",
+    "experiment",
+    "demo",
+    "metrics",
+    "study",
+    "app",
+]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -42,11 +42,30 @@ class DemoSizes:
 
 
 _SMALL = RECIPES["small"]  # the demo trains the `small` recipe
-FULL = DemoSizes(sim_episodes=_SMALL.sim_episodes, sample_clips=4, vqvae_steps=_SMALL.vqvae_steps,
-                 vqvae_batch_size=_SMALL.vqvae_batch_size, prior_steps=_SMALL.prior_steps,
-                 prior_batch_size=_SMALL.prior_batch_size, num_goals=8, metric_scenes=24, eval_episodes=10, videos=2)
-QUICK = DemoSizes(sim_episodes=12, sample_clips=2, vqvae_steps=30, vqvae_batch_size=8, prior_steps=30,
-                  prior_batch_size=8, num_goals=4, metric_scenes=2, eval_episodes=1, videos=1)
+FULL = DemoSizes(
+    sim_episodes=_SMALL.sim_episodes,
+    sample_clips=4,
+    vqvae_steps=_SMALL.vqvae_steps,
+    vqvae_batch_size=_SMALL.vqvae_batch_size,
+    prior_steps=_SMALL.prior_steps,
+    prior_batch_size=_SMALL.prior_batch_size,
+    num_goals=8,
+    metric_scenes=24,
+    eval_episodes=10,
+    videos=2,
+)
+QUICK = DemoSizes(
+    sim_episodes=12,
+    sample_clips=2,
+    vqvae_steps=30,
+    vqvae_batch_size=8,
+    prior_steps=30,
+    prior_batch_size=8,
+    num_goals=4,
+    metric_scenes=2,
+    eval_episodes=1,
+    videos=1,
+)
 
 
 class DemoError(AffordhubError):
@@ -97,8 +116,15 @@ def _stage_simdata(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
 
     root = out / "data" / "sim"
     # Lossless frames: at 64x64, AV1's artefacts are as large as the blocks the model has to learn.
-    report = generate(root, episodes=sizes.sim_episodes, seed=seed, exclude_eval_objects=True, workers=workers,
-                      resume=root.exists(), image_format="png")
+    report = generate(
+        root,
+        episodes=sizes.sim_episodes,
+        seed=seed,
+        exclude_eval_objects=True,
+        workers=workers,
+        resume=root.exists(),
+        image_format="png",
+    )
     print(f"  {report.episodes_written} simulated episodes, {report.frames_written} frames -> {root}")
     return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
 
@@ -111,8 +137,9 @@ def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
 
     makers = {
         "ssv2": lambda root: samples.make_ssv2_sample(root, num_videos=sizes.sample_clips, seed=seed),
-        "berkeley": lambda root: samples.make_berkeley_sample(root, variant="small", num_files=sizes.sample_clips,
-                                                              seed=seed),
+        "berkeley": lambda root: samples.make_berkeley_sample(
+            root, variant="small", num_files=sizes.sample_clips, seed=seed
+        ),
         "costar": lambda root: samples.make_costar_sample(root, num_success=sizes.sample_clips, seed=seed),
     }
     converted = {}
@@ -153,8 +180,16 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
 
     roots, weights = _training_mix(state)
     run = out / "runs" / "vqvae"
-    result = train_vqvae(roots, out_dir=run, preset="small", steps=sizes.vqvae_steps, seed=seed,
-                         batch_size=sizes.vqvae_batch_size, resume=run.exists(), dataset_kwargs=_pair_options(weights))
+    result = train_vqvae(
+        roots,
+        out_dir=run,
+        preset="small",
+        steps=sizes.vqvae_steps,
+        seed=seed,
+        batch_size=sizes.vqvae_batch_size,
+        resume=run.exists(),
+        dataset_kwargs=_pair_options(weights),
+    )
     _print_metrics("VQ-VAE", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 
@@ -166,9 +201,17 @@ def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     # (measured: goals kept the input's objects less often with them mixed in).
     roots = [state.stages["simdata"]["root"]]
     run = out / "runs" / "prior"
-    result = train_prior(state.stages["vqvae"]["run"], roots, out_dir=run, preset="small", steps=sizes.prior_steps,
-                         seed=seed, batch_size=sizes.prior_batch_size, resume=run.exists(),
-                         dataset_kwargs=_pair_options(None))
+    result = train_prior(
+        state.stages["vqvae"]["run"],
+        roots,
+        out_dir=run,
+        preset="small",
+        steps=sizes.prior_steps,
+        seed=seed,
+        batch_size=sizes.prior_batch_size,
+        resume=run.exists(),
+        dataset_kwargs=_pair_options(None),
+    )
     _print_metrics("prior", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 
@@ -224,11 +267,18 @@ def _goal_quality(out: Path, policy, policy_dir: str, sizes: DemoSizes, seed: in
     from affordhub.metrics import SamplingOptions, make_scenes, run_metrics
     from affordhub.metrics.evaluate import markdown_table, record_goal_quality
 
-    command = (f"affordhub metrics --model {policy_dir} --scenes {sizes.metric_scenes} --samples {sizes.num_goals} "
-               f"--seed {seed} --out {out / 'metrics'}")
+    command = (
+        f"affordhub metrics --model {policy_dir} --scenes {sizes.metric_scenes} --samples {sizes.num_goals} "
+        f"--seed {seed} --out {out / 'metrics'}"
+    )
     scenes = make_scenes(sizes.metric_scenes)
-    rows = run_metrics({"affordance": policy_dir}, scenes, SamplingOptions(num_samples=sizes.num_goals, seed=seed),
-                       out=out / "metrics", command=command)
+    rows = run_metrics(
+        {"affordance": policy_dir},
+        scenes,
+        SamplingOptions(num_samples=sizes.num_goals, seed=seed),
+        out=out / "metrics",
+        command=command,
+    )
     record_goal_quality(policy, policy_dir, rows, command, sizes.num_goals)
     print(f"  goal quality on {len(scenes)} held-out simulator scenes -> {out / 'metrics' / 'metrics.md'}")
     print("  " + markdown_table(rows).replace("\n", "\n  "))
@@ -241,9 +291,16 @@ def _stage_eval(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[st
 
     rows, infos = {}, []
     for policy in ("scripted", "random"):
-        result = evaluate(policy, list(TASK_NAMES), episodes=sizes.eval_episodes, seed=seed, workers=workers,
-                          out=out / "eval" / policy, videos=sizes.videos if policy == "scripted" else 1,
-                          overwrite=True)
+        result = evaluate(
+            policy,
+            list(TASK_NAMES),
+            episodes=sizes.eval_episodes,
+            seed=seed,
+            workers=workers,
+            out=out / "eval" / policy,
+            videos=sizes.videos if policy == "scripted" else 1,
+            overwrite=True,
+        )
         infos.append(json.loads(result.eval_info_path.read_text()))
         rows[policy] = {
             "pc_success": {task: s.pc_success for task, s in result.per_task.items()} | {"overall": result.pc_success},
@@ -266,18 +323,42 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     out.mkdir(parents=True, exist_ok=True)
     state = DemoState.load(out)
     started = time.perf_counter()
-    run_stage(state, "simdata", f"simulated passive data: {sizes.sim_episodes} scripted episodes, eval objects held out",
-              lambda: _stage_simdata(out, sizes, seed, workers))
-    run_stage(state, "convert", "sample clips in each real source format -> LeRobot datasets",
-              lambda: _stage_convert(out, sizes, seed, workers))
-    run_stage(state, "vqvae", f"VQ-VAE, small preset, {sizes.vqvae_steps} steps",
-              lambda: _stage_vqvae(out, state, sizes, seed))
-    run_stage(state, "prior", f"Transformer prior p(z_goal | z_current), small preset, {sizes.prior_steps} steps",
-              lambda: _stage_prior(out, state, sizes, seed))
-    run_stage(state, "goals", "reload with from_pretrained and imagine goals for unseen evaluation scenes",
-              lambda: _stage_goals(out, state, sizes, seed))
-    run_stage(state, "eval", "goal-reaching evaluation: scripted expert and random policy",
-              lambda: _stage_eval(out, sizes, seed, workers))
+    run_stage(
+        state,
+        "simdata",
+        f"simulated passive data: {sizes.sim_episodes} scripted episodes, eval objects held out",
+        lambda: _stage_simdata(out, sizes, seed, workers),
+    )
+    run_stage(
+        state,
+        "convert",
+        "sample clips in each real source format -> LeRobot datasets",
+        lambda: _stage_convert(out, sizes, seed, workers),
+    )
+    run_stage(
+        state,
+        "vqvae",
+        f"VQ-VAE, small preset, {sizes.vqvae_steps} steps",
+        lambda: _stage_vqvae(out, state, sizes, seed),
+    )
+    run_stage(
+        state,
+        "prior",
+        f"Transformer prior p(z_goal | z_current), small preset, {sizes.prior_steps} steps",
+        lambda: _stage_prior(out, state, sizes, seed),
+    )
+    run_stage(
+        state,
+        "goals",
+        "reload with from_pretrained and imagine goals for unseen evaluation scenes",
+        lambda: _stage_goals(out, state, sizes, seed),
+    )
+    run_stage(
+        state,
+        "eval",
+        "goal-reaching evaluation: scripted expert and random policy",
+        lambda: _stage_eval(out, sizes, seed, workers),
+    )
     _print_where(out, state, time.perf_counter() - started)
     return state.stages
 

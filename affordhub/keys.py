@@ -1,6 +1,6 @@
 """Feature keys of affordhub's batches, datasets and environments: lerobot's own constants, plus the goal.
 
-    from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
+from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 """
 
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE, OBS_STR

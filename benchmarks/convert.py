@@ -29,10 +29,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from affordhub.utils.images import center_crop_resize  # noqa: E402
+from dataset_builders.distributed import ExecutorOptions, run_pipeline  # noqa: E402
 from dataset_builders.samples import make_ssv2_sample, write_vp9_webm  # noqa: E402
 from dataset_builders.ssv2 import VIDEO_DIR, SSv2Source, decode_video  # noqa: E402
-from dataset_builders.distributed import ExecutorOptions, run_pipeline  # noqa: E402
-from affordhub.utils.images import center_crop_resize  # noqa: E402
 from dataset_builders.writer import ConvertOptions, convert  # noqa: E402
 
 
@@ -57,7 +57,15 @@ def make_root(root: Path, num_videos: int, num_frames: int) -> Path:
         write_vp9_webm(root / VIDEO_DIR / f"{index + 1}.webm", clip, fps=12)
     # every video in the train split, so convert and decode-only see the same files
     annotations = root / "annotations"
-    entries = [{"id": str(i + 1), "label": "pushing a red block", "template": "Pushing [something] from left to right", "placeholders": ["a red block"]} for i in range(num_videos)]
+    entries = [
+        {
+            "id": str(i + 1),
+            "label": "pushing a red block",
+            "template": "Pushing [something] from left to right",
+            "placeholders": ["a red block"],
+        }
+        for i in range(num_videos)
+    ]
     (annotations / "something-something-v2-train.json").write_text(json.dumps(entries))
     for split in ("validation", "test"):
         (annotations / f"something-something-v2-{split}.json").write_text("[]")
@@ -99,7 +107,10 @@ def write_only(root: Path, out: Path, num_videos: int, size: int) -> tuple[int, 
     """lerobot's own cost: the same lerobot calls on clips decoded and resized before the clock starts."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    clips = [np.stack([center_crop_resize(f, size) for f in decode_video(root / VIDEO_DIR / f"{i + 1}.webm")[0]]) for i in range(num_videos)]
+    clips = [
+        np.stack([center_crop_resize(f, size) for f in decode_video(root / VIDEO_DIR / f"{i + 1}.webm")[0]])
+        for i in range(num_videos)
+    ]
     shutil.rmtree(out, ignore_errors=True)
     start = time.perf_counter()
     dataset = LeRobotDataset.create(repo_id="local/write", fps=12, features=_features(size), root=out, use_videos=True)
@@ -116,7 +127,9 @@ def convert_run(root: Path, out: Path, workers: int, size: int, tasks: int = 0) 
     shutil.rmtree(out, ignore_errors=True)
     source, options = SSv2Source(root), ConvertOptions(size=size, workers=workers, progress=False)
     start = time.perf_counter()
-    report = run_pipeline(source, out, options, ExecutorOptions(tasks=tasks)) if tasks else convert(source, out, options)
+    report = (
+        run_pipeline(source, out, options, ExecutorOptions(tasks=tasks)) if tasks else convert(source, out, options)
+    )
     return report.frames_written, time.perf_counter() - start
 
 
@@ -140,8 +153,15 @@ def main() -> None:
     frames = {name: count for name, (count, _) in runs.items()}
     assert len(set(frames.values())) == 1, frames
     fps = {name: count / seconds for name, (count, seconds) in runs.items()}
-    decode, write, plain, one = fps["decode-only (PyAV)"], fps["lerobot write only"], fps["plain LeRobot loop"], fps["affordhub, 1 worker"]
-    print(f"{args.videos} SSv2-format videos, {frames['decode-only (PyAV)']} frames (240p VP9 -> {args.size}px LeRobot AV1 video dataset)")
+    decode, write, plain, one = (
+        fps["decode-only (PyAV)"],
+        fps["lerobot write only"],
+        fps["plain LeRobot loop"],
+        fps["affordhub, 1 worker"],
+    )
+    print(
+        f"{args.videos} SSv2-format videos, {frames['decode-only (PyAV)']} frames (240p VP9 -> {args.size}px LeRobot AV1 video dataset)"
+    )
     print(f"{'':28s}{'frames/s':>9s}  {'x decode-only':>13s}  {'x plain loop':>12s}")
     for name, rate in fps.items():
         print(f"{name:28s}{rate:9.1f}  {rate / decode:13.2f}  {rate / plain:12.2f}")
@@ -149,9 +169,13 @@ def main() -> None:
     print(f"affordhub 1 worker / plain loop        {one / plain:.2f}x  (target >= 1.3x)")
     print(f"affordhub 1 worker / min(decode, write) {one / floor:.2f}  (target >= 0.9: decoding hidden behind writing)")
     gap, lerobot_part = 1e3 / one - 1e3 / decode, max(0.0, 1e3 / write - 1e3 / decode)
-    print(f"gap to decode-only at 1 worker: {gap:.2f} ms/frame, of which lerobot's writer {lerobot_part:.2f} "
-          f"(write-only - decode-only) and affordhub {gap - lerobot_part:.2f}")
-    print(f"local x2 tasks / 1 worker               {fps['affordhub, local x2 tasks'] / one:.2f}x  (target >= 1.6x = 0.8 x 2 on 2 free cores)")
+    print(
+        f"gap to decode-only at 1 worker: {gap:.2f} ms/frame, of which lerobot's writer {lerobot_part:.2f} "
+        f"(write-only - decode-only) and affordhub {gap - lerobot_part:.2f}"
+    )
+    print(
+        f"local x2 tasks / 1 worker               {fps['affordhub, local x2 tasks'] / one:.2f}x  (target >= 1.6x = 0.8 x 2 on 2 free cores)"
+    )
     print(f"2 workers / 1 worker                    {fps['affordhub, 2 workers'] / one:.2f}x")
 
 

@@ -143,22 +143,32 @@ def main() -> None:
     step = time_env_and_raw(args.steps, args.rounds)
     for clock in ("cpu", "wall"):
         env_step, raw_step = step[f"env {clock}"], step[f"raw {clock}"]
-        print(f"[{clock:4s}] env.step (64x64, IK + 50 substeps + render): {1 / env_step:7.1f} steps/s ({env_step * 1e3:.2f} ms)")
-        print(f"[{clock:4s}] raw MuJoCo (50 x mj_step + one 64x64 render): {1 / raw_step:7.1f} steps/s ({raw_step * 1e3:.2f} ms)")
+        print(
+            f"[{clock:4s}] env.step (64x64, IK + 50 substeps + render): {1 / env_step:7.1f} steps/s ({env_step * 1e3:.2f} ms)"
+        )
+        print(
+            f"[{clock:4s}] raw MuJoCo (50 x mj_step + one 64x64 render): {1 / raw_step:7.1f} steps/s ({raw_step * 1e3:.2f} ms)"
+        )
         print(f"[{clock:4s}] overhead ratio env / raw: {env_step / raw_step:.3f}x (target <= 1.3x)")
     for workers in (1, 2):
         rate, success = episodes_per_second(workers, args.episodes)
         print(f"expert episodes/s with {workers} worker(s): {rate:.2f} (success {success:.0%})")
     if args.simdata_episodes:
         rate, cpu_rate, frames = simulated_episodes_per_second(args.simdata_episodes)
-        print(f"simdata simulation + rendering only, 1 process: {rate:.2f} episodes/s wall-clock, "
-              f"{cpu_rate:.2f} episodes per CPU-second ({frames:.1f} frames/episode)")
+        print(
+            f"simdata simulation + rendering only, 1 process: {rate:.2f} episodes/s wall-clock, "
+            f"{cpu_rate:.2f} episodes per CPU-second ({frames:.1f} frames/episode)"
+        )
         for workers in (1, 2):
             rate = simdata_episodes_per_second(workers, args.simdata_episodes)
-            print(f"simdata episodes/s with {workers} worker(s) ({args.simdata_episodes} episodes, incl. writing): "
-                  f"{rate:.2f}")
-    print(f"cpus: {os.cpu_count()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, load average: "
-          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+            print(
+                f"simdata episodes/s with {workers} worker(s) ({args.simdata_episodes} episodes, incl. writing): "
+                f"{rate:.2f}"
+            )
+    print(
+        f"cpus: {os.cpu_count()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, load average: "
+        f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}"
+    )
 
 
 if __name__ == "__main__":

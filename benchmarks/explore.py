@@ -96,8 +96,9 @@ def main() -> None:
         model = str(Path(tempfile.mkdtemp()) / "policy")
         torch.manual_seed(0)
         AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior")).save_pretrained(model)
-    config = ExploreConfig(method="ours", encoder=model, goal_model=model, episodes=args.episodes,
-                           episode_steps=args.steps)
+    config = ExploreConfig(
+        method="ours", encoder=model, goal_model=model, episodes=args.episodes, episode_steps=args.steps
+    )
     bare_1 = bare_steps_per_second(args.episodes, args.steps)
     loop_1 = loop_steps_per_second(config, args.episodes, workers=1)
     with mp.get_context("spawn").Pool(2) as pool:

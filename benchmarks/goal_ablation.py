@@ -71,16 +71,29 @@ def main(argv: list[str] | None = None) -> int:
             reconstructed.add(path)
         table.setdefault(COPY_ROW, rows[COPY_ROW])
         table.setdefault(PAIRS_ROW, rows[PAIRS_ROW])
-        settings[name] = {"path": path, "sampling": dataclasses.asdict(options),
-                          "seconds": round(time.perf_counter() - row_started, 1)}
+        settings[name] = {
+            "path": path,
+            "sampling": dataclasses.asdict(options),
+            "seconds": round(time.perf_counter() - row_started, 1),
+        }
         print(f"{name}: {time.perf_counter() - row_started:.0f} s", flush=True)
     references = {k: table.pop(k) for k in (COPY_ROW, PAIRS_ROW)}
     table.update(references)
     args.out.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/goal_ablation.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-    (args.out / "ablation.json").write_text(json.dumps(
-        {"command": command, "scenes": len(scenes), "scene_seed": args.scene_seed, "rows": table,
-         "settings": settings, "seconds": round(time.perf_counter() - started, 1)}, indent=1))
+    (args.out / "ablation.json").write_text(
+        json.dumps(
+            {
+                "command": command,
+                "scenes": len(scenes),
+                "scene_seed": args.scene_seed,
+                "rows": table,
+                "settings": settings,
+                "seconds": round(time.perf_counter() - started, 1),
+            },
+            indent=1,
+        )
+    )
     (args.out / "ablation.md").write_text(f"Command: `{command}`\n\n{markdown_table(table)}\n")
     print(markdown_table(table))
     return 0

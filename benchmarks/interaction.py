@@ -65,10 +65,18 @@ def run_episode(cell: tuple[str, str, str, int, float]) -> dict:
         if terminated or truncated:
             break
     visibility = env.unwrapped.sim.object_visibility("overhead", env.unwrapped.image_size)
-    return {"scene": scene, "mode": mode, "policy": policy, "seed": seed, "sigma": sigma,
-            "steps": info["elapsed_steps"], "unstable": info["unstable"], "interaction": info["interaction"],
-            "visibility": [None if np.isnan(v) else float(v) for v in visibility],
-            "cpu_s": time.process_time() - started}
+    return {
+        "scene": scene,
+        "mode": mode,
+        "policy": policy,
+        "seed": seed,
+        "sigma": sigma,
+        "steps": info["elapsed_steps"],
+        "unstable": info["unstable"],
+        "interaction": info["interaction"],
+        "visibility": [None if np.isnan(v) else float(v) for v in visibility],
+        "cpu_s": time.process_time() - started,
+    }
 
 
 def _init_worker() -> None:
@@ -85,8 +93,9 @@ def summarize(rows: list[dict]) -> dict:
     from affordhub.sim.interaction import summarize_interactions
 
     summary = summarize_interactions([row["interaction"] for row in rows])
-    summary["visible"] = float(np.mean([all(v >= VISIBLE_SHARE for v in row["visibility"] if v is not None)
-                                        for row in rows]))
+    summary["visible"] = float(
+        np.mean([all(v >= VISIBLE_SHARE for v in row["visibility"] if v is not None) for row in rows])
+    )
     summary["in_view"] = float(np.mean([all(v is not None for v in row["visibility"]) for row in rows]))
     summary["unstable"] = int(sum(row["unstable"] for row in rows))
     summary["cpu_s_per_episode"] = float(np.mean([row["cpu_s"] for row in rows]))
@@ -95,8 +104,11 @@ def summarize(rows: list[dict]) -> dict:
 
 def format_table(results: dict, sigma: float) -> str:
     """Markdown table: one row per (scene, policy), delta and position side by side."""
-    lines = ["| scene | policy | moved delta / position | lifted | stacked | final displacement (cm) | visible | "
-             "in view | CPU s/episode |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scene | policy | moved delta / position | lifted | stacked | final displacement (cm) | visible | "
+        "in view | CPU s/episode |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for scene in SCENES:
         for policy in POLICIES:
             cells = [results.get((scene, mode, policy)) for mode in MODES]
@@ -108,9 +120,11 @@ def format_table(results: dict, sigma: float) -> str:
             def pair(key, scale=100.0, digits=0, cells=cells):
                 return " / ".join(f"{scale * cell[key]:.{digits}f}" for cell in cells)
 
-            lines.append(f"| {scene} ({counts} ep) | {name} | {pair('moved')} % | {pair('lifted')} % | "
-                         f"{pair('stacked')} % | {pair('mean_final_displacement', digits=1)} | {pair('visible')} % | {pair('in_view')} % | "
-                         f"{pair('cpu_s_per_episode', scale=1.0, digits=2)} |")
+            lines.append(
+                f"| {scene} ({counts} ep) | {name} | {pair('moved')} % | {pair('lifted')} % | "
+                f"{pair('stacked')} % | {pair('mean_final_displacement', digits=1)} | {pair('visible')} % | {pair('in_view')} % | "
+                f"{pair('cpu_s_per_episode', scale=1.0, digits=2)} |"
+            )
     return "\n".join(lines)
 
 
@@ -121,8 +135,12 @@ def main() -> None:
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("/tmp/interaction.jsonl"), help="per-episode JSON lines")
-    parser.add_argument("--summary", type=Path, default=Path("benchmarks/results/interaction.json"),
-                        help="where the per-cell summary and the table are written")
+    parser.add_argument(
+        "--summary",
+        type=Path,
+        default=Path("benchmarks/results/interaction.json"),
+        help="where the per-cell summary and the table are written",
+    )
     args = parser.parse_args()
     from tqdm import tqdm
 
@@ -134,8 +152,13 @@ def main() -> None:
             if line.strip():
                 row = json.loads(line)
                 done[(row["scene"], row["mode"], row["policy"], row["seed"], row["sigma"])] = row
-    plan = [(scene, mode, policy, seed, args.sigma) for scene in scenes for mode in MODES for policy in POLICIES
-            for seed in range(args.episodes)]
+    plan = [
+        (scene, mode, policy, seed, args.sigma)
+        for scene in scenes
+        for mode in MODES
+        for policy in POLICIES
+        for seed in range(args.episodes)
+    ]
     todo = [cell for cell in plan if cell not in done]
     started = time.perf_counter()
     with open(args.out, "a") as sink, tqdm(total=len(plan), initial=len(plan) - len(todo), unit="ep") as bar:
@@ -158,19 +181,32 @@ def main() -> None:
     summaries = {key: summarize(rows) for key, rows in cells.items()}
     table = format_table(summaries, args.sigma)
     args.summary.parent.mkdir(parents=True, exist_ok=True)
-    args.summary.write_text(json.dumps({
-        "command": f"python benchmarks/interaction.py --episodes {args.episodes} --sigma {args.sigma} "
-                   f"--workers {args.workers}",
-        "cells": [{"scene": s, "mode": m, "policy": p, **summary} for (s, m, p), summary in summaries.items()],
-        "table": table}, indent=2) + "\n")
-    print(f"\n{len(plan)} episodes ({len(todo)} run now in {time.perf_counter() - started:.0f} s wall-clock, "
-          f"{args.workers} worker(s)); delta / position side by side:\n")
+    args.summary.write_text(
+        json.dumps(
+            {
+                "command": f"python benchmarks/interaction.py --episodes {args.episodes} --sigma {args.sigma} "
+                f"--workers {args.workers}",
+                "cells": [{"scene": s, "mode": m, "policy": p, **summary} for (s, m, p), summary in summaries.items()],
+                "table": table,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    print(
+        f"\n{len(plan)} episodes ({len(todo)} run now in {time.perf_counter() - started:.0f} s wall-clock, "
+        f"{args.workers} worker(s)); delta / position side by side:\n"
+    )
     print(table)
     push = summaries.get(("push", "position", "uniform"))
     if push is not None:
-        print(f"\ntarget: position-mode uniform push moves an object in >= 20 % of episodes: {100 * push['moved']:.0f} %")
-    print(f"target: >= 95 % of final frames show every object (>= 80 % visible): "
-          f"lowest cell {100 * min(s['visible'] for s in summaries.values()):.0f} %")
+        print(
+            f"\ntarget: position-mode uniform push moves an object in >= 20 % of episodes: {100 * push['moved']:.0f} %"
+        )
+    print(
+        f"target: >= 95 % of final frames show every object (>= 80 % visible): "
+        f"lowest cell {100 * min(s['visible'] for s in summaries.values()):.0f} %"
+    )
 
 
 if __name__ == "__main__":

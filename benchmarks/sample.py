@@ -66,7 +66,7 @@ def recompute_per_goal(prior: AffordancePrior, batch: int, generator) -> float:
     step_times = []
     for length in lengths:
         tokens = torch.randint(0, prior.config.vocab_size, (batch, length), generator=generator)
-        step_times.append(timed(lambda: sample_from_logits(prior(tokens)[:, -1], generator=generator)))
+        step_times.append(timed(lambda tokens=tokens: sample_from_logits(prior(tokens)[:, -1], generator=generator)))
     first_half = (step_times[0] + step_times[1]) / 2 * (n // 2)
     second_half = (step_times[1] + step_times[2]) / 2 * (n - n // 2)
     return (first_half + second_half) / batch
@@ -80,15 +80,32 @@ def gpt2_per_goal(config: PriorConfig, batch: int, decode_steps: int, repeats: i
     except ImportError:
         return None
     n = config.num_codes
-    gpt2 = GPT2LMHeadModel(GPT2Config(n_layer=config.n_layer, n_head=config.n_head, n_embd=config.n_embd,
-                                      n_inner=config.ffn_dim, vocab_size=config.vocab_size, n_positions=2 * n,
-                                      bos_token_id=None, eos_token_id=None, attn_implementation="sdpa")).eval()
+    gpt2 = GPT2LMHeadModel(
+        GPT2Config(
+            n_layer=config.n_layer,
+            n_head=config.n_head,
+            n_embd=config.n_embd,
+            n_inner=config.ffn_dim,
+            vocab_size=config.vocab_size,
+            n_positions=2 * n,
+            bos_token_id=None,
+            eos_token_id=None,
+            attn_implementation="sdpa",
+        )
+    ).eval()
     prompt = torch.randint(0, config.vocab_size, (batch, n))
     mask = torch.ones_like(prompt)
 
     def generate(new_tokens: int):
-        gpt2.generate(input_ids=prompt, attention_mask=mask, do_sample=True, top_k=0, max_new_tokens=new_tokens,
-                      min_new_tokens=new_tokens, pad_token_id=0)
+        gpt2.generate(
+            input_ids=prompt,
+            attention_mask=mask,
+            do_sample=True,
+            top_k=0,
+            max_new_tokens=new_tokens,
+            min_new_tokens=new_tokens,
+            pad_token_id=0,
+        )
 
     prefill_and_one = timed(lambda: generate(1), repeats)
     total = timed(lambda: generate(decode_steps + 1), repeats)
@@ -103,15 +120,23 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["small", "paper"], choices=["small", "paper"])
     parser.add_argument("--batch-sizes", nargs="+", type=int, default=[1, 8])
     parser.add_argument("--decode-steps", type=int, default=32, help="decode steps timed per setting")
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads(),
-                        help="torch CPU threads (on a shared, loaded machine 1 thread is far less noisy)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=torch.get_num_threads(),
+        help="torch CPU threads (on a shared, loaded machine 1 thread is far less noisy)",
+    )
     parser.add_argument("--repeats", type=int, default=2, help="best of this many runs for cached and GPT-2 timings")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} CPU thread(s), fp32; decode steps timed: {args.decode_steps} "
-          f"(best of {args.repeats}); per-goal times are extrapolated to the full goal")
-    header = f"{'preset':7} {'batch':>5} {'cached s/goal':>14} {'recompute s/goal':>17} {'speed-up':>9} " \
-             f"{'GPT-2 generate s/goal':>22} {'vs GPT-2':>9} {'KV cache MiB':>13}"
+    print(
+        f"torch {torch.__version__}, {args.threads} CPU thread(s), fp32; decode steps timed: {args.decode_steps} "
+        f"(best of {args.repeats}); per-goal times are extrapolated to the full goal"
+    )
+    header = (
+        f"{'preset':7} {'batch':>5} {'cached s/goal':>14} {'recompute s/goal':>17} {'speed-up':>9} "
+        f"{'GPT-2 generate s/goal':>22} {'vs GPT-2':>9} {'KV cache MiB':>13}"
+    )
     print(header)
     print("-" * len(header))
     for preset in args.presets:
@@ -120,8 +145,9 @@ def main() -> None:
         prior = AffordancePrior(prior_config).eval()
         for batch in args.batch_sizes:
             generator = torch.Generator().manual_seed(0)
-            cached, _, cache_bytes = min(cached_per_goal(prior, batch, args.decode_steps, generator)
-                                         for _ in range(args.repeats))
+            cached, _, cache_bytes = min(
+                cached_per_goal(prior, batch, args.decode_steps, generator) for _ in range(args.repeats)
+            )
             recompute = recompute_per_goal(prior, batch, generator)
             peer = gpt2_per_goal(prior_config, batch, args.decode_steps, args.repeats)
             if peer is None:
@@ -130,8 +156,11 @@ def main() -> None:
                 peer_text = f"{'noisy, rerun':>22} {'-':>9}"
             else:
                 peer_text = f"{peer:22.3f} {peer / cached:8.2f}x"
-            print(f"{preset:7} {batch:5d} {cached:14.3f} {recompute:17.3f} {recompute / cached:8.1f}x "
-                  f"{peer_text} {cache_bytes / 2**20:13.1f}", flush=True)
+            print(
+                f"{preset:7} {batch:5d} {cached:14.3f} {recompute:17.3f} {recompute / cached:8.1f}x "
+                f"{peer_text} {cache_bytes / 2**20:13.1f}",
+                flush=True,
+            )
     try:
         import transformers  # noqa: F401
     except ImportError:

@@ -111,7 +111,9 @@ class Source(abc.ABC):
         self.src = Path(src)
         self.options = self.options_class() if options is None else options
         if not isinstance(self.options, self.options_class):
-            raise TypeError(f"{type(self).__name__} takes {self.options_class.__name__}, got {type(self.options).__name__}")
+            raise TypeError(
+                f"{type(self).__name__} takes {self.options_class.__name__}, got {type(self.options).__name__}"
+            )
 
     @abc.abstractmethod
     def list_items(self) -> list[str]:

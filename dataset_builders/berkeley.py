@@ -31,9 +31,11 @@ class BerkeleyValOptions:
     """Options of the Berkeley VAL source."""
 
     trust_pickle: bool = option(
-        False, "load the .npy pickles with numpy's full unpickler (runs code from the file: only for files you trust)")
+        False, "load the .npy pickles with numpy's full unpickler (runs code from the file: only for files you trust)"
+    )
     val_inverted: bool = option(
-        False, "undo the uint8 colour wrap-around (x -> 256 - x) some released 48x48 files carry")
+        False, "undo the uint8 colour wrap-around (x -> 256 - x) some released 48x48 files carry"
+    )
 
 
 def decode_val_image(image: np.ndarray, inverted: bool = False) -> np.ndarray:

@@ -9,7 +9,13 @@ from model_cards import read_template
 
 def size_category(num_frames: int) -> str:
     """The Hub's `size_categories` bucket for a dataset of `num_frames` rows."""
-    for limit, label in ((1_000, "n<1K"), (10_000, "1K<n<10K"), (100_000, "10K<n<100K"), (1_000_000, "100K<n<1M"), (10_000_000, "1M<n<10M")):
+    for limit, label in (
+        (1_000, "n<1K"),
+        (10_000, "1K<n<10K"),
+        (100_000, "10K<n<100K"),
+        (1_000_000, "100K<n<1M"),
+        (10_000_000, "1M<n<10M"),
+    ):
         if num_frames < limit:
             return label
     return "10M<n<100M"

@@ -29,46 +29,94 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the writer options shared by every source: size, fps, limit, workers, resume, sharding, hub."""
     group = parser.add_argument_group("output")
     group.add_argument("--repo-id", default=None, help="dataset repo id (default: local/<OUT folder name>)")
-    group.add_argument("--size", type=int, default=64, help="side of the square RGB frames in pixels (default: 64, the paper's)")
-    group.add_argument("--fps", type=float, default=None, help="subsample to this frame rate (default: the source's rate)")
-    group.add_argument("--image-format", choices=("video", "png"), default="video", help="AV1 video (default) or lossless PNG images")
+    group.add_argument(
+        "--size", type=int, default=64, help="side of the square RGB frames in pixels (default: 64, the paper's)"
+    )
+    group.add_argument(
+        "--fps", type=float, default=None, help="subsample to this frame rate (default: the source's rate)"
+    )
+    group.add_argument(
+        "--image-format", choices=("video", "png"), default="video", help="AV1 video (default) or lossless PNG images"
+    )
     group.add_argument("--limit", type=int, default=None, help="convert only the first N work items (videos or files)")
-    group.add_argument("--workers", type=int, default=None,
-                       help="worker processes decoding and writing in parallel (default: 1); with --executor: ranks running at once (default: local, one per CPU core; slurm, no cap)")
+    group.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes decoding and writing in parallel (default: 1); with --executor: ranks running at once (default: local, one per CPU core; slurm, no cap)",
+    )
     group.add_argument("--items-per-part", type=int, default=200, help="work items per resumable part (default: 200)")
-    group.add_argument("--num-shards", type=int, default=1, help="convert by hand only contiguous shard I of K (what rank I of --tasks K does); join with `affordhub merge`")
+    group.add_argument(
+        "--num-shards",
+        type=int,
+        default=1,
+        help="convert by hand only contiguous shard I of K (what rank I of --tasks K does); join with `affordhub merge`",
+    )
     group.add_argument("--shard-index", type=int, default=0, help="which shard this run converts, 0 <= I < K")
     existing = group.add_mutually_exclusive_group()
     existing.add_argument("--resume", action="store_true", help="continue an interrupted conversion into OUT")
     existing.add_argument("--overwrite", action="store_true", help="delete OUT first")
-    group.add_argument("--push-to-hub", action="store_true", help="upload the result to the Hugging Face Hub as --repo-id")
+    group.add_argument(
+        "--push-to-hub", action="store_true", help="upload the result to the Hugging Face Hub as --repo-id"
+    )
     group.add_argument("--private", action="store_true", help="with --push-to-hub: create a private repo")
     group.add_argument("--no-progress", action="store_true", help="no progress bar")
     limits = parser.add_argument_group("input limits (an item over a limit is skipped with the reason)")
-    limits.add_argument("--max-frame-pixels", type=int, default=DecodeLimits.max_frame_pixels, metavar="N",
-                        help=f"largest width x height a frame (JPEG, PNG, video) may declare (default: {DecodeLimits.max_frame_pixels})")
-    limits.add_argument("--max-episode-mb", type=int, default=DecodeLimits.max_episode_mb, metavar="MB",
-                        help=f"largest decoded size of one episode's RGB frames in MiB (default: {DecodeLimits.max_episode_mb})")
+    limits.add_argument(
+        "--max-frame-pixels",
+        type=int,
+        default=DecodeLimits.max_frame_pixels,
+        metavar="N",
+        help=f"largest width x height a frame (JPEG, PNG, video) may declare (default: {DecodeLimits.max_frame_pixels})",
+    )
+    limits.add_argument(
+        "--max-episode-mb",
+        type=int,
+        default=DecodeLimits.max_episode_mb,
+        metavar="MB",
+        help=f"largest decoded size of one episode's RGB frames in MiB (default: {DecodeLimits.max_episode_mb})",
+    )
     add_executor_arguments(parser)
 
 
 def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     """Add --executor, --tasks and the Slurm knobs (a datatrove pipeline, see `dataset_builders.distributed`)."""
-    group = parser.add_argument_group("datatrove pipeline (rank r of K converts shard r, then one task joins the shards into OUT)")
-    group.add_argument("--executor", choices=("local", "slurm"), default=None,
-                       help="run as a datatrove pipeline on this machine or on Slurm (default: one conversion in this process)")
+    group = parser.add_argument_group(
+        "datatrove pipeline (rank r of K converts shard r, then one task joins the shards into OUT)"
+    )
+    group.add_argument(
+        "--executor",
+        choices=("local", "slurm"),
+        default=None,
+        help="run as a datatrove pipeline on this machine or on Slurm (default: one conversion in this process)",
+    )
     group.add_argument("--tasks", type=int, default=None, help="with --executor: number of ranks K (default: 1)")
     group.add_argument("--partition", default=None, help="slurm: partition (required with --executor slurm)")
     group.add_argument("--time", default="08:00:00", help="slurm: time limit of each task (default: 08:00:00)")
-    group.add_argument("--cpus-per-task", type=int, default=2, help="slurm: CPUs of each task (default: 2: decoding thread + writer)")
+    group.add_argument(
+        "--cpus-per-task", type=int, default=2, help="slurm: CPUs of each task (default: 2: decoding thread + writer)"
+    )
     group.add_argument("--mem-per-cpu", default="2G", help="slurm: memory per CPU, e.g. 1950M (default: 2G)")
     group.add_argument("--qos", default=None, help="slurm: quality of service (default: none)")
     group.add_argument("--job-name", default=None, help="slurm: job name prefix (default: affordhub-<source>)")
-    group.add_argument("--logs-dir", type=Path, default=None, help="slurm: folder for Slurm's output files (default: OUT/.affordhub_work/logs/slurm)")
-    group.add_argument("--sbatch-arg", action="append", default=[], metavar="KEY=VALUE",
-                       help="slurm: extra sbatch directive, e.g. --sbatch-arg account=robots (repeatable)")
-    group.add_argument("--env-command", default=None,
-                       help="slurm: shell command that sets up Python in each task (default: put this Python's bin/ first on PATH)")
+    group.add_argument(
+        "--logs-dir",
+        type=Path,
+        default=None,
+        help="slurm: folder for Slurm's output files (default: OUT/.affordhub_work/logs/slurm)",
+    )
+    group.add_argument(
+        "--sbatch-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="slurm: extra sbatch directive, e.g. --sbatch-arg account=robots (repeatable)",
+    )
+    group.add_argument(
+        "--env-command",
+        default=None,
+        help="slurm: shell command that sets up Python in each task (default: put this Python's bin/ first on PATH)",
+    )
 
 
 def executor_options_from_args(args: argparse.Namespace) -> ExecutorOptions | None:
@@ -86,9 +134,18 @@ def executor_options_from_args(args: argparse.Namespace) -> ExecutorOptions | No
             raise ConversionError(f"--sbatch-arg takes KEY=VALUE, got {entry!r}")
         sbatch_args[key.strip().lstrip("-")] = value.strip() if equals else ""
     return ExecutorOptions(
-        executor=args.executor, tasks=1 if args.tasks is None else args.tasks, workers=args.workers, partition=args.partition, time=args.time,
-        cpus_per_task=args.cpus_per_task, mem_per_cpu=args.mem_per_cpu, qos=args.qos, job_name=args.job_name,
-        logs_dir=args.logs_dir, sbatch_args=sbatch_args, env_command=args.env_command,
+        executor=args.executor,
+        tasks=1 if args.tasks is None else args.tasks,
+        workers=args.workers,
+        partition=args.partition,
+        time=args.time,
+        cpus_per_task=args.cpus_per_task,
+        mem_per_cpu=args.mem_per_cpu,
+        qos=args.qos,
+        job_name=args.job_name,
+        logs_dir=args.logs_dir,
+        sbatch_args=sbatch_args,
+        env_command=args.env_command,
     )
 
 
@@ -111,12 +168,12 @@ def print_submission(submission) -> None:
     if submission.convert_job is None and submission.aggregate_job is None:
         print(f"nothing to submit: the pipeline into {submission.out} is complete")
         return
-    print(f"submitted: convert array job {submission.convert_job or '(all ranks already done)'}, "
-          f"aggregation job {submission.aggregate_job} (runs after every rank succeeded)")
+    print(
+        f"submitted: convert array job {submission.convert_job or '(all ranks already done)'}, "
+        f"aggregation job {submission.aggregate_job} (runs after every rank succeeded)"
+    )
     print(f"{submission.out} holds the dataset once the aggregation job ends; datatrove logs: {submission.logs}")
     print("a rank failed? run the same command again with --resume: only the unfinished ranks are submitted")
-
-
 
 
 def options_from_args(args: argparse.Namespace) -> ConvertOptions:
@@ -154,36 +211,3 @@ def print_summary(report) -> None:
         if len(report.skipped) > 20:
             print(f"  ... and {len(report.skipped) - 20} more")
     print(f"report: {report.out}/meta/conversion_report.json")
-
-
-def print_submission(submission) -> None:
-    """Print what `--executor slurm` submitted and how to follow it."""
-    if submission.convert_job is None and submission.aggregate_job is None:
-        print(f"nothing to submit: the pipeline into {submission.out} is complete")
-        return
-    print(f"submitted: convert array job {submission.convert_job or '(all ranks already done)'}, "
-          f"aggregation job {submission.aggregate_job} (runs after every rank succeeded)")
-    print(f"{submission.out} holds the dataset once the aggregation job ends; datatrove logs: {submission.logs}")
-    print("a rank failed? run the same command again with --resume: only the unfinished ranks are submitted")
-
-
-def options_from_args(args: argparse.Namespace) -> ConvertOptions:
-    """Build the `ConvertOptions` for arguments parsed with `add_common_arguments`."""
-    return ConvertOptions(
-        repo_id=args.repo_id,
-        size=args.size,
-        fps=args.fps,
-        limit=args.limit,
-        workers=1 if args.executor or args.workers is None else args.workers,
-        resume=args.resume,
-        overwrite=args.overwrite,
-        image_format=args.image_format,
-        num_shards=args.num_shards,
-        shard_index=args.shard_index,
-        progress=not args.no_progress,
-        items_per_part=args.items_per_part,
-        push_to_hub=args.push_to_hub,
-        private=args.private,
-        max_frame_pixels=args.max_frame_pixels,
-        max_episode_mb=args.max_episode_mb,
-    )

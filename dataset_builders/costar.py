@@ -27,8 +27,10 @@ class CostarOptions:
     """Options of the CoSTAR source."""
 
     outcome: str = option(
-        "success", "attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
-        choices=OUTCOMES)
+        "success",
+        "attempts to keep: 'success' in the name, 'failure' in the name (task and error failures), or all",
+        choices=OUTCOMES,
+    )
 
 
 def outcome_of(name: str) -> str:
@@ -85,7 +87,9 @@ class CostarSource(Source):
                 try:
                     lines = listing.read_text(encoding="utf-8").splitlines()
                 except (UnicodeDecodeError, OSError) as error:
-                    raise SourceError(listing, f"split list cannot be read as UTF-8 text ({type(error).__name__}: {error})") from None
+                    raise SourceError(
+                        listing, f"split list cannot be read as UTF-8 text ({type(error).__name__}: {error})"
+                    ) from None
                 for line in lines:
                     if line.strip():
                         splits.setdefault(line.strip().rsplit("/", 1)[-1], split)
@@ -139,7 +143,9 @@ class CostarSource(Source):
             key=f"costar/{item}",
             frames=frames,
             fps=NOMINAL_FPS,
-            task="stack the coloured blocks" if outcome == "success" else f"stack the coloured blocks ({outcome.replace('_', ' ')})",
+            task="stack the coloured blocks"
+            if outcome == "success"
+            else f"stack the coloured blocks ({outcome.replace('_', ' ')})",
             state=np.concatenate([pose, gripper], axis=1),
             metadata={
                 "source": self.name,
@@ -161,10 +167,16 @@ class CostarSource(Source):
                     raise SourceError(path, f"HDF5 key {key!r} is not a dataset")
                 declared = int(np.prod(dataset.shape, dtype=np.int64)) * dataset.dtype.itemsize
                 if declared > limit:
-                    raise SourceError(path, f"HDF5 dataset {key!r} declares {declared / 2**20:.0f} MiB, above the limit of "
-                                            f"{self.limits.max_episode_mb} MiB (--max-episode-mb)")
+                    raise SourceError(
+                        path,
+                        f"HDF5 dataset {key!r} declares {declared / 2**20:.0f} MiB, above the limit of "
+                        f"{self.limits.max_episode_mb} MiB (--max-episode-mb)",
+                    )
         if data["image"].ndim != 1 or data["image"].dtype.kind not in "SO":
-            raise SourceError(path, f"'image' must be a 1-D array of encoded frames, found {data['image'].shape} {data['image'].dtype}")
+            raise SourceError(
+                path,
+                f"'image' must be a 1-D array of encoded frames, found {data['image'].shape} {data['image'].dtype}",
+            )
 
     def _decode_frames(self, path: Path, encoded) -> np.ndarray:
         """Decode every JPEG with the declared-size and episode-size limits checked before the pixels are decoded."""
@@ -177,6 +189,9 @@ class CostarSource(Source):
             if index == 0:
                 self.limits.check_episode(path, len(encoded), *frame.shape[:2])
             elif frame.shape != frames[0].shape:
-                raise SourceError(path, f"frame {index} is {frame.shape[1]}x{frame.shape[0]}, frame 0 is {frames[0].shape[1]}x{frames[0].shape[0]}")
+                raise SourceError(
+                    path,
+                    f"frame {index} is {frame.shape[1]}x{frame.shape[0]}, frame 0 is {frames[0].shape[1]}x{frames[0].shape[0]}",
+                )
             frames.append(frame)
         return np.stack(frames)

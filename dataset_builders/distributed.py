@@ -113,8 +113,15 @@ def shard_dir(out: Path, rank: int, tasks: int) -> Path:
 def rank_options(options: ConvertOptions, rank: int, tasks: int, repo_id: str) -> ConvertOptions:
     """The writer options of one rank: shard `rank` of `tasks`, resumable, one process, no bar, no upload."""
     return dataclasses.replace(
-        options, num_shards=tasks, shard_index=rank, resume=True, overwrite=False, workers=1,
-        progress=False, push_to_hub=False, repo_id=repo_id,
+        options,
+        num_shards=tasks,
+        shard_index=rank,
+        resume=True,
+        overwrite=False,
+        workers=1,
+        progress=False,
+        push_to_hub=False,
+        repo_id=repo_id,
     )
 
 
@@ -131,7 +138,11 @@ class ConvertShard(PipelineStep):
     def run(self, data=None, rank: int = 0, world_size: int = 1):
         """Write (or finish, or find finished) shard `rank` of `world_size`."""
         with self.track_time(unit="shard"):
-            report = convert(self.source, shard_dir(self.out, rank, world_size), rank_options(self.options, rank, world_size, self.repo_id))
+            report = convert(
+                self.source,
+                shard_dir(self.out, rank, world_size),
+                rank_options(self.options, rank, world_size, self.repo_id),
+            )
         self.stat_update("episodes", value=report.episodes_written)
         self.stat_update("frames", value=report.frames_written)
         self.stat_update("skipped", value=len(report.skipped))
@@ -187,15 +198,21 @@ def _pipeline_record(source: Source, options: ConvertOptions, tasks: int) -> dic
     return {"fingerprint": conversion_fingerprint(source, unsharded), "tasks": tasks}
 
 
-def _prepare_pipeline(source: Source, out: Path, options: ConvertOptions, executor: ExecutorOptions) -> tuple[ConversionReport | None, list[str]]:
+def _prepare_pipeline(
+    source: Source, out: Path, options: ConvertOptions, executor: ExecutorOptions
+) -> tuple[ConversionReport | None, list[str]]:
     """Apply the OUT policy and record the pipeline in `pipeline.json`; returns (the report of a finished
     single-process conversion at OUT or None, the work items after --limit)."""
     options.validate()
     executor.validate()
     if options.num_shards != 1 or options.shard_index != 0:
-        raise ConversionError("--num-shards/--shard-index and --executor exclude each other: the executor's ranks are the shards")
+        raise ConversionError(
+            "--num-shards/--shard-index and --executor exclude each other: the executor's ranks are the shards"
+        )
     if options.push_to_hub and executor.executor == "slurm":
-        raise ConversionError("--push-to-hub runs on this machine: once the Slurm jobs are done, run the same command with --executor local --resume --push-to-hub")
+        raise ConversionError(
+            "--push-to-hub runs on this machine: once the Slurm jobs are done, run the same command with --executor local --resume --push-to-hub"
+        )
     finished = prepare_out(out, options)
     if finished is not None:
         return finished, []
@@ -210,7 +227,9 @@ def _prepare_pipeline(source: Source, out: Path, options: ConvertOptions, execut
     if path.is_file():
         saved = json.loads(path.read_text())
         if saved["tasks"] != record["tasks"]:
-            raise ConversionError(f"cannot resume: the interrupted pipeline has {saved['tasks']} tasks, not {record['tasks']}")
+            raise ConversionError(
+                f"cannot resume: the interrupted pipeline has {saved['tasks']} tasks, not {record['tasks']}"
+            )
         changed = sorted(k for k in record["fingerprint"] if saved["fingerprint"].get(k) != record["fingerprint"][k])
         if changed:
             raise ConversionError(f"cannot resume: the interrupted pipeline used different {', '.join(changed)}")
@@ -230,8 +249,12 @@ def make_executors(source: Source, out: Path, options: ConvertOptions, executor:
         from datatrove.executor import LocalPipelineExecutor
 
         workers = min(executor.workers or os.cpu_count() or 1, executor.tasks)
-        converting = LocalPipelineExecutor([convert_step], tasks=executor.tasks, workers=workers, logging_dir=str(logs / "convert"))
-        aggregating = LocalPipelineExecutor([aggregate_step], tasks=1, workers=1, logging_dir=str(logs / "aggregate"), depends=converting)
+        converting = LocalPipelineExecutor(
+            [convert_step], tasks=executor.tasks, workers=workers, logging_dir=str(logs / "convert")
+        )
+        aggregating = LocalPipelineExecutor(
+            [aggregate_step], tasks=1, workers=1, logging_dir=str(logs / "aggregate"), depends=converting
+        )
         return converting, aggregating
     from datatrove.executor.slurm import SlurmPipelineExecutor
 
@@ -246,17 +269,30 @@ def make_executors(source: Source, out: Path, options: ConvertOptions, executor:
         env_command=executor.env_command or f'export PATH="{Path(sys.executable).parent}:$PATH"',
     )
     converting = SlurmPipelineExecutor(
-        [convert_step], tasks=executor.tasks, workers=executor.workers or -1, job_name=f"{job_name}-convert",
-        logging_dir=str(logs / "convert"), slurm_logs_folder=str(slurm_logs / "convert"), **common,
+        [convert_step],
+        tasks=executor.tasks,
+        workers=executor.workers or -1,
+        job_name=f"{job_name}-convert",
+        logging_dir=str(logs / "convert"),
+        slurm_logs_folder=str(slurm_logs / "convert"),
+        **common,
     )
     aggregating = SlurmPipelineExecutor(
-        [aggregate_step], tasks=1, workers=1, job_name=f"{job_name}-aggregate", depends=converting,
-        logging_dir=str(logs / "aggregate"), slurm_logs_folder=str(slurm_logs / "aggregate"), **common,
+        [aggregate_step],
+        tasks=1,
+        workers=1,
+        job_name=f"{job_name}-aggregate",
+        depends=converting,
+        logging_dir=str(logs / "aggregate"),
+        slurm_logs_folder=str(slurm_logs / "aggregate"),
+        **common,
     )
     return converting, aggregating
 
 
-def run_pipeline(source: Source, out: Path, options: ConvertOptions, executor: ExecutorOptions) -> ConversionReport | SlurmSubmission:
+def run_pipeline(
+    source: Source, out: Path, options: ConvertOptions, executor: ExecutorOptions
+) -> ConversionReport | SlurmSubmission:
     """Convert `source` into `out` as a datatrove pipeline of `executor.tasks` ranks plus one aggregation.
 
     Local: runs both stages and returns the final report (the same dataset a single-process `convert`
@@ -271,7 +307,9 @@ def run_pipeline(source: Source, out: Path, options: ConvertOptions, executor: E
     if executor.executor == "slurm":
         aggregating.run()  # launches the convert array first, then the aggregation depending on it
         return SlurmSubmission(out, _job_id(converting), _job_id(aggregating), out / WORK_DIR / "logs")
-    with _ProgressWatcher(out, len(items), executor.tasks, f"convert {type(source).name} ({executor.tasks} tasks)", options.progress):
+    with _ProgressWatcher(
+        out, len(items), executor.tasks, f"convert {type(source).name} ({executor.tasks} tasks)", options.progress
+    ):
         aggregating.run()  # runs the convert stage first (its unfinished ranks), then the aggregation
     report = ConversionReport.from_dict(json.loads((out / "meta" / REPORT_FILE).read_text()))
     if options.push_to_hub and report.episodes_written:
@@ -300,7 +338,9 @@ class _ProgressWatcher:
         count = 0
         for rank in range(self.tasks):
             shard = shard_dir(self.out, rank, self.tasks)
-            if (self.out / WORK_DIR / "logs" / "convert" / "completions" / f"{rank:05d}").is_file() or (shard / "meta" / REPORT_FILE).is_file():
+            if (self.out / WORK_DIR / "logs" / "convert" / "completions" / f"{rank:05d}").is_file() or (
+                shard / "meta" / REPORT_FILE
+            ).is_file():
                 count += self.shares[rank]
                 continue
             for part in (shard / WORK_DIR / "parts").glob("part-*[0-9]/part.json"):

@@ -26,10 +26,14 @@ def push_dataset(root: Path, repo_id: str, *, private: bool = False) -> str:
     api = HfApi()
     try:
         url = api.create_repo(repo_id=repo_id, repo_type="dataset", private=private, exist_ok=True)
-        api.upload_folder(repo_id=repo_id, repo_type="dataset", folder_path=str(root), ignore_patterns=["images/", ".affordhub_work/"])
+        api.upload_folder(
+            repo_id=repo_id, repo_type="dataset", folder_path=str(root), ignore_patterns=["images/", ".affordhub_work/"]
+        )
         api.create_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset", exist_ok=True)
     except OfflineModeIsEnabled as error:
-        raise HubPushError(f"cannot push {repo_id}: the Hugging Face Hub is unreachable in offline mode (HF_HUB_OFFLINE=1)") from error
+        raise HubPushError(
+            f"cannot push {repo_id}: the Hugging Face Hub is unreachable in offline mode (HF_HUB_OFFLINE=1)"
+        ) from error
     except (HfHubHTTPError, OSError, ValueError) as error:
         raise HubPushError(f"cannot push {repo_id}: {type(error).__name__}: {error}") from error
     return str(url)

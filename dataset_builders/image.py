@@ -29,7 +29,9 @@ def decode_image_rgb(data: bytes, max_pixels: int) -> np.ndarray:
     except UnidentifiedImageError:
         raise ValueError("not a decodable JPEG or PNG image") from None
     except Image.DecompressionBombError:  # PIL's own header check, far above the default limit, came first
-        raise ValueError(f"declared frame size is above the limit of {max_pixels} pixels (--max-frame-pixels)") from None
+        raise ValueError(
+            f"declared frame size is above the limit of {max_pixels} pixels (--max-frame-pixels)"
+        ) from None
     except (OSError, SyntaxError) as error:
         raise ValueError(f"corrupt or truncated image ({error})") from error
 

@@ -12,7 +12,9 @@ from affordhub.utils.files import prepare_output_dir
 from dataset_builders.writer import PROVENANCE_FILE, REPORT_FILE, ConversionError, ConversionReport
 
 
-def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = None, overwrite: bool = False) -> ConversionReport:
+def merge_datasets(
+    inputs: Sequence[Path], out: Path, *, repo_id: str | None = None, overwrite: bool = False
+) -> ConversionReport:
     """Aggregate the datasets in `inputs` (in that order) into `out`, with joined provenance, report and card.
 
     Episodes keep the input order, so merging shards 0..K-1 of a conversion gives the episode order of the
@@ -31,8 +33,14 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
     for path in inputs:
         if not (path / "meta" / "info.json").is_file() and not (path / "meta" / REPORT_FILE).is_file():
             raise ConversionError(f"{path} is not a LeRobot dataset (no meta/info.json)")
-    prepare_output_dir(out, overwrite=overwrite, can_resume=False, is_ours=lambda out: (out / "meta" / "info.json").is_file(),
-                       what="dataset", error=ConversionError)
+    prepare_output_dir(
+        out,
+        overwrite=overwrite,
+        can_resume=False,
+        is_ours=lambda out: (out / "meta" / "info.json").is_file(),
+        what="dataset",
+        error=ConversionError,
+    )
     started = time.time()
     reports = [_load_report(path) for path in inputs]
     # A shard whose items were all skipped has a report but no dataset: it adds only its skipped items.
@@ -66,7 +74,11 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
         source, src, items_total = reports[0].source, reports[0].src, reports[0].items_total
         options = {**reports[0].options, "num_shards": 1, "shard_index": 0, "shards": len(reports)}
     else:
-        source, src, items_total = "+".join(names), ", ".join(str(p) for p in shard_paths), sum(r.items_total for r in reports)
+        source, src, items_total = (
+            "+".join(names),
+            ", ".join(str(p) for p in shard_paths),
+            sum(r.items_total for r in reports),
+        )
         options = {**reports[0].options, "merged_from": [str(p) for p in shard_paths]}
     report = ConversionReport(
         source=source,
@@ -96,12 +108,20 @@ def merge_datasets(inputs: Sequence[Path], out: Path, *, repo_id: str | None = N
 
 def _shards_of_one_conversion(reports: Sequence[ConversionReport]) -> bool:
     """Whether `reports` are, in order, the shards 0..K-1 of one conversion (same source, SRC and options)."""
+
     def unsharded(report: ConversionReport) -> tuple:
         options = {k: v for k, v in report.options.items() if k not in ("shard_index", "workers")}
-        return report.source, report.src, json.dumps(report.source_options, sort_keys=True), json.dumps(options, sort_keys=True)
+        return (
+            report.source,
+            report.src,
+            json.dumps(report.source_options, sort_keys=True),
+            json.dumps(options, sort_keys=True),
+        )
 
     return all(
-        r.options.get("num_shards") == len(reports) and r.options.get("shard_index") == index and unsharded(r) == unsharded(reports[0])
+        r.options.get("num_shards") == len(reports)
+        and r.options.get("shard_index") == index
+        and unsharded(r) == unsharded(reports[0])
         for index, r in enumerate(reports)
     )
 
@@ -112,6 +132,11 @@ def _load_report(path: Path) -> ConversionReport:
         return ConversionReport.from_dict(json.loads(report_path.read_text()))
     info = json.loads((path / "meta" / "info.json").read_text())
     return ConversionReport(
-        source="lerobot", src=str(path), out=str(path), repo_id="", fps=info["fps"],
-        episodes_written=info["total_episodes"], frames_written=info["total_frames"],
+        source="lerobot",
+        src=str(path),
+        out=str(path),
+        repo_id="",
+        fps=info["fps"],
+        episodes_written=info["total_episodes"],
+        frames_written=info["total_frames"],
     )

@@ -47,7 +47,9 @@ _SIMPLE_DTYPE = re.compile(r"[biufcSUVO][0-9]{0,10}")
 def _plain_dtype(obj: Any, align: bool = False, copy: bool = False) -> np.dtype:
     """`numpy.dtype` as pickles call it, for simple (non-structured, non-datetime) type strings only."""
     if not isinstance(obj, str) or not _SIMPLE_DTYPE.fullmatch(obj):
-        raise UnsafePickleError(f"refusing numpy.dtype({obj!r}): only simple numeric, string and object dtypes are allowed")
+        raise UnsafePickleError(
+            f"refusing numpy.dtype({obj!r}): only simple numeric, string and object dtypes are allowed"
+        )
     return np.dtype(obj, align=bool(align), copy=bool(copy))
 
 
@@ -75,7 +77,11 @@ def _frombuffer(buffer: Any, dtype: Any, shape: Any, order: Any) -> np.ndarray:
     """`numpy._core.numeric._frombuffer` (protocol 5 pickles), for non-object dtypes of matching size only."""
     if not isinstance(dtype, np.dtype) or dtype.hasobject:
         raise UnsafePickleError("refusing an object array rebuilt from a raw buffer")
-    if not isinstance(buffer, bytes | bytearray) or not isinstance(shape, tuple) or len(buffer) != math.prod(shape) * dtype.itemsize:
+    if (
+        not isinstance(buffer, bytes | bytearray)
+        or not isinstance(shape, tuple)
+        or len(buffer) != math.prod(shape) * dtype.itemsize
+    ):
         raise UnsafePickleError("refusing _frombuffer whose buffer does not match its shape")
     return np._core.numeric._frombuffer(buffer, dtype, shape, order)
 
@@ -130,7 +136,13 @@ def _check_dtype_state(dtype: np.dtype, state: Any) -> None:
         raise UnsafePickleError("refusing numpy.dtype state of an unknown layout")
     _, byte_order, subarray, names, fields, itemsize, alignment, flags = state[:8]
     metadata = state[8] if len(state) == 9 else None
-    if byte_order not in _DTYPE_BYTE_ORDERS or subarray is not None or names is not None or fields is not None or metadata is not None:
+    if (
+        byte_order not in _DTYPE_BYTE_ORDERS
+        or subarray is not None
+        or names is not None
+        or fields is not None
+        or metadata is not None
+    ):
         raise UnsafePickleError("refusing numpy.dtype state with fields, sub-arrays or metadata")
     if flags != dtype.flags or itemsize not in (-1, dtype.itemsize) or alignment not in (-1, dtype.alignment):
         raise UnsafePickleError(
@@ -154,7 +166,9 @@ def _build_array(array: np.ndarray, state: Any) -> None:
         if len(data) != count:
             raise UnsafePickleError(f"object array of shape {shape} holds {len(data)} objects")
     elif not isinstance(data, bytes | bytearray | str) or len(data) != count * dtype.itemsize:
-        raise UnsafePickleError(f"ndarray data of {len(data) if hasattr(data, '__len__') else '?'} bytes for {shape} {dtype}")
+        raise UnsafePickleError(
+            f"ndarray data of {len(data) if hasattr(data, '__len__') else '?'} bytes for {shape} {dtype}"
+        )
     array.__setstate__(state)
 
 
@@ -178,7 +192,9 @@ class RestrictedUnpickler(pickle._Unpickler):
         for prefix in ("numpy.core.", "numpy._core."):
             if module.startswith(prefix) and (module[len(prefix) :], name) in _NUMPY_GLOBALS:
                 return _NUMPY_GLOBALS[(module[len(prefix) :], name)]
-        raise UnsafePickleError(f"refusing to load {module}.{name}: only plain data (numpy arrays, dicts, lists, numbers, strings) is allowed")
+        raise UnsafePickleError(
+            f"refusing to load {module}.{name}: only plain data (numpy arrays, dicts, lists, numbers, strings) is allowed"
+        )
 
     def load_reduce(self) -> None:
         args = self.stack.pop()
@@ -261,7 +277,16 @@ def load_npy_restricted(path: str | Path) -> np.ndarray:
             array = RestrictedUnpickler(_BoundedReader(handle), encoding="latin1").load()
         except (UnsafePickleError, EOFError):
             raise
-        except (KeyError, IndexError, TypeError, AttributeError, struct.error, UnicodeDecodeError, OverflowError, RecursionError) as error:
+        except (
+            KeyError,
+            IndexError,
+            TypeError,
+            AttributeError,
+            struct.error,
+            UnicodeDecodeError,
+            OverflowError,
+            RecursionError,
+        ) as error:
             # the pure-Python unpickler's reaction to unknown opcodes or mangled arguments
             raise pickle.UnpicklingError(f"corrupt pickle ({type(error).__name__}: {error})") from None
     if not isinstance(array, np.ndarray):

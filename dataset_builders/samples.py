@@ -111,7 +111,14 @@ def make_ssv2_sample(
         (videos / "9002.webm").write_bytes(b"this is not a webm file" * 50)
         write_vp9_webm(videos / "9003.webm", good, fps=12)
         for video_id in ("9001", "9002", "9004"):
-            splits["train"].append({"id": video_id, "label": "pushing a red block from left to right", "template": templates[0], "placeholders": ["a red block"]})
+            splits["train"].append(
+                {
+                    "id": video_id,
+                    "label": "pushing a red block from left to right",
+                    "template": templates[0],
+                    "placeholders": ["a red block"],
+                }
+            )
     labels = {template.replace("[", "").replace("]", ""): index for template, index in SSV2_TEMPLATES.items()}
     if layout == "20bn":
         ann = root / "annotations"
@@ -172,8 +179,12 @@ def make_berkeley_sample(
                 bgr = np.ascontiguousarray(rgb[:, :, ::-1])
                 ee = np.array([0.5 + 0.01 * step, -0.1 * traj_index, 0.2], np.float64)
                 obs = {
-                    "observation": ee, "desired_goal": ee, "achieved_goal": ee,
-                    "state_observation": ee, "state_desired_goal": ee, "state_achieved_goal": ee,
+                    "observation": ee,
+                    "desired_goal": ee,
+                    "achieved_goal": ee,
+                    "state_observation": ee,
+                    "state_desired_goal": ee,
+                    "state_achieved_goal": ee,
                 }
                 if variant == "raw":
                     obs["image_observation"] = bgr
@@ -183,18 +194,24 @@ def make_berkeley_sample(
                 observations.append({} if step == 1 else obs)
                 actions.append(np.concatenate([rng.uniform(-1, 1, 3), [1.0 if step % 2 else -1.0]]))
             info = {"hand_distance": 0.1, "hand_success": 0.0}
-            trajectories.append({
-                "observations": observations,
-                "next_observations": observations[1:] + observations[-1:],
-                "actions": actions,
-                "rewards": [0.0] * num_steps,
-                "terminals": [False] * num_steps,
-                "agent_infos": [info] * num_steps,
-                "env_infos": [info] * num_steps,
-            })
+            trajectories.append(
+                {
+                    "observations": observations,
+                    "next_observations": observations[1:] + observations[-1:],
+                    "actions": actions,
+                    "rewards": [0.0] * num_steps,
+                    "terminals": [False] * num_steps,
+                    "agent_infos": [info] * num_steps,
+                    "env_infos": [info] * num_steps,
+                }
+            )
         array = np.empty(len(trajectories), dtype=object)
         array[:] = trajectories
-        np.save(folder / f"obj_{'fixed_pnp' if file_index % 2 == 0 else 'general'}_{file_index}.npy", array, allow_pickle=True)
+        np.save(
+            folder / f"obj_{'fixed_pnp' if file_index % 2 == 0 else 'general'}_{file_index}.npy",
+            array,
+            allow_pickle=True,
+        )
     if broken:
         bad = root / "broken"
         bad.mkdir(parents=True, exist_ok=True)
@@ -233,15 +250,23 @@ def make_costar_sample(
     height, width = image_size
     names = (
         [(f"2018-05-{10 + i:02d}-12-00-00_example{i:06d}.success.h5f", num_frames) for i in range(num_success)]
-        + [(f"2018-06-{10 + i:02d}-12-00-00_example{100 + i:06d}.failure.h5f", num_frames) for i in range(num_task_failure)]
-        + [(f"2018-07-{10 + i:02d}-12-00-00_example{200 + i:06d}.error.failure.h5f", 0) for i in range(num_error_failure)]
+        + [
+            (f"2018-06-{10 + i:02d}-12-00-00_example{100 + i:06d}.failure.h5f", num_frames)
+            for i in range(num_task_failure)
+        ]
+        + [
+            (f"2018-07-{10 + i:02d}-12-00-00_example{200 + i:06d}.error.failure.h5f", 0)
+            for i in range(num_error_failure)
+        ]
     )
     for file_index, (name, frames) in enumerate(names):
         images, depths = [], []
         for t in range(frames):
             rgb = draw_scene(height, width, t, frames, seed + file_index)
             # The collector swaps to BGR before cv2.imencode, which makes an ordinary (RGB) JPEG.
-            images.append(cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 99])[1].tobytes())
+            images.append(
+                cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 99])[1].tobytes()
+            )
             depth_mm = np.full((height, width), 800 + t, np.int32)
             depth_bgr = np.stack([np.zeros_like(depth_mm), depth_mm % 256, depth_mm // 256], axis=-1).astype(np.uint8)
             depths.append(cv2.imencode(".png", depth_bgr)[1].tobytes())
@@ -249,12 +274,16 @@ def make_costar_sample(
     if broken:
         good = (folder / names[0][0]).read_bytes()
         (folder / "2018-08-01-12-00-00_example000900.success.h5f").write_bytes(good[: len(good) // 2])
-        _write_costar_file(folder / "2018-08-02-12-00-00_example000901.success.h5f", [b"\xff\xd8not a jpeg"] * 3, [b""] * 3, rng, 3)
+        _write_costar_file(
+            folder / "2018-08-02-12-00-00_example000901.success.h5f", [b"\xff\xd8not a jpeg"] * 3, [b""] * 3, rng, 3
+        )
     successes = sorted(p.name for p in folder.glob("*.h5f") if "success" in p.name)
     for split in ("train", "val", "test"):
         chosen = successes if split == "train" else []
         lines = [f"~/.keras/datasets/costar_block_stacking_dataset_v0.4/blocks_only/{n}" for n in chosen]
-        (folder / f"costar_block_stacking_dataset_v0.4_blocks_only_success_only_{split}_files.txt").write_text("\n".join(lines) + "\n")
+        (folder / f"costar_block_stacking_dataset_v0.4_blocks_only_success_only_{split}_files.txt").write_text(
+            "\n".join(lines) + "\n"
+        )
     return root
 
 
@@ -274,7 +303,13 @@ def _write_costar_file(path: Path, images: list[bytes], depths: list[bytes], rng
         data["nsecs"] = (np.arange(frames, dtype=np.int64) * 100_000_000) % 1_000_000_000
         data["q"] = rng.uniform(-1, 1, (frames, 6))
         data["dq"] = rng.uniform(-0.1, 0.1, (frames, 6))
-        for key in ("pose", "camera", "camera_rgb_optical_frame_pose", "camera_depth_optical_frame_pose", "object_pose"):
+        for key in (
+            "pose",
+            "camera",
+            "camera_rgb_optical_frame_pose",
+            "camera_depth_optical_frame_pose",
+            "object_pose",
+        ):
             data[key] = pose
         data["object"] = np.asarray([b"none"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
         data["info"] = np.asarray([b"move_to_grasp"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
@@ -285,11 +320,19 @@ def _write_costar_file(path: Path, images: list[bytes], depths: list[bytes], rng
         for prefix in ("rgb_info", "depth_info"):
             for key, width in (("D", 5), ("K", 9), ("R", 9), ("P", 12)):
                 data[f"{prefix}_{key}"] = np.zeros((frames, width))
-        data["rgb_info_distortion_model"] = np.asarray([b"plumb_bob"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
-        data["depth_distortion_model"] = np.asarray([b"plumb_bob"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        data["rgb_info_distortion_model"] = (
+            np.asarray([b"plumb_bob"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        )
+        data["depth_distortion_model"] = (
+            np.asarray([b"plumb_bob"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        )
         for key in ("rgb_info", "depth_info", "visualization_marker"):
             data[key] = np.zeros((0,))
         tf = json.dumps({"base_link": [0, 0, 0, 0, 0, 0, 1]}).encode()
-        data["all_tf2_frames_as_yaml"] = np.asarray([b"base_link: {}"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
-        data["all_tf2_frames_from_base_link_vec_quat_xyzxyzw_json"] = np.asarray([tf] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        data["all_tf2_frames_as_yaml"] = (
+            np.asarray([b"base_link: {}"] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        )
+        data["all_tf2_frames_from_base_link_vec_quat_xyzxyzw_json"] = (
+            np.asarray([tf] * frames, dtype=bytes) if frames else np.asarray([], dtype="S1")
+        )
         data["log"] = np.bytes_(b"")

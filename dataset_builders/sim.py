@@ -22,8 +22,10 @@ class SimOptions:
 
     episodes: int = option(help="number of episodes to generate")
     seed: int = option(0, "base seed; episode i uses (seed, i) (default: 0)")
-    objects: str | None = option(None, "comma-separated shapes (cube,cylinder,bar), colours or colour_shape pairs to "
-                                       "draw objects from (default: all)")
+    objects: str | None = option(
+        None,
+        "comma-separated shapes (cube,cylinder,bar), colours or colour_shape pairs to draw objects from (default: all)",
+    )
     exclude_eval_objects: bool = option(False, "leave out the objects of the evaluation scenes (red and blue cubes)")
     behaviours: str | None = option(None, f"comma-separated subset of {','.join(TASK_NAMES)} (default: all of them)")
 
@@ -77,8 +79,7 @@ class SimSource(Source):
 
         index = int(item)
         try:
-            episode = simulate_episode(self.options.seed, index, self.image_size, self.pool,
-                                       self.behaviours)
+            episode = simulate_episode(self.options.seed, index, self.image_size, self.pool, self.behaviours)
         except UnstableEpisodeError as error:
             raise SourceError(f"sim episode {item} (seed {self.options.seed})", str(error)) from error
         yield Episode(
@@ -93,9 +94,18 @@ class SimSource(Source):
 
 
 def generate(
-    out: str | Path, episodes: int, seed: int = 0, exclude_eval_objects: bool = True, workers: int = 1,
-    progress: bool = True, objects: list[str] | None = None, behaviours: tuple[str, ...] = TASK_NAMES,
-    size: int = 64, resume: bool = False, overwrite: bool = False, image_format: str = "video",
+    out: str | Path,
+    episodes: int,
+    seed: int = 0,
+    exclude_eval_objects: bool = True,
+    workers: int = 1,
+    progress: bool = True,
+    objects: list[str] | None = None,
+    behaviours: tuple[str, ...] = TASK_NAMES,
+    size: int = 64,
+    resume: bool = False,
+    overwrite: bool = False,
+    image_format: str = "video",
     repo_id: str | None = None,
 ) -> ConversionReport:
     """Write `episodes` simulated episodes as a LeRobot v3 dataset at `out`; returns the ConversionReport.
@@ -103,9 +113,21 @@ def generate(
     Same schema as the dataset builders (`observation.image`, `observation.state`, `action`, `task`), written
     by the shared writer (parallel workers, resume, report in `out/meta/conversion_report.json`).
     """
-    options = SimOptions(episodes=episodes, seed=seed, objects=",".join(objects) if objects else None,
-                         exclude_eval_objects=exclude_eval_objects, behaviours=",".join(behaviours))
+    options = SimOptions(
+        episodes=episodes,
+        seed=seed,
+        objects=",".join(objects) if objects else None,
+        exclude_eval_objects=exclude_eval_objects,
+        behaviours=",".join(behaviours),
+    )
     source = SimSource(SimSource.default_src(), options, image_size=size)
-    convert_options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=resume, overwrite=overwrite,
-                                     progress=progress, image_format=image_format)
+    convert_options = ConvertOptions(
+        repo_id=repo_id,
+        size=size,
+        workers=workers,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+        image_format=image_format,
+    )
     return convert(source, Path(out), convert_options)

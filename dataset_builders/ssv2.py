@@ -31,6 +31,8 @@ class SSv2Options:
     """Options of the SSv2 source."""
 
     split: str = option("train", "annotation split to convert", choices=SPLITS)
+
+
 NOMINAL_FPS = 12
 
 
@@ -76,7 +78,10 @@ def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.
             frames, end_s = [], None
             for frame in container.decode(stream):
                 if (frame.width, frame.height) != (width, height):
-                    raise SourceError(path, f"frame {len(frames)} is {frame.width}x{frame.height}, the stream declares {width}x{height}")
+                    raise SourceError(
+                        path,
+                        f"frame {len(frames)} is {frame.width}x{frame.height}, the stream declares {width}x{height}",
+                    )
                 limits.check_episode(path, len(frames) + 1, height, width)
                 frames.append(frame.to_ndarray(format="rgb24"))
                 if frame.time is not None:
@@ -88,13 +93,20 @@ def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.
     if not frames:
         raise SourceError(path, "video has no decodable frames")
     if declared_s is not None and end_s is not None and end_s < declared_s - TRUNCATION_TOLERANCE_FRAMES / rate:
-        raise SourceError(path, f"truncated video: the container declares {declared_s:.2f} s, its {len(frames)} frames end at {end_s:.2f} s")
+        raise SourceError(
+            path,
+            f"truncated video: the container declares {declared_s:.2f} s, its {len(frames)} frames end at {end_s:.2f} s",
+        )
     return np.stack(frames), rate
 
 
 def _parse_entry(entry: dict, labels: dict, test_answer: str | None) -> dict:
     """The annotation kept for one video (label, template, its class index, placeholders); ValueError if malformed."""
-    label, template, placeholders = entry.get("label"), entry.get("template") or test_answer, entry.get("placeholders", [])
+    label, template, placeholders = (
+        entry.get("label"),
+        entry.get("template") or test_answer,
+        entry.get("placeholders", []),
+    )
     for name, value in (("label", label), ("template", template)):
         if value is not None and not isinstance(value, str):
             raise ValueError(f"'{name}' is a {type(value).__name__}, not text")
@@ -102,7 +114,9 @@ def _parse_entry(entry: dict, labels: dict, test_answer: str | None) -> dict:
         raise ValueError("'placeholders' is not a list of text")
     index = labels.get(_strip_brackets(template)) if template else None
     if index is not None:
-        if isinstance(index, bool) or not (isinstance(index, int) or (isinstance(index, str) and index.strip().isdigit())):
+        if isinstance(index, bool) or not (
+            isinstance(index, int) or (isinstance(index, str) and index.strip().isdigit())
+        ):
             raise ValueError(f"labels maps {_strip_brackets(template)!r} to {index!r}, not a class index")
         index = int(index)
     return {"label": label, "template": template, "template_index": index, "placeholders": list(placeholders)}
@@ -119,7 +133,7 @@ class SSv2Source(Source):
         "with everyday objects (Goyal et al., ICCV 2017). Licence: 20BN/Qualcomm terms of use (non-commercial)."
     )
     citation = (
-        "@inproceedings{goyal2017something, title={The \"something something\" video database for learning and "
+        '@inproceedings{goyal2017something, title={The "something something" video database for learning and '
         "evaluating visual common sense}, author={Goyal, Raghav and others}, booktitle={ICCV}, year={2017}}"
     )
     fps = NOMINAL_FPS
@@ -163,7 +177,9 @@ class SSv2Source(Source):
             raise SourceError(path, f"annotation file is not valid JSON ({error})") from error
         if not isinstance(data, expected):
             what = {dict: "an object", list: "a list"}[expected]
-            raise SourceError(path, f"annotation file must hold {what}, found {type(data).__name__ if data is not None else 'null'}")
+            raise SourceError(
+                path, f"annotation file must hold {what}, found {type(data).__name__ if data is not None else 'null'}"
+            )
         return data
 
     @staticmethod
@@ -173,7 +189,9 @@ class SSv2Source(Source):
             with path.open(newline="", encoding="utf-8") as handle:
                 return {row[0]: row[1] for row in csv.reader(handle, delimiter=";") if len(row) >= 2}
         except (UnicodeDecodeError, csv.Error) as error:
-            raise SourceError(path, f"test answers are not UTF-8 'id;template' text ({type(error).__name__}: {error})") from None
+            raise SourceError(
+                path, f"test answers are not UTF-8 'id;template' text ({type(error).__name__}: {error})"
+            ) from None
 
     def _load_annotations(self) -> dict[str, dict]:
         """Video id -> annotation of the chosen split; an unusable annotation file raises SourceError.
@@ -195,7 +213,10 @@ class SSv2Source(Source):
                 video_id = entry.get("id") if isinstance(entry, dict) else None
                 if isinstance(video_id, bool) or not isinstance(video_id, str | int):
                     if split == self.split:
-                        bad[f"{files[split].name}#{position}"] = (files[split], f"entry {position} has no string or integer 'id'")
+                        bad[f"{files[split].name}#{position}"] = (
+                            files[split],
+                            f"entry {position} has no string or integer 'id'",
+                        )
                     continue
                 by_split[split][str(video_id)] = entry
         self._annotated_anywhere = {vid for entries in by_split.values() for vid in entries}
@@ -226,7 +247,10 @@ class SSv2Source(Source):
             raise SourceError(*self._bad_entries[item])
         if len(item) > MAX_ID_LENGTH or not PLAIN_ID.fullmatch(item):
             # Ids are joined to the video folder: `../../elsewhere/7` would read a video outside SRC.
-            raise SourceError(self.src / VIDEO_DIR, f"video id {item[:80]!r} is not a plain name (at most {MAX_ID_LENGTH} letters, digits, '_', '-', '.')")
+            raise SourceError(
+                self.src / VIDEO_DIR,
+                f"video id {item[:80]!r} is not a plain name (at most {MAX_ID_LENGTH} letters, digits, '_', '-', '.')",
+            )
         path = self.src / VIDEO_DIR / f"{item}.webm"
         if item not in annotations:
             raise SourceError(path, "video has no annotation entry in any split")
@@ -235,7 +259,9 @@ class SSv2Source(Source):
         frames, rate = decode_video(path, self.limits)
         annotation = annotations[item]
         task = annotation["label"] or (
-            _strip_brackets(annotation["template"]) if annotation["template"] else "unlabelled something-something-v2 video"
+            _strip_brackets(annotation["template"])
+            if annotation["template"]
+            else "unlabelled something-something-v2 video"
         )
         yield Episode(
             key=f"ssv2/{item}",

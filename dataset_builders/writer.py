@@ -94,7 +94,9 @@ class ConvertOptions:
         if not 1 <= self.max_episode_mb <= 2**16:
             problems.append(f"--max-episode-mb must be in [1, {2**16}], got {self.max_episode_mb}")
         if self.image_format == "video" and self.size < MIN_VIDEO_SIZE:
-            problems.append(f"--size {self.size} is below {MIN_VIDEO_SIZE}, the smallest frame the AV1 encoder takes: use --image-format png")
+            problems.append(
+                f"--size {self.size} is below {MIN_VIDEO_SIZE}, the smallest frame the AV1 encoder takes: use --image-format png"
+            )
         if self.image_format not in ("video", "png"):
             problems.append(f"--image-format must be video or png, got {self.image_format!r}")
         if self.num_shards < 1 or not 0 <= self.shard_index < self.num_shards:
@@ -164,13 +166,24 @@ def source_option_values(source: Source) -> dict:
 
 def dataset_features(source_cls: type[Source], size: int, image_format: str) -> dict:
     """LeRobot feature spec: the square RGB image (and the source's extra images), plus state / action when declared."""
-    image = {"dtype": "video" if image_format == "video" else "image", "shape": (size, size, 3),
-             "names": ["height", "width", "channels"]}
+    image = {
+        "dtype": "video" if image_format == "video" else "image",
+        "shape": (size, size, 3),
+        "names": ["height", "width", "channels"],
+    }
     features = {key: dict(image) for key in (IMAGE_KEY, *source_cls.extra_image_keys)}
     if source_cls.state_names:
-        features[STATE_KEY] = {"dtype": "float32", "shape": (len(source_cls.state_names),), "names": list(source_cls.state_names)}
+        features[STATE_KEY] = {
+            "dtype": "float32",
+            "shape": (len(source_cls.state_names),),
+            "names": list(source_cls.state_names),
+        }
     if source_cls.action_names:
-        features[ACTION_KEY] = {"dtype": "float32", "shape": (len(source_cls.action_names),), "names": list(source_cls.action_names)}
+        features[ACTION_KEY] = {
+            "dtype": "float32",
+            "shape": (len(source_cls.action_names),),
+            "names": list(source_cls.action_names),
+        }
     return features
 
 
@@ -195,7 +208,10 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
     if not isinstance(episode.task, str) or not episode.task.strip():
         raise ValueError(f"the task must be non-empty text, got {type(episode.task).__name__} {episode.task!r:.80}")
     arrays = {}
-    for key, names, value in (("state", source_cls.state_names, episode.state), ("action", source_cls.action_names, episode.action)):
+    for key, names, value in (
+        ("state", source_cls.state_names, episode.state),
+        ("action", source_cls.action_names, episode.action),
+    ):
         if not names:
             continue
         if value is None:
@@ -207,7 +223,9 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
             raise ValueError(f"{key} has non-finite values")
         arrays[key] = value
     if sorted(episode.images) != sorted(source_cls.extra_image_keys):
-        raise ValueError(f"the episode has images {sorted(episode.images)}, the source declares {list(source_cls.extra_image_keys)}")
+        raise ValueError(
+            f"the episode has images {sorted(episode.images)}, the source declares {list(source_cls.extra_image_keys)}"
+        )
     for key, images in episode.images.items():
         images = np.asarray(images)
         if images.shape[0] != len(frames) or images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
@@ -217,8 +235,10 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
     return dataclasses.replace(
         episode,
         frames=resized,
-        images={key: np.stack([center_crop_resize(np.asarray(images)[i], size) for i in keep])
-                for key, images in episode.images.items()},
+        images={
+            key: np.stack([center_crop_resize(np.asarray(images)[i], size) for i in keep])
+            for key, images in episode.images.items()
+        },
         fps=float(fps),
         state=arrays["state"][keep] if "state" in arrays else None,
         action=arrays["action"][keep] if "action" in arrays else None,
@@ -273,7 +293,9 @@ def _read_ahead(source: Source, spec: _PartSpec, depth: int = 2):
             yield ready_item, future.result()
 
 
-def write_part(source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None, in_worker: bool = False) -> dict:
+def write_part(
+    source: Source, spec: _PartSpec, on_item: Callable[[], None] | None = None, in_worker: bool = False
+) -> dict:
     """Write the episodes of `spec.items` as one complete LeRobot dataset in `spec.directory` (atomically).
 
     Returns the part summary also stored in `<part>/part.json`: provenance records, frames, skipped items.
@@ -341,12 +363,20 @@ def _write_part_locked(source: Source, spec: _PartSpec, on_item, in_worker: bool
                 dataset.add_frame(frame)
             dataset.save_episode()
             frames_written += len(episode.frames)
-            records.append({"key": episode.key, "task": episode.task, "length": len(episode.frames), **episode.metadata})
+            records.append(
+                {"key": episode.key, "task": episode.task, "length": len(episode.frames), **episode.metadata}
+            )
         if on_item is not None:
             on_item()
     if dataset is not None:
         dataset.finalize()
-    summary = {"index": spec.index, "items": len(spec.items), "records": records, "frames": frames_written, "skipped": skipped}
+    summary = {
+        "index": spec.index,
+        "items": len(spec.items),
+        "records": records,
+        "frames": frames_written,
+        "skipped": skipped,
+    }
     _write_json_atomic(tmp / "part.json", summary)
     os.replace(tmp, spec.directory)
     return summary
@@ -415,8 +445,17 @@ def _is_dataset_folder(out: Path) -> bool:
 def prepare_out(out: Path, options: ConvertOptions) -> ConversionReport | None:
     """Apply the OUT policy; returns the saved report when a resumed conversion is already complete."""
     work = out / WORK_DIR
-    if prepare_output_dir(out, resume=options.resume, overwrite=options.overwrite, is_ours=_is_dataset_folder,
-                          what="dataset", error=ConversionError) != "resume":
+    if (
+        prepare_output_dir(
+            out,
+            resume=options.resume,
+            overwrite=options.overwrite,
+            is_ours=_is_dataset_folder,
+            what="dataset",
+            error=ConversionError,
+        )
+        != "resume"
+    ):
         return None
     if work.exists():
         return None
@@ -436,7 +475,9 @@ def _check_finished_matches(report: ConversionReport, source: Source, options: C
     }
     changed = sorted(key for key in wanted if key in saved and saved[key] != wanted[key])
     if changed:
-        raise ConversionError(f"cannot resume: the finished conversion in {report.out} used different {', '.join(changed)}")
+        raise ConversionError(
+            f"cannot resume: the finished conversion in {report.out} used different {', '.join(changed)}"
+        )
 
 
 def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> dict:
@@ -460,7 +501,9 @@ def _load_or_create_plan(source: Source, work: Path, options: ConvertOptions) ->
         return state
     nominal = type(source).fps
     if options.fps is not None and nominal and options.fps > nominal + 1e-6:
-        raise ConversionError(f"--fps {options.fps:g} is above the source's {nominal:g} fps: frames are only subsampled")
+        raise ConversionError(
+            f"--fps {options.fps:g} is above the source's {nominal:g} fps: frames are only subsampled"
+        )
     fps = options.fps if options.fps is not None else (nominal or _probe_fps(source, items))
     if abs(fps - round(fps)) > 1e-6:
         raise ConversionError(f"the source runs at {fps:g} fps; LeRobot needs an integer rate: pass --fps")
@@ -520,7 +563,15 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
             report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
             report.fingerprint = state["fingerprint"]
             specs = [
-                _PartSpec(i, state["items"][a:b], work / "parts" / f"part-{i:05d}", repo_id, state["fps"], options.size, options.image_format)
+                _PartSpec(
+                    i,
+                    state["items"][a:b],
+                    work / "parts" / f"part-{i:05d}",
+                    repo_id,
+                    state["fps"],
+                    options.size,
+                    options.image_format,
+                )
                 for i, (a, b) in enumerate(state["parts"])
             ]
             summaries = _run_parts(source, specs, options)
@@ -546,7 +597,13 @@ def _run_parts(source: Source, specs: list[_PartSpec], options: ConvertOptions) 
         else:
             todo.append(spec)
     total = sum(len(s.items) for s in specs)
-    bar = tqdm(total=total, initial=total - sum(len(s.items) for s in todo), unit="item", desc=f"convert {type(source).name}", disable=not options.progress)
+    bar = tqdm(
+        total=total,
+        initial=total - sum(len(s.items) for s in todo),
+        unit="item",
+        desc=f"convert {type(source).name}",
+        disable=not options.progress,
+    )
     if options.workers == 1 or len(todo) <= 1:
         for spec in todo:
             summaries[spec.index] = write_part(source, spec, on_item=lambda: bar.update(1))

@@ -97,7 +97,9 @@ def make_samples(root: Path) -> dict[str, Path]:
 
     return {
         "berkeley": make_berkeley_sample(root / "berkeley", variant="small", num_files=1, num_steps=3),
-        "costar": make_costar_sample(root / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(60, 80)),
+        "costar": make_costar_sample(
+            root / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(60, 80)
+        ),
         "ssv2": make_ssv2_sample(root / "ssv2", num_videos=2, num_frames=6),
     }
 

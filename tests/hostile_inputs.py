@@ -33,17 +33,39 @@ def _raw(value: bytes) -> bytes:
 def object_dtype_op(flags: int = 63) -> bytes:
     """Pickle ops that push `numpy.dtype('O8')` and BUILD it with `flags` (63 is what numpy itself pickles)."""
     state = pickle.MARK + _int(3) + _text("|") + pickle.NONE * 3 + _int(-1) + _int(-1) + _int(flags) + pickle.TUPLE
-    return _global("numpy", "dtype") + _text("O8") + pickle.NEWFALSE + pickle.NEWTRUE + pickle.TUPLE3 + pickle.REDUCE + state + pickle.BUILD
+    return (
+        _global("numpy", "dtype")
+        + _text("O8")
+        + pickle.NEWFALSE
+        + pickle.NEWTRUE
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + state
+        + pickle.BUILD
+    )
 
 
 def array_pickle(dtype_op: bytes, shape: tuple[int, ...], data_op: bytes) -> bytes:
     """A protocol-3 pickle of `_reconstruct(ndarray, (0,), b'b')` BUILT with (1, shape, dtype, False, data)."""
     shape_op = pickle.MARK + b"".join(_int(n) for n in shape) + pickle.TUPLE
     return (
-        pickle.PROTO + b"\x03"
-        + _global("numpy._core.multiarray", "_reconstruct") + _global("numpy", "ndarray")
-        + _int(0) + pickle.TUPLE1 + _raw(b"b") + pickle.TUPLE3 + pickle.REDUCE
-        + pickle.MARK + _int(1) + shape_op + dtype_op + pickle.NEWFALSE + data_op + pickle.TUPLE + pickle.BUILD
+        pickle.PROTO
+        + b"\x03"
+        + _global("numpy._core.multiarray", "_reconstruct")
+        + _global("numpy", "ndarray")
+        + _int(0)
+        + pickle.TUPLE1
+        + _raw(b"b")
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + pickle.MARK
+        + _int(1)
+        + shape_op
+        + dtype_op
+        + pickle.NEWFALSE
+        + data_op
+        + pickle.TUPLE
+        + pickle.BUILD
         + pickle.STOP
     )
 
@@ -72,22 +94,71 @@ def hostile_pickles() -> dict[str, bytes]:
         # a genuine object dtype, but the "objects" come as raw bytes instead of a list
         "object_from_bytes": array_pickle(object_dtype_op(), (1,), _raw(b"\x41" * 8)),
         # numpy.ndarray called directly with a huge shape: 8 TB
-        "ndarray_call": pickle.PROTO + b"\x03" + _global("numpy", "ndarray") + pickle.MARK + _int(2**30) + _int(2**13)
-        + pickle.TUPLE + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP,
+        "ndarray_call": pickle.PROTO
+        + b"\x03"
+        + _global("numpy", "ndarray")
+        + pickle.MARK
+        + _int(2**30)
+        + _int(2**13)
+        + pickle.TUPLE
+        + pickle.TUPLE1
+        + pickle.REDUCE
+        + pickle.STOP,
         # _reconstruct asked for a huge placeholder instead of numpy's (0,)
-        "reconstruct_huge": pickle.PROTO + b"\x03" + reconstruct + pickle.MARK + _int(2**30) + _int(2**13) + pickle.TUPLE
-        + _raw(b"b") + pickle.TUPLE3 + pickle.REDUCE + pickle.STOP,
+        "reconstruct_huge": pickle.PROTO
+        + b"\x03"
+        + reconstruct
+        + pickle.MARK
+        + _int(2**30)
+        + _int(2**13)
+        + pickle.TUPLE
+        + _raw(b"b")
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + pickle.STOP,
         # bytearray(10**12): allocation from a small integer
-        "bytearray_alloc": pickle.PROTO + b"\x03" + _global("builtins", "bytearray") + pickle.LONG1 + b"\x05"
-        + (10**12).to_bytes(5, "little") + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP,
+        "bytearray_alloc": pickle.PROTO
+        + b"\x03"
+        + _global("builtins", "bytearray")
+        + pickle.LONG1
+        + b"\x05"
+        + (10**12).to_bytes(5, "little")
+        + pickle.TUPLE1
+        + pickle.REDUCE
+        + pickle.STOP,
         # a structured dtype whose fields an attacker could make overlap an object field
-        "structured_dtype": pickle.PROTO + b"\x03" + _global("numpy", "dtype") + _text("V16") + pickle.NEWFALSE
-        + pickle.NEWTRUE + pickle.TUPLE3 + pickle.REDUCE + pickle.MARK + _int(3) + _text("|") + pickle.NONE
-        + _text("a") + pickle.TUPLE1 + pickle.EMPTY_DICT + _int(16) + _int(1) + _int(0x10) + pickle.TUPLE + pickle.BUILD
+        "structured_dtype": pickle.PROTO
+        + b"\x03"
+        + _global("numpy", "dtype")
+        + _text("V16")
+        + pickle.NEWFALSE
+        + pickle.NEWTRUE
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + pickle.MARK
+        + _int(3)
+        + _text("|")
+        + pickle.NONE
+        + _text("a")
+        + pickle.TUPLE1
+        + pickle.EMPTY_DICT
+        + _int(16)
+        + _int(1)
+        + _int(0x10)
+        + pickle.TUPLE
+        + pickle.BUILD
         + pickle.STOP,
         # NEWOBJ of an allow-listed class (ndarray.__new__ with a huge shape)
-        "newobj": pickle.PROTO + b"\x03" + _global("numpy", "ndarray") + pickle.MARK + _int(2**30) + _int(2**13)
-        + pickle.TUPLE + pickle.TUPLE1 + pickle.NEWOBJ + pickle.STOP,
+        "newobj": pickle.PROTO
+        + b"\x03"
+        + _global("numpy", "ndarray")
+        + pickle.MARK
+        + _int(2**30)
+        + _int(2**13)
+        + pickle.TUPLE
+        + pickle.TUPLE1
+        + pickle.NEWOBJ
+        + pickle.STOP,
         # object array whose shape claims more objects than the list holds
         "object_count_mismatch": array_pickle(object_dtype_op(), (1000,), pickle.EMPTY_LIST),
     }

@@ -14,8 +14,17 @@ import numpy as np
 from PIL import Image
 
 REPO = Path(__file__).resolve().parents[1]
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
 
 
 def make_tiny_policy(folder: Path) -> Path:
@@ -61,10 +70,16 @@ class ServerProcess:
         """Start the server and wait until it answers `/api/study`."""
         import httpx
 
-        env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""), OMP_NUM_THREADS="1")
+        env = dict(
+            os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""), OMP_NUM_THREADS="1"
+        )
         with open(self.log, "ab") as log:
-            self.process = subprocess.Popen([sys.executable, "-m", "affordhub.cli", "study", "serve", str(self.study),
-                                             "--port", str(self.port)], stdout=log, stderr=subprocess.STDOUT, env=env)
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "affordhub.cli", "study", "serve", str(self.study), "--port", str(self.port)],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+            )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:

@@ -23,8 +23,26 @@ def test_train_through_the_cli_then_sample_and_reload(kind, simdata, tmp_path, c
     from huggingface_hub import constants
 
     out = tmp_path / "run"
-    assert cli_main(["train", kind, "--dataset", str(simdata), "--steps", "6", "--batch-size", "4", "--image-size", "32",
-                     "--out", str(out), "--no-progress"]) == 0
+    assert (
+        cli_main(
+            [
+                "train",
+                kind,
+                "--dataset",
+                str(simdata),
+                "--steps",
+                "6",
+                "--batch-size",
+                "4",
+                "--image-size",
+                "32",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "goal model" in capsys.readouterr().out
     assert sorted(p.name for p in (out / "model").iterdir()) == ["README.md", "config.json", "model.safetensors"]
     assert (out / "preview.png").is_file() and (out / "metrics.jsonl").read_text()
@@ -40,10 +58,39 @@ def test_train_through_the_cli_then_sample_and_reload(kind, simdata, tmp_path, c
     cached = load_goal_sampler(f"someone/{kind}-tiny")
     assert torch.equal(cached.sample_goals(images, num_samples=3, generator=torch.Generator().manual_seed(5)), goals)
     grid = tmp_path / "grid.png"
-    assert cli_main(["sample", "--model", str(out / "model"), "--image", str(_scene(tmp_path)), "--num", "2",
-                     "--out", str(grid)]) == 0 and grid.is_file()
-    assert cli_main(["sample", "--model", str(out / "model"), "--image", str(_scene(tmp_path)), "--top-k", "3",
-                     "--out", str(grid)]) == 2
+    assert (
+        cli_main(
+            [
+                "sample",
+                "--model",
+                str(out / "model"),
+                "--image",
+                str(_scene(tmp_path)),
+                "--num",
+                "2",
+                "--out",
+                str(grid),
+            ]
+        )
+        == 0
+        and grid.is_file()
+    )
+    assert (
+        cli_main(
+            [
+                "sample",
+                "--model",
+                str(out / "model"),
+                "--image",
+                str(_scene(tmp_path)),
+                "--top-k",
+                "3",
+                "--out",
+                str(grid),
+            ]
+        )
+        == 2
+    )
     assert "apply to the affordance policy only" in capsys.readouterr().err
     assert cli_main(["train", kind, "--dataset", str(simdata), "--steps", "1", "--out", str(out)]) == 2
     assert "already exists" in capsys.readouterr().err

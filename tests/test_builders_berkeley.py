@@ -4,13 +4,13 @@ import pickle
 
 import numpy as np
 import pytest
+from hostile_inputs import write_hostile_npy
+from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
 
 from dataset_builders.berkeley import BerkeleyValOptions, BerkeleyValSource, decode_val_image
 from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
 from dataset_builders.samples import draw_scene, make_berkeley_sample
 from dataset_builders.writer import ConvertOptions, convert
-from hostile_inputs import write_hostile_npy
-from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
 
 
 def val_args(**overrides):
@@ -19,13 +19,17 @@ def val_args(**overrides):
 
 @pytest.fixture(scope="module")
 def raw_root(tmp_path_factory):
-    root = make_berkeley_sample(tmp_path_factory.mktemp("val") / "raw", variant="raw", num_files=2, num_steps=4, broken=True)
+    root = make_berkeley_sample(
+        tmp_path_factory.mktemp("val") / "raw", variant="raw", num_files=2, num_steps=4, broken=True
+    )
     write_hostile_npy(root / "broken" / "hostile.npy", root / "PWNED")
     return root
 
 
 def test_raw_variant_bgr_state_action_and_skips(raw_root, tmp_path):
-    report = convert(BerkeleyValSource(raw_root, val_args()), tmp_path / "out", ConvertOptions(progress=False, image_format="png"))
+    report = convert(
+        BerkeleyValSource(raw_root, val_args()), tmp_path / "out", ConvertOptions(progress=False, image_format="png")
+    )
     assert report.episodes_written == 2
     assert report.frames_written == 2 * 3  # 4 steps, one empty observation entry each
     reasons = {entry["path"].rsplit("/", 1)[-1].split(" ")[0]: entry["reason"] for entry in report.skipped}
@@ -45,13 +49,19 @@ def test_raw_variant_bgr_state_action_and_skips(raw_root, tmp_path):
     rows = [dataset[i] for i in range(episode["dataset_from_index"], episode["dataset_to_index"])]
     expected_actions = np.stack([trajectory["actions"][s] for s in (0, 2, 3)]).astype(np.float32)
     np.testing.assert_allclose(np.stack([r["action"].numpy() for r in rows]), expected_actions, rtol=1e-6)
-    expected_state = np.stack([trajectory["observations"][s]["state_observation"] for s in (0, 2, 3)]).astype(np.float32)
+    expected_state = np.stack([trajectory["observations"][s]["state_observation"] for s in (0, 2, 3)]).astype(
+        np.float32
+    )
     np.testing.assert_allclose(np.stack([r["observation.state"].numpy() for r in rows]), expected_state, rtol=1e-6)
 
 
 def test_small_variant_cwh_layout_is_undone(tmp_path):
     root = make_berkeley_sample(tmp_path / "small", variant="small", num_files=1, num_steps=5)
-    report = convert(BerkeleyValSource(root, val_args()), tmp_path / "out", ConvertOptions(progress=False, size=48, image_format="png"))
+    report = convert(
+        BerkeleyValSource(root, val_args()),
+        tmp_path / "out",
+        ConvertOptions(progress=False, size=48, image_format="png"),
+    )
     assert report.episodes_written == 1 and report.frames_written == 4
     frames = episode_frames(open_dataset(tmp_path / "out"), 0)
     assert frames.shape == (4, 48, 48, 3)
@@ -71,8 +81,16 @@ def test_decode_val_image_variants_agree():
 
 def test_inverted_release_needs_the_option(tmp_path):
     root = make_berkeley_sample(tmp_path / "inv", variant="small_inverted", num_files=1, num_steps=3)
-    plain = convert(BerkeleyValSource(root, val_args()), tmp_path / "plain", ConvertOptions(progress=False, size=48, image_format="png"))
-    fixed = convert(BerkeleyValSource(root, val_args(val_inverted=True)), tmp_path / "fixed", ConvertOptions(progress=False, size=48, image_format="png"))
+    plain = convert(
+        BerkeleyValSource(root, val_args()),
+        tmp_path / "plain",
+        ConvertOptions(progress=False, size=48, image_format="png"),
+    )
+    fixed = convert(
+        BerkeleyValSource(root, val_args(val_inverted=True)),
+        tmp_path / "fixed",
+        ConvertOptions(progress=False, size=48, image_format="png"),
+    )
     assert plain.source_options["val_inverted"] is False and fixed.source_options["val_inverted"] is True
     assert_scene_layout(episode_frames(open_dataset(tmp_path / "fixed"), 0))
     with pytest.raises(AssertionError):

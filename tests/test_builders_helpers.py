@@ -17,7 +17,9 @@ def open_dataset(root: Path):
 def episode_frames(dataset, episode_index: int) -> np.ndarray:
     """(T, H, W, 3) uint8 RGB frames of one episode, read through `LeRobotDataset.__getitem__`."""
     episode = dataset.meta.episodes[episode_index]
-    frames = [dataset[i]["observation.image"] for i in range(episode["dataset_from_index"], episode["dataset_to_index"])]
+    frames = [
+        dataset[i]["observation.image"] for i in range(episode["dataset_from_index"], episode["dataset_to_index"])
+    ]
     return np.stack([np.rint(frame.permute(1, 2, 0).numpy() * 255).astype(np.uint8) for frame in frames])
 
 
@@ -58,7 +60,11 @@ def dataset_content(root: Path) -> dict:
     frames = []
     for i in range(len(dataset)):
         item = dataset[i]
-        row = {key: (value.numpy().tolist() if hasattr(value, "numpy") and key != "observation.image" else value) for key, value in item.items() if key != "observation.image"}
+        row = {
+            key: (value.numpy().tolist() if hasattr(value, "numpy") and key != "observation.image" else value)
+            for key, value in item.items()
+            if key != "observation.image"
+        }
         row["image"] = np.rint(item["observation.image"].numpy() * 255).astype(np.uint8).tobytes()
         frames.append(row)
     provenance = (Path(root) / "meta" / "provenance.jsonl").read_text().splitlines()

@@ -3,11 +3,11 @@
 import json
 
 import pytest
+from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
 
 from dataset_builders.samples import make_ssv2_sample
 from dataset_builders.ssv2 import SSv2Source
 from dataset_builders.writer import ConvertOptions, convert
-from test_builders_helpers import assert_scene_layout, episode_frames, open_dataset
 
 
 def ssv2_args(split="train"):
@@ -65,7 +65,11 @@ def test_frames_are_rgb_square_and_ordered(converted_train):
 
 def test_qualcomm_layout_test_split_uses_answers(tmp_path):
     root = make_ssv2_sample(tmp_path / "q", num_videos=6, layout="qualcomm")
-    report = convert(SSv2Source(root, ssv2_args("test")), tmp_path / "out", ConvertOptions(progress=False, image_format="png", size=32, fps=6))
+    report = convert(
+        SSv2Source(root, ssv2_args("test")),
+        tmp_path / "out",
+        ConvertOptions(progress=False, image_format="png", size=32, fps=6),
+    )
     assert report.episodes_written == 1 and report.skipped == []
     provenance = json.loads((tmp_path / "out" / "meta" / "provenance.jsonl").read_text().splitlines()[0])
     assert provenance["video_id"] == "6" and provenance["split"] == "test" and provenance["label"] is None

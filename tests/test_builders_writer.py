@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_builders_helpers import assert_scene_layout, dataset_content, episode_frames, open_dataset
 
 from dataset_builders.base import Episode, Source, SourceError
 from dataset_builders.merge import merge_datasets
 from dataset_builders.samples import draw_scene
 from dataset_builders.writer import WORK_DIR, ConversionError, ConvertOptions, convert
-from test_builders_helpers import assert_scene_layout, dataset_content, episode_frames, open_dataset
 
 TESTS_DIR = Path(__file__).parent
 
@@ -51,7 +51,9 @@ class ToySource(Source):
         length = 4 + index % 3
         frames = np.stack([draw_scene(32, 48, t, length, seed=index) for t in range(length)])
         state = np.stack([np.arange(length, dtype=np.float32), np.full(length, index, np.float32)], axis=1)
-        yield Episode(item, frames, 10.0, f"task {index % 2}", state=state, action=state[:, :1] * 0.5, metadata={"clip": index})
+        yield Episode(
+            item, frames, 10.0, f"task {index % 2}", state=state, action=state[:, :1] * 0.5, metadata={"clip": index}
+        )
 
 
 class ImageOnlySource(ToySource):
@@ -95,7 +97,11 @@ def test_reference_content(reference):
     assert [length for _, length, _ in content["episodes"]] == [4, 5, 6, 5, 6, 4]
     assert content["features"]["observation.state"]["names"] == ["a", "b"]
     first = content["frames"][4]  # episode 1, frame 0
-    assert first["episode_index"] == 1 and first["observation.state"] == [0.0, 1.0] and np.ravel(first["action"]).tolist() == [0.0]
+    assert (
+        first["episode_index"] == 1
+        and first["observation.state"] == [0.0, 1.0]
+        and np.ravel(first["action"]).tolist() == [0.0]
+    )
     assert not (out / WORK_DIR).exists()
     assert_scene_layout(episode_frames(open_dataset(out), 2))
 
@@ -204,7 +210,9 @@ def test_shards_merged_equal_the_unsharded_conversion(reference, tmp_path):
     assert sum(counts) == 6 and all(counts)
     merged = merge_datasets(shards, tmp_path / "merged")
     assert merged.episodes_written == 6 and len(merged.skipped) == 1
-    assert merged.items_total == 7 and merged.src == "toy-src" and merged.options["shards"] == 2  # the unsharded conversion's report
+    assert (
+        merged.items_total == 7 and merged.src == "toy-src" and merged.options["shards"] == 2
+    )  # the unsharded conversion's report
     assert dataset_content(tmp_path / "merged") == reference[2]
     assert "- lerobot" in (tmp_path / "merged" / "README.md").read_text()
     with pytest.raises(ConversionError, match="already exists"):
@@ -216,13 +224,24 @@ def test_shards_merged_equal_the_unsharded_conversion(reference, tmp_path):
 def test_features_follow_the_source_and_bad_episodes_are_skipped(tmp_path):
     report = convert(toy(count=3, cls=ImageOnlySource), tmp_path / "img", ConvertOptions(progress=False, size=32))
     features = open_dataset(tmp_path / "img").meta.features
-    assert "observation.state" not in features and "action" not in features and features["observation.image"]["dtype"] == "video"
+    assert (
+        "observation.state" not in features
+        and "action" not in features
+        and features["observation.image"]["dtype"] == "video"
+    )
     assert report.episodes_written == 3
 
     class WrongState(ToySource):
         def read_item(self, item):
             for episode in super().read_item(item):
-                yield Episode(episode.key, episode.frames, episode.fps, episode.task, state=episode.state[:, :1], action=episode.action)
+                yield Episode(
+                    episode.key,
+                    episode.frames,
+                    episode.fps,
+                    episode.task,
+                    state=episode.state[:, :1],
+                    action=episode.action,
+                )
 
     wrong = WrongState("src", ToyOptions(count=2))
     report = convert(wrong, tmp_path / "wrong", ConvertOptions(**OPTIONS))
@@ -242,7 +261,11 @@ def test_bad_options_are_refused(tmp_path):
         (dict(fps=20), "above the source's 10 fps"),
     ]:
         with pytest.raises(ConversionError, match=message):
-            convert(toy(count=2), tmp_path / "bad", ConvertOptions(**{"progress": False, "image_format": "png", "size": 16, **options}))
+            convert(
+                toy(count=2),
+                tmp_path / "bad",
+                ConvertOptions(**{"progress": False, "image_format": "png", "size": 16, **options}),
+            )
         assert not (tmp_path / "bad" / "meta").exists()
 
 

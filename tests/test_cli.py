@@ -27,9 +27,21 @@ def test_every_error_class_derives_from_affordhub_error():
     from dataset_builders.safe_pickle import UnsafePickleError
     from dataset_builders.writer import ConversionError
 
-    for cls in (DemoError, EvalError, PolicyLoadError, CheckpointError, RenderingUnavailableError,
-                UnstableEpisodeError, TrainingError, SourceError, HubPushError, UnsafePickleError, ConversionError,
-                GoalSamplerError, SceneReadbackError):
+    for cls in (
+        DemoError,
+        EvalError,
+        PolicyLoadError,
+        CheckpointError,
+        RenderingUnavailableError,
+        UnstableEpisodeError,
+        TrainingError,
+        SourceError,
+        HubPushError,
+        UnsafePickleError,
+        ConversionError,
+        GoalSamplerError,
+        SceneReadbackError,
+    ):
         assert issubclass(cls, AffordhubError), cls
     # the builtin bases callers already catch are kept
     assert issubclass(EvalError, ValueError) and issubclass(UnsafePickleError, pickle.UnpicklingError)
@@ -63,7 +75,8 @@ def test_an_unexpected_exception_keeps_its_traceback(monkeypatch):
 def test_a_failing_command_prints_traceback_free_one_liner_in_a_process(tmp_path):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "mine.txt").write_text("keep")
-    proc = subprocess.run([sys.executable, "-m", "affordhub.cli", "eval-table", str(tmp_path / "out")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "affordhub.cli", "eval-table", str(tmp_path / "out")], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("affordhub eval-table: error: ") and proc.stderr.count("\n") == 1

@@ -3,22 +3,36 @@
 import json
 
 import pytest
+from hostile_inputs import write_hostile_npy
+from test_builders_helpers import open_dataset
 
 from affordhub.cli import main
 from dataset_builders.samples import make_berkeley_sample, make_costar_sample
-from hostile_inputs import write_hostile_npy
-from test_builders_helpers import open_dataset
 
 
 @pytest.fixture(scope="module")
 def val_root(tmp_path_factory):
-    root = make_berkeley_sample(tmp_path_factory.mktemp("val") / "small", variant="small", num_files=2, num_steps=3, broken=True)
+    root = make_berkeley_sample(
+        tmp_path_factory.mktemp("val") / "small", variant="small", num_files=2, num_steps=3, broken=True
+    )
     write_hostile_npy(root / "broken" / "hostile.npy", root / "PWNED")
     return root
 
 
 def test_convert_summary_and_exit_code(val_root, tmp_path, capsys):
-    code = main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--size", "32", "--no-progress", "--repo-id", "me/val"])
+    code = main(
+        [
+            "convert",
+            "berkeley",
+            str(val_root),
+            str(tmp_path / "out"),
+            "--size",
+            "32",
+            "--no-progress",
+            "--repo-id",
+            "me/val",
+        ]
+    )
     captured = capsys.readouterr()
     assert code == 0
     assert "berkeley: 2 episodes, 4 frames at 5 fps from 5 work items" in captured.out
@@ -32,7 +46,12 @@ def test_existing_out_is_a_one_line_error(val_root, tmp_path, capsys):
     (tmp_path / "out" / "keep.txt").write_text("mine")
     code = main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
-    assert code == 2 and err.startswith("affordhub convert berkeley: error: ") and "--resume" in err and "Traceback" not in err
+    assert (
+        code == 2
+        and err.startswith("affordhub convert berkeley: error: ")
+        and "--resume" in err
+        and "Traceback" not in err
+    )
     assert err.count("\n") == 1 and (tmp_path / "out" / "keep.txt").read_text() == "mine"
 
 
@@ -44,7 +63,10 @@ def test_nothing_usable_exits_nonzero(tmp_path, capsys):
 
 
 def test_bad_arguments_exit_2(val_root, tmp_path, capsys):
-    assert main(["convert", "berkeley", str(val_root), str(tmp_path / "o"), "--num-shards", "2", "--shard-index", "5"]) == 2
+    assert (
+        main(["convert", "berkeley", str(val_root), str(tmp_path / "o"), "--num-shards", "2", "--shard-index", "5"])
+        == 2
+    )
     assert "--shard-index" in capsys.readouterr().err
     with pytest.raises(SystemExit) as error:
         main(["convert", "costar", str(val_root), str(tmp_path / "o"), "--outcome", "maybe"])
@@ -53,7 +75,20 @@ def test_bad_arguments_exit_2(val_root, tmp_path, capsys):
 
 def test_push_to_hub_offline_fails_clearly(val_root, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-    code = main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--size", "32", "--no-progress", "--push-to-hub", "--repo-id", "someone/val-affordances"])
+    code = main(
+        [
+            "convert",
+            "berkeley",
+            str(val_root),
+            str(tmp_path / "out"),
+            "--size",
+            "32",
+            "--no-progress",
+            "--push-to-hub",
+            "--repo-id",
+            "someone/val-affordances",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1 and "offline" in err.lower() and "Traceback" not in err, err
     assert open_dataset(tmp_path / "out").num_episodes == 2  # the local dataset is complete regardless
@@ -61,12 +96,30 @@ def test_push_to_hub_offline_fails_clearly(val_root, tmp_path, capsys, monkeypat
 
 def test_shards_and_merge_cli(val_root, tmp_path, capsys):
     for index in range(2):
-        assert main(["convert", "berkeley", str(val_root), str(tmp_path / f"s{index}"), "--size", "32", "--image-format", "png", "--no-progress", "--num-shards", "2", "--shard-index", str(index)]) in (0, 1)
+        assert main(
+            [
+                "convert",
+                "berkeley",
+                str(val_root),
+                str(tmp_path / f"s{index}"),
+                "--size",
+                "32",
+                "--image-format",
+                "png",
+                "--no-progress",
+                "--num-shards",
+                "2",
+                "--shard-index",
+                str(index),
+            ]
+        ) in (0, 1)
     shards = [str(tmp_path / f"s{i}") for i in range(2)]
     assert not (tmp_path / "s0" / "meta" / "info.json").exists()  # shard 0 holds only the broken files
     assert main(["merge", str(tmp_path / "merged"), *shards]) == 0
     out = capsys.readouterr().out
     assert "berkeley: 2 episodes, 4 frames at 5 fps from 5 work items" in out and "skipped 3" in out
-    provenance = [json.loads(line) for line in (tmp_path / "merged" / "meta" / "provenance.jsonl").read_text().splitlines()]
+    provenance = [
+        json.loads(line) for line in (tmp_path / "merged" / "meta" / "provenance.jsonl").read_text().splitlines()
+    ]
     assert [p["episode_index"] for p in provenance] == [0, 1]
     assert main(["merge", str(tmp_path / "merged"), *shards]) == 2

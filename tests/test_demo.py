@@ -62,7 +62,8 @@ def test_existing_out_is_refused_and_resume_reuses_stages(quick_demo, capsys):
 
 def test_cli_refuses_existing_out_with_exit_code_2(quick_demo):
     out, _ = quick_demo
-    proc = subprocess.run([sys.executable, "-m", "affordhub.cli", "demo", "--quick", "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "affordhub.cli", "demo", "--quick", "--out", str(out)], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert "--resume" in proc.stderr and "Traceback" not in proc.stderr

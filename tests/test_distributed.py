@@ -9,12 +9,12 @@ import time
 from pathlib import Path
 
 import pytest
+from test_builders_helpers import dataset_content
+from test_builders_writer import OPTIONS, TESTS_DIR, toy
 
 from affordhub.cli import main
 from dataset_builders.distributed import ExecutorOptions, SlurmSubmission, run_pipeline, shard_dir
 from dataset_builders.writer import REPORT_FILE, WORK_DIR, ConversionError, ConvertOptions, convert
-from test_builders_helpers import dataset_content
-from test_builders_writer import OPTIONS, TESTS_DIR, toy
 
 REPO_ROOT = TESTS_DIR.parent
 
@@ -29,7 +29,11 @@ def reference(tmp_path_factory):
 
 def tree_state(root: Path) -> dict:
     """Every file under `root` with its size and modification time."""
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def wait_until_unlocked(lock_files, timeout: float = 60.0) -> None:
@@ -52,7 +56,16 @@ def wait_until_unlocked(lock_files, timeout: float = 60.0) -> None:
 def assert_same_conversion(out: Path, report, reference) -> None:
     reference_report, reference_content = reference
     assert dataset_content(out) == reference_content
-    for name in ("source", "src", "fps", "items_total", "episodes_written", "frames_written", "skipped", "source_options"):
+    for name in (
+        "source",
+        "src",
+        "fps",
+        "items_total",
+        "episodes_written",
+        "frames_written",
+        "skipped",
+        "source_options",
+    ):
         assert getattr(report, name) == getattr(reference_report, name), name
     provenance = [row["clip"] for row in reference_content["provenance"]]
     assert provenance == [0, 1, 2, 4, 5, 6]  # no episode lost or doubled
@@ -66,7 +79,9 @@ def test_local_ranks_equal_one_process_and_a_finished_pipeline_does_nothing(refe
     assert report.options["shards"] == 2 and report.out == str(out)
     logs = out / WORK_DIR / "logs"
     assert sorted(p.name for p in (logs / "convert" / "completions").iterdir()) == ["00000", "00001"]
-    assert (logs / "convert" / "logs" / "task_00001.log").is_file() and (logs / "aggregate" / "completions" / "00000").is_file()
+    assert (logs / "convert" / "logs" / "task_00001.log").is_file() and (
+        logs / "aggregate" / "completions" / "00000"
+    ).is_file()
 
     before = tree_state(out)
     again = run_pipeline(toy(), out, ConvertOptions(**OPTIONS, resume=True), ExecutorOptions(tasks=2, workers=2))
@@ -89,7 +104,10 @@ def test_rank_sigkilled_mid_way_then_relaunch_gives_the_same_dataset(reference, 
         "from dataset_builders.writer import ConvertOptions;"
         f"run_pipeline(toy(delay=0.4), sys.argv[1], ConvertOptions(**{options!r}), ExecutorOptions(tasks=2, workers=2))"
     )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
     # its own process group: the ranks, datatrove's pool and manager all die with it
     process = subprocess.Popen([sys.executable, "-c", script, str(out)], env=env, start_new_session=True)
     first_part = shard_dir(out, 0, 2) / WORK_DIR / "parts" / "part-00000"
@@ -139,13 +157,13 @@ with calls.open("a") as handle:
 print(f"Submitted batch job {job_id}")
 '''
 
-FAKE_SRUN = '''\
+FAKE_SRUN = """\
 import os, sys
 args = sys.argv[1:]
 while args and args[0].startswith("-"):
     args = args[2:] if args[0] == "-n" else args[1:]
 os.execvp(args[0], args)
-'''
+"""
 
 FAKE_SCONTROL = 'import sys\nif sys.argv[1:3] == ["show", "hostnames"]:\n    print("localhost")\n'
 
@@ -161,28 +179,56 @@ def fake_slurm(tmp_path, monkeypatch):
         (bin_dir / name).chmod(0o755)
     monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
     monkeypatch.setenv("FAKE_SLURM_DIR", str(state))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS_DIR), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(TESTS_DIR), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")])
+    )
     return state / "calls.jsonl"
 
 
 def test_slurm_scripts_and_dependencies(reference, tmp_path, fake_slurm):
     out = tmp_path / "toy"
-    slurm = ExecutorOptions(executor="slurm", tasks=2, partition="cpu", time="01:30:00", cpus_per_task=2, mem_per_cpu="1950M",
-                            job_name="toyjob", sbatch_args={"account": "robots"})
+    slurm = ExecutorOptions(
+        executor="slurm",
+        tasks=2,
+        partition="cpu",
+        time="01:30:00",
+        cpus_per_task=2,
+        mem_per_cpu="1950M",
+        job_name="toyjob",
+        sbatch_args={"account": "robots"},
+    )
     submission = run_pipeline(toy(), out, ConvertOptions(**OPTIONS), slurm)
     calls = [json.loads(line) for line in fake_slurm.read_text().splitlines()]
-    names = [next(line.split("=", 1)[1] for line in call["script"].splitlines() if line.startswith("#SBATCH --job-name=")) for call in calls]
-    assert names == ["toyjob-convert", "toyjob-convert", "toyjob-aggregate", "toyjob-aggregate"]  # each stage + its stats merge
+    names = [
+        next(line.split("=", 1)[1] for line in call["script"].splitlines() if line.startswith("#SBATCH --job-name="))
+        for call in calls
+    ]
+    assert names == [
+        "toyjob-convert",
+        "toyjob-convert",
+        "toyjob-aggregate",
+        "toyjob-aggregate",
+    ]  # each stage + its stats merge
     ranks, ranks_stats, aggregation, _ = calls
-    for line in ("#SBATCH --array=0-1", "#SBATCH --partition=cpu", "#SBATCH --time=01:30:00", "#SBATCH --cpus-per-task=2",
-                 "#SBATCH --mem-per-cpu=1950M", "#SBATCH --account=robots", "#SBATCH --requeue",
-                 f"#SBATCH --output={out.resolve() / WORK_DIR / 'logs' / 'slurm' / 'convert'}/%A_%a.out"):
+    for line in (
+        "#SBATCH --array=0-1",
+        "#SBATCH --partition=cpu",
+        "#SBATCH --time=01:30:00",
+        "#SBATCH --cpus-per-task=2",
+        "#SBATCH --mem-per-cpu=1950M",
+        "#SBATCH --account=robots",
+        "#SBATCH --requeue",
+        f"#SBATCH --output={out.resolve() / WORK_DIR / 'logs' / 'slurm' / 'convert'}/%A_%a.out",
+    ):
         assert line in ranks["script"].splitlines(), line
     assert f'export PATH="{Path(sys.executable).parent}:$PATH"' in ranks["script"]
     assert "launch_pickled_pipeline" in ranks["script"] and "--qos" not in ranks["script"]
     assert "#SBATCH --array=0-0" in aggregation["script"]
     assert f"--dependency=afterok:{ranks['job_id']}" in aggregation["options"]  # after every rank succeeded
-    assert f"#SBATCH --dependency=afterok:{ranks['job_id']}" in ranks_stats["script"] and "merge_stats" in ranks_stats["script"]
+    assert (
+        f"#SBATCH --dependency=afterok:{ranks['job_id']}" in ranks_stats["script"]
+        and "merge_stats" in ranks_stats["script"]
+    )
     assert [call["status"] for call in calls] == [0, 0, 0, 0]
     assert submission == SlurmSubmission(out, ranks["job_id"], aggregation["job_id"], out / WORK_DIR / "logs")
     report = json.loads((out / "meta" / REPORT_FILE).read_text())
@@ -197,7 +243,17 @@ def test_cli_executor_arguments(tmp_path, capsys):
     from dataset_builders.samples import make_berkeley_sample
 
     root = make_berkeley_sample(tmp_path / "val", variant="small", num_files=2, num_steps=3, broken=False)
-    base = ["convert", "berkeley", str(root), str(tmp_path / "out"), "--size", "16", "--image-format", "png", "--no-progress"]
+    base = [
+        "convert",
+        "berkeley",
+        str(root),
+        str(tmp_path / "out"),
+        "--size",
+        "16",
+        "--image-format",
+        "png",
+        "--no-progress",
+    ]
     for extra, message in (
         (["--tasks", "2"], "--tasks needs --executor"),
         (["--executor", "slurm", "--tasks", "2"], "--executor slurm needs --partition"),
@@ -211,7 +267,22 @@ def test_cli_executor_arguments(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
     assert main(base + ["--executor", "local", "--tasks", "2", "--workers", "1"]) == 0
     assert "berkeley: 2 episodes" in capsys.readouterr().out
-    assert main(["convert", "berkeley", str(root), str(tmp_path / "plain"), "--size", "16", "--image-format", "png", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "convert",
+                "berkeley",
+                str(root),
+                str(tmp_path / "plain"),
+                "--size",
+                "16",
+                "--image-format",
+                "png",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert dataset_content(tmp_path / "out") == dataset_content(tmp_path / "plain")
 
 
@@ -219,6 +290,9 @@ def test_simdata_with_the_local_executor_equals_one_process(tmp_path, capsys):
     base = ["simdata", "--episodes", "2", "--seed", "3", "--size", "32", "--image-format", "png", "--no-progress"]
     assert main([base[0], str(tmp_path / "plain"), *base[1:]]) == 0
     # --workers 2: the ranks render in their own processes (this one's cached EGL renderers stay with it)
-    assert main([base[0], str(tmp_path / "ranks"), *base[1:], "--executor", "local", "--tasks", "2", "--workers", "2"]) == 0
+    assert (
+        main([base[0], str(tmp_path / "ranks"), *base[1:], "--executor", "local", "--tasks", "2", "--workers", "2"])
+        == 0
+    )
     assert "with 2 local task(s)" in capsys.readouterr().out
     assert dataset_content(tmp_path / "ranks") == dataset_content(tmp_path / "plain")

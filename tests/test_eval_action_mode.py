@@ -54,8 +54,24 @@ def test_lerobot_env_config_takes_the_policy_mode_and_refuses_another(tmp_path, 
 def test_eval_in_position_mode_reports_interaction_statistics(tmp_path, capsys):
     from affordhub.cli import main
 
-    code = main(["eval", "--policy", "scripted", "--tasks", "push,stack", "--episodes", "1", "--videos", "0",
-                 "--action-mode", "position", "--no-progress", "--out", str(tmp_path / "eval")])
+    code = main(
+        [
+            "eval",
+            "--policy",
+            "scripted",
+            "--tasks",
+            "push,stack",
+            "--episodes",
+            "1",
+            "--videos",
+            "0",
+            "--action-mode",
+            "position",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "eval"),
+        ]
+    )
     assert code == 0
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["config"]["action_mode"] == "position" and info["overall"]["pc_success"] == 100.0

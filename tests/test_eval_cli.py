@@ -13,8 +13,22 @@ from affordhub.evaluation import evaluate
 @pytest.fixture(scope="module")
 def scripted_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "scripted"
-    code = main(["eval", "--policy", "scripted", "--tasks", "push,stack", "--episodes", "1", "--videos", "1",
-                 "--no-progress", "--out", str(out)])
+    code = main(
+        [
+            "eval",
+            "--policy",
+            "scripted",
+            "--tasks",
+            "push,stack",
+            "--episodes",
+            "1",
+            "--videos",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     return code, out
 
 
@@ -24,8 +38,10 @@ def test_eval_cli_writes_results_and_videos(scripted_run, capsys):
     info = json.loads((out / "eval_info.json").read_text())
     assert info["policy"] == "scripted" and info["config"]["test_goals"] == {"push": 2, "stack": 2}
     assert info["overall"]["n_episodes"] == 4 and info["overall"]["pc_success"] == 100.0
-    assert [p.name for p in sorted((out / "videos").glob("*.mp4"))] == ["push_goal0_trial00.mp4",
-                                                                        "stack_goal0_trial00.mp4"]
+    assert [p.name for p in sorted((out / "videos").glob("*.mp4"))] == [
+        "push_goal0_trial00.mp4",
+        "stack_goal0_trial00.mp4",
+    ]
     assert "| scripted | 100% [" in (out / "results.md").read_text()
 
 
@@ -45,8 +61,25 @@ def test_eval_cli_refuses_to_overwrite_and_reports_bad_input(scripted_run, tmp_p
 def test_eval_table_merges_runs(scripted_run, tmp_path, capsys):
     _, out = scripted_run
     random = tmp_path / "random"
-    assert main(["eval", "--policy", "random", "--tasks", "push", "--episodes", "1", "--videos", "0",
-                 "--no-progress", "--out", str(random)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "random",
+                "--tasks",
+                "push",
+                "--episodes",
+                "1",
+                "--videos",
+                "0",
+                "--no-progress",
+                "--out",
+                str(random),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["eval-table", str(out), str(random)]) == 0
     table = capsys.readouterr().out.splitlines()

@@ -32,19 +32,24 @@ class FakeGoalEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, task: str, goal_index: int | None, image_size: int, unstable_seeds=(), crash_seeds=(),
-                 interrupt_seeds=()):
+    def __init__(
+        self, task: str, goal_index: int | None, image_size: int, unstable_seeds=(), crash_seeds=(), interrupt_seeds=()
+    ):
         self.task = FakeTask(task, len(TEST_GOALS[task]))
         self.goal_index = goal_index
         self.image_size = image_size
         self.render_mode = "rgb_array"
         self.max_episode_steps = MAX_STEPS
-        self.unstable_seeds, self.crash_seeds, self.interrupt_seeds = set(unstable_seeds), set(crash_seeds), set(interrupt_seeds)
+        self.unstable_seeds, self.crash_seeds, self.interrupt_seeds = (
+            set(unstable_seeds),
+            set(crash_seeds),
+            set(interrupt_seeds),
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         image = gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
-        self.observation_space = gym.spaces.Dict({
-            "pixels": image, "goal_image": image,
-            "agent_pos": gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)})
+        self.observation_space = gym.spaces.Dict(
+            {"pixels": image, "goal_image": image, "agent_pos": gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)}
+        )
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -74,15 +79,18 @@ class FakeGoalEnv(gym.Env):
         if grasping:
             self.block = self.ee[:2].copy()
         unstable = self.seed_value in self.unstable_seeds and self.t >= 3
-        info = {"is_success": self._success(), "unstable": unstable,
-                "unstable_reason": "NaN in qpos" if unstable else ""}
+        info = {
+            "is_success": self._success(),
+            "unstable": unstable,
+            "unstable_reason": "NaN in qpos" if unstable else "",
+        }
         return self._obs(), -float(np.linalg.norm(self.block - self.goal)), False, False, info
 
     def render(self):
         image = np.zeros((*SIDE_SHAPE, 3), np.uint8)
         image[:, :, 2] = 60
         col = int(np.clip((self.block[1] + 0.25) / 0.5 * (SIDE_SHAPE[1] - 1), 0, SIDE_SHAPE[1] - 1))
-        image[60:70, max(0, col - 4):col + 4] = (255, 0, 0)
+        image[60:70, max(0, col - 4) : col + 4] = (255, 0, 0)
         return image
 
     def _success(self) -> bool:
@@ -90,20 +98,25 @@ class FakeGoalEnv(gym.Env):
 
     def _pixel(self, xy) -> tuple[int, int]:
         s = self.image_size
-        return (int(np.clip((xy[0] - 0.3) / 0.4 * (s - 1), 0, s - 1)),
-                int(np.clip((xy[1] + 0.25) / 0.5 * (s - 1), 0, s - 1)))
+        return (
+            int(np.clip((xy[0] - 0.3) / 0.4 * (s - 1), 0, s - 1)),
+            int(np.clip((xy[1] + 0.25) / 0.5 * (s - 1), 0, s - 1)),
+        )
 
     def _draw(self, block, ee) -> np.ndarray:
         image = np.full((self.image_size, self.image_size, 3), 40, np.uint8)
         r, c = self._pixel(block)
-        image[max(0, r - 2):r + 2, max(0, c - 2):c + 2] = (220, 30, 30)
+        image[max(0, r - 2) : r + 2, max(0, c - 2) : c + 2] = (220, 30, 30)
         r, c = self._pixel(ee[:2])
         image[r, c] = (250, 250, 250)
         return image
 
     def _obs(self) -> dict:
-        return {"pixels": self._draw(self.block, self.ee), "goal_image": self.goal_image,
-                "agent_pos": np.array([*self.ee, 0.04], np.float32)}
+        return {
+            "pixels": self._draw(self.block, self.ee),
+            "goal_image": self.goal_image,
+            "agent_pos": np.array([*self.ee, 0.04], np.float32),
+        }
 
 
 class FakeExpert:

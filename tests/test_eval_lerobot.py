@@ -22,7 +22,7 @@ def test_goal_image_step_matches_the_policy_layout():
 
 def test_env_config_rejects_unknown_tasks():
     with pytest.raises(ValueError, match="unknown task"):
-        AffordhubEnvConfig(task="push,fly").tasks
+        _ = AffordhubEnvConfig(task="push,fly").tasks
 
 
 def test_lerobot_eval_runs_a_pretrained_policy_on_the_panda_tasks(tmp_path):
@@ -34,9 +34,13 @@ def test_lerobot_eval_runs_a_pretrained_policy_on_the_panda_tasks(tmp_path):
     directory = save_probe(tmp_path / "probe")
     policy_cfg = PreTrainedConfig.from_pretrained(directory)
     policy_cfg.pretrained_path = Path(directory)
-    cfg = EvalPipelineConfig(env=AffordhubEnvConfig(task="push", image_size=IMAGE),
-                             eval=EvalConfig(n_episodes=1, batch_size=1, use_async_envs=False),
-                             policy=policy_cfg, output_dir=tmp_path / "eval", seed=0)
+    cfg = EvalPipelineConfig(
+        env=AffordhubEnvConfig(task="push", image_size=IMAGE),
+        eval=EvalConfig(n_episodes=1, batch_size=1, use_async_envs=False),
+        policy=policy_cfg,
+        output_dir=tmp_path / "eval",
+        seed=0,
+    )
     cfg.policy.device = "cpu"
     eval_main(cfg)
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())

@@ -32,9 +32,13 @@ ACTION_MEAN, ACTION_STD, RAW_ACTION = 0.1, 2.0, 0.25  # the env must receive 0.2
 @dataclass
 class EvalProbeConfig(PreTrainedConfig):
     noise: float = 0.0
-    normalization_mapping: dict = field(default_factory=lambda: {
-        "VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.MEAN_STD,
-        "ACTION": NormalizationMode.MEAN_STD})
+    normalization_mapping: dict = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
 
     @property
     def observation_delta_indices(self):
@@ -87,21 +91,25 @@ class EvalProbePolicy(PreTrainedPolicy):
 
 
 def _features(state_shape=(4,), action_shape=(4,)):
-    return {"observation.image": PolicyFeature(FeatureType.VISUAL, (3, IMAGE, IMAGE)),
-            "observation.goal_image": PolicyFeature(FeatureType.VISUAL, (3, IMAGE, IMAGE)),
-            "observation.state": PolicyFeature(FeatureType.STATE, state_shape)}, \
-           {"action": PolicyFeature(FeatureType.ACTION, action_shape)}
+    return {
+        "observation.image": PolicyFeature(FeatureType.VISUAL, (3, IMAGE, IMAGE)),
+        "observation.goal_image": PolicyFeature(FeatureType.VISUAL, (3, IMAGE, IMAGE)),
+        "observation.state": PolicyFeature(FeatureType.STATE, state_shape),
+    }, {"action": PolicyFeature(FeatureType.ACTION, action_shape)}
 
 
 def save_probe(directory: Path, noise: float = 0.0, state_shape=(4,)) -> Path:
     inputs, outputs = _features(state_shape)
-    config = EvalProbeConfig(input_features=inputs, output_features=outputs, noise=noise, device="cpu",
-                             push_to_hub=False)
+    config = EvalProbeConfig(
+        input_features=inputs, output_features=outputs, noise=noise, device="cpu", push_to_hub=False
+    )
     policy = EvalProbePolicy(config)
     with torch.no_grad():
         policy.bias.fill_(RAW_ACTION)
-    stats = {"observation.state": {"mean": torch.zeros(state_shape), "std": torch.ones(state_shape)},
-             "action": {"mean": torch.full((4,), ACTION_MEAN), "std": torch.full((4,), ACTION_STD)}}
+    stats = {
+        "observation.state": {"mean": torch.zeros(state_shape), "std": torch.ones(state_shape)},
+        "action": {"mean": torch.full((4,), ACTION_MEAN), "std": torch.full((4,), ACTION_STD)},
+    }
     pre, post = make_default_pre_post_processors(config, stats)
     for obj in (policy, pre, post):
         obj.save_pretrained(directory)
@@ -117,9 +125,11 @@ def save_probe(directory: Path, noise: float = 0.0, state_shape=(4,)) -> Path:
 
 def _obs():
     rng = np.random.default_rng(0)
-    return {"pixels": rng.integers(0, 255, (IMAGE, IMAGE, 3), dtype=np.uint8),
-            "goal_image": rng.integers(0, 255, (IMAGE, IMAGE, 3), dtype=np.uint8),
-            "agent_pos": np.zeros(4, np.float32)}
+    return {
+        "pixels": rng.integers(0, 255, (IMAGE, IMAGE, 3), dtype=np.uint8),
+        "goal_image": rng.integers(0, 255, (IMAGE, IMAGE, 3), dtype=np.uint8),
+        "agent_pos": np.zeros(4, np.float32),
+    }
 
 
 def test_pretrained_policy_runs_through_its_saved_processors(tmp_path):

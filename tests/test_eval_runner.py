@@ -11,8 +11,14 @@ import numpy as np
 import pytest
 from test_eval_fakes import FakeSuite
 
-from affordhub.evaluation import (EvalError, episode_seed, evaluate, format_results_table, wilson_interval,
-                                  write_results_md)
+from affordhub.evaluation import (
+    EvalError,
+    episode_seed,
+    evaluate,
+    format_results_table,
+    wilson_interval,
+    write_results_md,
+)
 from affordhub.evaluation.runner import plan_episodes
 from affordhub.evaluation.stats import Z_95
 
@@ -80,19 +86,42 @@ def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path
     assert set(info) >= {"per_task", "per_group", "overall", "per_episode", "config", "policy"}
     assert [(e["task_group"], e["task_id"]) for e in info["per_task"]] == [(t, g) for t in TASKS for g in (0, 1)]
     assert set(info["per_task"][0]["metrics"]) == {"sum_rewards", "max_rewards", "successes", "video_paths"}
-    assert info["per_task"][1]["aggregated"]["pc_success"] == 100.0 and info["per_task"][1]["aggregated"]["n_episodes"] == 2
+    assert (
+        info["per_task"][1]["aggregated"]["pc_success"] == 100.0
+        and info["per_task"][1]["aggregated"]["n_episodes"] == 2
+    )
     for group in [*info["per_group"].values(), info["overall"]]:
-        assert {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes", "video_paths",
-                "ci95_low", "ci95_high"} <= set(group)
+        assert {
+            "avg_sum_reward",
+            "avg_max_reward",
+            "pc_success",
+            "n_episodes",
+            "video_paths",
+            "ci95_low",
+            "ci95_high",
+        } <= set(group)
     assert info["overall"]["n_episodes"] == 8 and info["overall"]["eval_s"] > 0
     assert info["interrupted"] is False and info["n_planned_episodes"] == 8 and not scripted.interrupted
     episode = info["per_episode"][0]
-    assert {"episode_ix", "sum_reward", "max_reward", "success", "seed", "task", "goal_index", "trial",
-            "unstable", "unstable_reason", "error", "steps"} <= set(episode)
+    assert {
+        "episode_ix",
+        "sum_reward",
+        "max_reward",
+        "success",
+        "seed",
+        "task",
+        "goal_index",
+        "trial",
+        "unstable",
+        "unstable_reason",
+        "error",
+        "steps",
+    } <= set(episode)
     assert episode["seed"] == episode_seed(0, "push", 0, 0)
     # Summary figures agree with the per-episode records.
     assert info["per_group"]["push"]["pc_success"] == 100.0 * np.mean(
-        [e["success"] for e in info["per_episode"] if e["task"] == "push"])
+        [e["success"] for e in info["per_episode"] if e["task"] == "push"]
+    )
     low, high = wilson_interval(4, 4)
     assert info["per_group"]["push"]["ci95_low"] == pytest.approx(100 * low)
     table = format_results_table([info, json.loads(random.eval_info_path.read_text())])
@@ -170,7 +199,9 @@ class _BrokenSuite(FakeSuite):
 
 
 def test_an_env_that_cannot_be_built_is_a_one_line_error(tmp_path):
-    with pytest.raises(EvalError, match="cannot build the 'push' environment: RuntimeError: no OpenGL platform could be loaded$"):
+    with pytest.raises(
+        EvalError, match="cannot build the 'push' environment: RuntimeError: no OpenGL platform could be loaded$"
+    ):
         evaluate("scripted", ["push"], 1, 0, 1, tmp_path / "out", suite=_BrokenSuite())
     assert not (tmp_path / "out").exists()
 

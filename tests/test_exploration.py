@@ -20,10 +20,30 @@ from affordhub.exploration.learner import BehaviourCloning
 from affordhub.exploration.relabel import sample_relabelled
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
-TOY = ["--episodes", "4", "--episode-steps", "3", "--episodes-per-round", "2", "--updates-per-round", "3",
-       "--batch-size", "8", "--no-progress"]
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
+TOY = [
+    "--episodes",
+    "4",
+    "--episode-steps",
+    "3",
+    "--episodes-per-round",
+    "2",
+    "--updates-per-round",
+    "3",
+    "--batch-size",
+    "8",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +53,9 @@ def models(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("models")
     torch.manual_seed(0)
-    AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior", **TINY)).save_pretrained(root / "ours")
+    AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior", **TINY)).save_pretrained(
+        root / "ours"
+    )
     CVAEGoalModel(CVAEConfig(image_size=32, channels=(32, 64, 128))).save_pretrained(root / "cvae")
     Pix2PixGoalModel(Pix2PixConfig(image_size=32, ngf=8, ndf=8)).save_pretrained(root / "pix2pix")
     return root
@@ -45,11 +67,27 @@ def synthetic_episode(index: int, steps: int, rng: np.random.Generator) -> Episo
     codes[:, 0, 0] = index
     codes[:, 0, 1] = np.arange(steps + 1)
     codes[:, 1] = rng.integers(0, 32, (steps + 1, 2))
-    actions = np.tanh(np.stack([codes[:-1, 1, 0] / 16 - 1, codes[:-1, 1, 1] / 16 - 1,
-                                np.full(steps, codes[-1, 1, 0] / 16 - 1), np.full(steps, index % 2 * 2 - 1.0)], 1))
-    return EpisodeRecord(index=index, frames=np.zeros((steps + 1, 4, 4, 3), np.uint8), codes=codes,
-                         states=np.zeros((steps + 1, 4), np.float32), actions=actions.astype(np.float32),
-                         goal_image=np.zeros((4, 4, 3), np.uint8), goal_codes=codes[0], object_positions=np.zeros((steps + 2, 1, 3), np.float32))
+    actions = np.tanh(
+        np.stack(
+            [
+                codes[:-1, 1, 0] / 16 - 1,
+                codes[:-1, 1, 1] / 16 - 1,
+                np.full(steps, codes[-1, 1, 0] / 16 - 1),
+                np.full(steps, index % 2 * 2 - 1.0),
+            ],
+            1,
+        )
+    )
+    return EpisodeRecord(
+        index=index,
+        frames=np.zeros((steps + 1, 4, 4, 3), np.uint8),
+        codes=codes,
+        states=np.zeros((steps + 1, 4), np.float32),
+        actions=actions.astype(np.float32),
+        goal_image=np.zeros((4, 4, 3), np.uint8),
+        goal_codes=codes[0],
+        object_positions=np.zeros((steps + 2, 1, 3), np.float32),
+    )
 
 
 def test_relabelled_goals_are_later_frames_of_the_same_trajectory():
@@ -113,7 +151,10 @@ def test_every_method_explores_and_trains_through_the_cli(method, models, tmp_pa
     assert dataset.num_episodes == 4 and dataset.num_frames == 4 * 4  # 3 actions + the retreated final frame
     item = dataset[0]
     assert item["observation.goal_image"].shape == item["observation.image"].shape == (3, 32, 32)
-    provenance = [json.loads(line) for line in (tmp_path / "run" / "dataset" / "meta" / "provenance.jsonl").read_text().splitlines()]
+    provenance = [
+        json.loads(line)
+        for line in (tmp_path / "run" / "dataset" / "meta" / "provenance.jsonl").read_text().splitlines()
+    ]
     assert [p["method"] for p in provenance] == [method] * 4 and provenance[0]["goal_sampler"]["type"] == method
     if method in ("ours", "cvae", "pix2pix"):
         assert provenance[0]["goal_sampler"]["source"] == str(models / method)
@@ -124,9 +165,17 @@ def test_every_method_explores_and_trains_through_the_cli(method, models, tmp_pa
 
 
 def test_bad_explore_requests_are_one_line_errors(models, tmp_path, capsys):
-    assert cli_main(["explore", "--goals", "dreams", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY]) == 2
+    assert (
+        cli_main(
+            ["explore", "--goals", "dreams", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY]
+        )
+        == 2
+    )
     assert "the method must be one of" in capsys.readouterr().err
-    assert cli_main(["explore", "--goals", "cvae", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY]) == 2
+    assert (
+        cli_main(["explore", "--goals", "cvae", "--encoder", str(models / "ours"), "--out", str(tmp_path / "a"), *TOY])
+        == 2
+    )
     assert "needs a goal model" in capsys.readouterr().err
     assert cli_main(["explore", "--goals", "oracle", "--out", str(tmp_path / "a"), *TOY]) == 2
     assert "pass --encoder" in capsys.readouterr().err
@@ -150,8 +199,24 @@ def test_results_do_not_depend_on_workers(models, tmp_path):
 
 
 def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path):
-    args = ["--goals", "curiosity", "--encoder", str(models / "ours"), "--episodes", "8", "--episode-steps", "3",
-            "--episodes-per-round", "2", "--updates-per-round", "3", "--batch-size", "8", "--no-progress", "--no-dataset"]
+    args = [
+        "--goals",
+        "curiosity",
+        "--encoder",
+        str(models / "ours"),
+        "--episodes",
+        "8",
+        "--episode-steps",
+        "3",
+        "--episodes-per-round",
+        "2",
+        "--updates-per-round",
+        "3",
+        "--batch-size",
+        "8",
+        "--no-progress",
+        "--no-dataset",
+    ]
     assert cli_main(["explore", "--out", str(tmp_path / "whole"), *args]) == 0
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), "OMP_NUM_THREADS": "1"}
     command = [sys.executable, "-m", "affordhub.cli", "explore", "--out", str(tmp_path / "killed"), *args]
@@ -184,17 +249,24 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
 
     adapter = PretrainedPolicy(directory)  # what `affordhub eval` runs: the env's images reach the head
     assert adapter.match.sources == {"observation.image": "pixels", "observation.goal_image": "goal_image"}
-    observation = {"pixels": np.zeros((32, 32, 3), np.uint8), "goal_image": np.full((32, 32, 3), 200, np.uint8),
-                   "agent_pos": np.zeros(4, np.float32)}
+    observation = {
+        "pixels": np.zeros((32, 32, 3), np.uint8),
+        "goal_image": np.full((32, 32, 3), 200, np.uint8),
+        "agent_pos": np.zeros(4, np.float32),
+    }
     assert adapter.act(observation, "push").shape == (4,)
     metadata = json.loads((directory / "training_metadata.json").read_text())
     assert metadata["exploration"]["method"] == "oracle" and metadata["exploration"]["episodes"] == 4
 
     policy_cfg = PreTrainedConfig.from_pretrained(directory)
     policy_cfg.pretrained_path = directory
-    cfg = EvalPipelineConfig(env=AffordhubEnvConfig(task="push", image_size=32),
-                             eval=EvalConfig(n_episodes=1, batch_size=1, use_async_envs=False),
-                             policy=policy_cfg, output_dir=tmp_path / "eval", seed=0)
+    cfg = EvalPipelineConfig(
+        env=AffordhubEnvConfig(task="push", image_size=32),
+        eval=EvalConfig(n_episodes=1, batch_size=1, use_async_envs=False),
+        policy=policy_cfg,
+        output_dir=tmp_path / "eval",
+        seed=0,
+    )
     cfg.policy.device = "cpu"
     eval_main(cfg)
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())

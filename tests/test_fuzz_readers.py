@@ -10,14 +10,26 @@ CASES_PER_READER = 30  # about 20 s on the 2-core development machine; fixed see
 
 
 def test_mutated_samples_are_read_or_skipped_by_name(tmp_path):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR.parent), os.environ.get("PYTHONPATH", "")]),
-           "OMP_NUM_THREADS": "1"}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(TESTS_DIR.parent), os.environ.get("PYTHONPATH", "")]),
+        "OMP_NUM_THREADS": "1",
+    }
     # A subprocess: a crash (SIGSEGV) or the memory cap fails this test instead of the test run; the timeout catches hangs.
-    result = subprocess.run([sys.executable, str(TESTS_DIR / "fuzz_readers.py"), str(tmp_path), "10", str(CASES_PER_READER)],
-                            capture_output=True, text=True, timeout=300, env=env)
+    result = subprocess.run(
+        [sys.executable, str(TESTS_DIR / "fuzz_readers.py"), str(tmp_path), "10", str(CASES_PER_READER)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     lines = result.stdout.splitlines()
-    assert result.returncode == 0, f"the fuzzing process died (return code {result.returncode}) after {lines[-3:]}: {result.stderr[-2000:]}"
+    assert result.returncode == 0, (
+        f"the fuzzing process died (return code {result.returncode}) after {lines[-3:]}: {result.stderr[-2000:]}"
+    )
     assert lines[-1] == "done" and len(lines) == 3 * CASES_PER_READER + 1
     bugs = [line for line in lines if "BUG" in line]
     assert not bugs, "\n".join(bugs)
-    assert sum(": ok" in line for line in lines) > 0 and sum("skip" in line for line in lines) > 0  # both outcomes exercised
+    assert (
+        sum(": ok" in line for line in lines) > 0 and sum("skip" in line for line in lines) > 0
+    )  # both outcomes exercised

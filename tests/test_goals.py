@@ -8,8 +8,17 @@ import torch
 from affordhub.goals import GoalSampler, GoalSamplerError, load_goal_sampler
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
 
 
 def put_in_hf_cache(folder, cache, repo_id):

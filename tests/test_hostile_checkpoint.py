@@ -7,10 +7,10 @@ import shutil
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
+from test_policy_packaging import tiny_policy
 
 from affordhub.policies.affordance import AffordancePolicy
 from affordhub.policies.affordance.modeling_affordance import CheckpointError
-from test_policy_packaging import tiny_policy
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +49,13 @@ def test_out_of_range_or_mistyped_config_values_name_the_config(saved, tmp_path,
 
 def test_config_that_does_not_fit_the_weights_header_allocates_nothing(saved, tmp_path):
     # In range, but about 800 MB of parameters if it were built: the safetensors header says otherwise.
-    folder = with_config(saved, tmp_path / "big", prior_n_embd=4096, prior_n_head=4, prior_ffn_dim=4096, prior_n_layer=2)
+    folder = with_config(
+        saved, tmp_path / "big", prior_n_embd=4096, prior_n_head=4, prior_ffn_dim=4096, prior_n_layer=2
+    )
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    with pytest.raises(CheckpointError, match=r"big/model\.safetensors: tensor prior\.\S+ has shape .* the model expects"):
+    with pytest.raises(
+        CheckpointError, match=r"big/model\.safetensors: tensor prior\.\S+ has shape .* the model expects"
+    ):
         AffordancePolicy.from_pretrained(folder)
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert grown_mb < 200, f"peak memory grew by {grown_mb:.0f} MB before the mismatch was found"
@@ -59,7 +63,9 @@ def test_config_that_does_not_fit_the_weights_header_allocates_nothing(saved, tm
 
 def test_fewer_layers_than_the_weights_is_a_named_mismatch(saved, tmp_path):
     folder = with_config(saved, tmp_path / "layers", prior_n_layer=1)
-    with pytest.raises(CheckpointError, match=r"layers/model\.safetensors: tensors do not match .*unexpected: prior\.blocks\.1"):
+    with pytest.raises(
+        CheckpointError, match=r"layers/model\.safetensors: tensors do not match .*unexpected: prior\.blocks\.1"
+    ):
         AffordancePolicy.from_pretrained(folder)
 
 
@@ -69,16 +75,36 @@ def test_non_finite_weights_are_refused_at_load(saved, tmp_path):
     weights = load_file(saved / "model.safetensors")
     weights["prior.head.weight"] = torch.full_like(weights["prior.head.weight"], float("nan"))
     save_file(weights, folder / "model.safetensors")
-    with pytest.raises(CheckpointError, match=r"nan/model\.safetensors: tensor prior\.head\.weight has NaN or infinite values"):
+    with pytest.raises(
+        CheckpointError, match=r"nan/model\.safetensors: tensor prior\.head\.weight has NaN or infinite values"
+    ):
         AffordancePolicy.from_pretrained(folder)
 
 
 def test_eval_refuses_a_policy_whose_action_head_was_never_trained(saved, tmp_path, capsys):
     from affordhub.cli import main
 
-    code = main(["eval", "--policy", str(saved), "--tasks", "push", "--episodes", "1", "--no-progress", "--out", str(tmp_path / "eval")])
+    code = main(
+        [
+            "eval",
+            "--policy",
+            str(saved),
+            "--tasks",
+            "push",
+            "--episodes",
+            "1",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "eval"),
+        ]
+    )
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "action head was never trained (stage 'prior')" in err and str(saved) in err
+    assert (
+        code == 2
+        and err.count("\n") == 1
+        and "action head was never trained (stage 'prior')" in err
+        and str(saved) in err
+    )
     assert not (tmp_path / "eval" / "eval_info.json").exists()
 
 

@@ -43,12 +43,18 @@ def one_line_error(capsys) -> str:
         (["convert", "berkeley", "{val}", "{out}", *CONVERT, "--val-inverted"], "source_options"),
     ],
 )
-def test_resume_into_a_finished_out_with_other_source_or_options_is_refused(finished_out, val_root, tmp_path, capsys, argv, changed):
-    costar = make_costar_sample(tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=2)
+def test_resume_into_a_finished_out_with_other_source_or_options_is_refused(
+    finished_out, val_root, tmp_path, capsys, argv, changed
+):
+    costar = make_costar_sample(
+        tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=2
+    )
     before = snapshot(finished_out)
     argv = [a.format(costar=costar, out=finished_out, val=val_root) for a in argv]
     assert main([*argv, "--resume"]) == 2
-    assert f"cannot resume: the finished conversion in {finished_out} used different {changed}" in one_line_error(capsys)
+    assert f"cannot resume: the finished conversion in {finished_out} used different {changed}" in one_line_error(
+        capsys
+    )
     assert snapshot(finished_out) == before
 
 
@@ -72,8 +78,11 @@ def unwritable_folder(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("case", ["file", "under_file", "unwritable"])
 def test_out_that_cannot_be_a_folder_is_a_one_line_error(val_root, tmp_path, capsys, case):
     (tmp_path / "a_file").write_text("mine")
-    out = {"file": tmp_path / "a_file", "under_file": tmp_path / "a_file" / "out",
-           "unwritable": unwritable_folder(tmp_path) / "affordhub_out"}[case]
+    out = {
+        "file": tmp_path / "a_file",
+        "under_file": tmp_path / "a_file" / "out",
+        "unwritable": unwritable_folder(tmp_path) / "affordhub_out",
+    }[case]
     assert main(["convert", "berkeley", str(val_root), str(out), *CONVERT]) == 2
     assert str(out) in one_line_error(capsys)
     assert (tmp_path / "a_file").read_text() == "mine" and not out.is_dir()
@@ -87,7 +96,23 @@ def test_merge_into_a_file_is_a_one_line_error(finished_out, tmp_path, capsys):
 
 def test_eval_out_a_file_is_a_one_line_error(tmp_path, capsys):
     (tmp_path / "a_file").write_text("mine")
-    assert main(["eval", "--policy", "random", "--tasks", "push", "--episodes", "1", "--no-progress", "--out", str(tmp_path / "a_file")]) == 2
+    assert (
+        main(
+            [
+                "eval",
+                "--policy",
+                "random",
+                "--tasks",
+                "push",
+                "--episodes",
+                "1",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "a_file"),
+            ]
+        )
+        == 2
+    )
     assert "a_file is a file, not a folder" in one_line_error(capsys)
     assert (tmp_path / "a_file").read_text() == "mine"
 

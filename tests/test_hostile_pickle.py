@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from dataset_builders.safe_pickle import UnsafePickleError, load_npy_restricted
-from dataset_builders.samples import make_berkeley_sample
 from hostile_inputs import forged_pointer_pickle, hostile_pickles, write_object_npy
+
+from dataset_builders.safe_pickle import load_npy_restricted
+from dataset_builders.samples import make_berkeley_sample
 
 TESTS_DIR = Path(__file__).parent
 REPO = TESTS_DIR.parent
@@ -20,9 +20,14 @@ REPO = TESTS_DIR.parent
 
 def run_python(code: str, timeout: int = 240, **kwargs) -> subprocess.CompletedProcess:
     """Run Python in a fresh process: a crash (SIGSEGV) shows up as a return code instead of killing pytest."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]),
-           "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]),
+        "OMP_NUM_THREADS": "1",
+    }
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, **kwargs
+    )
 
 
 def test_forged_object_pointer_is_refused_in_a_process_that_survives(tmp_path):
@@ -56,11 +61,25 @@ def test_plain_data_checks_refuse_each_hostile_pickle(tmp_path):
 @pytest.mark.parametrize("protocol", [2, 3, 4, 5])
 def test_plain_data_of_every_protocol_still_loads(tmp_path, protocol):
     record = {
-        "floats": np.arange(6.0).reshape(2, 3), "fortran": np.asfortranarray(np.arange(6).reshape(2, 3)),
-        "big_endian": np.arange(3, dtype=">i4"), "image": np.full((4, 5, 3), 7, np.uint8), "empty": np.zeros(0, np.float32),
-        "strings": np.array(["ab", "c"]), "bytes_array": np.array([b"xy"]), "scalar": np.float32(2.5), "flag": np.bool_(True),
-        "nested": np.array([np.arange(2), "x"], dtype=object), "text": "x", "raw": b"y", "no_bytes": b"", "set": {1, 2},
-        "frozen": frozenset([3]), "complex": 1 + 2j, "bytearray": bytearray(b"zz"), "none": None, "list": [1, 2.0, [3]],
+        "floats": np.arange(6.0).reshape(2, 3),
+        "fortran": np.asfortranarray(np.arange(6).reshape(2, 3)),
+        "big_endian": np.arange(3, dtype=">i4"),
+        "image": np.full((4, 5, 3), 7, np.uint8),
+        "empty": np.zeros(0, np.float32),
+        "strings": np.array(["ab", "c"]),
+        "bytes_array": np.array([b"xy"]),
+        "scalar": np.float32(2.5),
+        "flag": np.bool_(True),
+        "nested": np.array([np.arange(2), "x"], dtype=object),
+        "text": "x",
+        "raw": b"y",
+        "no_bytes": b"",
+        "set": {1, 2},
+        "frozen": frozenset([3]),
+        "complex": 1 + 2j,
+        "bytearray": bytearray(b"zz"),
+        "none": None,
+        "list": [1, 2.0, [3]],
     }
     array = np.empty(1, dtype=object)
     array[0] = record
@@ -82,7 +101,19 @@ def test_convert_skips_the_forged_file_and_converts_the_rest(tmp_path, workers):
     src = make_berkeley_sample(tmp_path / "src", variant="small", num_files=2, num_steps=3)
     write_object_npy(src / "forged.npy", forged_pointer_pickle())
     out = tmp_path / "out"
-    argv = ["convert", "berkeley", str(src), str(out), "--size", "32", "--image-format", "png", "--no-progress", "--workers", str(workers)]
+    argv = [
+        "convert",
+        "berkeley",
+        str(src),
+        str(out),
+        "--size",
+        "32",
+        "--image-format",
+        "png",
+        "--no-progress",
+        "--workers",
+        str(workers),
+    ]
     result = run_python(f"import sys\nfrom affordhub.cli import main\nsys.exit(main({argv!r}))")
     assert result.returncode == 0, f"return code {result.returncode}: {result.stderr[-2000:]}"
     report = json.loads((out / "meta" / "conversion_report.json").read_text())

@@ -6,10 +6,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from hostile_inputs import jpeg_declaring_size
 
 from affordhub.cli import main
 from dataset_builders.samples import draw_scene, make_costar_sample, make_ssv2_sample, write_vp9_webm
-from hostile_inputs import jpeg_declaring_size
 
 ANNOTATIONS = "annotations/something-something-v2-{}.json"
 PUSH = "Pushing [something] from left to right"
@@ -29,7 +29,13 @@ def add_train_entries(root: Path, entries: list) -> None:
 
 
 def entry(video_id, **fields):
-    return {"id": video_id, "label": "pushing a red block from left to right", "template": PUSH, "placeholders": ["a red block"], **fields}
+    return {
+        "id": video_id,
+        "label": "pushing a red block from left to right",
+        "template": PUSH,
+        "placeholders": ["a red block"],
+        **fields,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -50,24 +56,40 @@ def hostile_ssv2(tmp_path_factory):
     labels_path = root / ANNOTATIONS.format("labels")
     labels = json.loads(labels_path.read_text())
     labels_path.write_text(json.dumps({**labels, "Dropping something": {"index": 3}}))
-    add_train_entries(root, [
-        entry("../../elsewhere/7"),
-        entry("9200"),
-        entry("9201"),
-        entry("9202", template=["Pushing [something]"]),
-        entry("9203", placeholders="a red block"),
-        entry("9204", label={"text": "pushing"}),
-        entry("9205", template="Dropping [something]"),
-        ["not", "an", "entry"],
-    ])
+    add_train_entries(
+        root,
+        [
+            entry("../../elsewhere/7"),
+            entry("9200"),
+            entry("9201"),
+            entry("9202", template=["Pushing [something]"]),
+            entry("9203", placeholders="a red block"),
+            entry("9204", label={"text": "pushing"}),
+            entry("9205", template="Dropping [something]"),
+            ["not", "an", "entry"],
+        ],
+    )
     return root
 
 
 @pytest.fixture(scope="module")
 def converted_hostile_ssv2(hostile_ssv2, tmp_path_factory):
     out = tmp_path_factory.mktemp("out") / "ssv2"
-    code = main(["convert", "ssv2", str(hostile_ssv2), str(out), "--image-format", "png", "--no-progress",
-                 "--max-frame-pixels", "110000", "--workers", "2"])
+    code = main(
+        [
+            "convert",
+            "ssv2",
+            str(hostile_ssv2),
+            str(out),
+            "--image-format",
+            "png",
+            "--no-progress",
+            "--max-frame-pixels",
+            "110000",
+            "--workers",
+            "2",
+        ]
+    )
     return code, out, read_report(out)
 
 
@@ -82,7 +104,10 @@ def test_ssv2_ids_must_be_plain_names(converted_hostile_ssv2):
 
 def test_ssv2_declared_frame_size_is_checked_against_the_option(converted_hostile_ssv2):
     _, _, report = converted_hostile_ssv2
-    assert "declared frame size 640x480 is above the limit of 110000 pixels (--max-frame-pixels)" in skip_reasons(report)["9201"]
+    assert (
+        "declared frame size 640x480 is above the limit of 110000 pixels (--max-frame-pixels)"
+        in skip_reasons(report)["9201"]
+    )
     assert report["options"]["max_frame_pixels"] == 110000
 
 
@@ -102,7 +127,11 @@ def test_one_malformed_ssv2_entry_skips_only_its_video(converted_hostile_ssv2):
     assert "labels maps 'Dropping something' to {'index': 3}, not a class index" in reasons["9205"]
     bad_entry = [item for item in reasons if item.startswith("something-something-v2-train.json#")]
     assert len(bad_entry) == 1 and "no string or integer 'id'" in reasons[bad_entry[0]]
-    assert all(entry["path"].endswith("something-something-v2-train.json") for entry in report["skipped"] if entry["item"] in ("9202", "9205"))
+    assert all(
+        entry["path"].endswith("something-something-v2-train.json")
+        for entry in report["skipped"]
+        if entry["item"] in ("9202", "9205")
+    )
     assert not list(out.rglob("*.tmp"))
 
 
@@ -141,7 +170,9 @@ def costar_frame_file(path: Path, jpegs: list[bytes]) -> None:
 
 
 def test_costar_jpeg_declaring_a_huge_size_is_skipped_before_decoding(tmp_path, capsys):
-    root = make_costar_sample(tmp_path / "costar", num_success=2, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(120, 160))
+    root = make_costar_sample(
+        tmp_path / "costar", num_success=2, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(120, 160)
+    )
     first, second = sorted((root / "blocks_only").glob("*.success.h5f"))
     with h5py.File(first, "r") as data:
         jpegs = [bytes(raw) for raw in data["image"][()]]
@@ -151,18 +182,28 @@ def test_costar_jpeg_declaring_a_huge_size_is_skipped_before_decoding(tmp_path, 
     assert code == 0 and report["episodes_written"] == 1
     (skipped,) = report["skipped"]
     assert skipped["path"].endswith(first.name)
-    assert f"frame 0 cannot be decoded: declared frame size is above the limit of {4096 * 4096} pixels" in skipped["reason"]
+    assert (
+        f"frame 0 cannot be decoded: declared frame size is above the limit of {4096 * 4096} pixels"
+        in skipped["reason"]
+    )
 
 
 def test_costar_jpeg_size_limit_is_an_option(tmp_path):
-    root = make_costar_sample(tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=2, image_size=(120, 160))
-    assert main(["convert", "costar", str(root), str(tmp_path / "out"), "--max-frame-pixels", "10000", "--no-progress"]) == 1
+    root = make_costar_sample(
+        tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=2, image_size=(120, 160)
+    )
+    assert (
+        main(["convert", "costar", str(root), str(tmp_path / "out"), "--max-frame-pixels", "10000", "--no-progress"])
+        == 1
+    )
     (skipped,) = read_report(tmp_path / "out")["skipped"]
     assert "declared frame size 160x120 is above the limit of 10000 pixels (--max-frame-pixels)" in skipped["reason"]
 
 
 def test_costar_truncated_jpeg_is_skipped_not_a_grey_frame(tmp_path):
-    root = make_costar_sample(tmp_path / "costar", num_success=2, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(120, 160))
+    root = make_costar_sample(
+        tmp_path / "costar", num_success=2, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(120, 160)
+    )
     first = sorted((root / "blocks_only").glob("*.success.h5f"))[0]
     with h5py.File(first, "r") as data:
         jpegs = [bytes(raw) for raw in data["image"][()]]
@@ -173,7 +214,9 @@ def test_costar_truncated_jpeg_is_skipped_not_a_grey_frame(tmp_path):
 
 
 def test_costar_episode_memory_limit_is_an_option(tmp_path):
-    root = make_costar_sample(tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(480, 640))
+    root = make_costar_sample(
+        tmp_path / "costar", num_success=1, num_task_failure=0, num_error_failure=0, num_frames=3, image_size=(480, 640)
+    )
     assert main(["convert", "costar", str(root), str(tmp_path / "out"), "--max-episode-mb", "1", "--no-progress"]) == 1
     (skipped,) = read_report(tmp_path / "out")["skipped"]
     assert "3 frames of 640x480 need 3 MiB decoded, above the limit of 1 MiB (--max-episode-mb)" in skipped["reason"]
@@ -193,6 +236,8 @@ def test_berkeley_episode_memory_limit_is_an_option(tmp_path):
     from dataset_builders.samples import make_berkeley_sample
 
     root = make_berkeley_sample(tmp_path / "val", variant="raw", num_files=1, num_steps=4)
-    assert main(["convert", "berkeley", str(root), str(tmp_path / "out"), "--max-episode-mb", "1", "--no-progress"]) == 1
+    assert (
+        main(["convert", "berkeley", str(root), str(tmp_path / "out"), "--max-episode-mb", "1", "--no-progress"]) == 1
+    )
     (skipped,) = read_report(tmp_path / "out")["skipped"]
     assert "(trajectory 0)" in skipped["path"] and "3 frames of 640x480 need 3 MiB decoded" in skipped["reason"]

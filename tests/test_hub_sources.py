@@ -34,8 +34,13 @@ def lerobot_home(tmp_path_factory):
     home = tmp_path_factory.mktemp("lerobot_home")
     repo = home / "hub" / "datasets--someone--wide_table"
     image = {"dtype": "image", "shape": (48, 80, 3), "names": ["height", "width", "channels"]}
-    dataset = LeRobotDataset.create(repo_id="someone/wide_table", fps=10, root=repo / "snapshots" / SNAPSHOT,
-                                    features={CAMERA: image}, use_videos=False)
+    dataset = LeRobotDataset.create(
+        repo_id="someone/wide_table",
+        fps=10,
+        root=repo / "snapshots" / SNAPSHOT,
+        features={CAMERA: image},
+        use_videos=False,
+    )
     for _ in range(3):
         for t in range(12):
             dataset.add_frame({CAMERA: wide_frame(t), "task": "push the square"})
@@ -81,11 +86,33 @@ def test_affordhub_train_takes_a_hub_repo_id(offline_cache, tmp_path):
     from affordhub.policies.affordance import AffordancePolicy
 
     torch.set_num_threads(1)
-    code = cli_main(["train", "vqvae", "--dataset", "someone/wide_table", "--camera-key", CAMERA, "--steps", "2",
-                     "--batch-size", "2", "--min-gap", "0.3", "--image-size", "32", "--out", str(tmp_path / "vq"),
-                     "--no-progress"])
+    code = cli_main(
+        [
+            "train",
+            "vqvae",
+            "--dataset",
+            "someone/wide_table",
+            "--camera-key",
+            CAMERA,
+            "--steps",
+            "2",
+            "--batch-size",
+            "2",
+            "--min-gap",
+            "0.3",
+            "--image-size",
+            "32",
+            "--out",
+            str(tmp_path / "vq"),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     policy = AffordancePolicy.from_pretrained(tmp_path / "vq" / "policy")
-    assert policy.config.image_key == CAMERA and policy.config.pair_min_gap_s == 0.3  # the config says how pairs were cut
-    assert json.loads((tmp_path / "vq" / "policy" / "training_metadata.json").read_text())["datasets"] == ["someone/wide_table"]
+    assert (
+        policy.config.image_key == CAMERA and policy.config.pair_min_gap_s == 0.3
+    )  # the config says how pairs were cut
+    assert json.loads((tmp_path / "vq" / "policy" / "training_metadata.json").read_text())["datasets"] == [
+        "someone/wide_table"
+    ]
     assert "someone/wide_table" in (tmp_path / "vq" / "policy" / "README.md").read_text().split("---")[1]

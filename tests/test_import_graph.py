@@ -18,7 +18,8 @@ def _module_name(path: Path) -> str:
 def _is_type_checking(node: ast.If) -> bool:
     test = node.test
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _imported_names(tree: ast.Module, module: str, is_package: bool) -> set[str]:
@@ -67,7 +68,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         path.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                return [*path[path.index(nxt):], nxt]
+                return [*path[path.index(nxt) :], nxt]
             if nxt not in state and (cycle := visit(nxt)):
                 return cycle
         path.pop()
@@ -103,8 +104,17 @@ def test_relative_and_function_level_imports_are_seen():
 LAYERS = [
     ("shared", ["affordhub.errors", "affordhub.keys", "affordhub.utils", "model_cards"]),
     ("core", ["affordhub.sim", "affordhub.policies", "affordhub.data"]),
-    ("pipelines", ["affordhub.training", "affordhub.evaluation", "affordhub.goals", "affordhub.metrics",
-                   "affordhub.baselines", "dataset_builders"]),
+    (
+        "pipelines",
+        [
+            "affordhub.training",
+            "affordhub.evaluation",
+            "affordhub.goals",
+            "affordhub.metrics",
+            "affordhub.baselines",
+            "dataset_builders",
+        ],
+    ),
     ("applications", ["affordhub.demo", "affordhub.exploration", "affordhub.study", "affordhub.experiments"]),
     ("commands", ["affordhub.cli", "affordhub.commands"]),
 ]

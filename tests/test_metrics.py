@@ -13,8 +13,17 @@ from affordhub.metrics.goal_quality import MOVED_METRES, score_scene
 from affordhub.metrics.segmentation import find_objects, metres_per_pixel, rendered_palette, segment
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +147,9 @@ def model_dir(tmp_path_factory):
 def test_seeded_sampling_is_reproducible(scenes, model_dir):
     model = AffordancePolicy.from_pretrained(model_dir)
     first = sample_scene_goals(model, scenes[:2], SamplingOptions(num_samples=3, seed=5))
-    again = sample_scene_goals(AffordancePolicy.from_pretrained(model_dir), scenes[:2], SamplingOptions(num_samples=3, seed=5))
+    again = sample_scene_goals(
+        AffordancePolicy.from_pretrained(model_dir), scenes[:2], SamplingOptions(num_samples=3, seed=5)
+    )
     other = sample_scene_goals(model, scenes[:2], SamplingOptions(num_samples=3, seed=6))
     assert first.shape == (2, 3, 64, 64, 3) and first.dtype == np.uint8
     assert np.array_equal(first, again) and not np.array_equal(first, other)

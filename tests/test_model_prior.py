@@ -76,13 +76,13 @@ def test_copy_path_keeps_the_cache_exact_and_returns_log_probabilities():
     prior = AffordancePrior(COPY).eval()
     tokens = torch.randint(0, COPY.vocab_size, (3, 2 * COPY.num_codes - 1))
     full = prior(tokens)
-    goal_part = full[:, COPY.num_codes - 1:]
+    goal_part = full[:, COPY.num_codes - 1 :]
     torch.testing.assert_close(goal_part.exp().sum(-1), torch.ones(goal_part.shape[:2]))
     for chunks in ([COPY.num_codes, *[1] * (COPY.num_codes - 1)], [5, 15, 11]):
         cache = KVCache(COPY, 3, tokens.shape[1], "cpu", torch.float32)
         pieces, start = [], 0
         for size in chunks:
-            pieces.append(prior(tokens[:, start:start + size], cache))
+            pieces.append(prior(tokens[:, start : start + size], cache))
             start += size
         torch.testing.assert_close(torch.cat(pieces, 1), full, atol=1e-5, rtol=1e-5)
 
@@ -100,10 +100,16 @@ def test_an_open_copy_gate_reproduces_the_current_codes_and_a_closed_one_ignores
         prior.copy_gate.bias.fill_(-30.0)  # gate ~ 0: the Transformer's own distribution
         prior.aligned_embedding.weight.zero_()
         plain = AffordancePrior(TINY).eval()
-        plain.load_state_dict({k: v for k, v in prior.state_dict().items() if not k.startswith(("copy_gate", "aligned"))})
+        plain.load_state_dict(
+            {k: v for k, v in prior.state_dict().items() if not k.startswith(("copy_gate", "aligned"))}
+        )
     sequence = torch.cat([current, torch.randint(0, COPY.vocab_size, (2, COPY.num_codes - 1))], 1)
-    torch.testing.assert_close(prior(sequence)[:, COPY.num_codes - 1:],
-                               plain(sequence)[:, COPY.num_codes - 1:].log_softmax(-1), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(
+        prior(sequence)[:, COPY.num_codes - 1 :],
+        plain(sequence)[:, COPY.num_codes - 1 :].log_softmax(-1),
+        atol=1e-5,
+        rtol=1e-5,
+    )
 
 
 def test_copy_bias_opens_and_closes_the_gate_at_sampling():
@@ -116,9 +122,9 @@ def test_copy_bias_opens_and_closes_the_gate_at_sampling():
     copied = prior.sample(current, num_samples=4, generator=torch.Generator().manual_seed(0), copy_bias=30.0)
     assert torch.equal(copied, current[:, None].expand_as(copied))
     sequence = torch.cat([current, torch.randint(0, COPY.vocab_size, (2, COPY.num_codes - 1))], 1)
-    closed = prior(sequence, copy_bias=-30.0)[:, COPY.num_codes - 1:]
+    closed = prior(sequence, copy_bias=-30.0)[:, COPY.num_codes - 1 :]
     with torch.no_grad():
         prior.copy_gate.bias.fill_(-30.0)
-    torch.testing.assert_close(closed, prior(sequence)[:, COPY.num_codes - 1:])
+    torch.testing.assert_close(closed, prior(sequence)[:, COPY.num_codes - 1 :])
     with pytest.raises(ValueError, match="copy path"):
         AffordancePrior(TINY).sample(current, copy_bias=-1.0)

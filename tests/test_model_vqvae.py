@@ -7,14 +7,24 @@ from affordhub.policies.affordance.vqvae import VQVAE, EMAQuantizer, codebook_st
 
 
 def tiny_config(**kw):
-    return AffordanceConfig(device="cpu", image_size=16, vq_num_downsamples=2, vq_hidden_channels=16,
-                            vq_res_channels=8, codebook_size=32, codebook_dim=8, **kw)
+    return AffordanceConfig(
+        device="cpu",
+        image_size=16,
+        vq_num_downsamples=2,
+        vq_hidden_channels=16,
+        vq_res_channels=8,
+        codebook_size=32,
+        codebook_dim=8,
+        **kw,
+    )
 
 
 def test_shapes_for_presets_and_128px():
-    for config, latent in [(AffordanceConfig.from_preset("small", device="cpu"), 8),
-                           (AffordanceConfig.from_preset("paper", device="cpu"), 32),
-                           (AffordanceConfig.from_preset("small", device="cpu", image_size=128, vq_num_downsamples=3), 16)]:
+    for config, latent in [
+        (AffordanceConfig.from_preset("small", device="cpu"), 8),
+        (AffordanceConfig.from_preset("paper", device="cpu"), 32),
+        (AffordanceConfig.from_preset("small", device="cpu", image_size=128, vq_num_downsamples=3), 16),
+    ]:
         model = VQVAE(config).eval()
         images = torch.rand(2, 3, config.image_size, config.image_size)
         codes = model.encode(images)

@@ -41,8 +41,14 @@ class ClipSource(Source):
 def clips(tmp_path_factory):
     """Two lossless datasets (different lengths, sizes 32 and 16) and one video dataset of sample scenes."""
     root = tmp_path_factory.mktemp("pairs")
-    convert(ClipSource("x", ClipOptions((12, 25, 8, 30, 15, 20, 4))), root / "a", ConvertOptions(progress=False, size=32, image_format="png"))
-    convert(ClipSource("x", ClipOptions((9, 40))), root / "b", ConvertOptions(progress=False, size=16, image_format="png"))
+    convert(
+        ClipSource("x", ClipOptions((12, 25, 8, 30, 15, 20, 4))),
+        root / "a",
+        ConvertOptions(progress=False, size=32, image_format="png"),
+    )
+    convert(
+        ClipSource("x", ClipOptions((9, 40))), root / "b", ConvertOptions(progress=False, size=16, image_format="png")
+    )
 
     class SceneSource(ClipSource):
         def read_item(self, item):
@@ -101,7 +107,10 @@ def test_split_is_by_episode_and_deterministic(clips):
     assert train_episodes | holdout_episodes == set(range(7)) and len(train) + len(holdout) == len(everything)
     again = FramePairDataset([clips / "a"], gap=gap, split="holdout", holdout_fraction=0.3, seed=1)
     assert {again[i]["episode_index"] for i in range(len(again))} == holdout_episodes
-    other = [FramePairDataset([clips / "a"], gap=gap, split="holdout", holdout_fraction=0.3, seed=s).holdout_episodes(0, 0.3) for s in range(2, 8)]
+    other = [
+        FramePairDataset([clips / "a"], gap=gap, split="holdout", holdout_fraction=0.3, seed=s).holdout_episodes(0, 0.3)
+        for s in range(2, 8)
+    ]
     assert any(episodes != holdout_episodes for episodes in other)
 
 
@@ -115,7 +124,9 @@ def test_mixing_weights_and_image_size(clips):
     drawn = np.array([int(dataset._item_dataset[i]) for i in sampler])
     assert len(drawn) == 4000 and abs((drawn == 1).mean() - 0.75) < 0.04  # b has far fewer pairs but weight 3
     uniform = FramePairDataset([clips / "a", clips / "b"], gap=PairGap.last(), image_size=24)
-    drawn = np.array([int(uniform._item_dataset[i]) for i in uniform.make_sampler(4000, generator=torch.Generator().manual_seed(0))])
+    drawn = np.array(
+        [int(uniform._item_dataset[i]) for i in uniform.make_sampler(4000, generator=torch.Generator().manual_seed(0))]
+    )
     assert abs((drawn == 1).mean() - 47 / (47 + 113)) < 0.04  # without weights: uniform over pairs
     with pytest.raises(ValueError, match="weights"):
         FramePairDataset([clips / "a"], weights=[1.0, 2.0])
@@ -123,13 +134,17 @@ def test_mixing_weights_and_image_size(clips):
 
 def test_video_dataset_through_a_dataloader(clips):
     dataset = FramePairDataset([clips / "video"], gap=PairGap.first_last())
-    loader = torch.utils.data.DataLoader(dataset, batch_size=2, sampler=dataset.make_sampler(4, torch.Generator().manual_seed(0)))
+    loader = torch.utils.data.DataLoader(
+        dataset, batch_size=2, sampler=dataset.make_sampler(4, torch.Generator().manual_seed(0))
+    )
     batch = next(iter(loader))
     assert batch["observation.image"].shape == (2, 3, 32, 32) and batch["task"] == ["push the red block"] * 2
     current = (batch["observation.image"][0].permute(1, 2, 0).numpy() * 255).round()
     goal = (batch["observation.goal_image"][0].permute(1, 2, 0).numpy() * 255).round()
     middle = slice(14, 18)
-    assert current[middle, 4:8].mean(axis=(0, 1))[0] > 150 and goal[middle, 24:28].mean(axis=(0, 1))[0] > 150  # red moved left -> right
+    assert (
+        current[middle, 4:8].mean(axis=(0, 1))[0] > 150 and goal[middle, 24:28].mean(axis=(0, 1))[0] > 150
+    )  # red moved left -> right
     assert current[middle, 24:28].mean(axis=(0, 1))[0] < 120
 
 

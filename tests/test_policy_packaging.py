@@ -16,8 +16,17 @@ import affordhub.policies.affordance  # noqa: F401  (registers the policy type)
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 from affordhub.policies.affordance.modeling_affordance import CheckpointError
 
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
 
 
 def tiny_policy(seed=0, **overrides):
@@ -30,8 +39,11 @@ def tiny_policy(seed=0, **overrides):
 def saved(tmp_path_factory):
     folder = tmp_path_factory.mktemp("policy") / "tiny"
     policy = tiny_policy()
-    policy.training_metadata = {"datasets": ["lerobot/sim_blocks", "/data/local"], "metrics": {"psnr": 27.5},
-                                "training": [{"stage": "vqvae", "steps": 10, "batch_size": 4, "lr": 1e-3, "seed": 0}]}
+    policy.training_metadata = {
+        "datasets": ["lerobot/sim_blocks", "/data/local"],
+        "metrics": {"psnr": 27.5},
+        "training": [{"stage": "vqvae", "steps": 10, "batch_size": 4, "lr": 1e-3, "seed": 0}],
+    }
     policy.save_pretrained(folder)
     return folder
 
@@ -43,8 +55,13 @@ def seeded_goals(policy, seed=0):
 
 def test_save_pretrained_writes_the_hub_folder(saved):
     names = {p.name for p in saved.iterdir()}
-    assert {"config.json", "model.safetensors", "README.md", "policy_preprocessor.json",
-            "policy_postprocessor.json"} <= names
+    assert {
+        "config.json",
+        "model.safetensors",
+        "README.md",
+        "policy_preprocessor.json",
+        "policy_postprocessor.json",
+    } <= names
     assert json.loads((saved / "config.json").read_text())["type"] == "affordance"
     card = (saved / "README.md").read_text()
     header = card.split("---")[1]
@@ -78,7 +95,11 @@ def test_select_action_uses_given_goal_or_keeps_one_sampled_goal_per_episode(sav
     assert torch.equal(policy.episode_goal_images, goals)
     policy.reset()
     assert policy.episode_goal_images is None
-    assert policy.predict_action_chunk({"observation.image": observation, "observation.goal_image": goal}).shape == (2, 1, 4)
+    assert policy.predict_action_chunk({"observation.image": observation, "observation.goal_image": goal}).shape == (
+        2,
+        1,
+        4,
+    )
 
 
 def test_fresh_process_from_folder_and_offline_hf_cache_gives_identical_samples(saved, tmp_path):
@@ -110,7 +131,6 @@ def test_fresh_process_from_folder_and_offline_hf_cache_gives_identical_samples(
 def test_lerobot_factory_resolves_the_type(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.policies.factory import get_policy_class, make_policy, make_pre_post_processors
-
     from test_train_loop import make_squares_dataset
 
     assert get_policy_class("affordance") is AffordancePolicy
@@ -120,7 +140,9 @@ def test_lerobot_factory_resolves_the_type(tmp_path):
     policy = make_policy(config, ds_meta=meta)
     assert isinstance(policy, AffordancePolicy) and set(config.output_features) == {"action"}
     preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=meta.stats)
-    batch = preprocessor({"observation.image": torch.rand(1, 3, 32, 32), "observation.goal_image": torch.rand(1, 3, 32, 32)})
+    batch = preprocessor(
+        {"observation.image": torch.rand(1, 3, 32, 32), "observation.goal_image": torch.rand(1, 3, 32, 32)}
+    )
     action = postprocessor(policy.select_action(batch))
     assert action.shape == (1, 4)
     policy.save_pretrained(tmp_path / "saved")

@@ -8,8 +8,17 @@ from PIL import Image
 from affordhub.cli import main as cli_main
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
-TINY = dict(image_size=32, vq_hidden_channels=16, vq_res_channels=8, codebook_size=32, codebook_dim=8,
-            prior_n_layer=2, prior_n_embd=32, prior_n_head=2, prior_ffn_dim=64)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=16,
+    vq_res_channels=8,
+    codebook_size=32,
+    codebook_dim=8,
+    prior_n_layer=2,
+    prior_n_embd=32,
+    prior_n_head=2,
+    prior_ffn_dim=64,
+)
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +40,21 @@ def scene(tmp_path):
 
 def test_sample_writes_grid_and_individual_goals(model_dir, scene, tmp_path, capsys):
     out = tmp_path / "goals.png"
-    args = ["sample", "--model", str(model_dir), "--image", str(scene), "--num", "3", "--seed", "1",
-            "--out", str(out), "--individual", str(tmp_path / "each")]
+    args = [
+        "sample",
+        "--model",
+        str(model_dir),
+        "--image",
+        str(scene),
+        "--num",
+        "3",
+        "--seed",
+        "1",
+        "--out",
+        str(out),
+        "--individual",
+        str(tmp_path / "each"),
+    ]
     assert cli_main(args) == 0
     grid = np.asarray(Image.open(out))
     assert grid.shape == (32 + 4, 4 * (32 + 2) + 2, 3)  # one row: input + 3 goals, 2 px padding
@@ -48,10 +70,18 @@ def test_sample_writes_grid_and_individual_goals(model_dir, scene, tmp_path, cap
 def test_sample_errors_are_one_line(model_dir, scene, tmp_path, capsys):
     bad_image = tmp_path / "not_an_image.png"
     bad_image.write_text("hello")
-    assert cli_main(["sample", "--model", str(model_dir), "--image", str(bad_image), "--out", str(tmp_path / "o.png")]) == 2
+    assert (
+        cli_main(["sample", "--model", str(model_dir), "--image", str(bad_image), "--out", str(tmp_path / "o.png")])
+        == 2
+    )
     err = capsys.readouterr().err
     assert "not_an_image.png: cannot read the image" in err and "Traceback" not in err
-    assert cli_main(["sample", "--model", str(tmp_path / "nothing"), "--image", str(scene), "--out", str(tmp_path / "o.png")]) == 2
+    assert (
+        cli_main(
+            ["sample", "--model", str(tmp_path / "nothing"), "--image", str(scene), "--out", str(tmp_path / "o.png")]
+        )
+        == 2
+    )
     assert "nothing: no such goal model folder" in capsys.readouterr().err
     assert not (tmp_path / "o.png").exists()
 
@@ -63,6 +93,20 @@ def test_sample_centre_crops_a_wide_image_like_the_builders(model_dir, tmp_path)
     wide[:, :16], wide[:, -16:] = (230, 30, 30), (30, 30, 230)  # side bands the centre crop removes
     Image.fromarray(wide).save(tmp_path / "wide.png")
     out = tmp_path / "goals.png"
-    assert cli_main(["sample", "--model", str(model_dir), "--image", str(tmp_path / "wide.png"), "--num", "1",
-                     "--out", str(out)]) == 0
+    assert (
+        cli_main(
+            [
+                "sample",
+                "--model",
+                str(model_dir),
+                "--image",
+                str(tmp_path / "wide.png"),
+                "--num",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert np.array_equal(np.asarray(Image.open(out))[2:34, 2:34], center_crop_resize(wide, 32))

@@ -136,8 +136,9 @@ def test_retreat_option_makes_the_final_observation_the_retreated_frame():
         unwrapped = env.unwrapped
         assert info["is_success"] and info["retreat_steps"] >= 3
         assert info["elapsed_steps"] < unwrapped.max_episode_steps  # retreat steps are not policy steps
-        np.testing.assert_allclose(unwrapped.sim.data.qpos[unwrapped.sim.arm_qpos_addresses],
-                                   unwrapped.sim.start_arm_qpos, atol=2e-3)
+        np.testing.assert_allclose(
+            unwrapped.sim.data.qpos[unwrapped.sim.arm_qpos_addresses], unwrapped.sim.start_arm_qpos, atol=2e-3
+        )
         # The final frame looks like the goal image: same arm pose, the objects where the goal shows them.
         difference = np.abs(obs["pixels"].astype(int) - obs["goal_image"].astype(int)).max(axis=-1)
         assert (difference > 60).sum() < 40

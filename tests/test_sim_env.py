@@ -41,8 +41,8 @@ def test_scene_renders_objects_at_64px():
         assert 15 <= _color_pixels(image, "red") <= 80
         assert 15 <= _color_pixels(image, "blue") <= 80
         # Image up is +x, image left is +y: the red cube (y = +0.08) is left of the blue one.
-        red_cols = np.nonzero((np.abs(image.astype(float) - np.array(COLORS["red"][:3]) * 255).max(-1) < 60))[1]
-        blue_cols = np.nonzero((np.abs(image.astype(float) - np.array(COLORS["blue"][:3]) * 255).max(-1) < 60))[1]
+        red_cols = np.nonzero(np.abs(image.astype(float) - np.array(COLORS["red"][:3]) * 255).max(-1) < 60)[1]
+        blue_cols = np.nonzero(np.abs(image.astype(float) - np.array(COLORS["blue"][:3]) * 255).max(-1) < 60)[1]
         assert red_cols.mean() < blue_cols.mean()
     finally:
         sim.close()

@@ -34,7 +34,9 @@ def test_episode_is_deterministic_and_well_formed():
     np.testing.assert_allclose(first.state[-1, :3], [0.36, 0.0, 0.20], atol=0.003)  # the arm out of view
     assert set(first.metadata["interaction"]) >= {"moved", "lifted", "stacked", "final_displacement"}
     other = simulate_episode(3, 6)
-    assert other.metadata["objects"] != first.metadata["objects"] or not np.array_equal(other.frames[0], first.frames[0])
+    assert other.metadata["objects"] != first.metadata["objects"] or not np.array_equal(
+        other.frames[0], first.frames[0]
+    )
 
 
 def test_scripted_interactions_mostly_succeed_and_move_objects():
@@ -53,10 +55,13 @@ def test_object_pool_selection_and_eval_exclusion():
     pool = object_pool(exclude_eval_objects=True)
     assert ("cube", "red") not in pool and ("cylinder", "red") in pool
     assert ("cube", "red") in object_pool(exclude_eval_objects=False)
-    assert set(object_pool(["cylinder"], exclude_eval_objects=True)) == {("cylinder", c) for _, c in object_pool(["cylinder"])}
+    assert set(object_pool(["cylinder"], exclude_eval_objects=True)) == {
+        ("cylinder", c) for _, c in object_pool(["cylinder"])
+    }
     assert object_pool(["green_bar", "yellow"], exclude_eval_objects=False) == sorted(
         {("bar", "green"), ("cube", "yellow"), ("cylinder", "yellow"), ("bar", "yellow")},
-        key=object_pool(exclude_eval_objects=False).index)
+        key=object_pool(exclude_eval_objects=False).index,
+    )
     with pytest.raises(ValueError, match="--objects entry"):
         object_pool(["sphere"])
     with pytest.raises(ValueError, match="at least 2"):
@@ -110,22 +115,54 @@ def test_cli_writes_and_resumes(tmp_path, capsys):
     assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png"]) == 0
     printed = capsys.readouterr().out
     assert "2 episodes" in printed and "interaction over 2 episodes (true simulator state): moved" in printed
-    assert main(["simdata", str(out), "--episodes", "2", "--seed", "1", "--no-progress", "--image-format", "png",
-                 "--resume"]) == 0
+    assert (
+        main(
+            [
+                "simdata",
+                str(out),
+                "--episodes",
+                "2",
+                "--seed",
+                "1",
+                "--no-progress",
+                "--image-format",
+                "png",
+                "--resume",
+            ]
+        )
+        == 0
+    )
     assert main(["simdata", str(out), "--episodes", "2", "--no-progress"]) == 2  # OUT exists, no --resume
 
 
 def test_restyled_simulation_equals_a_fresh_one():
     from affordhub.sim.scene import ObjectSpec, TableTopSim
 
-    wanted = [ObjectSpec("cube", "green", 0.0213), ObjectSpec("cylinder", "yellow", 0.0178), ObjectSpec("bar", "purple", 0.019)]
+    wanted = [
+        ObjectSpec("cube", "green", 0.0213),
+        ObjectSpec("cylinder", "yellow", 0.0178),
+        ObjectSpec("bar", "purple", 0.019),
+    ]
     fresh = TableTopSim(wanted, max_render_size=(64, 64))
-    reused = TableTopSim([ObjectSpec("cube", "red"), ObjectSpec("cylinder", "red", 0.025), ObjectSpec("bar", "red", 0.012)],
-                         max_render_size=(64, 64))
+    reused = TableTopSim(
+        [ObjectSpec("cube", "red"), ObjectSpec("cylinder", "red", 0.025), ObjectSpec("bar", "red", 0.012)],
+        max_render_size=(64, 64),
+    )
     try:
         reused.restyle(wanted)
-        for name in ("geom_size", "geom_rbound", "geom_aabb", "bvh_aabb", "body_inertia", "body_invweight0",
-                     "dof_invweight0", "body_subtreemass", "geom_rgba", "qpos0", "stat"):
+        for name in (
+            "geom_size",
+            "geom_rbound",
+            "geom_aabb",
+            "bvh_aabb",
+            "body_inertia",
+            "body_invweight0",
+            "dof_invweight0",
+            "body_subtreemass",
+            "geom_rgba",
+            "qpos0",
+            "stat",
+        ):
             a, b = getattr(fresh.model, name), getattr(reused.model, name)
             if isinstance(a, np.ndarray):
                 np.testing.assert_array_equal(a, b, err_msg=name)

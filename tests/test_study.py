@@ -23,7 +23,9 @@ from affordhub.study.server import STATIC, create_app, worker_question_order
 from affordhub.study.store import AnswerStore
 from affordhub.utils.images import center_crop_resize
 
-with warnings.catch_warnings():  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
+with (
+    warnings.catch_warnings()
+):  # starlette 1.x asks for `httpx2` in its test client; httpx (from huggingface-hub) works
     warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 
@@ -41,8 +43,22 @@ def scenes_dir(tmp_path_factory):
 
 
 def create_args(policy_dir, scenes_dir, out, *extra):
-    return ["study", "create", "--models", f"ours={policy_dir}", "copy=copy", "--scenes", str(scenes_dir),
-            "--questions", "6", "--attention-checks", "2", "--out", str(out), *extra]
+    return [
+        "study",
+        "create",
+        "--models",
+        f"ours={policy_dir}",
+        "copy=copy",
+        "--scenes",
+        str(scenes_dir),
+        "--questions",
+        "6",
+        "--attention-checks",
+        "2",
+        "--out",
+        str(out),
+        *extra,
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -110,14 +126,46 @@ def test_create_errors_are_one_line_and_leave_nothing(policy_dir, scenes_dir, tm
         assert message in err and "Traceback" not in err, err
     empty = tmp_path / "empty_scenes"
     empty.mkdir()
-    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--scenes", str(empty), "--questions", "2",
-                     "--out", str(out)]) == 2
+    assert (
+        cli_main(
+            [
+                "study",
+                "create",
+                "--models",
+                "a=copy",
+                "b=copy",
+                "--scenes",
+                str(empty),
+                "--questions",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert "no readable image" in capsys.readouterr().err
     assert not out.exists() and list(tmp_path.glob(".out.partial*")) == []
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--scenes", str(scenes_dir), "--questions", "2",
-                     "--out", str(out)]) == 2
+    assert (
+        cli_main(
+            [
+                "study",
+                "create",
+                "--models",
+                "a=copy",
+                "b=copy",
+                "--scenes",
+                str(scenes_dir),
+                "--questions",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert "already exists: choose another folder" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
 
@@ -157,7 +205,12 @@ def test_each_worker_has_an_own_stable_order_and_resumes(client):
     assert client.get("/api/workers/bob/next").json()["question"]["id"] == order_bob[0]
     for qid in order_alice[3:]:
         assert answer(client, "alice", qid, "right").status_code == 200
-    assert client.get("/api/workers/alice/next").json() == {"worker_id": "alice", "answered": total, "total": total, "done": True}
+    assert client.get("/api/workers/alice/next").json() == {
+        "worker_id": "alice",
+        "answered": total,
+        "total": total,
+        "done": True,
+    }
     question = step["question"]
     for url in (question["initial"], question["left"], question["right"]):
         response = client.get(url)
@@ -167,7 +220,11 @@ def test_each_worker_has_an_own_stable_order_and_resumes(client):
 def test_repeated_answers_count_once(client):
     qid = client.study.questions[0].id
     assert answer(client, "w1", qid, "left").json()["recorded"] is True
-    assert answer(client, "w1", qid, "left").json() == {"recorded": False, "answered": 1, "total": len(client.study.questions)}
+    assert answer(client, "w1", qid, "left").json() == {
+        "recorded": False,
+        "answered": 1,
+        "total": len(client.study.questions),
+    }
     conflict = answer(client, "w1", qid, "right")
     assert conflict.status_code == 409 and "first answer counts" in conflict.json()["detail"]
     stored = AnswerStore(client.study.answers_path).answers()
@@ -201,7 +258,9 @@ def test_pages_load_nothing_from_the_internet(client):
         assert response.status_code == 200 and "<html" in response.text
     for asset in STATIC.iterdir():
         text = asset.read_text()
-        assert not re.search(r"(https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text, re.IGNORECASE), asset  # no CDN, fonts or trackers
+        assert not re.search(r"(https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text, re.IGNORECASE), (
+            asset
+        )  # no CDN, fonts or trackers
         assert not re.search(r"""(src|href)=["'](?!/static/)""", text), asset
 
 
@@ -240,7 +299,9 @@ def test_try_the_model_page_samples_seeded_goals(client, scenes_dir):
     upload = (scenes_dir / "scene_2.png").read_bytes()
     uploaded = sample(model="copy", num=1, files={"image": ("mine.png", upload, "image/png")})
     assert uploaded.status_code == 200
-    assert np.array_equal(grid_cells(uploaded.content, 2)[1], center_crop_resize(pixels(scenes_dir / "scene_2.png"), 32))
+    assert np.array_equal(
+        grid_cells(uploaded.content, 2)[1], center_crop_resize(pixels(scenes_dir / "scene_2.png"), 32)
+    )
 
     grey16 = io.BytesIO()
     Image.fromarray(np.full((40, 40), 32768, np.uint16)).save(grey16, format="PNG")  # 16-bit: scaled, not saturated
@@ -248,9 +309,17 @@ def test_try_the_model_page_samples_seeded_goals(client, scenes_dir):
     assert np.all(grid_cells(uploaded.content, 2)[1] == 128)
 
     bad = [
-        (sample(model="ours", num=1, files={"image": ("notes.png", b"hello", "image/png")}), 400, "notes.png: cannot read the image"),
+        (
+            sample(model="ours", num=1, files={"image": ("notes.png", b"hello", "image/png")}),
+            400,
+            "notes.png: cannot read the image",
+        ),
         (sample(model="ours", num=1), 400, "exactly one of"),
-        (sample(model="ours", num=1, scene=scenes[0]["id"], files={"image": ("a.png", upload, "image/png")}), 400, "exactly one of"),
+        (
+            sample(model="ours", num=1, scene=scenes[0]["id"], files={"image": ("a.png", upload, "image/png")}),
+            400,
+            "exactly one of",
+        ),
         (sample(model="nobody", scene=scenes[0]["id"]), 404, "unknown model 'nobody'"),
         (sample(model="ours", scene="s999"), 404, "unknown scene"),
         (sample(model="ours", scene=scenes[0]["id"], num=0), 422, "num"),
@@ -343,8 +412,12 @@ def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
                     if step["done"]:
                         return
                     qid = step["question"]["id"]
-                    if http.post("/api/answers", json={"worker_id": worker_id, "question_id": qid,
-                                                       "choice": "left"}).status_code == 200:
+                    if (
+                        http.post(
+                            "/api/answers", json={"worker_id": worker_id, "question_id": qid, "choice": "left"}
+                        ).status_code
+                        == 200
+                    ):
                         with lock:
                             acknowledged.add((worker_id, qid))
                 except httpx.TransportError:
@@ -387,8 +460,24 @@ def test_create_from_simulator_scenes(tmp_path):
     from affordhub.demo import evaluation_scenes
 
     out = tmp_path / "sim"
-    assert cli_main(["study", "create", "--models", "a=copy", "b=copy", "--sim-scenes", "2", "--questions", "2",
-                     "--out", str(out)]) == 0
+    assert (
+        cli_main(
+            [
+                "study",
+                "create",
+                "--models",
+                "a=copy",
+                "b=copy",
+                "--sim-scenes",
+                "2",
+                "--questions",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     study = Study.open(out)
     assert [s["origin"] for s in study.manifest["scenes"]] == ["push goal 0 (seed 0)", "push goal 1 (seed 0)"]
     _, rendered = evaluation_scenes(0, image_size=64)
@@ -403,8 +492,13 @@ def test_questions_are_balanced_over_pairs_scenes_and_sides():
     from affordhub.study.models import ModelSpec
 
     scenes = [(f"scene {i}", np.zeros((8, 8, 3), np.uint8)) for i in range(4)]
-    plan = StudyPlan(models=[ModelSpec(n, "copy") for n in ("a", "b", "c")], scenes=scenes, questions=24,
-                     image_size=8, attention_checks=4)
+    plan = StudyPlan(
+        models=[ModelSpec(n, "copy") for n in ("a", "b", "c")],
+        scenes=scenes,
+        questions=24,
+        image_size=8,
+        attention_checks=4,
+    )
     planned = plan_questions(plan)
     pairs = [q for q in planned if q["kind"] == "pair"]
     assert Counter(frozenset((q["left"], q["right"])) for q in pairs) == {frozenset(p): 8 for p in ("ab", "ac", "bc")}

@@ -26,7 +26,9 @@ from affordhub.study.store import AnswerStore
 
 CHROMIUM = shutil.which("chromium")
 CHROMEDRIVER = shutil.which("chromedriver")
-MISSING = "headless browser test needs Debian's chromium and chromium-driver (apt-get install -y chromium chromium-driver)"
+MISSING = (
+    "headless browser test needs Debian's chromium and chromium-driver (apt-get install -y chromium chromium-driver)"
+)
 if not (CHROMIUM and CHROMEDRIVER) and os.environ.get("AFFORDHUB_REQUIRE_BROWSER") != "1":
     pytest.skip(MISSING, allow_module_level=True)
 
@@ -43,10 +45,19 @@ def browser(tmp_path_factory):
 
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage", "--window-size=1100,760",
-                 f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}"):
+    for flag in (
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--disable-dev-shm-usage",
+        "--window-size=1100,760",
+        f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}",
+    ):
         options.add_argument(flag)
     driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
     driver.set_page_load_timeout(TIMEOUT)
@@ -60,9 +71,30 @@ def study_dir(tmp_path_factory):
     policy = make_tiny_policy(root / "policy")
     scenes = make_scene_folder(root / "scenes")
     out = root / "study"
-    assert cli_main(["study", "create", "--models", f"ours={policy}", "copy=copy", "--scenes", str(scenes),
-                     "--questions", "6", "--attention-checks", "2", "--initial-seconds", "0.1",
-                     "--display-seconds", "0.4", "--out", str(out)]) == 0
+    assert (
+        cli_main(
+            [
+                "study",
+                "create",
+                "--models",
+                f"ours={policy}",
+                "copy=copy",
+                "--scenes",
+                str(scenes),
+                "--questions",
+                "6",
+                "--attention-checks",
+                "2",
+                "--initial-seconds",
+                "0.1",
+                "--display-seconds",
+                "0.4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -170,8 +202,11 @@ def test_worker_answers_through_a_sigkill_and_the_report_counts_each_answer_once
     assert report["n_answers"] == total and report["n_answers_per_worker"] == {"worker-1": total}
     pair_trials = sum(e["trials"] for e in report["preference"] if e["model"] == "ours")
     assert pair_trials == 6  # every pair question once
-    ours_chosen = sum(study_question.model_on(clicked[study_question.id]) == "ours"
-                      for study_question in study.questions if study_question.kind == "pair")
+    ours_chosen = sum(
+        study_question.model_on(clicked[study_question.id]) == "ours"
+        for study_question in study.questions
+        if study_question.kind == "pair"
+    )
     assert report["preference"][0]["chosen"] == ours_chosen
 
 

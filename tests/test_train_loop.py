@@ -13,8 +13,17 @@ from affordhub.policies.affordance import AffordancePolicy
 from affordhub.training import TrainingError, train_prior, train_vqvae
 
 # 32x32 inputs -> 8x8 codes; a 2-layer prior over 128 tokens
-TINY = dict(image_size=32, vq_hidden_channels=32, vq_res_channels=16, codebook_size=64, codebook_dim=16,
-            prior_n_layer=2, prior_n_embd=64, prior_n_head=4, prior_ffn_dim=128)
+TINY = dict(
+    image_size=32,
+    vq_hidden_channels=32,
+    vq_res_channels=16,
+    codebook_size=64,
+    codebook_dim=16,
+    prior_n_layer=2,
+    prior_n_embd=64,
+    prior_n_head=4,
+    prior_ffn_dim=128,
+)
 DATA = {"gap": PairGap.seconds(0.2, None), "holdout_fraction": 0.25}
 
 
@@ -33,8 +42,9 @@ def make_squares_dataset(root, episodes=8, length=12, size=64, seed=0):
             frame = np.empty((size, size, 3), np.uint8)
             frame[:] = (190, 170, 140)  # table colour
             frame[y : y + 12, x0 + 2 * t : x0 + 2 * t + 12] = colours[episode % 3]
-            dataset.add_frame({"observation.image": frame, "action": np.array([0.2, 0, 0, 0], np.float32),
-                               "task": "push the square"})
+            dataset.add_frame(
+                {"observation.image": frame, "action": np.array([0.2, 0, 0, 0], np.float32), "task": "push the square"}
+            )
         dataset.save_episode()
     dataset.finalize()
     return root
@@ -48,8 +58,17 @@ def squares(tmp_path_factory):
 @pytest.fixture(scope="module")
 def vqvae_run(squares, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "vq"
-    return train_vqvae([squares], out_dir=out, steps=40, batch_size=8, config_overrides=TINY, dataset_kwargs=DATA,
-                       progress=False, log_every=1, eval_every=20)
+    return train_vqvae(
+        [squares],
+        out_dir=out,
+        steps=40,
+        batch_size=8,
+        config_overrides=TINY,
+        dataset_kwargs=DATA,
+        progress=False,
+        log_every=1,
+        eval_every=20,
+    )
 
 
 def train_losses(run_dir):
@@ -71,9 +90,19 @@ def test_vqvae_learns_and_writes_a_policy_folder(vqvae_run):
 
 
 def test_prior_learns_and_ends_with_a_complete_policy(squares, vqvae_run, tmp_path):
-    result = train_prior(vqvae_run.out_dir, [squares], out_dir=tmp_path / "prior", steps=24, batch_size=8,
-                         config_overrides=TINY, dataset_kwargs=DATA, progress=False, log_every=1, eval_every=12,
-                         save_every=24)
+    result = train_prior(
+        vqvae_run.out_dir,
+        [squares],
+        out_dir=tmp_path / "prior",
+        steps=24,
+        batch_size=8,
+        config_overrides=TINY,
+        dataset_kwargs=DATA,
+        progress=False,
+        log_every=1,
+        eval_every=12,
+        save_every=24,
+    )
     losses = train_losses(result.out_dir)
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
     assert result.metrics["bits_per_code"] < np.log2(TINY["codebook_size"])  # better than uniform
@@ -108,22 +137,68 @@ def test_resume_continues_exactly(squares, tmp_path):
 
 def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys):
     out = tmp_path / "cli_vq"
-    args = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--batch-size", "4", "--out", str(out),
-            "--image-size", "32", "--min-gap", "0.2", "--no-progress"]
+    args = [
+        "train",
+        "vqvae",
+        "--dataset",
+        str(squares),
+        "--steps",
+        "2",
+        "--batch-size",
+        "4",
+        "--out",
+        str(out),
+        "--image-size",
+        "32",
+        "--min-gap",
+        "0.2",
+        "--no-progress",
+    ]
     assert cli_main(args) == 0
     assert "policy folder:" in capsys.readouterr().out and (out / "policy" / "model.safetensors").exists()
     assert cli_main(args) == 2  # the run exists and --resume was not given
     assert "already exists" in capsys.readouterr().err
-    assert cli_main([*args[:9], str(tmp_path / "cli_last"), "--image-size", "32", "--last-frame-goal", "--hflip",
-                     "--no-progress"]) == 0
+    assert (
+        cli_main(
+            [
+                *args[:9],
+                str(tmp_path / "cli_last"),
+                "--image-size",
+                "32",
+                "--last-frame-goal",
+                "--hflip",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "cli_last" / "policy" / "model.safetensors").exists()
     assert cli_main(args) == 2
     assert "already exists" in capsys.readouterr().err
-    assert cli_main(["train", "prior", "--vqvae", str(tmp_path / "missing"), "--dataset", str(squares),
-                     "--steps", "2", "--out", str(tmp_path / "p")]) == 2
+    assert (
+        cli_main(
+            [
+                "train",
+                "prior",
+                "--vqvae",
+                str(tmp_path / "missing"),
+                "--dataset",
+                str(squares),
+                "--steps",
+                "2",
+                "--out",
+                str(tmp_path / "p"),
+            ]
+        )
+        == 2
+    )
     assert "missing" in capsys.readouterr().err
-    assert cli_main(["train", "vqvae", "--dataset", str(tmp_path / "nodata"), "--steps", "2",
-                     "--out", str(tmp_path / "q")]) == 2
+    assert (
+        cli_main(
+            ["train", "vqvae", "--dataset", str(tmp_path / "nodata"), "--steps", "2", "--out", str(tmp_path / "q")]
+        )
+        == 2
+    )
     assert "nodata" in capsys.readouterr().err
 
 
@@ -137,9 +212,26 @@ def test_augmentation_applies_to_training_pairs_only(squares):
 
 def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
     out = tmp_path / "cli_set"
-    args = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--batch-size", "4", "--out", str(out),
-            "--image-size", "32", "--first-last-goal", "--set", "codebook_size=16", "--set", "commitment_beta=0.5",
-            "--no-progress"]
+    args = [
+        "train",
+        "vqvae",
+        "--dataset",
+        str(squares),
+        "--steps",
+        "2",
+        "--batch-size",
+        "4",
+        "--out",
+        str(out),
+        "--image-size",
+        "32",
+        "--first-last-goal",
+        "--set",
+        "codebook_size=16",
+        "--set",
+        "commitment_beta=0.5",
+        "--no-progress",
+    ]
     assert cli_main(args) == 0
     config = json.loads((out / "policy" / "config.json").read_text())
     assert config["codebook_size"] == 16 and config["commitment_beta"] == 0.5

@@ -44,8 +44,13 @@ def test_every_source_declares_typed_options():
     source = SimSource(SimSource.default_src(), SimOptions(episodes=2, behaviours="push"), image_size=32)
     from dataset_builders.writer import source_option_values
 
-    assert source_option_values(source) == {"episodes": 2, "seed": 0, "objects": None, "exclude_eval_objects": False,
-                                            "behaviours": "push"}
+    assert source_option_values(source) == {
+        "episodes": 2,
+        "seed": 0,
+        "objects": None,
+        "exclude_eval_objects": False,
+        "behaviours": "push",
+    }
     with pytest.raises(TypeError, match="SimOptions"):
         SimSource(SimSource.default_src(), argparse.Namespace(episodes=2))
 

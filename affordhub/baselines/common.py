@@ -18,21 +18,36 @@ class GoalModelHubMixin(PyTorchModelHubMixin):
     """
 
     @classmethod
-    def _from_pretrained(cls, *, model_id: str, revision, cache_dir, force_download, local_files_only, token,
-                         map_location: str = "cpu", strict: bool = True, **model_kwargs):
+    def _from_pretrained(
+        cls,
+        *,
+        model_id: str,
+        revision,
+        cache_dir,
+        force_download,
+        local_files_only,
+        token,
+        map_location: str = "cpu",
+        strict: bool = True,
+        **model_kwargs,
+    ):
         model = cls(**model_kwargs)
         if os.path.isdir(model_id):
             model_file = os.path.join(model_id, constants.SAFETENSORS_SINGLE_FILE)
             if not os.path.isfile(model_file):
                 raise FileNotFoundError(f"{model_file}: file not found")
         else:
-            model_file = hf_hub_download(repo_id=model_id, filename=constants.SAFETENSORS_SINGLE_FILE,
-                                         revision=revision, cache_dir=cache_dir, force_download=force_download,
-                                         token=token, local_files_only=local_files_only)
+            model_file = hf_hub_download(
+                repo_id=model_id,
+                filename=constants.SAFETENSORS_SINGLE_FILE,
+                revision=revision,
+                cache_dir=cache_dir,
+                force_download=force_download,
+                token=token,
+                local_files_only=local_files_only,
+            )
         load_model(model, model_file, strict=True, device=map_location)
         return model
-
-
 
 
 @contextmanager
@@ -50,9 +65,13 @@ def seeded_global_rng(generator: torch.Generator | None):
 def check_images(images: torch.Tensor, image_size: int) -> torch.Tensor:
     """Validate (B, 3, S, S) float images in [0, 1] for a model of `image_size`."""
     if not torch.is_tensor(images) or images.ndim != 4 or images.shape[1] != 3 or not images.is_floating_point():
-        raise ValueError(f"images must be a float tensor (B, 3, H, W) in [0, 1], got {getattr(images, 'shape', type(images))}")
+        raise ValueError(
+            f"images must be a float tensor (B, 3, H, W) in [0, 1], got {getattr(images, 'shape', type(images))}"
+        )
     if tuple(images.shape[-2:]) != (image_size, image_size):
-        raise ValueError(f"images are {images.shape[-2]}x{images.shape[-1]}, this model takes {image_size}x{image_size}")
+        raise ValueError(
+            f"images are {images.shape[-2]}x{images.shape[-1]}, this model takes {image_size}x{image_size}"
+        )
     return images.float()
 
 

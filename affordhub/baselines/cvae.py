@@ -55,8 +55,10 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
             config = CVAEConfig(**config)
         config.channels = tuple(config.channels)
         if num_halvings(config.image_size, 4) != len(config.channels):
-            raise ValueError(f"cvae: {len(config.channels)} downsamplings take {config.image_size}px to "
-                             f"{config.image_size >> len(config.channels)}px, not 4px; give log2(size/4) channels")
+            raise ValueError(
+                f"cvae: {len(config.channels)} downsamplings take {config.image_size}px to "
+                f"{config.image_size >> len(config.channels)}px, not 4px; give log2(size/4) channels"
+            )
         self.config = config
         channels = config.channels
         flat = channels[-1] * 16
@@ -71,9 +73,13 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
             skip = widths[level] if level < config.skip_levels else 0
             out = widths[level + 1] if level + 1 < len(widths) else 32
             last = level == len(widths) - 1
-            ups.append(nn.Sequential(nn.ConvTranspose2d(width + skip, out, 4, 2, 1),
-                                     nn.Identity() if last else nn.GroupNorm(8, out),
-                                     nn.Identity() if last else nn.LeakyReLU(0.2)))
+            ups.append(
+                nn.Sequential(
+                    nn.ConvTranspose2d(width + skip, out, 4, 2, 1),
+                    nn.Identity() if last else nn.GroupNorm(8, out),
+                    nn.Identity() if last else nn.LeakyReLU(0.2),
+                )
+            )
         self.ups = nn.ModuleList(ups)
         self.to_image = nn.Conv2d(32, 3, 3, padding=1)
 
@@ -119,8 +125,13 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         return recon + beta * kl_total, {"reconstruction": recon.item(), "kl": kl_per_dim.sum().item(), "beta": beta}
 
     @torch.no_grad()
-    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_goals(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S): z ~ p(z | x) with std x temperature."""
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
         if num_samples < 1:
@@ -129,7 +140,11 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         repeated = images.repeat_interleave(num_samples, 0)
         context = self._run(self.context, repeated)
         mean, log_var = self._gaussian(self.prior_head, context[-1])
-        noise = torch.randn(mean.shape, generator=generator, device=mean.device) if generator is not None else torch.randn_like(mean)
+        noise = (
+            torch.randn(mean.shape, generator=generator, device=mean.device)
+            if generator is not None
+            else torch.randn_like(mean)
+        )
         z = mean + temperature * noise * (0.5 * log_var).exp()
         goals = self._decode(z, context)
         return goals.view(b, num_samples, *goals.shape[1:])

@@ -39,8 +39,16 @@ class Pix2PixConfig:
 class UnetSkipBlock(nn.Module):
     """One level of the U-Net: down, the inner block, up, concatenated with the input (pix2pix's skip block)."""
 
-    def __init__(self, outer: int, inner: int, input_channels: int | None = None, submodule: nn.Module | None = None,
-                 outermost: bool = False, innermost: bool = False, dropout: float = 0.0):
+    def __init__(
+        self,
+        outer: int,
+        inner: int,
+        input_channels: int | None = None,
+        submodule: nn.Module | None = None,
+        outermost: bool = False,
+        innermost: bool = False,
+        dropout: float = 0.0,
+    ):
         super().__init__()
         self.outermost = outermost
         input_channels = input_channels or outer
@@ -48,11 +56,23 @@ class UnetSkipBlock(nn.Module):
         if outermost:
             layers = [down, submodule, nn.ReLU(True), nn.ConvTranspose2d(inner * 2, outer, 4, 2, 1), nn.Tanh()]
         elif innermost:
-            layers = [nn.LeakyReLU(0.2, True), down, nn.ReLU(True),
-                      nn.ConvTranspose2d(inner, outer, 4, 2, 1, bias=False), nn.BatchNorm2d(outer)]
+            layers = [
+                nn.LeakyReLU(0.2, True),
+                down,
+                nn.ReLU(True),
+                nn.ConvTranspose2d(inner, outer, 4, 2, 1, bias=False),
+                nn.BatchNorm2d(outer),
+            ]
         else:
-            layers = [nn.LeakyReLU(0.2, True), down, nn.BatchNorm2d(inner), submodule, nn.ReLU(True),
-                      nn.ConvTranspose2d(inner * 2, outer, 4, 2, 1, bias=False), nn.BatchNorm2d(outer)]
+            layers = [
+                nn.LeakyReLU(0.2, True),
+                down,
+                nn.BatchNorm2d(inner),
+                submodule,
+                nn.ReLU(True),
+                nn.ConvTranspose2d(inner * 2, outer, 4, 2, 1, bias=False),
+                nn.BatchNorm2d(outer),
+            ]
             if dropout:
                 layers.append(nn.Dropout(dropout))
         self.model = nn.Sequential(*layers)
@@ -79,16 +99,24 @@ def patch_discriminator(ndf: int, n_layers: int) -> nn.Module:
     multiplier = 1
     for n in range(1, n_layers):
         previous, multiplier = multiplier, min(2**n, 8)
-        layers += [nn.Conv2d(ndf * previous, ndf * multiplier, 4, 2, 1, bias=False), nn.BatchNorm2d(ndf * multiplier),
-                   nn.LeakyReLU(0.2, True)]
+        layers += [
+            nn.Conv2d(ndf * previous, ndf * multiplier, 4, 2, 1, bias=False),
+            nn.BatchNorm2d(ndf * multiplier),
+            nn.LeakyReLU(0.2, True),
+        ]
     previous, multiplier = multiplier, min(2**n_layers, 8)
-    layers += [nn.Conv2d(ndf * previous, ndf * multiplier, 4, 1, 1, bias=False), nn.BatchNorm2d(ndf * multiplier),
-               nn.LeakyReLU(0.2, True), nn.Conv2d(ndf * multiplier, 1, 4, 1, 1)]
+    layers += [
+        nn.Conv2d(ndf * previous, ndf * multiplier, 4, 1, 1, bias=False),
+        nn.BatchNorm2d(ndf * multiplier),
+        nn.LeakyReLU(0.2, True),
+        nn.Conv2d(ndf * multiplier, 1, 4, 1, 1),
+    ]
     return nn.Sequential(*layers)
 
 
-class Pix2PixGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub",
-                       tags=["affordhub", "goal-model", "pix2pix"]):
+class Pix2PixGoalModel(
+    nn.Module, GoalModelHubMixin, library_name="affordhub", tags=["affordhub", "goal-model", "pix2pix"]
+):
     """The U-Net generator; `sample_goals` implements `affordhub.goals.GoalSampler` (dropout noise)."""
 
     def __init__(self, config: Pix2PixConfig | None = None):
@@ -111,8 +139,13 @@ class Pix2PixGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub",
         return (self.generator(images * 2 - 1) + 1) / 2
 
     @torch.no_grad()
-    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_goals(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S); each sample draws its own dropout masks."""
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
         if num_samples < 1:

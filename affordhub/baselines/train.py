@@ -49,7 +49,7 @@ goals = sampler.sample_goals(images, num_samples=8)   # (B, 3, {size}, {size}) i
 WHAT = {
     "cvae": "A conditional VAE: z is drawn from the learned prior p(z | o_c); see affordhub/baselines/cvae.py.",
     "pix2pix": "A U-Net generator trained against a PatchGAN; dropout (kept on when sampling) is its only noise, so "
-               "its goals vary little; see affordhub/baselines/pix2pix.py.",
+    "its goals vary little; see affordhub/baselines/pix2pix.py.",
 }
 
 
@@ -68,9 +68,20 @@ def _build(kind: str, image_size: int):
     raise ValueError(f"unknown goal model {kind!r}; choose one of {', '.join(GOAL_MODELS)}")
 
 
-def train_goal_model(kind: str, datasets: Sequence[str | Path], out_dir: str | Path, steps: int, batch_size: int = 32,
-                     lr: float | None = None, seed: int = 0, image_size: int = 64, progress: bool = True,
-                     log_every: int = 25, weights: Sequence[float] | None = None, hflip: bool = True) -> Path:
+def train_goal_model(
+    kind: str,
+    datasets: Sequence[str | Path],
+    out_dir: str | Path,
+    steps: int,
+    batch_size: int = 32,
+    lr: float | None = None,
+    seed: int = 0,
+    image_size: int = 64,
+    progress: bool = True,
+    log_every: int = 25,
+    weights: Sequence[float] | None = None,
+    hflip: bool = True,
+) -> Path:
     """Train a CVAE or Pix2Pix goal model; returns the model folder (RUN/model). An existing RUN/model is reused."""
     from tqdm import tqdm
 
@@ -85,22 +96,35 @@ def train_goal_model(kind: str, datasets: Sequence[str | Path], out_dir: str | P
     torch.manual_seed(seed)
     model, discriminator = _build(kind, image_size)
     lr = lr or model.config.lr
-    pairs = FramePairDataset([str(d) for d in datasets], gap=PairGap.last(), weights=weights, split="train",
-                             seed=seed, image_size=image_size, hflip=hflip)
-    holdout = FramePairDataset([str(d) for d in datasets], gap=PairGap.last(), split="holdout", seed=seed,
-                               image_size=image_size)
+    pairs = FramePairDataset(
+        [str(d) for d in datasets],
+        gap=PairGap.last(),
+        weights=weights,
+        split="train",
+        seed=seed,
+        image_size=image_size,
+        hflip=hflip,
+    )
+    holdout = FramePairDataset(
+        [str(d) for d in datasets], gap=PairGap.last(), split="holdout", seed=seed, image_size=image_size
+    )
     generator = torch.Generator().manual_seed(seed)
-    loader = torch.utils.data.DataLoader(pairs, batch_size=batch_size,
-                                         sampler=pairs.make_sampler(steps * batch_size, generator))
+    loader = torch.utils.data.DataLoader(
+        pairs, batch_size=batch_size, sampler=pairs.make_sampler(steps * batch_size, generator)
+    )
     betas = (0.5, 0.999) if kind == "pix2pix" else (0.9, 0.999)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr, betas=betas)
-    d_optimizer = torch.optim.Adam(discriminator.parameters(), lr=lr, betas=betas) if discriminator is not None else None
+    d_optimizer = (
+        torch.optim.Adam(discriminator.parameters(), lr=lr, betas=betas) if discriminator is not None else None
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     logs: dict = {}
     model.train()
-    with (out_dir / "metrics.jsonl").open("w") as log, tqdm(total=steps, desc=f"train {kind}", unit="step",
-                                                             disable=not progress, dynamic_ncols=True) as bar:
+    with (
+        (out_dir / "metrics.jsonl").open("w") as log,
+        tqdm(total=steps, desc=f"train {kind}", unit="step", disable=not progress, dynamic_ncols=True) as bar,
+    ):
         for step, batch in enumerate(loader):
             current, goal = batch["observation.image"], batch["observation.goal_image"]
             if kind == "cvae":
@@ -122,15 +146,30 @@ def train_goal_model(kind: str, datasets: Sequence[str | Path], out_dir: str | P
     shutil.rmtree(tmp, ignore_errors=True)
     model.save_pretrained(tmp)
     titles = {"cvae": "CVAE", "pix2pix": "Pix2Pix"}
-    (tmp / "README.md").write_text(CARD.format(
-        kind=kind, title=titles[kind], what=WHAT[kind], size=image_size,
-        pairs="(any frame, the episode's last frame), left-right mirrored with probability 1/2" if hflip else
-        "(any frame, the episode's last frame)",
-        datasets=", ".join(f"`{d}`" for d in datasets), steps=steps, batch_size=batch_size, lr=lr, seed=seed,
-        losses=", ".join(f"{k} {v:.4g}" for k, v in logs.items())))
+    (tmp / "README.md").write_text(
+        CARD.format(
+            kind=kind,
+            title=titles[kind],
+            what=WHAT[kind],
+            size=image_size,
+            pairs="(any frame, the episode's last frame), left-right mirrored with probability 1/2"
+            if hflip
+            else "(any frame, the episode's last frame)",
+            datasets=", ".join(f"`{d}`" for d in datasets),
+            steps=steps,
+            batch_size=batch_size,
+            lr=lr,
+            seed=seed,
+            losses=", ".join(f"{k} {v:.4g}" for k, v in logs.items()),
+        )
+    )
     os.replace(tmp, model_dir)
-    (out_dir / "summary.json").write_text(json.dumps({"kind": kind, "steps": steps, "elapsed_s": round(elapsed, 1),
-                                                      "final": logs, "model_dir": str(model_dir)}, indent=2))
+    (out_dir / "summary.json").write_text(
+        json.dumps(
+            {"kind": kind, "steps": steps, "elapsed_s": round(elapsed, 1), "final": logs, "model_dir": str(model_dir)},
+            indent=2,
+        )
+    )
     return model_dir
 
 
@@ -140,8 +179,10 @@ def _pix2pix_step(model, discriminator, optimizer, d_optimizer, current, goal) -
     d_optimizer.zero_grad(set_to_none=True)
     real_logits = discriminator(torch.cat([current, goal], 1) * 2 - 1)
     fake_logits = discriminator(torch.cat([current, fake.detach()], 1) * 2 - 1)
-    d_loss = 0.5 * (F.binary_cross_entropy_with_logits(real_logits, torch.ones_like(real_logits))
-                    + F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits)))
+    d_loss = 0.5 * (
+        F.binary_cross_entropy_with_logits(real_logits, torch.ones_like(real_logits))
+        + F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))
+    )
     d_loss.backward()
     d_optimizer.step()
     optimizer.zero_grad(set_to_none=True)

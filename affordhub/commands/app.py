@@ -13,10 +13,19 @@ import argparse
 
 def register(subparsers) -> None:
     """Add `affordhub app`."""
-    parser = subparsers.add_parser("app", help="web page to try goal models on a picked or uploaded image",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--models", nargs="+", required=True, metavar="NAME=PATH",
-                        help="NAME=policy folder / Hub repo id (HF cache offline), or NAME=copy")
+    parser = subparsers.add_parser(
+        "app",
+        help="web page to try goal models on a picked or uploaded image",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        required=True,
+        metavar="NAME=PATH",
+        help="NAME=policy folder / Hub repo id (HF cache offline), or NAME=copy",
+    )
     scenes = parser.add_mutually_exclusive_group()
     scenes.add_argument("--scenes", metavar="DIR", help="folder of scene images to pick from")
     scenes.add_argument("--sim-scenes", type=int, metavar="N", help="N simulator evaluation scenes to pick from")

@@ -12,7 +12,7 @@ def register(subparsers) -> None:
         "demo",
         help="end to end: simulated data, sample conversions, train, imagine goals, evaluate",
         description="Generate simulated data, convert sample clips of each real format, train the small "
-                    "affordance model, imagine goals for unseen scenes and evaluate reference policies.",
+        "affordance model, imagine goals for unseen scenes and evaluate reference policies.",
     )
     parser.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default: demo_out)")
     parser.add_argument("--quick", action="store_true", help="the same path at toy sizes (about 2 minutes)")

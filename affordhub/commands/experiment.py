@@ -19,24 +19,43 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
-    parser = subparsers.add_parser("experiment", help="run a paper experiment end to end (table2)",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = subparsers.add_parser(
+        "experiment",
+        help="run a paper experiment end to end (table2)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     experiments = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
-    table2 = experiments.add_parser("table2", help="Table II: goal-reaching success after exploration, per method",
-                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    table2 = experiments.add_parser(
+        "table2",
+        help="Table II: goal-reaching success after exploration, per method",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     table2.add_argument("--out", required=True, help="output folder")
-    table2.add_argument("--budget", choices=["small", "full", "toy"], default="small",
-                        help="experiment size (default: small; toy: for tests)")
+    table2.add_argument(
+        "--budget",
+        choices=["small", "full", "toy"],
+        default="small",
+        help="experiment size (default: small; toy: for tests)",
+    )
     table2.add_argument("--seeds", type=int, help="seeds per method (default: the budget's: small 1, full 3)")
     table2.add_argument("--workers", type=int, default=2, help="processes for exploration, evaluation and data")
     table2.add_argument("--resume", action="store_true", help="continue an interrupted experiment in --out")
     table2.add_argument("--model", help="use this affordance policy (goals + encoder) instead of training one")
     table2.add_argument("--cvae", help="use this CVAE goal model instead of training one")
     table2.add_argument("--pix2pix", help="use this Pix2Pix goal model instead of training one")
-    table2.add_argument("--methods", default="ours,cvae,pix2pix,curiosity,oracle,none",
-                        help="comma-separated rows to run (default: all six)")
-    table2.add_argument("--relabel", choices=["final", "future"], default="final",
-                        help="hindsight goal for BC: the final frame (the paper's) or a random later frame")
+    table2.add_argument(
+        "--methods",
+        default="ours,cvae,pix2pix,curiosity,oracle,none",
+        help="comma-separated rows to run (default: all six)",
+    )
+    table2.add_argument(
+        "--relabel",
+        choices=["final", "future"],
+        default="final",
+        help="hindsight goal for BC: the final frame (the paper's) or a random later frame",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -47,9 +66,20 @@ def run(args: argparse.Namespace) -> int:
 
     command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if "experiment" in sys.argv[1:3] else ""
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-    document = run_table2(args.out, budget=args.budget, seeds=args.seeds, workers=args.workers, resume=args.resume,
-                          model=args.model, cvae=args.cvae, pix2pix=args.pix2pix, methods=methods,
-                          relabel=args.relabel, progress=not args.no_progress, command=command)
+    document = run_table2(
+        args.out,
+        budget=args.budget,
+        seeds=args.seeds,
+        workers=args.workers,
+        resume=args.resume,
+        model=args.model,
+        cvae=args.cvae,
+        pix2pix=args.pix2pix,
+        methods=methods,
+        relabel=args.relabel,
+        progress=not args.no_progress,
+        command=command,
+    )
     print(Path(args.out, "table2.md").read_text())
     print(f"total stage time {document['total_stage_seconds'] / 60:.1f} min; outputs in {args.out}/")
     return 0

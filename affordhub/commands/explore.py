@@ -21,27 +21,58 @@ def register(subparsers) -> None:
     from affordhub.exploration.rollout import ExploreConfig
 
     d = ExploreConfig(method="none", encoder="")
-    parser = subparsers.add_parser("explore", help="explore with sampled goals and train a goal-conditioned policy",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--goals", required=True, metavar="METHOD[:PATH]",
-                        help="ours:PATH | cvae:PATH | pix2pix:PATH (a goal model) | oracle | none | curiosity")
-    parser.add_argument("--encoder", help="affordance policy folder whose VQ-VAE encodes the policy's images "
-                                          "(default: the ours: model; required for the other methods)")
+    parser = subparsers.add_parser(
+        "explore",
+        help="explore with sampled goals and train a goal-conditioned policy",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--goals",
+        required=True,
+        metavar="METHOD[:PATH]",
+        help="ours:PATH | cvae:PATH | pix2pix:PATH (a goal model) | oracle | none | curiosity",
+    )
+    parser.add_argument(
+        "--encoder",
+        help="affordance policy folder whose VQ-VAE encodes the policy's images "
+        "(default: the ours: model; required for the other methods)",
+    )
     parser.add_argument("--episodes", type=int, required=True, help="exploration episodes (the budget)")
     parser.add_argument("--out", required=True, help="run folder")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="exploration processes (results do not depend on it)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
-    parser.add_argument("--episode-steps", type=int, default=d.episode_steps, help=f"T, actions per episode (default: {d.episode_steps})")
-    parser.add_argument("--episodes-per-round", type=int, default=d.episodes_per_round, help=f"K (default: {d.episodes_per_round})")
-    parser.add_argument("--updates-per-round", type=int, default=d.updates_per_round, help=f"M BC updates after each K episodes (default: {d.updates_per_round})")
+    parser.add_argument(
+        "--episode-steps",
+        type=int,
+        default=d.episode_steps,
+        help=f"T, actions per episode (default: {d.episode_steps})",
+    )
+    parser.add_argument(
+        "--episodes-per-round", type=int, default=d.episodes_per_round, help=f"K (default: {d.episodes_per_round})"
+    )
+    parser.add_argument(
+        "--updates-per-round",
+        type=int,
+        default=d.updates_per_round,
+        help=f"M BC updates after each K episodes (default: {d.updates_per_round})",
+    )
     parser.add_argument("--batch-size", type=int, default=d.batch_size, help=f"BC batch size (default: {d.batch_size})")
     parser.add_argument("--lr", type=float, default=d.lr, help=f"BC learning rate (default: {d.lr})")
-    parser.add_argument("--noise-std", type=float, default=d.noise_std, help=f"exploration noise (default: {d.noise_std})")
-    parser.add_argument("--relabel", choices=["final", "future"], default=d.relabel,
-                        help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)")
+    parser.add_argument(
+        "--noise-std", type=float, default=d.noise_std, help=f"exploration noise (default: {d.noise_std})"
+    )
+    parser.add_argument(
+        "--relabel",
+        choices=["final", "future"],
+        default=d.relabel,
+        help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)",
+    )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
-    parser.add_argument("--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots")
+    parser.add_argument(
+        "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
+    )
     parser.add_argument("--no-dataset", action="store_true", help="do not write RUN/dataset")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
@@ -77,19 +108,38 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--encoder {encoder}: not an affordance policy folder ({type(error).__name__})") from None
     snapshots = tuple(int(x) for x in args.snapshots.split(",") if x.strip())
     config = ExploreConfig(
-        method=method, encoder=encoder, goal_model=path, episodes=args.episodes, episode_steps=args.episode_steps,
-        episodes_per_round=args.episodes_per_round, updates_per_round=args.updates_per_round,
-        batch_size=args.batch_size, lr=args.lr, noise_std=args.noise_std, relabel=args.relabel, seed=args.seed,
-        temperature=args.temperature, image_size=image_size)
-    result = explore(config, args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress,
-                     snapshot_episodes=snapshots)
+        method=method,
+        encoder=encoder,
+        goal_model=path,
+        episodes=args.episodes,
+        episode_steps=args.episode_steps,
+        episodes_per_round=args.episodes_per_round,
+        updates_per_round=args.updates_per_round,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        noise_std=args.noise_std,
+        relabel=args.relabel,
+        seed=args.seed,
+        temperature=args.temperature,
+        image_size=image_size,
+    )
+    result = explore(
+        config,
+        args.out,
+        workers=args.workers,
+        resume=args.resume,
+        progress=not args.no_progress,
+        snapshot_episodes=snapshots,
+    )
     if not args.no_dataset:
         from affordhub.exploration.dataset import export_dataset
 
         report = export_dataset(args.out, workers=1, progress=not args.no_progress)
         print(f"dataset: {report.episodes_written} episodes, {report.frames_written} frames -> {args.out}/dataset")
     last = result.history[-1] if result.history else {}
-    print(f"explored {config.episodes} episodes ({method}) in {result.elapsed_s:.0f} s; final BC loss "
-          f"{last.get('bc_loss', float('nan')):.4g}")
+    print(
+        f"explored {config.episodes} episodes ({method}) in {result.elapsed_s:.0f} s; final BC loss "
+        f"{last.get('bc_loss', float('nan')):.4g}"
+    )
     print(f"policy folder: {result.policy_dir}  (affordhub eval --policy {result.policy_dir})")
     return 0

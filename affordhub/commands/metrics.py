@@ -19,10 +19,19 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub metrics`."""
-    parser = subparsers.add_parser("metrics", help="goal quality (preservation, change, diversity, plausibility)",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", action="append", required=True, metavar="[NAME=]PATH",
-                        help="policy folder or Hub id; repeat for several models (NAME defaults to the path)")
+    parser = subparsers.add_parser(
+        "metrics",
+        help="goal quality (preservation, change, diversity, plausibility)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--model",
+        action="append",
+        required=True,
+        metavar="[NAME=]PATH",
+        help="policy folder or Hub id; repeat for several models (NAME defaults to the path)",
+    )
     parser.add_argument("--scenes", type=int, default=24, help="number of held-out scenes (default: 24)")
     parser.add_argument("--samples", type=int, default=8, help="goals per scene (default: 8)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
@@ -30,9 +39,13 @@ def register(subparsers) -> None:
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--top-k", type=int)
     parser.add_argument("--top-p", type=float)
-    parser.add_argument("--copy-bias", type=float, default=0.0,
-                        help="add this to the copy gate's logit when sampling (affordance priors with the copy path; "
-                        "< 0 copies the scene less)")
+    parser.add_argument(
+        "--copy-bias",
+        type=float,
+        default=0.0,
+        help="add this to the copy gate's logit when sampling (affordance priors with the copy path; "
+        "< 0 copies the scene less)",
+    )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     parser.set_defaults(func=run, user_errors=(ValueError, RuntimeError, OSError))
 
@@ -60,8 +73,14 @@ def run(args: argparse.Namespace) -> int:
     if args.scenes < 1 or args.samples < 1:
         raise ValueError("--scenes and --samples must be >= 1")
     models = parse_models(args.model)
-    options = SamplingOptions(num_samples=args.samples, seed=args.seed, temperature=args.temperature,
-                              top_k=args.top_k, top_p=args.top_p, copy_bias=args.copy_bias)
+    options = SamplingOptions(
+        num_samples=args.samples,
+        seed=args.seed,
+        temperature=args.temperature,
+        top_k=args.top_k,
+        top_p=args.top_p,
+        copy_bias=args.copy_bias,
+    )
     scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
     command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
     rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)

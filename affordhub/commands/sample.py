@@ -16,12 +16,22 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub sample`."""
-    parser = subparsers.add_parser("sample", help="sample goal images for a scene", description=__doc__,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", required=True,
-                        help="goal model folder or Hub repo id (affordance policy, cvae, pix2pix; HF cache used offline)")
-    parser.add_argument("--image", required=True,
-                        help="scene image (PNG/JPEG); centre-cropped to a square and resized to the model's size")
+    parser = subparsers.add_parser(
+        "sample",
+        help="sample goal images for a scene",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--model",
+        required=True,
+        help="goal model folder or Hub repo id (affordance policy, cvae, pix2pix; HF cache used offline)",
+    )
+    parser.add_argument(
+        "--image",
+        required=True,
+        help="scene image (PNG/JPEG); centre-cropped to a square and resized to the model's size",
+    )
     parser.add_argument("--num", type=int, default=8, help="number of goals (default: 8)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--temperature", type=float, default=1.0)
@@ -69,8 +79,9 @@ def run(args: argparse.Namespace) -> int:
     image = _load_image(Path(args.image), sampler.image_size)
     started = time.perf_counter()
     generator = torch.Generator(next(sampler.parameters()).device).manual_seed(args.seed)
-    goals = sampler.sample_goals(image, num_samples=args.num, temperature=args.temperature,
-                                 generator=generator, **truncation)
+    goals = sampler.sample_goals(
+        image, num_samples=args.num, temperature=args.temperature, generator=generator, **truncation
+    )
     elapsed = time.perf_counter() - started
     grid = torch.cat([image.cpu(), goals[0].cpu()])[None]
     save_image_grid(grid, args.out)
@@ -81,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         for i, goal in enumerate(goals[0]):
             Image.fromarray(to_uint8(goal)).save(folder / f"goal_{i:02d}.png")
-    print(f"sampled {args.num} goals in {elapsed:.1f} s -> {args.out}"
-          + (f" and {args.individual}/goal_*.png" if args.individual else ""))
+    print(
+        f"sampled {args.num} goals in {elapsed:.1f} s -> {args.out}"
+        + (f" and {args.individual}/goal_*.png" if args.individual else "")
+    )
     return 0

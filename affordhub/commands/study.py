@@ -16,27 +16,51 @@ import sys
 
 def register(subparsers) -> None:
     """Add `affordhub study` with its create / serve / report subcommands."""
-    parser = subparsers.add_parser("study", help="perceptual study: create, serve, report (Table I)",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = subparsers.add_parser(
+        "study",
+        help="perceptual study: create, serve, report (Table I)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     commands = parser.add_subparsers(dest="study_command", metavar="SUBCOMMAND", required=True)
 
-    create = commands.add_parser("create", help="sample the goals of a pairwise study into a folder",
-                                 description="Build a pairwise study: each question is a scene and two goals from two "
-                                             "different models, left/right randomized and recorded.")
-    create.add_argument("--models", nargs="+", required=True, metavar="NAME=PATH",
-                        help="models to compare: NAME=policy folder / Hub repo id (HF cache offline), or NAME=copy "
-                             "(the input itself, a reference)")
+    create = commands.add_parser(
+        "create",
+        help="sample the goals of a pairwise study into a folder",
+        description="Build a pairwise study: each question is a scene and two goals from two "
+        "different models, left/right randomized and recorded.",
+    )
+    create.add_argument(
+        "--models",
+        nargs="+",
+        required=True,
+        metavar="NAME=PATH",
+        help="models to compare: NAME=policy folder / Hub repo id (HF cache offline), or NAME=copy "
+        "(the input itself, a reference)",
+    )
     scenes = create.add_mutually_exclusive_group(required=True)
     scenes.add_argument("--scenes", metavar="DIR", help="folder of scene images (centre-cropped and resized)")
-    scenes.add_argument("--sim-scenes", type=int, metavar="N", help="N scenes rendered from the simulator's evaluation scenes")
+    scenes.add_argument(
+        "--sim-scenes", type=int, metavar="N", help="N scenes rendered from the simulator's evaluation scenes"
+    )
     create.add_argument("--questions", type=int, required=True, metavar="Q", help="number of model-pair questions")
-    create.add_argument("--attention-checks", type=int, default=0, metavar="K",
-                        help="extra questions showing a model goal against pure noise (default: 0)")
-    create.add_argument("--image-size", type=int,
-                        help="scene size (default: the largest model input size, 64 when only `copy`)")
+    create.add_argument(
+        "--attention-checks",
+        type=int,
+        default=0,
+        metavar="K",
+        help="extra questions showing a model goal against pure noise (default: 0)",
+    )
+    create.add_argument(
+        "--image-size", type=int, help="scene size (default: the largest model input size, 64 when only `copy`)"
+    )
     create.add_argument("--display-seconds", type=float, default=3.0, help="how long the two goals show (default: 3)")
-    create.add_argument("--initial-seconds", type=float, default=1.0,
-                        help="how long the scene shows alone before the goals (default: 1)")
+    create.add_argument(
+        "--initial-seconds",
+        type=float,
+        default=1.0,
+        help="how long the scene shows alone before the goals (default: 1)",
+    )
     create.add_argument("--temperature", type=float, default=1.0)
     create.add_argument("--seed", type=int, default=0)
     create.add_argument("--instructions", help="replace the default instructions text")
@@ -45,17 +69,26 @@ def register(subparsers) -> None:
 
     serve = commands.add_parser("serve", help="serve a study (and the 'try the model' page at /app)")
     serve.add_argument("study", metavar="STUDY")
-    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; 0.0.0.0 for a lab network)")
+    serve.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; 0.0.0.0 for a lab network)"
+    )
     serve.add_argument("--port", type=int, default=8000)
-    serve.add_argument("--no-app", action="store_true",
-                       help="leave out the 'try the model' page (e.g. when the study is open to a crowd)")
+    serve.add_argument(
+        "--no-app",
+        action="store_true",
+        help="leave out the 'try the model' page (e.g. when the study is open to a crowd)",
+    )
     serve.set_defaults(func=run_serve, user_errors=(ValueError, OSError))
 
     report = commands.add_parser("report", help="preference of each model over each other, as markdown + JSON")
     report.add_argument("study", metavar="STUDY")
     report.add_argument("--out", metavar="DIR", help="where to write report.md and report.json (default: STUDY)")
-    report.add_argument("--min-attention", type=float, default=1.0,
-                        help="keep workers passing at least this fraction of the attention checks (default: 1.0)")
+    report.add_argument(
+        "--min-attention",
+        type=float,
+        default=1.0,
+        help="keep workers passing at least this fraction of the attention checks (default: 1.0)",
+    )
     report.set_defaults(func=run_report, user_errors=(ValueError, OSError))
 
 
@@ -74,14 +107,25 @@ def run_create(args: argparse.Namespace) -> int:
     if size < 8:
         raise ValueError(f"--image-size must be >= 8, got {size}")
     scenes = folder_scenes(args.scenes, size) if args.scenes else simulator_scenes(args.sim_scenes, size, args.seed)
-    plan = StudyPlan(models=specs, scenes=scenes, questions=args.questions, image_size=size,
-                     attention_checks=args.attention_checks, seed=args.seed, temperature=args.temperature,
-                     initial_seconds=args.initial_seconds, display_seconds=args.display_seconds,
-                     instructions=args.instructions or DEFAULT_INSTRUCTIONS, command=sys.argv[1:])
+    plan = StudyPlan(
+        models=specs,
+        scenes=scenes,
+        questions=args.questions,
+        image_size=size,
+        attention_checks=args.attention_checks,
+        seed=args.seed,
+        temperature=args.temperature,
+        initial_seconds=args.initial_seconds,
+        display_seconds=args.display_seconds,
+        instructions=args.instructions or DEFAULT_INSTRUCTIONS,
+        command=sys.argv[1:],
+    )
     out = create_study(plan, args.out, models, progress=tqdm)
-    print(f"study with {args.questions} questions + {args.attention_checks} attention checks on {len(scenes)} scenes "
-          f"({', '.join(s.name for s in specs)}) -> {out}\n"
-          f"serve it with: affordhub study serve {out}")
+    print(
+        f"study with {args.questions} questions + {args.attention_checks} attention checks on {len(scenes)} scenes "
+        f"({', '.join(s.name for s in specs)}) -> {out}\n"
+        f"serve it with: affordhub study serve {out}"
+    )
     return 0
 
 
@@ -95,9 +139,11 @@ def run_serve(args: argparse.Namespace) -> int:
     study = Study.open(args.study)
     app = create_app(study, with_app=not args.no_app)
     base = f"http://{args.host}:{args.port}"
-    print(f"study {study.root}: {len(study.questions)} questions, answers in {study.answers_path}\n"
-          f"  workers: {base}/study?worker=WORKER_ID" + ("" if args.no_app else f"\n  try the model: {base}/app"),
-          flush=True)
+    print(
+        f"study {study.root}: {len(study.questions)} questions, answers in {study.answers_path}\n"
+        f"  workers: {base}/study?worker=WORKER_ID" + ("" if args.no_app else f"\n  try the model: {base}/app"),
+        flush=True,
+    )
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0
 

@@ -18,13 +18,21 @@ from pathlib import Path
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", nargs="+", required=True, metavar="SOURCE",
-                        help="LeRobot dataset folder(s) or Hub repo id(s) (e.g. lerobot/berkeley_autolab_ur5; the "
-                             "local HF cache is used first, so HF_HUB_OFFLINE=1 works for cached datasets)")
-    parser.add_argument("--camera-key", default="observation.image",
-                        help="camera feature the pairs are cut from (default: observation.image, as in affordhub's "
-                             "datasets; e.g. observation.images.image for an Open-X port); frames are centre-cropped "
-                             "and resized to the model's size")
+    parser.add_argument(
+        "--dataset",
+        nargs="+",
+        required=True,
+        metavar="SOURCE",
+        help="LeRobot dataset folder(s) or Hub repo id(s) (e.g. lerobot/berkeley_autolab_ur5; the "
+        "local HF cache is used first, so HF_HUB_OFFLINE=1 works for cached datasets)",
+    )
+    parser.add_argument(
+        "--camera-key",
+        default="observation.image",
+        help="camera feature the pairs are cut from (default: observation.image, as in affordhub's "
+        "datasets; e.g. observation.images.image for an Open-X port); frames are centre-cropped "
+        "and resized to the model's size",
+    )
     parser.add_argument("--revision", help="Hub revision of Hub datasets (default: v3.0, lerobot's format tag)")
     parser.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
     parser.add_argument("--preset", choices=["small", "paper"], default="small", help="model size (default: small)")
@@ -38,14 +46,28 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--save-every", type=int, help="checkpoint period in steps (default: steps/4)")
     parser.add_argument("--holdout-fraction", type=float, default=0.1, help="fraction of episodes held out")
     parser.add_argument("--min-gap", type=float, default=1.0, help="goal at least this many seconds after the frame")
-    parser.add_argument("--max-gap", type=float, help="goal at most this many seconds after the frame (default: episode end)")
-    parser.add_argument("--last-frame-goal", action="store_true",
-                        help="goal = the episode's last frame for every earlier frame (instead of --min-gap/--max-gap)")
-    parser.add_argument("--first-last-goal", action="store_true",
-                        help="one pair per episode: its first frame and its last frame (the scene before and after)")
+    parser.add_argument(
+        "--max-gap", type=float, help="goal at most this many seconds after the frame (default: episode end)"
+    )
+    parser.add_argument(
+        "--last-frame-goal",
+        action="store_true",
+        help="goal = the episode's last frame for every earlier frame (instead of --min-gap/--max-gap)",
+    )
+    parser.add_argument(
+        "--first-last-goal",
+        action="store_true",
+        help="one pair per episode: its first frame and its last frame (the scene before and after)",
+    )
     parser.add_argument("--hflip", action="store_true", help="mirror training pairs left-right with probability 1/2")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
-                        help="override one AffordanceConfig field (JSON value), e.g. --set prior_copy_current=false")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        dest="overrides",
+        help="override one AffordanceConfig field (JSON value), e.g. --set prior_copy_current=false",
+    )
     parser.add_argument("--keep-checkpoints", type=int, default=2, help="checkpoints kept (default: 2)")
     parser.add_argument("--num-workers", type=int, default=0, help="data loader workers")
     parser.add_argument("--image-size", type=int, help="override the preset's image size (e.g. 128)")
@@ -54,8 +76,12 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers) -> None:
     """Add `affordhub train vqvae|prior` (the affordance model) and `affordhub train cvae|pix2pix` (baselines)."""
-    parser = subparsers.add_parser("train", help="train the affordance model (vqvae, then prior) or a baseline",
-                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = subparsers.add_parser(
+        "train",
+        help="train the affordance model (vqvae, then prior) or a baseline",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     stages = parser.add_subparsers(dest="stage", metavar="STAGE", required=True)
     vqvae = stages.add_parser("vqvae", help="stage 1: VQ-VAE on the dataset frames")
     _add_common(vqvae)
@@ -64,10 +90,16 @@ def register(subparsers) -> None:
     prior.add_argument("--vqvae", required=True, help="VQ-VAE run folder, policy folder or Hub repo id")
     _add_common(prior)
     prior.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
-    for kind, help_text in (("cvae", "baseline: conditional VAE goal model (Sohn et al. 2015)"),
-                            ("pix2pix", "baseline: U-Net + PatchGAN goal model (Isola et al. 2017)")):
-        baseline = stages.add_parser(kind, help=help_text, description=f"{help_text}; trained on (any frame, the "
-                                     "episode's last frame) pairs, mirrored left-right half of the time")
+    for kind, help_text in (
+        ("cvae", "baseline: conditional VAE goal model (Sohn et al. 2015)"),
+        ("pix2pix", "baseline: U-Net + PatchGAN goal model (Isola et al. 2017)"),
+    ):
+        baseline = stages.add_parser(
+            kind,
+            help=help_text,
+            description=f"{help_text}; trained on (any frame, the "
+            "episode's last frame) pairs, mirrored left-right half of the time",
+        )
         baseline.add_argument("--dataset", nargs="+", required=True, metavar="DIR", help="LeRobot dataset folder(s)")
         baseline.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
         baseline.add_argument("--steps", type=int, required=True, help="optimisation steps")
@@ -86,9 +118,18 @@ def run_baseline(args: argparse.Namespace) -> int:
 
     if (Path(args.out) / "model" / "config.json").exists():
         raise ValueError(f"{args.out}/model already exists; pick another --out")
-    model_dir = train_goal_model(args.stage, args.dataset, args.out, steps=args.steps, batch_size=args.batch_size,
-                                 lr=args.lr, seed=args.seed, image_size=args.image_size,
-                                 progress=not args.no_progress, weights=args.weights)
+    model_dir = train_goal_model(
+        args.stage,
+        args.dataset,
+        args.out,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        image_size=args.image_size,
+        progress=not args.no_progress,
+        weights=args.weights,
+    )
     print(f"trained {args.stage} for {args.steps} steps; goal model: {model_dir}")
     return 0
 
@@ -105,7 +146,9 @@ def parse_overrides(entries: list[str]) -> dict:
     for entry in entries:
         name, sep, value = entry.partition("=")
         if not sep or name not in known:
-            raise ValueError(f"--set {entry!r}: use FIELD=VALUE with an AffordanceConfig field (e.g. codebook_size=256)")
+            raise ValueError(
+                f"--set {entry!r}: use FIELD=VALUE with an AffordanceConfig field (e.g. codebook_size=256)"
+            )
         try:
             overrides[name] = json.loads(value)
         except json.JSONDecodeError:
@@ -122,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
     if args.image_size:
         overrides["image_size"] = args.image_size
     if args.stage == "vqvae":
-        overrides.setdefault("image_key", args.camera_key)  # the checkpoint remembers its camera (lerobot-train reads it)
+        overrides.setdefault(
+            "image_key", args.camera_key
+        )  # the checkpoint remembers its camera (lerobot-train reads it)
     if args.last_frame_goal and args.first_last_goal:
         raise ValueError("--last-frame-goal and --first-last-goal exclude each other")
     if args.last_frame_goal:
@@ -131,19 +176,38 @@ def run(args: argparse.Namespace) -> int:
         gap = PairGap.first_last()
     else:
         gap = PairGap.seconds(args.min_gap, args.max_gap)
-    dataset_kwargs = {"gap": gap, "weights": args.weights, "holdout_fraction": args.holdout_fraction,
-                      "hflip": args.hflip, "camera_key": args.camera_key, "revision": args.revision}
-    common = dict(out_dir=args.out, preset=args.preset, steps=args.steps, seed=args.seed,
-                  batch_size=args.batch_size, progress=not args.no_progress, resume=args.resume,
-                  config_overrides=overrides, dataset_kwargs=dataset_kwargs, learning_rate=args.lr,
-                  eval_every=args.eval_every, save_every=args.save_every, num_workers=args.num_workers,
-                  keep_checkpoints=args.keep_checkpoints)
+    dataset_kwargs = {
+        "gap": gap,
+        "weights": args.weights,
+        "holdout_fraction": args.holdout_fraction,
+        "hflip": args.hflip,
+        "camera_key": args.camera_key,
+        "revision": args.revision,
+    }
+    common = dict(
+        out_dir=args.out,
+        preset=args.preset,
+        steps=args.steps,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        progress=not args.no_progress,
+        resume=args.resume,
+        config_overrides=overrides,
+        dataset_kwargs=dataset_kwargs,
+        learning_rate=args.lr,
+        eval_every=args.eval_every,
+        save_every=args.save_every,
+        num_workers=args.num_workers,
+        keep_checkpoints=args.keep_checkpoints,
+    )
     if args.stage == "vqvae":
         result = train_vqvae(args.dataset, **common)
     else:
         result = train_prior(args.vqvae, args.dataset, **common)
     metrics = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics.items() if not k.startswith("train_"))
-    print(f"trained {result.stage} for {result.steps} steps in {result.elapsed_s:.0f} s"
-          + (f"; held-out {metrics}" if metrics else ""))
+    print(
+        f"trained {result.stage} for {result.steps} steps in {result.elapsed_s:.0f} s"
+        + (f"; held-out {metrics}" if metrics else "")
+    )
     print(f"policy folder: {result.policy_dir}")
     return 0

@@ -92,9 +92,10 @@ class FramePairDataset(torch.utils.data.Dataset):
             raise ValueError(f"split must be 'train', 'holdout' or 'all', got {split!r}")
         if not 0.0 <= holdout_fraction < 1.0:
             raise ValueError(f"holdout_fraction must be in [0, 1), got {holdout_fraction}")
-        if weights is not None:
-            if len(weights) != len(roots) or any(w < 0 for w in weights) or sum(weights) <= 0:
-                raise ValueError(f"weights must be {len(roots)} non-negative numbers with a positive sum, got {list(weights)}")
+        if weights is not None and (len(weights) != len(roots) or any(w < 0 for w in weights) or sum(weights) <= 0):
+            raise ValueError(
+                f"weights must be {len(roots)} non-negative numbers with a positive sum, got {list(weights)}"
+            )
         self.gap = gap or PairGap.paper_default()
         self.split = split
         self.weights = list(weights) if weights is not None else None
@@ -108,7 +109,9 @@ class FramePairDataset(torch.utils.data.Dataset):
             feature = dataset.meta.features.get(camera_key)
             if feature is None or feature["dtype"] not in ("image", "video"):
                 cameras = ", ".join(dataset.meta.camera_keys) or "none"
-                raise ValueError(f"{source} has no camera {camera_key!r} (its cameras: {cameras}); choose one as camera_key")
+                raise ValueError(
+                    f"{source} has no camera {camera_key!r} (its cameras: {cameras}); choose one as camera_key"
+                )
             episodes = dataset.meta.episodes
             self.sources.append(
                 _Source(
@@ -125,8 +128,10 @@ class FramePairDataset(torch.utils.data.Dataset):
             )
         sizes = {source.size for source in self.sources}
         if image_size is None and (len(sizes) > 1 or any(h != w for h, w in sizes)):
-            raise ValueError(f"the datasets have image sizes {sorted(sizes)}: pass image_size (frames are centre-cropped "
-                             "and resized to it)")
+            raise ValueError(
+                f"the datasets have image sizes {sorted(sizes)}: pass image_size (frames are centre-cropped "
+                "and resized to it)"
+            )
         self.image_size = image_size
         self._build_index(holdout_fraction)
         self._cache: OrderedDict[tuple[int, int], torch.Tensor] = OrderedDict()
@@ -185,7 +190,9 @@ class FramePairDataset(torch.utils.data.Dataset):
         if per_dataset.sum() <= 0:
             raise ValueError("every dataset with a positive weight is empty")
         item_weights = (per_dataset / np.maximum(counts, 1))[self._item_dataset]
-        return torch.utils.data.WeightedRandomSampler(torch.as_tensor(item_weights), num_samples, replacement=True, generator=generator)
+        return torch.utils.data.WeightedRandomSampler(
+            torch.as_tensor(item_weights), num_samples, replacement=True, generator=generator
+        )
 
     # -- reading --------------------------------------------------------------------------------
     def __getitem__(self, index: int) -> dict:

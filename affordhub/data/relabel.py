@@ -21,6 +21,7 @@ from typing import Literal
 
 import torch
 
+
 @dataclass(frozen=True)
 class PairGap:
     """How the goal frame o_g is chosen for a current frame o_c (see the module docstring)."""
@@ -71,8 +72,13 @@ class PairGap:
 LAST_FRAME_OFFSET = 1_000_000
 
 
-def hindsight_goal_frames(frame_index: torch.Tensor | int, episode_length: torch.Tensor | int, gap: PairGap,
-                          fps: float, generator: torch.Generator | None = None) -> torch.Tensor:
+def hindsight_goal_frames(
+    frame_index: torch.Tensor | int,
+    episode_length: torch.Tensor | int,
+    gap: PairGap,
+    fps: float,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """The goal frame index of each frame `frame_index` of an episode of `episode_length` frames.
 
     `gap` "last" / "first_last": the episode's last frame. "seconds": uniform over the frames
@@ -87,8 +93,9 @@ def hindsight_goal_frames(frame_index: torch.Tensor | int, episode_length: torch
         return last.clone()
     low = max(1, math.ceil(gap.min_seconds * fps - 1e-6))
     first = torch.minimum(frame_index + low, last)
-    final = last if gap.max_seconds is None else torch.minimum(
-        frame_index + math.floor(gap.max_seconds * fps + 1e-6), last)
+    final = (
+        last if gap.max_seconds is None else torch.minimum(frame_index + math.floor(gap.max_seconds * fps + 1e-6), last)
+    )
     final = torch.maximum(final, first)
     draw = torch.rand(first.shape, generator=generator, device=generator.device if generator else None)
     return first + (draw.to(first.device) * (final - first + 1)).long().clamp_max_(final - first)

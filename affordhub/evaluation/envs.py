@@ -42,8 +42,13 @@ class PandaSuite:
 
         import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
 
-        return gym.make(task_info(task).env_id, goal_index=goal_index, image_size=image_size, render_mode="rgb_array",
-                        action_mode=action_mode)
+        return gym.make(
+            task_info(task).env_id,
+            goal_index=goal_index,
+            image_size=image_size,
+            render_mode="rgb_array",
+            action_mode=action_mode,
+        )
 
     def make_expert(self, env):
         from affordhub.sim.experts import make_expert

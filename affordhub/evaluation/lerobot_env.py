@@ -94,8 +94,14 @@ class AffordhubEnvConfig(EnvConfig):
     # here that differs from the policy's is an error.
     action_mode: str | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
-    features_map: dict[str, str] = field(default_factory=lambda: {
-        ACTION: ACTION, "pixels": OBS_IMAGE, "agent_pos": OBS_STATE, "goal_image": OBS_GOAL_IMAGE})
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {
+            ACTION: ACTION,
+            "pixels": OBS_IMAGE,
+            "agent_pos": OBS_STATE,
+            "goal_image": OBS_GOAL_IMAGE,
+        }
+    )
 
     def __post_init__(self):
         from lerobot.configs.parser import get_path_arg
@@ -110,8 +116,12 @@ class AffordhubEnvConfig(EnvConfig):
         if self.action_mode == "position":
             self.fps = 2  # one 0.5 s position step per frame
         image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
-        self.features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)), "pixels": image,
-                         "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)), "goal_image": image}
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
+            "pixels": image,
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)),
+            "goal_image": image,
+        }
 
     @property
     def tasks(self) -> list[str]:
@@ -132,8 +142,12 @@ class AffordhubEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        return {"goal_index": None if self.random_goals else 0, "image_size": self.image_size,
-                "render_mode": "rgb_array", "action_mode": self.action_mode}
+        return {
+            "goal_index": None if self.random_goals else 0,
+            "image_size": self.image_size,
+            "render_mode": "rgb_array",
+            "action_mode": self.action_mode,
+        }
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """`{task: {goal_index: VectorEnv of n_envs}}` over the requested tasks and their test goals."""
@@ -150,9 +164,11 @@ class AffordhubEnvConfig(EnvConfig):
                 goals = list(range(int(probe.unwrapped.task.num_test_goals)))
                 probe.close()
             suites[task] = {
-                -1 if goal is None else goal: env_cls([partial(make_task_env, task, goal, self.image_size,
-                                                               self.action_mode)] * n_envs,
-                                                      autoreset_mode=AutoresetMode.SAME_STEP, **extra)
+                -1 if goal is None else goal: env_cls(
+                    [partial(make_task_env, task, goal, self.image_size, self.action_mode)] * n_envs,
+                    autoreset_mode=AutoresetMode.SAME_STEP,
+                    **extra,
+                )
                 for goal in goals
             }
         return suites

@@ -74,8 +74,10 @@ def check_action_mode(recorded: str, requested: str | None, where: str) -> str:
         if mode is not None and mode not in ACTION_MODES:
             raise PolicyLoadError(f"{where}: unknown action mode {mode!r}; choose one of {', '.join(ACTION_MODES)}")
     if requested is not None and requested != recorded:
-        raise PolicyLoadError(f"{where}: the policy was trained with action_mode={recorded!r}; refusing to evaluate "
-                              f"it with action_mode={requested!r} (actions are not converted between modes)")
+        raise PolicyLoadError(
+            f"{where}: the policy was trained with action_mode={recorded!r}; refusing to evaluate "
+            f"it with action_mode={requested!r} (actions are not converted between modes)"
+        )
     return recorded
 
 
@@ -117,7 +119,9 @@ def match_policy_features(input_features: dict, output_features: dict, where: st
         shape = tuple(feature.shape)
         if kind == "VISUAL":
             if len(shape) != 3 or shape[0] != 3 or shape[1] != shape[2]:
-                raise PolicyLoadError(f"{where}: image feature {key!r} has shape {shape}; the env renders square RGB (3, S, S)")
+                raise PolicyLoadError(
+                    f"{where}: image feature {key!r} has shape {shape}; the env renders square RGB (3, S, S)"
+                )
             image_sizes.add(shape[1])
             if "goal" in key.rsplit(".", 1)[-1]:
                 sources[key] = "goal_image"
@@ -126,19 +130,27 @@ def match_policy_features(input_features: dict, output_features: dict, where: st
                 sources[key] = "pixels"
         elif kind == "STATE":
             if shape != (4,):
-                raise PolicyLoadError(f"{where}: state feature {key!r} has shape {shape}; the env's agent_pos is (4,) [ee x, y, z, gripper]")
+                raise PolicyLoadError(
+                    f"{where}: state feature {key!r} has shape {shape}; the env's agent_pos is (4,) [ee x, y, z, gripper]"
+                )
             sources[key] = ENV_STATE_KEY
         else:
-            raise PolicyLoadError(f"{where}: input feature {key!r} ({kind}) is not provided by the Panda env "
-                                  "(it provides observation.image, observation.state, observation.goal_image)")
+            raise PolicyLoadError(
+                f"{where}: input feature {key!r} ({kind}) is not provided by the Panda env "
+                "(it provides observation.image, observation.state, observation.goal_image)"
+            )
     if len(camera_keys) > 1:
-        raise PolicyLoadError(f"{where}: the policy expects {len(camera_keys)} cameras {camera_keys}; the env has one overhead camera")
+        raise PolicyLoadError(
+            f"{where}: the policy expects {len(camera_keys)} cameras {camera_keys}; the env has one overhead camera"
+        )
     if len(image_sizes) > 1:
         raise PolicyLoadError(f"{where}: image features have different sizes {sorted(image_sizes)}")
     # No ACTION feature: the env defines the action, as in lerobot's make_policy; its size is checked per step.
     actions = [tuple(f.shape) for f in output_features.values() if getattr(f.type, "name", "") == "ACTION"]
     if actions and actions != [(ACTION_DIM,)]:
-        raise PolicyLoadError(f"{where}: the policy's action features {actions} do not match the env's 4-D action (dx, dy, dz, gripper)")
+        raise PolicyLoadError(
+            f"{where}: the policy's action features {actions} do not match the env's 4-D action (dx, dy, dz, gripper)"
+        )
     return FeatureMatch(sources=sources, image_size=image_sizes.pop() if image_sizes else DEFAULT_IMAGE_SIZE)
 
 
@@ -171,15 +183,20 @@ def load_policy_config(directory: Path):
     register_third_party_plugins()  # installed `lerobot_policy_*` packages, as lerobot-eval does
 
     if not (directory / "config.json").is_file():
-        raise PolicyLoadError(f"{directory}: no config.json; pass a `save_pretrained` directory (e.g. .../pretrained_model)")
+        raise PolicyLoadError(
+            f"{directory}: no config.json; pass a `save_pretrained` directory (e.g. .../pretrained_model)"
+        )
     try:
         config = PreTrainedConfig.from_pretrained(directory)
     except Exception as err:
-        raise PolicyLoadError(f"{directory / 'config.json'}: cannot be read as a LeRobot policy config "
-                              f"({_one_line(err)})") from None
+        raise PolicyLoadError(
+            f"{directory / 'config.json'}: cannot be read as a LeRobot policy config ({_one_line(err)})"
+        ) from None
     if getattr(config, "action_head_trained", True) is False:  # e.g. an affordance model after its prior stage
-        raise PolicyLoadError(f"{directory}: its action head was never trained (stage {getattr(config, 'stage', '?')!r}), "
-                              "so every episode would fail; evaluate a policy trained to act")
+        raise PolicyLoadError(
+            f"{directory}: its action head was never trained (stage {getattr(config, 'stage', '?')!r}), "
+            "so every episode would fail; evaluate a policy trained to act"
+        )
     return config
 
 
@@ -200,16 +217,19 @@ class PretrainedPolicy:
         try:
             self.policy = get_policy_class(config.type).from_pretrained(str(directory), config=config, strict=True)
         except Exception as err:
-            raise PolicyLoadError(f"{directory}: cannot load the {config.type!r} policy weights "
-                                  f"({_one_line(err)})") from None
+            raise PolicyLoadError(
+                f"{directory}: cannot load the {config.type!r} policy weights ({_one_line(err)})"
+            ) from None
         self.policy.eval()
         self.device = torch.device(device)
         self.preprocessor = self.postprocessor = None
         if (directory / PREPROCESSOR_FILE).is_file():
             try:
                 self.preprocessor, self.postprocessor = make_pre_post_processors(
-                    config, pretrained_path=str(directory),
-                    preprocessor_overrides={"device_processor": {"device": device}})
+                    config,
+                    pretrained_path=str(directory),
+                    preprocessor_overrides={"device_processor": {"device": device}},
+                )
             except KeyError:  # pipelines saved without a device step: nothing to override
                 self.preprocessor, self.postprocessor = make_pre_post_processors(config, pretrained_path=str(directory))
 
@@ -238,7 +258,9 @@ class PretrainedPolicy:
                 action = self.postprocessor(action)
         action = action.detach().to("cpu").float().numpy().reshape(-1)
         if action.shape != (ACTION_DIM,):
-            raise ValueError(f"{self.directory}: select_action returned {action.size} values; the env needs {ACTION_DIM}")
+            raise ValueError(
+                f"{self.directory}: select_action returned {action.size} values; the env needs {ACTION_DIM}"
+            )
         return action
 
 
@@ -275,8 +297,9 @@ def _label_for(source: str, directory: Path) -> str:
     return parts[-1]
 
 
-def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None,
-                      action_mode: str | None = None) -> PolicySpec:
+def parse_policy_spec(
+    policy: str, device: str = "cpu", label: str | None = None, action_mode: str | None = None
+) -> PolicySpec:
     """Turn `--policy` into a `PolicySpec`, checking the checkpoint's config against the env (no weights loaded).
 
     `action_mode`: None evaluates a checkpoint in the mode its config records (`recorded_action_mode`) and the
@@ -291,6 +314,13 @@ def parse_policy_spec(policy: str, device: str = "cpu", label: str | None = None
     config = load_policy_config(directory)
     match = match_policy_features(config.input_features, config.output_features, str(directory))
     mode = check_action_mode(recorded_action_mode(config), action_mode, str(directory / "config.json"))
-    return PolicySpec(kind="pretrained", source=policy, directory=str(directory), device=device,
-                      image_size=match.image_size, label=label or _label_for(policy, directory),
-                      config_module=type(config).__module__, action_mode=mode)
+    return PolicySpec(
+        kind="pretrained",
+        source=policy,
+        directory=str(directory),
+        device=device,
+        image_size=match.image_size,
+        label=label or _label_for(policy, directory),
+        config_module=type(config).__module__,
+        action_mode=mode,
+    )

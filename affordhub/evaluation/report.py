@@ -37,9 +37,15 @@ def summarize_episodes(name: str, episodes: list[EpisodeResult]) -> TaskSummary:
     n = len(episodes)
     successes = sum(ep.success for ep in episodes)
     low, high = wilson_interval(successes, n)
-    return TaskSummary(task=name, n_episodes=n, n_successes=successes, pc_success=100.0 * successes / n,
-                       ci95=(100.0 * low, 100.0 * high), n_unstable=sum(ep.unstable for ep in episodes),
-                       n_errors=sum(bool(ep.error) for ep in episodes))
+    return TaskSummary(
+        task=name,
+        n_episodes=n,
+        n_successes=successes,
+        pc_success=100.0 * successes / n,
+        ci95=(100.0 * low, 100.0 * high),
+        n_unstable=sum(ep.unstable for ep in episodes),
+        n_errors=sum(bool(ep.error) for ep in episodes),
+    )
 
 
 def summarize(results: list[EpisodeResult], tasks: list[str]) -> tuple[dict[str, TaskSummary], TaskSummary]:
@@ -66,9 +72,21 @@ def _group_metrics(summary: TaskSummary, episodes: list[EpisodeResult]) -> dict:
     }
 
 
-def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_task: dict[str, TaskSummary],
-              overall: TaskSummary, goals_per_task: dict[str, int], *, episodes: int, seed: int, workers: int,
-              random_goals: bool, eval_s: float, n_planned: int) -> dict:
+def eval_info(
+    policy_spec,
+    results: list[EpisodeResult],
+    tasks: list[str],
+    per_task: dict[str, TaskSummary],
+    overall: TaskSummary,
+    goals_per_task: dict[str, int],
+    *,
+    episodes: int,
+    seed: int,
+    workers: int,
+    random_goals: bool,
+    eval_s: float,
+    n_planned: int,
+) -> dict:
     """The `eval_info.json` document (see the module docstring for its shape)."""
     cells: dict[tuple[str, int | None], list[EpisodeResult]] = {}
     for r in results:
@@ -97,11 +115,18 @@ def eval_info(policy_spec, results: list[EpisodeResult], tasks: list[str], per_t
         "policy": policy_spec.label,
         "policy_kind": policy_spec.kind,
         "policy_source": policy_spec.source or policy_spec.kind,
-        "config": {"tasks": tasks, "episodes_per_goal": episodes, "test_goals": goals_per_task,
-                   "random_goals": random_goals, "seed": seed, "workers": workers,
-                   "image_size": policy_spec.image_size, "action_mode": policy_spec.action_mode,
-                   "success": "task predicate at the last step",
-                   "interval": "95% Wilson score"},
+        "config": {
+            "tasks": tasks,
+            "episodes_per_goal": episodes,
+            "test_goals": goals_per_task,
+            "random_goals": random_goals,
+            "seed": seed,
+            "workers": workers,
+            "image_size": policy_spec.image_size,
+            "action_mode": policy_spec.action_mode,
+            "success": "task predicate at the last step",
+            "interval": "95% Wilson score",
+        },
         "interrupted": len(results) < n_planned,
         "n_planned_episodes": n_planned,
         "per_task": per_task_entries,
@@ -119,8 +144,10 @@ def write_eval_info(info: dict, path: Path) -> Path:
 def _cell(group: dict | None) -> str:
     if group is None:
         return "–"
-    return (f"{group['pc_success']:.0f}% [{group['ci95_low']:.0f}, {group['ci95_high']:.0f}] "
-            f"({group['n_successes']}/{group['n_episodes']})")
+    return (
+        f"{group['pc_success']:.0f}% [{group['ci95_low']:.0f}, {group['ci95_high']:.0f}] "
+        f"({group['n_successes']}/{group['n_episodes']})"
+    )
 
 
 def format_results_table(infos: list[dict]) -> str:
@@ -142,8 +169,11 @@ def format_results_table(infos: list[dict]) -> str:
 def write_results_md(infos: list[dict], path: Path) -> Path:
     """`results.md`: the table, how it was measured, unstable/failed episodes, and the rollout media."""
     cfg = infos[0]["config"]
-    goals = "randomized goals" if cfg["random_goals"] else "test goals " + ", ".join(
-        f"{t}: {n}" for t, n in cfg["test_goals"].items())
+    goals = (
+        "randomized goals"
+        if cfg["random_goals"]
+        else "test goals " + ", ".join(f"{t}: {n}" for t, n in cfg["test_goals"].items())
+    )
     parts = [
         "# Goal-reaching success (Table II protocol)\n",
         f"Success rate over {cfg['episodes_per_goal']} trials per goal ({goals}), seed {cfg['seed']}, "
@@ -154,18 +184,29 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
     ]
     for info in infos:
         if info.get("interrupted"):
-            parts.insert(2, f"**{info['policy']}: interrupted**, {info['overall']['n_episodes']} of "
-                            f"{info['n_planned_episodes']} planned episodes ran; its rates cover only those.\n")
+            parts.insert(
+                2,
+                f"**{info['policy']}: interrupted**, {info['overall']['n_episodes']} of "
+                f"{info['n_planned_episodes']} planned episodes ran; its rates cover only those.\n",
+            )
     for info in infos:
-        per_goal = [f"{task_title(t['task_group'])} "
-                    f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "
-                    f"{sum(t['metrics']['successes'])}/{len(t['metrics']['successes'])}" for t in info["per_task"]]
+        per_goal = [
+            f"{task_title(t['task_group'])} "
+            f"{'random' if t['task_id'] < 0 else 'goal ' + str(t['task_id'])}: "
+            f"{sum(t['metrics']['successes'])}/{len(t['metrics']['successes'])}"
+            for t in info["per_task"]
+        ]
         parts.append(f"{info['policy']}, per goal: " + ", ".join(per_goal))
-        interactions = [f"{task_title(t)} {format_interaction(g['interaction'])}"
-                        for t, g in info["per_group"].items() if g.get("interaction", {}).get("episodes")]
+        interactions = [
+            f"{task_title(t)} {format_interaction(g['interaction'])}"
+            for t, g in info["per_group"].items()
+            if g.get("interaction", {}).get("episodes")
+        ]
         if interactions:
-            parts.append(f"\n{info['policy']}, interaction ({info['config'].get('action_mode', 'delta')} actions; "
-                         "true simulator state): " + "; ".join(interactions))
+            parts.append(
+                f"\n{info['policy']}, interaction ({info['config'].get('action_mode', 'delta')} actions; "
+                "true simulator state): " + "; ".join(interactions)
+            )
         problems = [ep for ep in info["per_episode"] if ep["unstable"] or ep["error"]]
         if problems:
             parts.append(f"\n**{info['policy']}: {len(problems)} episode(s) without an honest score**\n")
@@ -179,6 +220,8 @@ def write_results_md(infos: list[dict], path: Path) -> Path:
                 video = os.path.relpath(ep["video_path"], path.parent)
                 sheet = os.path.relpath(ep["contact_sheet_path"], path.parent) if ep["contact_sheet_path"] else ""
                 mark = "success" if ep["success"] else "failure"
-                parts.append(f"- {ep['task']} goal {ep['goal_index']} trial {ep['trial']} ({mark}): [{video}]({video})"
-                             + (f" · ![]({sheet})" if sheet else ""))
+                parts.append(
+                    f"- {ep['task']} goal {ep['goal_index']} trial {ep['trial']} ({mark}): [{video}]({video})"
+                    + (f" · ![]({sheet})" if sheet else "")
+                )
     return write_text_atomic(path, "\n".join(parts) + "\n")

@@ -44,8 +44,9 @@ class EpisodeSpec:
     record: bool = False
 
 
-def plan_episodes(tasks: list[str], goals_per_task: dict[str, int], episodes: int, seed: int, videos: int,
-                  random_goals: bool = False) -> list[EpisodeSpec]:
+def plan_episodes(
+    tasks: list[str], goals_per_task: dict[str, int], episodes: int, seed: int, videos: int, random_goals: bool = False
+) -> list[EpisodeSpec]:
     """The ordered episode plan: per task, `episodes` trials of each test goal (or `episodes` random goals).
 
     Videos go to the first `videos` episodes of each task taken trial-major (trial 0 of every goal first),
@@ -57,8 +58,16 @@ def plan_episodes(tasks: list[str], goals_per_task: dict[str, int], episodes: in
         cells = [(goal, trial) for goal in goal_indices for trial in range(episodes)]
         recorded = set(sorted(cells, key=lambda cell: (cell[1], -1 if cell[0] is None else cell[0]))[:videos])
         for goal, trial in cells:
-            plan.append(EpisodeSpec(index=len(plan), task=task, goal_index=goal, trial=trial,
-                                    seed=episode_seed(seed, task, goal, trial), record=(goal, trial) in recorded))
+            plan.append(
+                EpisodeSpec(
+                    index=len(plan),
+                    task=task,
+                    goal_index=goal,
+                    trial=trial,
+                    seed=episode_seed(seed, task, goal, trial),
+                    record=(goal, trial) in recorded,
+                )
+            )
     return plan
 
 
@@ -82,8 +91,9 @@ class EpisodeRunner:
         """The cached env of (task, goal), built on first use."""
         key = (task, goal_index)
         if key not in self._envs:
-            self._envs[key] = self.suite.make_env(task, goal_index, self.policy_spec.image_size,
-                                                  action_mode=self.policy_spec.action_mode)
+            self._envs[key] = self.suite.make_env(
+                task, goal_index, self.policy_spec.image_size, action_mode=self.policy_spec.action_mode
+            )
         return self._envs[key]
 
     def _drop_env(self, key: tuple[str, int | None]) -> None:
@@ -98,8 +108,9 @@ class EpisodeRunner:
 
     def run(self, spec: EpisodeSpec) -> EpisodeResult:
         """Run one episode; exceptions and unstable simulations are reported in the result, not raised."""
-        result = EpisodeResult(index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial,
-                               seed=spec.seed)
+        result = EpisodeResult(
+            index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial, seed=spec.seed
+        )
         try:
             if self._policy is None:
                 self._policy = self.policy_spec.build(self.suite)
@@ -216,8 +227,14 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
             try:
                 yield future.result()
             except Exception as err:  # BrokenProcessPool and friends: the worker itself died
-                yield EpisodeResult(index=spec.index, task=spec.task, goal_index=spec.goal_index, trial=spec.trial,
-                                    seed=spec.seed, error=f"worker process failed: {type(err).__name__}: {err}")
+                yield EpisodeResult(
+                    index=spec.index,
+                    task=spec.task,
+                    goal_index=spec.goal_index,
+                    trial=spec.trial,
+                    seed=spec.seed,
+                    error=f"worker process failed: {type(err).__name__}: {err}",
+                )
     finally:  # on Ctrl-C or an error, drop the queued episodes instead of running them all first
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -239,10 +256,23 @@ def validate_tasks(tasks: Iterable[str], suite: EnvSuite) -> list[str]:
     return tasks
 
 
-def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, seed: int, workers: int, out: Path,
-             videos: int = 2, progress: bool = True, *, device: str = "cpu", random_goals: bool = False,
-             label: str | None = None, overwrite: bool = False, suite: EnvSuite | None = None,
-             action_mode: str | None = None) -> EvalResult:
+def evaluate(
+    policy_spec: str | PolicySpec,
+    tasks: list[str],
+    episodes: int,
+    seed: int,
+    workers: int,
+    out: Path,
+    videos: int = 2,
+    progress: bool = True,
+    *,
+    device: str = "cpu",
+    random_goals: bool = False,
+    label: str | None = None,
+    overwrite: bool = False,
+    suite: EnvSuite | None = None,
+    action_mode: str | None = None,
+) -> EvalResult:
     """Evaluate a policy on the test goals of `tasks` and write `out/eval_info.json`, `out/results.md`, videos.
 
     `policy_spec`: "scripted", "random", a local `save_pretrained` directory or a Hub repo id (or a parsed
@@ -258,8 +288,14 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
     if episodes < 1 or workers < 1 or videos < 0:
         raise EvalError(f"--episodes ({episodes}) and --workers ({workers}) must be >= 1 and --videos ({videos}) >= 0")
     out = Path(out)
-    prepare_output_dir(out, overwrite=overwrite, can_resume=False, occupied=lambda out: (out / "eval_info.json").exists(),
-                       delete_on_overwrite=False, error=EvalError)  # --overwrite replaces the files, keeps the rest
+    prepare_output_dir(
+        out,
+        overwrite=overwrite,
+        can_resume=False,
+        occupied=lambda out: (out / "eval_info.json").exists(),
+        delete_on_overwrite=False,
+        error=EvalError,
+    )  # --overwrite replaces the files, keeps the rest
     if isinstance(policy_spec, PolicySpec):
         spec = policy_spec
         check_action_mode(spec.action_mode, action_mode, f"--policy {spec.source or spec.kind}")
@@ -274,7 +310,9 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
             goals[task] = int(runner.env(task, 0).unwrapped.task.num_test_goals)
         except Exception as err:  # e.g. no OpenGL platform for rendering: a setup problem, not a result
             lines = str(err).splitlines()
-            raise EvalError(f"cannot build the {task!r} environment: {type(err).__name__}: {lines[0] if lines else ''}") from err
+            raise EvalError(
+                f"cannot build the {task!r} environment: {type(err).__name__}: {lines[0] if lines else ''}"
+            ) from err
     plan = plan_episodes(tasks, goals, episodes, seed, videos, random_goals)
     if workers > 1:
         runner.close()  # the workers build their own envs
@@ -302,13 +340,33 @@ def evaluate(policy_spec: str | PolicySpec, tasks: list[str], episodes: int, see
 
     tasks_run = [task for task in tasks if any(r.task == task for r in results)]
     per_task, overall = summarize(results, tasks_run)
-    info = eval_info(spec, results, tasks_run, per_task, overall, goals, episodes=episodes, seed=seed,
-                     workers=workers, random_goals=random_goals, eval_s=eval_s, n_planned=len(plan))
+    info = eval_info(
+        spec,
+        results,
+        tasks_run,
+        per_task,
+        overall,
+        goals,
+        episodes=episodes,
+        seed=seed,
+        workers=workers,
+        random_goals=random_goals,
+        eval_s=eval_s,
+        n_planned=len(plan),
+    )
     out.mkdir(parents=True, exist_ok=True)
     eval_info_path = write_eval_info(info, out / "eval_info.json")
     results_md_path = write_results_md([info], out / "results.md")
-    return EvalResult(policy=spec.label, tasks=tasks_run, per_task=per_task, overall=overall, episodes=results,
-                      eval_info_path=eval_info_path, results_md_path=results_md_path,
-                      video_paths=[Path(r.video_path) for r in results if r.video_path],
-                      contact_sheet_paths=[Path(r.contact_sheet_path) for r in results if r.contact_sheet_path],
-                      eval_s=eval_s, n_planned=len(plan))
+    return EvalResult(
+        policy=spec.label,
+        tasks=tasks_run,
+        per_task=per_task,
+        overall=overall,
+        episodes=results,
+        eval_info_path=eval_info_path,
+        results_md_path=results_md_path,
+        video_paths=[Path(r.video_path) for r in results if r.video_path],
+        contact_sheet_paths=[Path(r.contact_sheet_path) for r in results if r.contact_sheet_path],
+        eval_s=eval_s,
+        n_planned=len(plan),
+    )

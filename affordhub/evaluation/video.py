@@ -90,8 +90,9 @@ class Mp4Writer:
         self._partial.unlink(missing_ok=True)
 
 
-def write_contact_sheet(observations: list[np.ndarray], goal: np.ndarray, path: Path, columns: int = 6,
-                        scale: int = 3) -> Path:
+def write_contact_sheet(
+    observations: list[np.ndarray], goal: np.ndarray, path: Path, columns: int = 6, scale: int = 3
+) -> Path:
     """A one-row PNG: `columns` evenly spaced observations of the episode, then the goal image."""
     if not observations:
         raise ValueError(f"{path}: no observations for the contact sheet")

@@ -59,8 +59,14 @@ class PositionPandaSuite:
 
         if action_mode != "position":
             raise ExperimentError(f"Table II policies act in position mode, not {action_mode!r}")
-        return gym.make(env_id(task), goal_index=goal_index, image_size=image_size, render_mode="rgb_array",
-                        action_mode="position", max_episode_steps=self.max_episode_steps)
+        return gym.make(
+            env_id(task),
+            goal_index=goal_index,
+            image_size=image_size,
+            render_mode="rgb_array",
+            action_mode="position",
+            max_episode_steps=self.max_episode_steps,
+        )
 
     def make_expert(self, env):
         from affordhub.sim.experts import make_expert
@@ -89,16 +95,52 @@ class Budget:
 
 BUDGETS = {
     # Sized for about 15 minutes on a quiet 2-core machine with 2 workers (the measured time is in README.md).
-    "small": Budget("small", seeds=1, sim_episodes=120, vqvae_steps=500, prior_steps=250, baseline_steps=200,
-                    explore_episodes=40, episode_steps=15, episodes_per_round=10, updates_per_round=40,
-                    eval_episodes_per_goal=5, curve_points=(20,), curve_episodes_per_goal=2),
+    "small": Budget(
+        "small",
+        seeds=1,
+        sim_episodes=120,
+        vqvae_steps=500,
+        prior_steps=250,
+        baseline_steps=200,
+        explore_episodes=40,
+        episode_steps=15,
+        episodes_per_round=10,
+        updates_per_round=40,
+        eval_episodes_per_goal=5,
+        curve_points=(20,),
+        curve_episodes_per_goal=2,
+    ),
     # The test suite's: every stage at toy size.
-    "toy": Budget("toy", seeds=1, sim_episodes=4, vqvae_steps=4, prior_steps=4, baseline_steps=4, explore_episodes=4,
-                  episode_steps=3, episodes_per_round=2, updates_per_round=2, eval_episodes_per_goal=1,
-                  curve_points=(2,), curve_episodes_per_goal=1),
-    "full": Budget("full", seeds=3, sim_episodes=400, vqvae_steps=1500, prior_steps=600, baseline_steps=1500,
-                   explore_episodes=300, episode_steps=15, episodes_per_round=20, updates_per_round=60,
-                   eval_episodes_per_goal=25, curve_points=(75, 150, 225), curve_episodes_per_goal=5),
+    "toy": Budget(
+        "toy",
+        seeds=1,
+        sim_episodes=4,
+        vqvae_steps=4,
+        prior_steps=4,
+        baseline_steps=4,
+        explore_episodes=4,
+        episode_steps=3,
+        episodes_per_round=2,
+        updates_per_round=2,
+        eval_episodes_per_goal=1,
+        curve_points=(2,),
+        curve_episodes_per_goal=1,
+    ),
+    "full": Budget(
+        "full",
+        seeds=3,
+        sim_episodes=400,
+        vqvae_steps=1500,
+        prior_steps=600,
+        baseline_steps=1500,
+        explore_episodes=300,
+        episode_steps=15,
+        episodes_per_round=20,
+        updates_per_round=60,
+        eval_episodes_per_goal=25,
+        curve_points=(75, 150, 225),
+        curve_episodes_per_goal=5,
+    ),
 }
 
 
@@ -120,10 +162,20 @@ def seed_interval(rates: list[float], successes: int, trials: int) -> tuple[floa
     return mean, max(0.0, mean - half), min(100.0, mean + half)
 
 
-def run_table2(out: str | Path, budget: str = "small", seeds: int | None = None, workers: int = 2,
-               resume: bool = False, model: str | None = None, cvae: str | None = None, pix2pix: str | None = None,
-               methods: tuple[str, ...] = METHOD_ORDER, relabel: str = "final", progress: bool = True,
-               command: str = "") -> dict[str, Any]:
+def run_table2(
+    out: str | Path,
+    budget: str = "small",
+    seeds: int | None = None,
+    workers: int = 2,
+    resume: bool = False,
+    model: str | None = None,
+    cvae: str | None = None,
+    pix2pix: str | None = None,
+    methods: tuple[str, ...] = METHOD_ORDER,
+    relabel: str = "final",
+    progress: bool = True,
+    command: str = "",
+) -> dict[str, Any]:
     """Run the experiment into `out`; returns the table2.json document."""
     from affordhub.demo import DemoState, run_stage
 
@@ -142,42 +194,78 @@ def run_table2(out: str | Path, budget: str = "small", seeds: int | None = None,
     out.mkdir(parents=True, exist_ok=True)
     state = DemoState.load(out, STATE_FILE)
     started = time.perf_counter()
-    settings = {"budget": asdict(sizes), "seeds": seeds, "workers": workers, "methods": list(methods),
-                "relabel": relabel, "model": model, "cvae": cvae, "pix2pix": pix2pix}
-    if "settings" in state.stages and {k: v for k, v in state.stages["settings"].items() if k != "seconds"} != \
-            json.loads(json.dumps(settings)):
+    settings = {
+        "budget": asdict(sizes),
+        "seeds": seeds,
+        "workers": workers,
+        "methods": list(methods),
+        "relabel": relabel,
+        "model": model,
+        "cvae": cvae,
+        "pix2pix": pix2pix,
+    }
+    if "settings" in state.stages and {
+        k: v for k, v in state.stages["settings"].items() if k != "seconds"
+    } != json.loads(json.dumps(settings)):
         raise ExperimentError(f"{out} was started with other settings ({out / STATE_FILE}); use another --out")
     run_stage(state, "settings", "experiment settings", lambda: json.loads(json.dumps(settings)))
 
     needs_data = model is None or ("cvae" in methods and cvae is None) or ("pix2pix" in methods and pix2pix is None)
     if needs_data:
-        run_stage(state, "data", f"simulated passive data: {sizes.sim_episodes} episodes, evaluation cubes held out",
-                  lambda: _stage_data(out, sizes, workers))
+        run_stage(
+            state,
+            "data",
+            f"simulated passive data: {sizes.sim_episodes} episodes, evaluation cubes held out",
+            lambda: _stage_data(out, sizes, workers),
+        )
     if model is None:
-        run_stage(state, "affordance", f"affordance model (small preset): VQ-VAE {sizes.vqvae_steps} + prior "
-                  f"{sizes.prior_steps} steps", lambda: _stage_affordance(out, state, sizes))
+        run_stage(
+            state,
+            "affordance",
+            f"affordance model (small preset): VQ-VAE {sizes.vqvae_steps} + prior {sizes.prior_steps} steps",
+            lambda: _stage_affordance(out, state, sizes),
+        )
         model = state.stages["affordance"]["policy_dir"]
     goal_models = {"ours": model}
     for kind, given in (("cvae", cvae), ("pix2pix", pix2pix)):
         if kind not in methods:
             continue
         if given is None:
-            run_stage(state, kind, f"{kind} goal model, {sizes.baseline_steps} steps",
-                      lambda kind=kind: _stage_baseline(out, state, kind, sizes, progress))
+            run_stage(
+                state,
+                kind,
+                f"{kind} goal model, {sizes.baseline_steps} steps",
+                lambda kind=kind: _stage_baseline(out, state, kind, sizes, progress),
+            )
             given = state.stages[kind]["model_dir"]
         goal_models[kind] = given
-    run_stage(state, "goals", "goal grids for the evaluation scenes", lambda: _stage_goal_grids(out, goal_models, methods))
+    run_stage(
+        state, "goals", "goal grids for the evaluation scenes", lambda: _stage_goal_grids(out, goal_models, methods)
+    )
 
     for seed in range(seeds):
         for method in methods:
             key = f"{method}_seed{seed}"
-            run_stage(state, f"explore_{key}", f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
-                      lambda m=method, s=seed: _stage_explore(out, m, s, model, goal_models, sizes, workers,
-                                                              relabel, progress))
-            run_stage(state, f"eval_{key}", f"evaluate {method} (seed {seed})",
-                      lambda m=method, s=seed: _stage_eval(out, state, m, s, sizes, workers, progress))
-    run_stage(state, "references", "scripted expert and random actions on the same test goals",
-              lambda: _stage_references(out, sizes, seeds, workers, progress))
+            run_stage(
+                state,
+                f"explore_{key}",
+                f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
+                lambda m=method, s=seed: _stage_explore(
+                    out, m, s, model, goal_models, sizes, workers, relabel, progress
+                ),
+            )
+            run_stage(
+                state,
+                f"eval_{key}",
+                f"evaluate {method} (seed {seed})",
+                lambda m=method, s=seed: _stage_eval(out, state, m, s, sizes, workers, progress),
+            )
+    run_stage(
+        state,
+        "references",
+        "scripted expert and random actions on the same test goals",
+        lambda: _stage_references(out, sizes, seeds, workers, progress),
+    )
     run_stage(state, "videos", "exploration videos", lambda: _stage_videos(out, methods))
     return _report(out, state, sizes, seeds, methods, model, goal_models, command, time.perf_counter() - started)
 
@@ -187,8 +275,15 @@ def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
     from dataset_builders.sim import generate
 
     root = out / "data" / "sim"
-    report = generate(root, episodes=sizes.sim_episodes, seed=0, exclude_eval_objects=True, workers=workers,
-                      resume=root.exists(), image_format="png")
+    report = generate(
+        root,
+        episodes=sizes.sim_episodes,
+        seed=0,
+        exclude_eval_objects=True,
+        workers=workers,
+        resume=root.exists(),
+        image_format="png",
+    )
     return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
 
 
@@ -202,18 +297,41 @@ def _stage_affordance(out: Path, state, sizes: Budget) -> dict:
     from affordhub.training import train_prior, train_vqvae
 
     roots = [state.stages["data"]["root"]]
-    vq = train_vqvae(roots, out_dir=out / "runs" / "vqvae", preset="small", steps=sizes.vqvae_steps, seed=0,
-                     resume=(out / "runs" / "vqvae").exists(), dataset_kwargs=_pairs())
-    prior = train_prior(vq.out_dir, roots, out_dir=out / "runs" / "prior", preset="small", steps=sizes.prior_steps,
-                        seed=0, batch_size=32, resume=(out / "runs" / "prior").exists(), dataset_kwargs=_pairs())
+    vq = train_vqvae(
+        roots,
+        out_dir=out / "runs" / "vqvae",
+        preset="small",
+        steps=sizes.vqvae_steps,
+        seed=0,
+        resume=(out / "runs" / "vqvae").exists(),
+        dataset_kwargs=_pairs(),
+    )
+    prior = train_prior(
+        vq.out_dir,
+        roots,
+        out_dir=out / "runs" / "prior",
+        preset="small",
+        steps=sizes.prior_steps,
+        seed=0,
+        batch_size=32,
+        resume=(out / "runs" / "prior").exists(),
+        dataset_kwargs=_pairs(),
+    )
     return {"policy_dir": str(prior.policy_dir), "vqvae_metrics": vq.metrics, "prior_metrics": prior.metrics}
 
 
 def _stage_baseline(out: Path, state, kind: str, sizes: Budget, progress: bool) -> dict:
     from affordhub.baselines import train_goal_model
 
-    model_dir = train_goal_model(kind, [state.stages["data"]["root"]], out / "runs" / kind, steps=sizes.baseline_steps,
-                                 batch_size=16, seed=0, progress=progress)
+    model_dir = train_goal_model(
+        kind,
+        [state.stages["data"]["root"]],
+        out / "runs" / kind,
+        steps=sizes.baseline_steps,
+        batch_size=16,
+        seed=0,
+        progress=progress,
+    )
     return {"model_dir": str(model_dir)}
 
 
@@ -235,17 +353,32 @@ def _stage_goal_grids(out: Path, goal_models: dict[str, str], methods) -> dict:
     if rows:  # Fig. 4 style: scene, then 3 goals of each method side by side
         combined = torch.cat([scenes[:, None], *rows], 1)
         grids["all"] = str(save_image_grid(_enlarge(combined), out / "goals" / "goals_all.png"))
-    return {"scenes": names, "grids": grids, "methods_in_all": [m for m in METHOD_ORDER if m in goal_models and m in methods]}
+    return {
+        "scenes": names,
+        "grids": grids,
+        "methods_in_all": [m for m in METHOD_ORDER if m in goal_models and m in methods],
+    }
 
 
 def _enlarge(rows):
     import torch
 
-    return torch.nn.functional.interpolate(rows.flatten(0, 1), scale_factor=2, mode="nearest").unflatten(0, rows.shape[:2])
+    return torch.nn.functional.interpolate(rows.flatten(0, 1), scale_factor=2, mode="nearest").unflatten(
+        0, rows.shape[:2]
+    )
 
 
-def _stage_explore(out: Path, method: str, seed: int, encoder: str, goal_models: dict, sizes: Budget, workers: int,
-                   relabel: str, progress: bool) -> dict:
+def _stage_explore(
+    out: Path,
+    method: str,
+    seed: int,
+    encoder: str,
+    goal_models: dict,
+    sizes: Budget,
+    workers: int,
+    relabel: str,
+    progress: bool,
+) -> dict:
     from affordhub.exploration.dataset import export_dataset
     from affordhub.exploration.loop import explore
     from affordhub.exploration.report import exploration_statistics
@@ -253,34 +386,64 @@ def _stage_explore(out: Path, method: str, seed: int, encoder: str, goal_models:
     from affordhub.policies.affordance import AffordancePolicy
 
     run = out / "runs" / f"explore_{method}_seed{seed}"
-    config = ExploreConfig(method=method, encoder=encoder, goal_model=goal_models.get(method, ""),
-                           episodes=sizes.explore_episodes, episode_steps=sizes.episode_steps,
-                           episodes_per_round=sizes.episodes_per_round, updates_per_round=sizes.updates_per_round,
-                           relabel=relabel, seed=seed)
-    result = explore(config, run, workers=workers, resume=run.exists(), progress=progress,
-                     snapshot_episodes=sizes.curve_points)
+    config = ExploreConfig(
+        method=method,
+        encoder=encoder,
+        goal_model=goal_models.get(method, ""),
+        episodes=sizes.explore_episodes,
+        episode_steps=sizes.episode_steps,
+        episodes_per_round=sizes.episodes_per_round,
+        updates_per_round=sizes.updates_per_round,
+        relabel=relabel,
+        seed=seed,
+    )
+    result = explore(
+        config, run, workers=workers, resume=run.exists(), progress=progress, snapshot_episodes=sizes.curve_points
+    )
     report = export_dataset(run, workers=1, progress=False)
     vectors = AffordancePolicy.from_pretrained(encoder).vqvae.code_vectors
-    return {"run": str(run), "policy_dir": str(result.policy_dir), "dataset": str(run / "dataset"),
-            "dataset_episodes": report.episodes_written, "history": result.history,
-            "snapshots": {str(k): str(v) for k, v in result.snapshots.items()},
-            "statistics": exploration_statistics(run, vectors)}
+    return {
+        "run": str(run),
+        "policy_dir": str(result.policy_dir),
+        "dataset": str(run / "dataset"),
+        "dataset_episodes": report.episodes_written,
+        "history": result.history,
+        "snapshots": {str(k): str(v) for k, v in result.snapshots.items()},
+        "statistics": exploration_statistics(run, vectors),
+    }
 
 
-def _evaluate(policy: str, out: Path, episodes: int, seed: int, workers: int, videos: int, progress: bool,
-              label: str) -> dict:
+def _evaluate(
+    policy: str, out: Path, episodes: int, seed: int, workers: int, videos: int, progress: bool, label: str
+) -> dict:
     from affordhub.evaluation import evaluate
     from affordhub.sim import TASK_NAMES
 
-    result = evaluate(policy, list(TASK_NAMES), episodes=episodes, seed=seed, workers=workers, out=out,
-                      videos=videos, progress=progress, overwrite=True, label=label, suite=PositionPandaSuite(),
-                      action_mode="position")
+    result = evaluate(
+        policy,
+        list(TASK_NAMES),
+        episodes=episodes,
+        seed=seed,
+        workers=workers,
+        out=out,
+        videos=videos,
+        progress=progress,
+        overwrite=True,
+        label=label,
+        suite=PositionPandaSuite(),
+        action_mode="position",
+    )
     return {
         "eval_info": str(result.eval_info_path),
-        "tasks": {task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}
-                  for task, s in result.per_task.items()},
-        "overall": {"successes": result.overall.n_successes, "episodes": result.overall.n_episodes,
-                    "pc_success": result.pc_success},
+        "tasks": {
+            task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}
+            for task, s in result.per_task.items()
+        },
+        "overall": {
+            "successes": result.overall.n_successes,
+            "episodes": result.overall.n_episodes,
+            "pc_success": result.pc_success,
+        },
         "videos": [str(p) for p in result.video_paths],
         "problems": len(result.problem_episodes),
     }
@@ -289,24 +452,49 @@ def _evaluate(policy: str, out: Path, episodes: int, seed: int, workers: int, vi
 def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
     explored = state.stages[f"explore_{method}_seed{seed}"]
     base = out / "eval" / f"{method}_seed{seed}"
-    final = _evaluate(explored["policy_dir"], base / "final", sizes.eval_episodes_per_goal, seed, workers,
-                      videos=2 if seed == 0 else 0, progress=progress, label=method)
+    final = _evaluate(
+        explored["policy_dir"],
+        base / "final",
+        sizes.eval_episodes_per_goal,
+        seed,
+        workers,
+        videos=2 if seed == 0 else 0,
+        progress=progress,
+        label=method,
+    )
     curve = {}
     for count, directory in sorted(explored["snapshots"].items(), key=lambda kv: int(kv[0])):
         if int(count) == sizes.explore_episodes:
             continue
-        curve[count] = _evaluate(directory, base / f"episodes_{int(count):06d}", sizes.curve_episodes_per_goal, seed,
-                                 workers, videos=0, progress=progress, label=f"{method}@{count}")
+        curve[count] = _evaluate(
+            directory,
+            base / f"episodes_{int(count):06d}",
+            sizes.curve_episodes_per_goal,
+            seed,
+            workers,
+            videos=0,
+            progress=progress,
+            label=f"{method}@{count}",
+        )
     return {"final": final, "curve": curve}
 
 
 def _stage_references(out: Path, sizes: Budget, seeds: int, workers: int, progress: bool) -> dict:
     rows = {}
     for policy in REFERENCES:
-        rows[policy] = {f"seed{seed}": _evaluate(policy, out / "eval" / f"{policy}_seed{seed}",
-                                                 sizes.eval_episodes_per_goal, seed, workers,
-                                                 videos=1 if seed == 0 else 0, progress=progress, label=policy)
-                        for seed in range(seeds)}
+        rows[policy] = {
+            f"seed{seed}": _evaluate(
+                policy,
+                out / "eval" / f"{policy}_seed{seed}",
+                sizes.eval_episodes_per_goal,
+                seed,
+                workers,
+                videos=1 if seed == 0 else 0,
+                progress=progress,
+                label=policy,
+            )
+            for seed in range(seeds)
+        }
     return rows
 
 
@@ -343,8 +531,13 @@ def _summarize(evals: list[dict]) -> dict:
         rates = [c["pc_success"] for c in cells]
         successes, trials = sum(c["successes"] for c in cells), sum(c["episodes"] for c in cells)
         mean, low, high = seed_interval(rates, successes, trials)
-        row[task] = {"pc_success": mean, "ci95": [low, high], "successes": successes, "episodes": trials,
-                     "per_seed": rates}
+        row[task] = {
+            "pc_success": mean,
+            "ci95": [low, high],
+            "successes": successes,
+            "episodes": trials,
+            "per_seed": rates,
+        }
     return row
 
 
@@ -352,8 +545,9 @@ def _cell(entry: dict) -> str:
     return f"{entry['pc_success']:.0f}% [{entry['ci95'][0]:.0f}, {entry['ci95'][1]:.0f}] ({entry['successes']}/{entry['episodes']})"
 
 
-def _report(out: Path, state, sizes: Budget, seeds: int, methods, model: str, goal_models: dict, command: str,
-            wall_s: float) -> dict:
+def _report(
+    out: Path, state, sizes: Budget, seeds: int, methods, model: str, goal_models: dict, command: str, wall_s: float
+) -> dict:
     from affordhub.exploration.report import METHOD_TITLES
     from affordhub.sim import TASK_NAMES
 
@@ -363,13 +557,17 @@ def _report(out: Path, state, sizes: Budget, seeds: int, methods, model: str, go
         evals = [stages[f"eval_{method}_seed{s}"]["final"] for s in range(seeds)]
         rows[method] = _summarize(evals)
         per_seed_stats = [stages[f"explore_{method}_seed{s}"]["statistics"] for s in range(seeds)]
-        stats[method] = {key: sum(s[key] for s in per_seed_stats if key in s) / max(1, sum(key in s for s in per_seed_stats))
-                         for key in per_seed_stats[0]}
+        stats[method] = {
+            key: sum(s[key] for s in per_seed_stats if key in s) / max(1, sum(key in s for s in per_seed_stats))
+            for key in per_seed_stats[0]
+        }
         points = {}
         for s in range(seeds):
             for count, entry in stages[f"eval_{method}_seed{s}"]["curve"].items():
                 points.setdefault(int(count), []).append(entry["overall"]["pc_success"])
-            points.setdefault(sizes.explore_episodes, []).append(stages[f"eval_{method}_seed{s}"]["final"]["overall"]["pc_success"])
+            points.setdefault(sizes.explore_episodes, []).append(
+                stages[f"eval_{method}_seed{s}"]["final"]["overall"]["pc_success"]
+            )
         curves[method] = {count: sum(v) / len(v) for count, v in sorted(points.items())}
     for reference in REFERENCES:
         rows[reference] = _summarize([stages["references"][reference][f"seed{s}"] for s in range(seeds)])
@@ -415,18 +613,26 @@ def _report(out: Path, state, sizes: Budget, seeds: int, methods, model: str, go
     for method in methods:
         s = stats[method]
         closeness = f"{s['goal_closeness']:.2f}" if "goal_closeness" in s else "-"
-        reached = (f"{100 * s['oracle_goal_reached']:.0f}% ({s['oracle_goal_distance_cm']:.1f} cm)"
-                   if "oracle_goal_reached" in s else "-")
-        lines.append(f"| {titles[method]} | {100 * s['moved']:.0f}% | {100 * s['lifted']:.0f}% | {100 * s['stacked']:.0f}% "
-                     f"| {s['final_displacement_spread_cm']:.1f} cm | {closeness} | {reached} |")
+        reached = (
+            f"{100 * s['oracle_goal_reached']:.0f}% ({s['oracle_goal_distance_cm']:.1f} cm)"
+            if "oracle_goal_reached" in s
+            else "-"
+        )
+        lines.append(
+            f"| {titles[method]} | {100 * s['moved']:.0f}% | {100 * s['lifted']:.0f}% | {100 * s['stacked']:.0f}% "
+            f"| {s['final_displacement_spread_cm']:.1f} cm | {closeness} | {reached} |"
+        )
     lines += [
         "",
         "Goal closeness: mean over episodes of d(final frame, goal) / d(first frame, goal) in the encoder's code-vector "
         "space (< 1: the episode ended closer to its goal than it started). Oracle goal reached: the moved object "
         "ended within 5 cm of its goal position (mean distance in brackets).",
         "",
-        f"Learning curves: `{curve_png.name}`. Goal grids: " + ", ".join(f"`goals/{Path(p).name}`" for p in stages['goals']['grids'].values())
-        + ". Exploration videos: " + ", ".join(f"`videos/{Path(p).name}`" for p in stages['videos']['videos'].values()) + ".",
+        f"Learning curves: `{curve_png.name}`. Goal grids: "
+        + ", ".join(f"`goals/{Path(p).name}`" for p in stages["goals"]["grids"].values())
+        + ". Exploration videos: "
+        + ", ".join(f"`videos/{Path(p).name}`" for p in stages["videos"]["videos"].values())
+        + ".",
         "",
         f"Command: `{command}`" if command else "",
         f"Wall time: {total_s / 60:.1f} min summed over the stages ({wall_s / 60:.1f} min in the last invocation).",

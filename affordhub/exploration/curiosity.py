@@ -36,10 +36,12 @@ class ICM(nn.Module):
         self.features = nn.Sequential(*layers, nn.Flatten())
         self.feature_dim = channels * (image_size // 16) ** 2
         self.inverse = nn.Sequential(nn.Linear(2 * self.feature_dim, hidden), nn.ReLU(), nn.Linear(hidden, action_dim))
-        self.forward_model = nn.Sequential(nn.Linear(self.feature_dim + action_dim, hidden), nn.ReLU(),
-                                           nn.Linear(hidden, self.feature_dim))
-        self.error_predictor = nn.Sequential(nn.Linear(self.feature_dim + action_dim, hidden), nn.ReLU(),
-                                             nn.Linear(hidden, 1))
+        self.forward_model = nn.Sequential(
+            nn.Linear(self.feature_dim + action_dim, hidden), nn.ReLU(), nn.Linear(hidden, self.feature_dim)
+        )
+        self.error_predictor = nn.Sequential(
+            nn.Linear(self.feature_dim + action_dim, hidden), nn.ReLU(), nn.Linear(hidden, 1)
+        )
 
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         """uint8 (B, S, S, 3) or float (B, 3, S, S) in [0, 1] images -> features (B, feature_dim)."""
@@ -61,8 +63,11 @@ class ICM(nn.Module):
         predicted = self.error_predictor(torch.cat([phi.detach(), actions], 1)).squeeze(1)
         predictor_loss = F.mse_loss(predicted, errors.detach())
         loss = (1 - FORWARD_LOSS_WEIGHT) * inverse_loss + FORWARD_LOSS_WEIGHT * forward_loss + predictor_loss
-        return loss, {"icm_inverse": inverse_loss.item(), "icm_forward": forward_loss.item(),
-                      "icm_predictor": predictor_loss.item()}
+        return loss, {
+            "icm_inverse": inverse_loss.item(),
+            "icm_forward": forward_loss.item(),
+            "icm_predictor": predictor_loss.item(),
+        }
 
     @torch.no_grad()
     def predicted_error(self, image: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:

@@ -65,8 +65,13 @@ class ExplorationSource(Source):
         )
 
 
-def export_dataset(run_dir: str | Path, out: str | Path | None = None, workers: int = 1, progress: bool = True,
-                   repo_id: str | None = None):
+def export_dataset(
+    run_dir: str | Path,
+    out: str | Path | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    repo_id: str | None = None,
+):
     """Write the run's episodes as a LeRobot dataset (default `RUN/dataset`); resumes an interrupted export."""
     from dataset_builders.writer import ConvertOptions, convert
 
@@ -74,8 +79,9 @@ def export_dataset(run_dir: str | Path, out: str | Path | None = None, workers: 
     out = Path(out) if out is not None else run_dir / "dataset"
     source = ExplorationSource(run_dir)
     size = _image_size(run_dir)
-    options = ConvertOptions(repo_id=repo_id, size=size, workers=workers, resume=out.exists(), progress=progress,
-                             image_format="png")
+    options = ConvertOptions(
+        repo_id=repo_id, size=size, workers=workers, resume=out.exists(), progress=progress, image_format="png"
+    )
     return convert(source, out, options)
 
 

@@ -88,8 +88,9 @@ class _Explorers:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
-            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                            initializer=_init_worker, initargs=(config,))
+            self.pool = ProcessPoolExecutor(
+                max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(config,)
+            )
         else:
             self.local = RolloutContext(config)
 
@@ -116,7 +117,9 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
     run_file = out / RUN_FILE
     if run_file.is_file():
         if not resume:
-            raise ExploreError(f"{out} already holds an exploration run: pass --resume to continue it or pick another --out")
+            raise ExploreError(
+                f"{out} already holds an exploration run: pass --resume to continue it or pick another --out"
+            )
         saved = json.loads(run_file.read_text())
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
@@ -189,8 +192,14 @@ def hash_seed(*parts: int) -> int:
     return int(np.random.default_rng(list(parts)).integers(2**62))
 
 
-def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: list[dict], episodes: int,
-                       extra_metadata: dict | None = None) -> Path:
+def save_policy_folder(
+    policy,
+    directory: Path,
+    config: ExploreConfig,
+    history: list[dict],
+    episodes: int,
+    extra_metadata: dict | None = None,
+) -> Path:
     """Save the goal-conditioned policy (encoder + prior + trained head) as a normal policy folder, atomically."""
     import dataclasses
 
@@ -220,9 +229,16 @@ def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: 
     updates = sum(1 for row in history if row["episodes"] <= episodes) * config.updates_per_round
     policy.training_metadata = {
         **previous,
-        "training": [*previous.get("training", []),
-                     {"stage": "action", "steps": updates, "batch_size": config.batch_size, "lr": config.lr,
-                      "seed": config.seed}],
+        "training": [
+            *previous.get("training", []),
+            {
+                "stage": "action",
+                "steps": updates,
+                "batch_size": config.batch_size,
+                "lr": config.lr,
+                "seed": config.seed,
+            },
+        ],
         "exploration": exploration_card_metadata(config, episodes, extra_metadata or {}),
     }
     try:
@@ -234,8 +250,14 @@ def save_policy_folder(policy, directory: Path, config: ExploreConfig, history: 
     return directory
 
 
-def explore(config: ExploreConfig, out: str | Path, workers: int = 1, resume: bool = False, progress: bool = True,
-            snapshot_episodes: tuple[int, ...] = ()) -> ExploreResult:
+def explore(
+    config: ExploreConfig,
+    out: str | Path,
+    workers: int = 1,
+    resume: bool = False,
+    progress: bool = True,
+    snapshot_episodes: tuple[int, ...] = (),
+) -> ExploreResult:
     """Run (or resume) exploration + relabelled BC; returns where the policy folder and metrics are.
 
     `snapshot_episodes`: also save a policy folder after these many episodes (learning curves).
@@ -257,8 +279,10 @@ def explore(config: ExploreConfig, out: str | Path, workers: int = 1, resume: bo
     try:
         policy = AffordancePolicy.from_pretrained(config.encoder)
         if policy.config.image_size != config.image_size:
-            raise ExploreError(f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
-                               f"the run was configured for {config.image_size}px")
+            raise ExploreError(
+                f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
+                f"the run was configured for {config.image_size}px"
+            )
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
         bc = BehaviourCloning(policy, config.lr, config.batch_size, config.relabel)
         curiosity = None
@@ -273,8 +297,14 @@ def explore(config: ExploreConfig, out: str | Path, workers: int = 1, resume: bo
         for index in range(done_episodes):
             _add_episode(EpisodeRecord.load(episode_path(out, index)), bc, curiosity)
         snapshots = {n: out / "snapshots" / f"episodes_{n:06d}" for n in snapshot_episodes if 0 < n <= config.episodes}
-        bar = tqdm(total=config.episodes, initial=done_episodes, unit="ep", desc=f"explore {config.method}",
-                   disable=not progress, dynamic_ncols=True)
+        bar = tqdm(
+            total=config.episodes,
+            initial=done_episodes,
+            unit="ep",
+            desc=f"explore {config.method}",
+            disable=not progress,
+            dynamic_ncols=True,
+        )
         explorers = None
         try:
             for round_index in range(last_round + 1, config.num_rounds):
@@ -297,8 +327,9 @@ def explore(config: ExploreConfig, out: str | Path, workers: int = 1, resume: bo
                 loss = bc.update(config.updates_per_round, round_generator(config.seed, round_index, 0))
                 icm_logs = {}
                 if curiosity is not None:
-                    icm_logs = curiosity.update(config.curiosity_updates_per_round,
-                                                round_generator(config.seed, round_index, 1))
+                    icm_logs = curiosity.update(
+                        config.curiosity_updates_per_round, round_generator(config.seed, round_index, 1)
+                    )
                 row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, **icm_logs}
                 history.append(row)
                 _save_state(out, round_index, bc, curiosity, history)

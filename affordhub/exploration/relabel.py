@@ -20,8 +20,9 @@ RELABEL_STRATEGIES = ("final", "future")
 GAPS = {"final": PairGap.last(), "future": PairGap.seconds(0.0, None)}
 
 
-def sample_relabelled(lengths: torch.Tensor, batch_size: int, strategy: str, generator: torch.Generator
-                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def sample_relabelled(
+    lengths: torch.Tensor, batch_size: int, strategy: str, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Indices of a relabelled batch: (episode, t, goal_t) each (batch_size,) int64.
 
     `lengths[e]` is the number of actions T_e of episode e (its frames are 0 .. T_e, frame T_e the final one);

@@ -21,8 +21,10 @@ def goal_sampler_description(config) -> str:
     return {
         "oracle": "oracle goals: reachable configurations of the same scene rendered by the simulator",
         "none": "no goals: exploration noise around the policy's action (goal input = first frame)",
-        "curiosity": (f"curiosity: ICM forward-error predictor picks the best of {config.curiosity_candidates} "
-                      "noisy candidate actions each step (goal input = first frame)"),
+        "curiosity": (
+            f"curiosity: ICM forward-error predictor picks the best of {config.curiosity_candidates} "
+            "noisy candidate actions each step (goal input = first frame)"
+        ),
     }[config.method]
 
 
@@ -85,7 +87,9 @@ def exploration_statistics(run_dir, code_vectors=None) -> dict:
             index = int(sampler["object_index"])
             oracle_distances.append(float(np.linalg.norm(positions[-1, index] - oracle[index])))
         if code_vectors is not None and method not in ("none", "curiosity"):
-            codes = torch.from_numpy(np.stack([episode.codes[0], episode.codes[-1], episode.goal_codes]).astype(np.int64))
+            codes = torch.from_numpy(
+                np.stack([episode.codes[0], episode.codes[-1], episode.goal_codes]).astype(np.int64)
+            )
             with torch.no_grad():
                 first, final, goal = code_vectors(codes)
             start = float((first - goal).norm(dim=0).mean())

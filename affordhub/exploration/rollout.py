@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -116,8 +115,10 @@ class RolloutContext:
 
             self.sampler = load_goal_sampler(config.goal_model)
             if self.sampler.image_size != config.image_size:
-                raise ValueError(f"{config.goal_model}: goal model takes {self.sampler.image_size}px images, "
-                                 f"the policy {config.image_size}px")
+                raise ValueError(
+                    f"{config.goal_model}: goal model takes {self.sampler.image_size}px images, "
+                    f"the policy {config.image_size}px"
+                )
         self.icm = None
         if config.method == "curiosity":
             from affordhub.exploration.curiosity import ICM
@@ -147,25 +148,37 @@ class RolloutContext:
         scene = draw_scene(episode_rng(config.seed, index, 0))
         first = world.reset(scene)
         metadata: dict = {
-            "method": config.method, "seed": config.seed, "episode_index": index,
-            "round": index // config.episodes_per_round, "noise_std": config.noise_std,
-            "objects": [{"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size}
-                        for o in scene.objects],
+            "method": config.method,
+            "seed": config.seed,
+            "episode_index": index,
+            "round": index // config.episodes_per_round,
+            "noise_std": config.noise_std,
+            "objects": [
+                {"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in scene.objects
+            ],
         }
         oracle_positions = np.full_like(scene.positions, np.nan, dtype=np.float32)
         if config.method in GOAL_MODEL_METHODS:
             generator = torch.Generator().manual_seed(int(episode_rng(config.seed, index, 3).integers(2**62)))
-            goal = self.sampler.sample_goals(to_tensor_images(first[None]), num_samples=1,
-                                             temperature=config.temperature, generator=generator)
+            goal = self.sampler.sample_goals(
+                to_tensor_images(first[None]), num_samples=1, temperature=config.temperature, generator=generator
+            )
             goal_image = to_uint8_image(goal[0, 0])
-            metadata["goal_sampler"] = {"type": config.method, "source": config.goal_model,
-                                        "temperature": config.temperature}
+            metadata["goal_sampler"] = {
+                "type": config.method,
+                "source": config.goal_model,
+                "temperature": config.temperature,
+            }
         elif config.method == "oracle":
             oracle = draw_oracle_goal(episode_rng(config.seed, index, 1), scene)
             goal_image = world.render_configuration(oracle.positions, oracle.yaws)
             oracle_positions = oracle.positions.astype(np.float32)
-            metadata["goal_sampler"] = {"type": "oracle", "behaviour": oracle.behaviour,
-                                        "object_index": oracle.object_index, "other_index": oracle.other_index}
+            metadata["goal_sampler"] = {
+                "type": "oracle",
+                "behaviour": oracle.behaviour,
+                "object_index": oracle.object_index,
+                "other_index": oracle.other_index,
+            }
         else:
             goal_image = first.copy()
             metadata["goal_sampler"] = {"type": config.method, "note": "no goal: the goal input is o_1"}
@@ -182,7 +195,9 @@ class RolloutContext:
             codes.append(current[0])
             mean = self.policy._action(current, goal_codes)[0].numpy().astype(np.float64)
             if self.icm is not None:
-                candidates = np.clip(mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1)
+                candidates = np.clip(
+                    mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1
+                )
                 scores = self.icm.predicted_error(torch.from_numpy(image[None]), torch.from_numpy(candidates).float())
                 action = candidates[int(torch.argmax(scores))]
             else:

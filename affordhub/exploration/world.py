@@ -79,7 +79,8 @@ def draw_oracle_goal(rng: np.random.Generator, scene: SceneDraw) -> OracleGoal:
     if behaviour == "stack":
         other = int(rng.choice([i for i in range(n) if i != index]))
         positions[index] = positions[other] + np.array(
-            [0.0, 0.0, scene.objects[index].half_size + scene.objects[other].half_size])
+            [0.0, 0.0, scene.objects[index].half_size + scene.objects[other].half_size]
+        )
         yaws[index] = yaws[other]
         return OracleGoal(behaviour, index, positions, yaws, other_index=other)
     for _ in range(2000):

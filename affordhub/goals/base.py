@@ -32,8 +32,13 @@ class GoalSampler(Protocol):
 
     image_size: int
 
-    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                     generator: torch.Generator | None = None) -> torch.Tensor: ...
+    def sample_goals(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor: ...
 
 
 # config.json `type` -> "module:Class" whose `from_pretrained(path_or_repo, **kwargs)` returns a GoalSampler.
@@ -70,8 +75,10 @@ def _config_path(source: str, revision: str | None) -> Path:
         return Path(hf_hub_download(repo_id=source, filename=CONFIG_NAME, revision=revision))
     except Exception as error:  # invalid repo id, offline without a cached copy, missing repo or file
         first_line = (str(error).splitlines() or [""])[0]
-        raise GoalSamplerError(f"{source}: not a folder and not loadable from the HF cache or the Hub "
-                               f"({type(error).__name__}: {first_line})") from None
+        raise GoalSamplerError(
+            f"{source}: not a folder and not loadable from the HF cache or the Hub "
+            f"({type(error).__name__}: {first_line})"
+        ) from None
 
 
 def _resolve_class(type_name: str) -> Callable:
@@ -92,7 +99,9 @@ def load_goal_sampler(path_or_repo: str | Path, revision: str | None = None, dev
     except (json.JSONDecodeError, UnicodeDecodeError, AttributeError) as error:
         raise GoalSamplerError(f"{config_path}: not a JSON object ({error})") from None
     if type_name not in _TYPES:
-        raise GoalSamplerError(f"{config_path}: type {type_name!r} is not a goal sampler; known: {', '.join(goal_sampler_types())}")
+        raise GoalSamplerError(
+            f"{config_path}: type {type_name!r} is not a goal sampler; known: {', '.join(goal_sampler_types())}"
+        )
     cls = _resolve_class(type_name)
     try:
         sampler = cls.from_pretrained(source, revision=revision)
@@ -100,7 +109,9 @@ def load_goal_sampler(path_or_repo: str | Path, revision: str | None = None, dev
         raise
     except Exception as error:  # CheckpointError and friends: one line naming the source
         first_line = (str(error).splitlines() or [""])[0]
-        raise GoalSamplerError(f"{source}: cannot load the {type_name} goal model ({type(error).__name__}: {first_line})") from None
+        raise GoalSamplerError(
+            f"{source}: cannot load the {type_name} goal model ({type(error).__name__}: {first_line})"
+        ) from None
     if device is not None:
         sampler.to(device)
     sampler.eval()

@@ -8,5 +8,14 @@ from affordhub.metrics.evaluate import SamplingOptions, run_metrics
 from affordhub.metrics.goal_quality import GoalReadback, read_goal, score_goals, score_scene, summarize
 from affordhub.metrics.scenes import Scene, make_scenes
 
-__all__ = ["GoalReadback", "SamplingOptions", "Scene", "make_scenes", "read_goal",
-           "run_metrics", "score_goals", "score_scene", "summarize"]
+__all__ = [
+    "GoalReadback",
+    "SamplingOptions",
+    "Scene",
+    "make_scenes",
+    "read_goal",
+    "run_metrics",
+    "score_goals",
+    "score_scene",
+    "summarize",
+]

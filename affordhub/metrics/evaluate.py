@@ -80,11 +80,19 @@ def sample_scene_goals(sampler, scenes: list[Scene], options: SamplingOptions) -
     goals = []
     for scene in scenes:
         generator = torch.Generator(getattr(sampler, "device", "cpu")).manual_seed(options.seed * 100003 + scene.index)
-        filtering = {k: v for k, v in (("top_k", options.top_k), ("top_p", options.top_p),
-                                       ("copy_bias", options.copy_bias or None)) if v is not None}
+        filtering = {
+            k: v
+            for k, v in (("top_k", options.top_k), ("top_p", options.top_p), ("copy_bias", options.copy_bias or None))
+            if v is not None
+        }
         with torch.no_grad():
-            sampled = sampler.sample_goals(_to_model_input(scene.image[None], size), num_samples=options.num_samples,
-                                           temperature=options.temperature, generator=generator, **filtering)[0]
+            sampled = sampler.sample_goals(
+                _to_model_input(scene.image[None], size),
+                num_samples=options.num_samples,
+                temperature=options.temperature,
+                generator=generator,
+                **filtering,
+            )[0]
         goals.append(_to_scene_images(sampled, scene_size))
     return np.stack(goals)
 
@@ -104,8 +112,11 @@ def evaluate_goals(scenes: list[Scene], goals: np.ndarray) -> tuple[dict, list[d
     """The summary row and per-goal readbacks of goals (S, N, H, W, 3) uint8 for `scenes`."""
     palette = rendered_palette(scenes[0].image.shape[0])
     scores = [score_scene(scene, scene_goals, palette) for scene, scene_goals in zip(scenes, goals)]
-    details = [{"scene": scene.index, "goal": g, **readback_dict(r)}
-               for scene, s in zip(scenes, scores) for g, r in enumerate(s.readbacks)]
+    details = [
+        {"scene": scene.index, "goal": g, **readback_dict(r)}
+        for scene, s in zip(scenes, scores)
+        for g, r in enumerate(s.readbacks)
+    ]
     return summarize(scores), details
 
 
@@ -119,7 +130,8 @@ def reference_rows(scenes: list[Scene], num_samples: int) -> dict[str, dict]:
     pairs = evaluate_goals(scenes, real)[0]
     pairs["true_state"] = summarize_interactions(
         interaction_stats(np.stack([s.start_poses[:, :3], s.end_poses[:, :3]]), [o["half_size"] for o in s.objects])
-        for s in scenes)
+        for s in scenes
+    )
     return {COPY_ROW: evaluate_goals(scenes, copies)[0], PAIRS_ROW: pairs}
 
 
@@ -166,15 +178,17 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
     json_path, md_path = out / "metrics.json", out / "metrics.md"
     payload = {"meta": meta, "rows": rows, "goals": details}
     write_json_atomic(json_path, payload, indent=1)
-    text = (f"# Goal quality on {meta['scenes']} held-out simulator scenes\n\n"
-            f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
-            "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
-            "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
-            "configurations, *vs input's own* divides it by the input's distance to the same bank. "
-            f"From the simulator's true poses, the held-out pairs moved an object in "
-            f"{100 * rows[PAIRS_ROW]['true_state']['moved']:.0f} % and stacked one in "
-            f"{100 * rows[PAIRS_ROW]['true_state']['stacked']:.0f} % of the scenes. "
-            f"Sampling: {meta['sampling']}. Wall time {meta['seconds']:.0f} s.\n")
+    text = (
+        f"# Goal quality on {meta['scenes']} held-out simulator scenes\n\n"
+        f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
+        "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
+        "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
+        "configurations, *vs input's own* divides it by the input's distance to the same bank. "
+        f"From the simulator's true poses, the held-out pairs moved an object in "
+        f"{100 * rows[PAIRS_ROW]['true_state']['moved']:.0f} % and stacked one in "
+        f"{100 * rows[PAIRS_ROW]['true_state']['stacked']:.0f} % of the scenes. "
+        f"Sampling: {meta['sampling']}. Wall time {meta['seconds']:.0f} s.\n"
+    )
     write_text_atomic(md_path, text)
     return json_path, md_path
 
@@ -191,8 +205,15 @@ def save_goal_grid(path: Path, scenes: list[Scene], goals: np.ndarray, scale: in
     return save_image_grid(enlarged.unflatten(0, cells.shape[:2]), path)
 
 
-def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOptions, out: Path | None = None,
-                command: str = "", grids: bool = True, progress: bool = False) -> dict[str, dict]:
+def run_metrics(
+    models: dict[str, str],
+    scenes: list[Scene],
+    options: SamplingOptions,
+    out: Path | None = None,
+    command: str = "",
+    grids: bool = True,
+    progress: bool = False,
+) -> dict[str, dict]:
     """Score every model of `models` (name -> path) and the references on `scenes`; write OUT if given."""
     from tqdm import tqdm
 
@@ -211,10 +232,17 @@ def run_metrics(models: dict[str, str], scenes: list[Scene], options: SamplingOp
             save_goal_grid(out / f"goals_{file_slug(name)}.png", scenes[:6], goals[:6])
     rows.update(reference_rows(scenes, options.num_samples))
     if out is not None:
-        meta = {"command": command, "scenes": len(scenes), "models": models, "seconds": time.perf_counter() - started,
-                "sampling": (f"{options.num_samples} goals per scene, seed {options.seed}, temperature "
-                             f"{options.temperature}, top-k {options.top_k}, top-p {options.top_p}, copy bias {options.copy_bias}"),
-                "scene_behaviours": [s.behaviour for s in scenes]}
+        meta = {
+            "command": command,
+            "scenes": len(scenes),
+            "models": models,
+            "seconds": time.perf_counter() - started,
+            "sampling": (
+                f"{options.num_samples} goals per scene, seed {options.seed}, temperature "
+                f"{options.temperature}, top-k {options.top_k}, top-p {options.top_p}, copy bias {options.copy_bias}"
+            ),
+            "scene_behaviours": [s.behaviour for s in scenes],
+        }
         write_report(out, rows, details, meta)
     return rows
 
@@ -237,7 +265,9 @@ def record_goal_quality(policy, policy_dir: str | Path, rows: dict[str, dict], c
     metadata = json.loads(metadata_path.read_text()) if metadata_path.exists() else {}
     scenes = next(iter(rows.values()))["scenes"]
     metadata["goal_quality"] = {
-        "command": command, "scenes": scenes, "samples": samples,
+        "command": command,
+        "scenes": scenes,
+        "samples": samples,
         "columns": [title for _, title, _ in COLUMNS],
         "rows": {name: table_cells(row) for name, row in rows.items()},
         "figures": rows,

@@ -95,12 +95,19 @@ def read_goal(goal: np.ndarray, reference: dict[str, Blob], palette: Palette) ->
             unexplained.append(blob)
     displacements = {c: matched[c].distance_m(reference[c], image_size) for c in matched}
     movers = [matched[c] for c in matched if displacements[c] >= MOVED_METRES]
-    covered = [c for c in reference if c not in matched
-               and any(m.distance_m(reference[c], image_size) <= COVER_METRES for m in movers)]
+    covered = [
+        c
+        for c in reference
+        if c not in matched and any(m.distance_m(reference[c], image_size) <= COVER_METRES for m in movers)
+    ]
     invented = [b for b in unexplained if b.area >= invented_min]
     return GoalReadback(
-        objects=len(reference), present=len(matched) + len(covered), invented=len(invented), moved=len(movers),
-        stacked=len(covered), max_displacement_m=max(displacements.values(), default=0.0),
+        objects=len(reference),
+        present=len(matched) + len(covered),
+        invented=len(invented),
+        moved=len(movers),
+        stacked=len(covered),
+        max_displacement_m=max(displacements.values(), default=0.0),
     )
 
 

@@ -54,8 +54,9 @@ def scene_pool(rng: np.random.Generator) -> list[tuple[str, str]]:
     return [*HELD_OUT_OBJECTS, seen[int(rng.integers(len(seen)))]]
 
 
-def make_scenes(count: int, seed: int = 1000, image_size: int = 64, bank_size: int = BANK_SIZE,
-                progress: bool = False) -> list[Scene]:
+def make_scenes(
+    count: int, seed: int = 1000, image_size: int = 64, bank_size: int = BANK_SIZE, progress: bool = False
+) -> list[Scene]:
     """`count` scenes (deterministic in `seed`), each with its real goal and a reachable bank of `bank_size`.
 
     Episodes whose scripted interaction failed, or whose first frame does not show every object in its
@@ -84,11 +85,18 @@ def make_scenes(count: int, seed: int = 1000, image_size: int = 64, bank_size: i
         colors = sorted(o["color"] for o in meta["objects"])
         if not meta["success"] or sorted({b.color for b in find_objects(episode.frames[0], palette)}) != colors:
             continue
-        scene = Scene(index=index - 1, behaviour=meta["behaviour"], objects=meta["objects"],
-                      start_poses=np.array(meta["start_poses"]), end_poses=np.array(meta["end_poses"]),
-                      image=episode.frames[0], real_goal=episode.frames[-1])
-        scene.bank, scene.bank_poses = reachable_bank(scene, bank_size, np.random.default_rng([seed, index, 2]),
-                                                      image_size)
+        scene = Scene(
+            index=index - 1,
+            behaviour=meta["behaviour"],
+            objects=meta["objects"],
+            start_poses=np.array(meta["start_poses"]),
+            end_poses=np.array(meta["end_poses"]),
+            image=episode.frames[0],
+            real_goal=episode.frames[-1],
+        )
+        scene.bank, scene.bank_poses = reachable_bank(
+            scene, bank_size, np.random.default_rng([seed, index, 2]), image_size
+        )
         scenes.append(scene)
         bar.update(1)
     bar.close()

@@ -193,7 +193,8 @@ class PandaEnv(gym.Env):
         """The `InteractionStats` of the episode so far (object centres after every step, and after the retreat)."""
         sim = self.sim
         return interaction_stats(
-            np.stack(self._object_track), [obj.half_size for obj in sim.objects],
+            np.stack(self._object_track),
+            [obj.half_size for obj in sim.objects],
             touched_at_end=[sim.fingers_touch(i) for i in range(len(sim.objects))],
         )
 

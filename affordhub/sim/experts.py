@@ -105,8 +105,9 @@ class PushExpert:
 class PickPlaceExpert:
     """Grasp object `index` and bring its centre to `goal` (3-D); `release=True` lets go and retreats (stacking)."""
 
-    def __init__(self, sim: TableTopSim, index: int, goal: np.ndarray, release: bool = False,
-                 action_mode: str = "delta"):
+    def __init__(
+        self, sim: TableTopSim, index: int, goal: np.ndarray, release: bool = False, action_mode: str = "delta"
+    ):
         self.sim, self.index, self.goal, self.release = sim, index, np.asarray(goal, float), release
         self.action_mode = action_mode
         self.ceiling = height_ceiling(action_mode)
@@ -169,7 +170,9 @@ class PickPlaceExpert:
             if self.counter > 12:
                 self.phase = "retreat"
             return move_toward(sim, ee, OPEN, self.action_mode)
-        return move_toward(sim, [ee[0], ee[1], min(self.goal[2] + 0.1, self.ceiling)], OPEN, self.action_mode)  # retreat
+        return move_toward(
+            sim, [ee[0], ee[1], min(self.goal[2] + 0.1, self.ceiling)], OPEN, self.action_mode
+        )  # retreat
 
 
 class StackExpert(PickPlaceExpert):

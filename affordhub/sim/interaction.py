@@ -69,7 +69,9 @@ class InteractionStats:
 
 
 def resting_pairs(
-    positions: np.ndarray, half_heights: Sequence[float], footprint_radii: Sequence[float] | None = None,
+    positions: np.ndarray,
+    half_heights: Sequence[float],
+    footprint_radii: Sequence[float] | None = None,
     touched: Sequence[bool] | None = None,
 ) -> list[tuple[int, int]]:
     """(top, bottom) pairs where object `top` rests on object `bottom` in the (n, 3) object centres `positions`.
@@ -98,8 +100,10 @@ def resting_pairs(
 
 
 def interaction_stats(
-    positions: np.ndarray | Iterable[np.ndarray], half_heights: Sequence[float],
-    footprint_radii: Sequence[float] | None = None, touched_at_end: Sequence[bool] | None = None,
+    positions: np.ndarray | Iterable[np.ndarray],
+    half_heights: Sequence[float],
+    footprint_radii: Sequence[float] | None = None,
+    touched_at_end: Sequence[bool] | None = None,
 ) -> InteractionStats:
     """The interaction statistics of an episode from its object centres, (T, n, 3) with T >= 1 (the start first).
 
@@ -127,8 +131,10 @@ def interaction_stats(
 
 def format_interaction(summary: dict) -> str:
     """`moved 85%, lifted 10%, stacked 0%, final displacement 6.1 cm` from `summarize_interactions` output."""
-    return (f"moved {100 * summary['moved']:.0f}%, lifted {100 * summary['lifted']:.0f}%, stacked "
-            f"{100 * summary['stacked']:.0f}%, final displacement {100 * summary['mean_final_displacement']:.1f} cm")
+    return (
+        f"moved {100 * summary['moved']:.0f}%, lifted {100 * summary['lifted']:.0f}%, stacked "
+        f"{100 * summary['stacked']:.0f}%, final displacement {100 * summary['mean_final_displacement']:.1f} cm"
+    )
 
 
 def summarize_interactions(episodes: Iterable[InteractionStats | dict]) -> dict:
@@ -136,8 +142,14 @@ def summarize_interactions(episodes: Iterable[InteractionStats | dict]) -> dict:
     displacement (max over objects, m) and `episodes`. Accepts `InteractionStats` or their `as_dict()`."""
     rows = [e.as_dict() if isinstance(e, InteractionStats) else e for e in episodes]
     if not rows:
-        return {"episodes": 0, "moved": 0.0, "lifted": 0.0, "stacked": 0.0,
-                "mean_final_displacement": 0.0, "median_final_displacement": 0.0}
+        return {
+            "episodes": 0,
+            "moved": 0.0,
+            "lifted": 0.0,
+            "stacked": 0.0,
+            "mean_final_displacement": 0.0,
+            "median_final_displacement": 0.0,
+        }
     final = np.array([float(r["final_displacement"]) for r in rows])
     return {
         "episodes": len(rows),

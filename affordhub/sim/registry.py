@@ -38,12 +38,30 @@ class TaskInfo:
 TASKS: dict[str, TaskInfo] = {
     info.name: info
     for info in (
-        TaskInfo("push", "Pushing", "push the object to where it is in the goal image",
-                 "affordhub/PandaPush-v0", 75, "affordhub.sim.tasks:PushTask"),
-        TaskInfo("pick_place", "Pick and Place", "pick up the object and place it where it is in the goal image",
-                 "affordhub/PandaPickPlace-v0", 100, "affordhub.sim.tasks:PickPlaceTask"),
-        TaskInfo("stack", "Stacking", "stack the objects as in the goal image",
-                 "affordhub/PandaStack-v0", 150, "affordhub.sim.tasks:StackTask"),
+        TaskInfo(
+            "push",
+            "Pushing",
+            "push the object to where it is in the goal image",
+            "affordhub/PandaPush-v0",
+            75,
+            "affordhub.sim.tasks:PushTask",
+        ),
+        TaskInfo(
+            "pick_place",
+            "Pick and Place",
+            "pick up the object and place it where it is in the goal image",
+            "affordhub/PandaPickPlace-v0",
+            100,
+            "affordhub.sim.tasks:PickPlaceTask",
+        ),
+        TaskInfo(
+            "stack",
+            "Stacking",
+            "stack the objects as in the goal image",
+            "affordhub/PandaStack-v0",
+            150,
+            "affordhub.sim.tasks:StackTask",
+        ),
     )
 }
 EXPLORE = TaskInfo("explore", "Exploration", "interact with the objects", "affordhub/PandaExplore-v0", 100, None)

@@ -64,8 +64,9 @@ def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
     """Create an offscreen renderer, or raise `RenderingUnavailableError` naming the backend that failed."""
     try:
         # No text is drawn and the scene has ~100 geoms: a small font and scene make creation ~4x faster.
-        return mujoco.Renderer(model, height=height, width=width, max_geom=1000,
-                               font_scale=mujoco.mjtFontScale.mjFONTSCALE_50)
+        return mujoco.Renderer(
+            model, height=height, width=width, max_geom=1000, font_scale=mujoco.mjtFontScale.mjFONTSCALE_50
+        )
     except ValueError:  # a size larger than the model's offscreen buffer: a caller bug, not a GL problem
         raise
     except Exception as error:  # mujoco raises several types (FatalError, RuntimeError, ValueError) here

@@ -186,13 +186,24 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
     spec.visual.headlight.specular = (0.0, 0.0, 0.0)
     world = spec.worldbody
     world.add_light(
-        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False, pos=(0.5, 0, 2.0), dir=(0, 0, -1),
-        diffuse=(0.45, 0.45, 0.45), specular=(0, 0, 0),
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        castshadow=False,
+        pos=(0.5, 0, 2.0),
+        dir=(0, 0, -1),
+        diffuse=(0.45, 0.45, 0.45),
+        specular=(0, 0, 0),
     )
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(3, 3, 0.1), pos=(0, 0, -0.8),
-                   rgba=(0.3, 0.3, 0.32, 1))
-    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=TABLE_HALF_SIZE, pos=TABLE_CENTER,
-                   rgba=(0.42, 0.36, 0.30, 1), friction=(1, 0.005, 0.0001))
+    world.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(3, 3, 0.1), pos=(0, 0, -0.8), rgba=(0.3, 0.3, 0.32, 1)
+    )
+    world.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=TABLE_HALF_SIZE,
+        pos=TABLE_CENTER,
+        rgba=(0.42, 0.36, 0.30, 1),
+        friction=(1, 0.005, 0.0001),
+    )
     overhead = world.add_camera(name="overhead", pos=(0.56, 0, 1.2), fovy=22)
     overhead.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
     overhead.alt.xyaxes = (0, -1, 0, 1, 0, 0)
@@ -211,12 +222,24 @@ def build_model(objects: list[ObjectSpec], max_render_size: tuple[int, int] = (4
         s = obj.half_size
         geom_type = mujoco.mjtGeom.mjGEOM_CYLINDER if obj.shape == "cylinder" else mujoco.mjtGeom.mjGEOM_BOX
         body.add_geom(
-            name=f"object{index}_geom", type=geom_type, size=object_geom_size(obj), mass=OBJECT_MASS, rgba=COLORS[obj.color],
-            condim=6 if obj.shape == "cylinder" else 4, friction=(1, 0.005, CYLINDER_ROLLING_FRICTION),
-            solref=(0.01, 1), solimp=(0.95, 0.99, 0.001, 0.5, 2),
+            name=f"object{index}_geom",
+            type=geom_type,
+            size=object_geom_size(obj),
+            mass=OBJECT_MASS,
+            rgba=COLORS[obj.color],
+            condim=6 if obj.shape == "cylinder" else 4,
+            friction=(1, 0.005, CYLINDER_ROLLING_FRICTION),
+            solref=(0.01, 1),
+            solimp=(0.95, 0.99, 0.001, 0.5, 2),
         )
-        world.add_site(name=f"goal{index}", pos=(0, 0, -1), size=(s, 0, 0), group=4,
-                       type=mujoco.mjtGeom.mjGEOM_SPHERE, rgba=(*COLORS[obj.color][:3], 0.35))
+        world.add_site(
+            name=f"goal{index}",
+            pos=(0, 0, -1),
+            size=(s, 0, 0),
+            group=4,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            rgba=(*COLORS[obj.color][:3], 0.35),
+        )
     spec.attach(_panda_spec(), prefix="panda/", frame=world.add_frame())
     return spec.compile()
 
@@ -300,7 +323,9 @@ class TableTopSim:
         """
         objects = list(objects)
         if [o.shape for o in objects] != [o.shape for o in self.objects]:
-            raise ValueError(f"restyle needs the shapes {[o.shape for o in self.objects]}, got {[o.shape for o in objects]}")
+            raise ValueError(
+                f"restyle needs the shapes {[o.shape for o in self.objects]}, got {[o.shape for o in objects]}"
+            )
         model = self.model
         for index, obj in enumerate(objects):
             geom, body = self.object_geoms[index], model.geom_bodyid[self.object_geoms[index]]
@@ -328,8 +353,9 @@ class TableTopSim:
             data.qpos[address : address + 3] = position
             data.qpos[address + 3 : address + 7] = yaw_quaternion(float(yaw))
 
-    def reset(self, positions: np.ndarray, yaws: np.ndarray, settle_steps: int = 50,
-              ee_start: np.ndarray | None = None) -> None:
+    def reset(
+        self, positions: np.ndarray, yaws: np.ndarray, settle_steps: int = 50, ee_start: np.ndarray | None = None
+    ) -> None:
         """Put the arm at its start pose (gripper open, pointing down) and the objects at `positions` (n, 3) / `yaws`, then settle.
 
         `ee_start`: start the end effector there instead of at `START_EE_POSITION` (the arm posed by IK).
@@ -367,13 +393,26 @@ class TableTopSim:
         target = np.minimum(np.maximum(np.asarray(target, float), POSITION_BOX_LOW), POSITION_BOX_HIGH)
         self.data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL * (1.0 - float(gripper)) / 2.0
         start_ctrl = self.data.ctrl[self.arm_actuators].copy()
-        plan = self._line_plan(self.ee_position(), target, start_ctrl, self.data.qpos[self.arm_qpos_addresses],
-                               POSITION_MOVE_SUBSTEPS, POSITION_SUBSTEPS)
+        plan = self._line_plan(
+            self.ee_position(),
+            target,
+            start_ctrl,
+            self.data.qpos[self.arm_qpos_addresses],
+            POSITION_MOVE_SUBSTEPS,
+            POSITION_SUBSTEPS,
+        )
         for _ in self._run_plan(plan, len(plan)):
             pass
 
-    def _line_plan(self, start: np.ndarray, end: np.ndarray, start_ctrl: np.ndarray, seed_arm_qpos: np.ndarray,
-                   move_substeps: int, total_substeps: int) -> np.ndarray:
+    def _line_plan(
+        self,
+        start: np.ndarray,
+        end: np.ndarray,
+        start_ctrl: np.ndarray,
+        seed_arm_qpos: np.ndarray,
+        move_substeps: int,
+        total_substeps: int,
+    ) -> np.ndarray:
         """(total_substeps, 7) servo targets moving the end effector from `start` to `end` on a straight line.
 
         IK waypoints every `WAYPOINT_SUBSTEPS` along the line (minimum-jerk timing over `move_substeps`), each
@@ -449,16 +488,21 @@ class TableTopSim:
         held = self.held_object()
         ee = self.ee_position()
         positions = self.object_positions()
-        pushed = [i for i in range(len(self.objects))
-                  if i != held and self.fingers_touch(i) and not self._between_fingers(i)]
+        pushed = [
+            i for i in range(len(self.objects)) if i != held and self.fingers_touch(i) and not self._between_fingers(i)
+        ]
         if not pushed and held is None:
             data.ctrl[self.gripper_actuator] = GRIPPER_OPEN_CTRL
         yield from self._run_plan(np.repeat(arm_qpos[None], RETREAT_OPEN_SUBSTEPS, axis=0), SUBSTEPS)
         ctrl = arm_qpos
         if held is not None:  # put it down straight below, where it would land, then let go
             obj = self.objects[held]
-            below = [i for i in range(len(self.objects)) if i != held and np.linalg.norm(
-                positions[i, :2] - positions[held, :2]) < self.objects[i].half_size + obj.half_size]
+            below = [
+                i
+                for i in range(len(self.objects))
+                if i != held
+                and np.linalg.norm(positions[i, :2] - positions[held, :2]) < self.objects[i].half_size + obj.half_size
+            ]
             support = max([positions[i, 2] + self.objects[i].half_size for i in below], default=0.0)
             down = ee - np.array([0.0, 0.0, positions[held, 2] - (support + obj.half_size + RETREAT_PUT_DOWN_GAP)])
             plan = self._retreat_leg(ee, down, ctrl)
@@ -483,8 +527,10 @@ class TableTopSim:
             if np.linalg.norm(end - start) > 1e-4:
                 plans.append(self._retreat_leg(start, end, ctrl))
                 ctrl = plans[-1][-1]
-        plans += [ctrl + np.outer(_RAMP_FRACTIONS, self.start_arm_qpos - ctrl),
-                  np.repeat(self.start_arm_qpos[None], RETREAT_SETTLE_SUBSTEPS, axis=0)]
+        plans += [
+            ctrl + np.outer(_RAMP_FRACTIONS, self.start_arm_qpos - ctrl),
+            np.repeat(self.start_arm_qpos[None], RETREAT_SETTLE_SUBSTEPS, axis=0),
+        ]
         yield from self._run_plan(np.concatenate(plans), SUBSTEPS)
 
     def _retreat_leg(self, start: np.ndarray, end: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
@@ -562,7 +608,12 @@ class TableTopSim:
         return data
 
     def render(
-        self, camera: str, height: int, width: int, data: mujoco.MjData | None = None, show_goals: bool = False,
+        self,
+        camera: str,
+        height: int,
+        width: int,
+        data: mujoco.MjData | None = None,
+        show_goals: bool = False,
         goal_positions: np.ndarray | None = None,
     ) -> np.ndarray:
         """An (height, width, 3) uint8 RGB image from `camera`; `show_goals` draws the goal sites (videos only)."""

@@ -68,8 +68,10 @@ def object_pool(selection: list[str] | None = None, exclude_eval_objects: bool =
                 try:
                     spec = ObjectSpec.from_name(entry)
                 except ValueError as error:
-                    raise ValueError(f"--objects entry {entry!r}: use a shape ({', '.join(SHAPES)}), a colour "
-                                     f"({', '.join(COLORS)}) or colour_shape") from error
+                    raise ValueError(
+                        f"--objects entry {entry!r}: use a shape ({', '.join(SHAPES)}), a colour "
+                        f"({', '.join(COLORS)}) or colour_shape"
+                    ) from error
                 chosen.add((spec.shape, spec.color))
         everything = [pair for pair in everything if pair in chosen]
     if exclude_eval_objects:
@@ -96,7 +98,10 @@ class UnstableEpisodeError(AffordhubError, RuntimeError):
 
 
 def simulate_episode(
-    seed: int, index: int, image_size: int = 64, pool: list[tuple[str, str]] | None = None,
+    seed: int,
+    index: int,
+    image_size: int = 64,
+    pool: list[tuple[str, str]] | None = None,
     behaviours: tuple[str, ...] = BEHAVIOURS,
 ) -> SimulatedEpisode:
     """Generate episode `index` of `seed` (deterministic); raises UnstableEpisodeError if the physics fails."""
@@ -150,8 +155,11 @@ def simulate_episode(
     for move in moves:  # what the retreat did, as a delta action with the gripper open
         actions.append(np.array([*np.clip(move / MAX_EE_STEP, -1.0, 1.0), -1.0], np.float32))
     actions.append(np.array([0.0, 0.0, 0.0, -1.0], np.float32))  # the last frame: hold still
-    stats = interaction_stats(np.stack(track), [o.half_size for o in objects],
-                              touched_at_end=[sim.fingers_touch(i) for i in range(len(objects))])
+    stats = interaction_stats(
+        np.stack(track),
+        [o.half_size for o in objects],
+        touched_at_end=[sim.fingers_touch(i) for i in range(len(objects))],
+    )
     metadata = {
         "seed": int(seed),
         "episode_index": int(index),
@@ -165,8 +173,11 @@ def simulate_episode(
         "end_poses": _object_poses(sim),  # and in the last frame
     }
     return SimulatedEpisode(
-        frames=np.stack(frames), state=np.asarray(states, np.float32), action=np.asarray(actions, np.float32),
-        task=interaction.instruction, metadata=metadata,
+        frames=np.stack(frames),
+        state=np.asarray(states, np.float32),
+        action=np.asarray(actions, np.float32),
+        task=interaction.instruction,
+        metadata=metadata,
     )
 
 
@@ -179,7 +190,9 @@ def dataset_interactions(root: str | Path) -> dict:
 
 def _object_poses(sim) -> list[list[float]]:
     """Each object's true (x, y, z, yaw) in metres and radians, rounded to 0.1 mm / 1 mrad (JSON provenance)."""
-    return [[*np.round(p, 4).tolist(), round(float(yaw), 3)] for p, yaw in zip(sim.object_positions(), sim.object_yaws())]
+    return [
+        [*np.round(p, 4).tolist(), round(float(yaw), 3)] for p, yaw in zip(sim.object_positions(), sim.object_yaws())
+    ]
 
 
 _SIM_CACHE: OrderedDict = OrderedDict()  # (shapes, image size) -> TableTopSim, per process

@@ -58,8 +58,12 @@ class ScriptedInteraction:
 
 
 def sample_free_positions(
-    rng: np.random.Generator, count: int, occupied: list[np.ndarray], min_separation: float = MIN_SEPARATION,
-    segment: tuple[np.ndarray, np.ndarray] | None = None, max_tries: int = 2000,
+    rng: np.random.Generator,
+    count: int,
+    occupied: list[np.ndarray],
+    min_separation: float = MIN_SEPARATION,
+    segment: tuple[np.ndarray, np.ndarray] | None = None,
+    max_tries: int = 2000,
 ) -> list[np.ndarray]:
     """`count` xy points in the object area at least `min_separation` from `occupied` and from an optional segment."""
     points: list[np.ndarray] = []
@@ -108,8 +112,10 @@ class Task:
     def check_goal_index(self, goal_index: int | None) -> None:
         """Raise ValueError unless `goal_index` is None or a valid test goal."""
         if goal_index is not None and not 0 <= goal_index < self.num_test_goals:
-            raise ValueError(f"goal_index {goal_index} is out of range for task {self.name} "
-                             f"(it has {self.num_test_goals} test goals; None = randomized)")
+            raise ValueError(
+                f"goal_index {goal_index} is out of range for task {self.name} "
+                f"(it has {self.num_test_goals} test goals; None = randomized)"
+            )
 
     def sample(self, rng: np.random.Generator, objects: list[ObjectSpec], goal_index: int | None) -> EpisodeConfig:
         """Draw the initial state and goal for one episode."""
@@ -121,8 +127,9 @@ class Task:
             starts = [np.array(xy) + rng.uniform(-START_JITTER, START_JITTER, 2) for xy in self.test_starts[goal_index]]
             goal = np.array(self.test_goals[goal_index], dtype=float) if self.test_goals else None
         segment = (starts[0], goal) if goal is not None else None
-        distractors = sample_free_positions(rng, len(objects) - k, [*starts] + ([goal] if goal is not None else []),
-                                            segment=segment)
+        distractors = sample_free_positions(
+            rng, len(objects) - k, [*starts] + ([goal] if goal is not None else []), segment=segment
+        )
         positions = np.array([on_table(xy, obj) for xy, obj in zip([*starts, *distractors], objects)])
         yaws = rng.uniform(-YAW_JITTER, YAW_JITTER, len(objects))
         return self._goal_configuration(positions, yaws, goal, objects)
@@ -145,8 +152,9 @@ class Task:
         """The scripted expert (privileged state) that solves this episode: `expert.act() -> action`."""
         raise NotImplementedError
 
-    def scripted_interaction(self, rng: np.random.Generator, sim: TableTopSim, positions: np.ndarray,
-                             target: int, other: int) -> ScriptedInteraction:
+    def scripted_interaction(
+        self, rng: np.random.Generator, sim: TableTopSim, positions: np.ndarray, target: int, other: int
+    ) -> ScriptedInteraction:
         """Draw a goal for acting on object `target` of a simulated-data scene (objects at `positions`)."""
         raise NotImplementedError
 
@@ -191,8 +199,9 @@ class PushTask(Task):
             goal = rng.uniform(OBJECT_AREA_LOW, OBJECT_AREA_HIGH)
             if 0.08 <= np.linalg.norm(goal - positions[target, :2]) <= 0.20:
                 break
-        return ScriptedInteraction(PushExpert(sim, target, goal), f"push the {sim.objects[target].description}",
-                                   target, other, goal)
+        return ScriptedInteraction(
+            PushExpert(sim, target, goal), f"push the {sim.objects[target].description}", target, other, goal
+        )
 
     def interaction_done(self, sim, interaction):
         position = sim.object_positions()[interaction.target]
@@ -223,7 +232,10 @@ class PickPlaceTask(Task):
         goal_positions[0] = goal[:3] + np.array([0.0, 0.0, objects[0].half_size])
         held = goal[2] > 0.01
         return EpisodeConfig(
-            positions, yaws, goal_positions, yaws.copy(),
+            positions,
+            yaws,
+            goal_positions,
+            yaws.copy(),
             goal_ee_position=goal_positions[0] + np.array([0.0, 0.0, 0.005]) if held else None,
             goal_gripper_opening=2 * objects[0].half_size if held else 0.08,
         )
@@ -243,14 +255,20 @@ class PickPlaceTask(Task):
         goal_xy = sample_free_positions(rng, 1, list(positions), min_separation=0.07)[0]
         obj = sim.objects[target]
         goal = np.array([*goal_xy, obj.half_size])
-        return ScriptedInteraction(PickPlaceExpert(sim, target, goal, release=True),
-                                   f"pick up the {obj.description} and put it down elsewhere",
-                                   target, other, goal)
+        return ScriptedInteraction(
+            PickPlaceExpert(sim, target, goal, release=True),
+            f"pick up the {obj.description} and put it down elsewhere",
+            target,
+            other,
+            goal,
+        )
 
     def interaction_done(self, sim, interaction):
         position = sim.object_positions()[interaction.target]
-        return bool(np.linalg.norm(position - interaction.goal) < self.interaction_distance
-                    and not sim.fingers_touch(interaction.target))
+        return bool(
+            np.linalg.norm(position - interaction.goal) < self.interaction_distance
+            and not sim.fingers_touch(interaction.target)
+        )
 
 
 class StackTask(Task):
@@ -298,9 +316,13 @@ class StackTask(Task):
 
     def scripted_interaction(self, rng, sim, positions, target, other):
         objects = sim.objects
-        return ScriptedInteraction(StackExpert(sim, target, other),
-                                   f"stack the {objects[target].description} on the {objects[other].description}",
-                                   target, other, None)
+        return ScriptedInteraction(
+            StackExpert(sim, target, other),
+            f"stack the {objects[target].description} on the {objects[other].description}",
+            target,
+            other,
+            None,
+        )
 
     def interaction_done(self, sim, interaction):
         return self.is_stacked(sim, interaction.target, interaction.other)

@@ -88,8 +88,16 @@ def plan_questions(plan: StudyPlan) -> list[dict]:
         model = names[i % len(names)]
         noise_side = ("left", "right")[next(noise_sides)]
         left, right = (NOISE_MODEL, model) if noise_side == "left" else (model, NOISE_MODEL)
-        planned.append(dict(id=f"a{i:04d}", kind="attention", scene=next(attention_scenes), left=left, right=right,
-                            expected="right" if noise_side == "left" else "left"))
+        planned.append(
+            dict(
+                id=f"a{i:04d}",
+                kind="attention",
+                scene=next(attention_scenes),
+                left=left,
+                right=right,
+                expected="right" if noise_side == "left" else "left",
+            )
+        )
     return planned
 
 
@@ -161,17 +169,25 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
             model_sizes[name] = size
             device = getattr(model, "device", torch.device("cpu"))
             for scene_index, (_, pixels) in enumerate(plan.scenes):
-                slots = [(q["id"], side) for q in planned if q["scene"] == scene_index
-                         for side in ("left", "right") if q[side] == name]
+                slots = [
+                    (q["id"], side)
+                    for q in planned
+                    if q["scene"] == scene_index
+                    for side in ("left", "right")
+                    if q[side] == name
+                ]
                 if bar:
                     bar.update(1)
                 if not slots:
                     continue
                 scene = to_float(center_crop_resize(pixels, size))[None]
-                generator = torch.Generator(device).manual_seed(plan.seed * 1_000_003 + model_index * 10_007 + scene_index)
+                generator = torch.Generator(device).manual_seed(
+                    plan.seed * 1_000_003 + model_index * 10_007 + scene_index
+                )
                 with torch.no_grad():
-                    sampled = model.sample_goals(scene.to(device), num_samples=len(slots),
-                                                 temperature=plan.temperature, generator=generator)
+                    sampled = model.sample_goals(
+                        scene.to(device), num_samples=len(slots), temperature=plan.temperature, generator=generator
+                    )
                 for slot, goal in zip(slots, sampled[0]):
                     goals[slot] = to_uint8(goal)
         if bar:
@@ -180,7 +196,9 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
         for q in planned:
             for side in ("left", "right"):
                 if q[side] == NOISE_MODEL:
-                    goals[(q["id"], side)] = noise.integers(0, 256, (plan.image_size, plan.image_size, 3), dtype=np.uint8)
+                    goals[(q["id"], side)] = noise.integers(
+                        0, 256, (plan.image_size, plan.image_size, 3), dtype=np.uint8
+                    )
 
         questions = []
         for q in planned:
@@ -188,8 +206,18 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
             for side in ("left", "right"):
                 images[side] = f"goals/{q['id']}_{side}.png"
                 Image.fromarray(goals[(q["id"], side)]).save(partial / images[side])
-            questions.append(Question(q["id"], q["kind"], scene_ids[q["scene"]], q["left"], images["left"],
-                                      q["right"], images["right"], q.get("expected")).to_dict())
+            questions.append(
+                Question(
+                    q["id"],
+                    q["kind"],
+                    scene_ids[q["scene"]],
+                    q["left"],
+                    images["left"],
+                    q["right"],
+                    images["right"],
+                    q.get("expected"),
+                ).to_dict()
+            )
         manifest = {
             "format": FORMAT,
             "version": FORMAT_VERSION,
@@ -201,10 +229,14 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
             "initial_seconds": plan.initial_seconds,
             "display_seconds": plan.display_seconds,
             "instructions": plan.instructions,
-            "models": [{"name": s.name, "source": _absolute_if_local(s.source), "image_size": model_sizes[s.name]}
-                       for s in plan.models],
-            "scenes": [{"id": i, "image": f"scenes/{i}.png", "origin": origin}
-                       for i, (origin, _) in zip(scene_ids, plan.scenes)],
+            "models": [
+                {"name": s.name, "source": _absolute_if_local(s.source), "image_size": model_sizes[s.name]}
+                for s in plan.models
+            ],
+            "scenes": [
+                {"id": i, "image": f"scenes/{i}.png", "origin": origin}
+                for i, (origin, _) in zip(scene_ids, plan.scenes)
+            ],
             "questions": questions,
         }
         (partial / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n")

@@ -1,10 +1,10 @@
 """The study folder: `study.json` (what every worker sees), `scenes/`, `goals/`, `answers.sqlite`.
 
-    STUDY/
-      study.json        models, scenes, questions (left/right model and image), timing, instructions
-      scenes/s000.png   the initial images
-      goals/q0000_left.png, goals/q0000_right.png   goals sampled once at creation
-      answers.sqlite    the workers' answers (written by `affordhub study serve`)
+STUDY/
+  study.json        models, scenes, questions (left/right model and image), timing, instructions
+  scenes/s000.png   the initial images
+  goals/q0000_left.png, goals/q0000_right.png   goals sampled once at creation
+  answers.sqlite    the workers' answers (written by `affordhub study serve`)
 """
 
 from __future__ import annotations
@@ -53,9 +53,13 @@ class Question:
 
     def to_dict(self) -> dict:
         """JSON form, as stored in `study.json`."""
-        entry = {"id": self.id, "kind": self.kind, "scene": self.scene,
-                 "left": {"model": self.left_model, "image": self.left_image},
-                 "right": {"model": self.right_model, "image": self.right_image}}
+        entry = {
+            "id": self.id,
+            "kind": self.kind,
+            "scene": self.scene,
+            "left": {"model": self.left_model, "image": self.left_image},
+            "right": {"model": self.right_model, "image": self.right_image},
+        }
         if self.expected is not None:
             entry["expected"] = self.expected
         return entry
@@ -63,8 +67,16 @@ class Question:
     @classmethod
     def from_dict(cls, entry: dict) -> Question:
         """Inverse of `to_dict`."""
-        return cls(entry["id"], entry["kind"], entry["scene"], entry["left"]["model"], entry["left"]["image"],
-                   entry["right"]["model"], entry["right"]["image"], entry.get("expected"))
+        return cls(
+            entry["id"],
+            entry["kind"],
+            entry["scene"],
+            entry["left"]["model"],
+            entry["left"]["image"],
+            entry["right"]["model"],
+            entry["right"]["image"],
+            entry.get("expected"),
+        )
 
 
 @dataclass
@@ -90,7 +102,9 @@ class Study:
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
             raise StudyError(f"{path}: not an affordhub study manifest (format {FORMAT!r} expected)")
         if manifest.get("version") != FORMAT_VERSION:
-            raise StudyError(f"{path}: study format version {manifest.get('version')!r}, this affordhub reads {FORMAT_VERSION}")
+            raise StudyError(
+                f"{path}: study format version {manifest.get('version')!r}, this affordhub reads {FORMAT_VERSION}"
+            )
         study = cls(root, manifest)
         try:
             questions = study.questions

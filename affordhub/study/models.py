@@ -25,8 +25,13 @@ class CopyInputModel(torch.nn.Module):
 
     image_size = None
 
-    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_goals(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """(B, 3, H, W) -> (B, num_samples, 3, H, W): `num_samples` copies of each input."""
         return images[:, None].expand(-1, num_samples, -1, -1, -1).clone()
 
@@ -55,7 +60,9 @@ class ModelSpec:
         if not sep or not source:
             raise ValueError(f"model {text!r}: expected NAME=PATH (PATH a policy folder, a Hub repo id or 'copy')")
         if not MODEL_NAME.match(name):
-            raise ValueError(f"model name {name!r}: use 1-40 letters, digits, '_', '.' or '-', starting with a letter or digit")
+            raise ValueError(
+                f"model name {name!r}: use 1-40 letters, digits, '_', '.' or '-', starting with a letter or digit"
+            )
         return cls(name, source)
 
 

@@ -46,9 +46,19 @@ def pair_preferences(study: Study, answers, workers: set[str]) -> list[dict]:
         shares = [100.0 * chose / trials for chose, trials in counts.values()]
         chose = sum(c for c, _ in counts.values())
         trials = sum(t for _, t in counts.values())
-        entry = {"model": model, "over": other, "n_workers": len(shares), "chosen": chose, "trials": trials,
-                 "mean": None, "std": None, "ci95": None, "pooled": None, "pooled_ci95": None,
-                 "per_worker": {w: {"chosen": c, "trials": t} for w, (c, t) in sorted(counts.items())}}
+        entry = {
+            "model": model,
+            "over": other,
+            "n_workers": len(shares),
+            "chosen": chose,
+            "trials": trials,
+            "mean": None,
+            "std": None,
+            "ci95": None,
+            "pooled": None,
+            "pooled_ci95": None,
+            "per_worker": {w: {"chosen": c, "trials": t} for w, (c, t) in sorted(counts.items())},
+        }
         if shares:
             mean = sum(shares) / len(shares)
             entry["mean"] = round(mean, 2)
@@ -101,10 +111,12 @@ def build_report(study: Study, min_attention: float = 1.0) -> dict:
         "n_workers": len(workers),
         "n_answers": len(answers),
         "n_answers_per_worker": {w: sum(a.worker_id == w for a in answers) for w in sorted(workers)},
-        "statistic": {"mean_std": "share of a worker's trials of the pair where the row model was chosen, mean and "
-                                  "std (ddof 1) over workers, in %",
-                      "ci95": "Student-t 95% interval of the mean over workers",
-                      "pooled_ci95": "95% Wilson interval of the pooled share of trials"},
+        "statistic": {
+            "mean_std": "share of a worker's trials of the pair where the row model was chosen, mean and "
+            "std (ddof 1) over workers, in %",
+            "ci95": "Student-t 95% interval of the mean over workers",
+            "pooled_ci95": "95% Wilson interval of the pooled share of trials",
+        },
         "attention": {"min_pass_rate": min_attention, "workers": attention, "excluded_workers": excluded},
         "preference": pair_preferences(study, answers, kept),
     }
@@ -130,34 +142,63 @@ def _preference_tables(entries: list[dict], models: list[str]) -> list[str]:
     for row in models:
         cells = ["" if row == col else _cell(by_pair.get((row, col))) for col in models]
         lines.append(f"| **{row}** | " + " | ".join(cells) + " |")
-    lines += ["", ("| model | over | mean ± std (workers) | 95% CI of the mean | workers | pooled | 95% Wilson (pooled) "
-                   "| chosen / trials |"), "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        (
+            "| model | over | mean ± std (workers) | 95% CI of the mean | workers | pooled | 95% Wilson (pooled) "
+            "| chosen / trials |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for e in entries:
         pooled = "–" if e["pooled"] is None else f"{e['pooled']:.1f}"
-        lines.append(f"| {e['model']} | {e['over']} | {_cell(e)} | {_interval(e['ci95'])} | {e['n_workers']} | "
-                     f"{pooled} | {_interval(e['pooled_ci95'])} | {e['chosen']} / {e['trials']} |")
+        lines.append(
+            f"| {e['model']} | {e['over']} | {_cell(e)} | {_interval(e['ci95'])} | {e['n_workers']} | "
+            f"{pooled} | {_interval(e['pooled_ci95'])} | {e['chosen']} / {e['trials']} |"
+        )
     return lines
 
 
 def render_markdown(report: dict) -> str:
     """The report as markdown: the Table I form (row model preferred over column model, %), then per pair."""
     excluded = report["attention"]["excluded_workers"]
-    lines = [f"# Perceptual study: {report['study']}", "",
-             (f"{report['n_workers']} workers, {report['n_answers']} answers ({report['n_pair_questions']} model-pair "
-              f"questions and {report['n_attention_checks']} attention checks per worker)."),
-             "", "## Preference (Table I form)", "",
-             ("% of trials where workers chose the row model's goal over the column model's, mean ± std over workers"
-              + (f", {len(excluded)} worker(s) who failed the attention checks left out" if excluded else "") + "."), ""]
+    lines = [
+        f"# Perceptual study: {report['study']}",
+        "",
+        (
+            f"{report['n_workers']} workers, {report['n_answers']} answers ({report['n_pair_questions']} model-pair "
+            f"questions and {report['n_attention_checks']} attention checks per worker)."
+        ),
+        "",
+        "## Preference (Table I form)",
+        "",
+        (
+            "% of trials where workers chose the row model's goal over the column model's, mean ± std over workers"
+            + (f", {len(excluded)} worker(s) who failed the attention checks left out" if excluded else "")
+            + "."
+        ),
+        "",
+    ]
     lines += _preference_tables(report["preference"], report["models"])
     lines += ["", "95% CI of the mean: Student t over workers; pooled: all trials together, Wilson interval."]
     attention = report["attention"]
     if report["n_attention_checks"]:
-        lines += ["", "## Attention checks", "",
-                  (f"Each check shows a model goal against pure noise; a worker is kept when they pass at least "
-                   f"{100 * attention['min_pass_rate']:.0f}% of the checks they answered."), "",
-                  "| worker | passed / answered | kept |", "|---|---|---|"]
+        lines += [
+            "",
+            "## Attention checks",
+            "",
+            (
+                f"Each check shows a model goal against pure noise; a worker is kept when they pass at least "
+                f"{100 * attention['min_pass_rate']:.0f}% of the checks they answered."
+            ),
+            "",
+            "| worker | passed / answered | kept |",
+            "|---|---|---|",
+        ]
         for worker, result in sorted(attention["workers"].items()):
-            lines.append(f"| {worker} | {result['passed']} / {result['answered']} | {'no' if worker in excluded else 'yes'} |")
+            lines.append(
+                f"| {worker} | {result['passed']} / {result['answered']} | {'no' if worker in excluded else 'yes'} |"
+            )
         if "preference_all_workers" in report:
             lines += ["", "### All workers, failed attention checks included", ""]
             lines += _preference_tables(report["preference_all_workers"], report["models"])

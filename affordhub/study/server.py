@@ -93,8 +93,12 @@ def _png(pixels: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = None,
-               app_scenes: list[tuple[str, np.ndarray]] | None = None, with_app: bool = True) -> FastAPI:
+def create_app(
+    study: Study | None = None,
+    app_models: list[ModelSpec] | None = None,
+    app_scenes: list[tuple[str, np.ndarray]] | None = None,
+    with_app: bool = True,
+) -> FastAPI:
     """The web app: the study routes when `study` is given, and (`with_app`) the "try the model" page for
     `app_models` (default: the study's models) on `app_scenes` (default: the study's scenes)."""
     app = FastAPI(title="affordhub study", docs_url=None, redoc_url=None, openapi_url=None)
@@ -114,8 +118,12 @@ def create_app(study: Study | None = None, app_models: list[ModelSpec] | None = 
     return app
 
 
-def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpec] | None,
-                    app_scenes: list[tuple[str, np.ndarray]] | None) -> None:
+def _add_app_routes(
+    app: FastAPI,
+    study: Study | None,
+    app_models: list[ModelSpec] | None,
+    app_scenes: list[tuple[str, np.ndarray]] | None,
+) -> None:
     from PIL import Image
 
     if app_models is None:
@@ -148,9 +156,14 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
         return Response(_png(scenes[scene_id][1]), media_type="image/png")
 
     @app.post("/api/app/sample")
-    def sample(model: Annotated[str, Form()], num: Annotated[int, Form(ge=1, le=MAX_APP_GOALS)] = 8,
-               seed: Annotated[int, Form(ge=0, lt=2**63)] = 0, temperature: Annotated[float, Form(gt=0, le=10)] = 1.0,
-               scene: Annotated[str | None, Form()] = None, image: Annotated[UploadFile | None, File()] = None):
+    def sample(
+        model: Annotated[str, Form()],
+        num: Annotated[int, Form(ge=1, le=MAX_APP_GOALS)] = 8,
+        seed: Annotated[int, Form(ge=0, lt=2**63)] = 0,
+        temperature: Annotated[float, Form(gt=0, le=10)] = 1.0,
+        scene: Annotated[str | None, Form()] = None,
+        image: Annotated[UploadFile | None, File()] = None,
+    ):
         import torch
 
         from affordhub.study.scenes import read_square_image
@@ -178,11 +191,16 @@ def _add_app_routes(app: FastAPI, study: Study | None, app_models: list[ModelSpe
         inputs = to_float(pixels)[None]
         device = getattr(goal_model, "device", torch.device("cpu"))
         with torch.no_grad():
-            goals = goal_model.sample_goals(inputs.to(device), num_samples=num, temperature=temperature,
-                                            generator=torch.Generator(device).manual_seed(seed))
+            goals = goal_model.sample_goals(
+                inputs.to(device),
+                num_samples=num,
+                temperature=temperature,
+                generator=torch.Generator(device).manual_seed(seed),
+            )
         grid = image_grid(torch.cat([inputs, goals[0].cpu()])[None])
-        return Response(_png(grid), media_type="image/png",
-                        headers={"X-Sample-Seconds": f"{time.perf_counter() - started:.2f}"})
+        return Response(
+            _png(grid), media_type="image/png", headers={"X-Sample-Seconds": f"{time.perf_counter() - started:.2f}"}
+        )
 
 
 def _declared_size(name: str, study: Study | None) -> int | None:
@@ -206,7 +224,9 @@ def _add_study_routes(app: FastAPI, study: Study) -> None:
     app.mount("/media/goals", StaticFiles(directory=study.root / "goals"), name="goals")
 
     def order_of(worker_id: str) -> list[str]:
-        return store.worker_order(worker_id, lambda: worker_question_order(manifest["seed"], worker_id, list(questions)))
+        return store.worker_order(
+            worker_id, lambda: worker_question_order(manifest["seed"], worker_id, list(questions))
+        )
 
     def check_worker(worker_id: str) -> None:
         if not re.fullmatch(WORKER_ID_PATTERN, worker_id):
@@ -218,8 +238,12 @@ def _add_study_routes(app: FastAPI, study: Study) -> None:
 
     @app.get("/api/study")
     def study_info():
-        return {"instructions": manifest["instructions"], "initial_seconds": manifest["initial_seconds"],
-                "display_seconds": manifest["display_seconds"], "total_questions": len(questions)}
+        return {
+            "instructions": manifest["instructions"],
+            "initial_seconds": manifest["initial_seconds"],
+            "display_seconds": manifest["display_seconds"],
+            "total_questions": len(questions),
+        }
 
     @app.get("/api/workers/{worker_id}/next")
     def next_question(worker_id: str):
@@ -231,8 +255,14 @@ def _add_study_routes(app: FastAPI, study: Study) -> None:
         if not remaining:
             return progress
         q = questions[remaining[0]]
-        return progress | {"question": {"id": q.id, "initial": f"/media/{study.scene_image(q.scene)}",
-                                        "left": f"/media/{q.left_image}", "right": f"/media/{q.right_image}"}}
+        return progress | {
+            "question": {
+                "id": q.id,
+                "initial": f"/media/{study.scene_image(q.scene)}",
+                "left": f"/media/{q.left_image}",
+                "right": f"/media/{q.right_image}",
+            }
+        }
 
     @app.post("/api/answers")
     def answer(body: AnswerIn):
@@ -242,5 +272,7 @@ def _add_study_routes(app: FastAPI, study: Study) -> None:
         order = order_of(body.worker_id)
         recorded, stored = store.record(body.worker_id, q.id, body.choice, q.model_on(body.choice), body.response_ms)
         if not recorded and stored != body.choice:
-            raise HTTPException(409, f"worker {body.worker_id} already answered {q.id} with {stored!r}; the first answer counts")
+            raise HTTPException(
+                409, f"worker {body.worker_id} already answered {q.id} with {stored!r}; the first answer counts"
+            )
         return {"recorded": recorded, "answered": len(store.answered(body.worker_id)), "total": len(order)}

@@ -83,8 +83,10 @@ class AnswerStore:
             if row is not None:
                 return json.loads(row[0])
             order = make_order()
-            connection.execute("INSERT INTO workers (worker_id, question_order, started_at) VALUES (?, ?, ?)",
-                               (worker_id, json.dumps(order), time.time()))
+            connection.execute(
+                "INSERT INTO workers (worker_id, question_order, started_at) VALUES (?, ?, ?)",
+                (worker_id, json.dumps(order), time.time()),
+            )
             return order
 
     def answered(self, worker_id: str) -> dict[str, str]:
@@ -93,25 +95,30 @@ class AnswerStore:
             rows = connection.execute("SELECT question_id, choice FROM answers WHERE worker_id = ?", (worker_id,))
             return dict(rows.fetchall())
 
-    def record(self, worker_id: str, question_id: str, choice: str, chosen_model: str,
-               response_ms: int | None) -> tuple[bool, str]:
+    def record(
+        self, worker_id: str, question_id: str, choice: str, chosen_model: str, response_ms: int | None
+    ) -> tuple[bool, str]:
         """Store an answer durably; returns (newly recorded, the stored choice). A repeat changes nothing."""
         with self._transaction() as connection:
             cursor = connection.execute(
                 "INSERT INTO answers (worker_id, question_id, choice, chosen_model, response_ms, answered_at) "
                 "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (worker_id, question_id) DO NOTHING",
-                (worker_id, question_id, choice, chosen_model, response_ms, time.time()))
+                (worker_id, question_id, choice, chosen_model, response_ms, time.time()),
+            )
             if cursor.rowcount == 1:
                 return True, choice
-            stored = connection.execute("SELECT choice FROM answers WHERE worker_id = ? AND question_id = ?",
-                                        (worker_id, question_id)).fetchone()
+            stored = connection.execute(
+                "SELECT choice FROM answers WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
+            ).fetchone()
             return False, stored[0]
 
     def answers(self) -> list[Answer]:
         """Every stored answer, in the order they were given."""
         with self._connect() as connection:
-            rows = connection.execute("SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at "
-                                      "FROM answers ORDER BY answered_at, rowid").fetchall()
+            rows = connection.execute(
+                "SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at "
+                "FROM answers ORDER BY answered_at, rowid"
+            ).fetchall()
         return [Answer(*row) for row in rows]
 
     def workers(self) -> list[str]:

@@ -12,5 +12,15 @@ Recipes (`RECIPES`: `small` for the demo, `cpu` for the Table II experiment) fix
 from .loop import TrainingError, TrainOptions, TrainResult, latest_checkpoint, train_prior, train_vqvae
 from .recipes import RECIPES, GoalRecipe, get_recipe, train_recipe
 
-__all__ = ["RECIPES", "GoalRecipe", "TrainingError", "TrainOptions", "TrainResult", "get_recipe", "latest_checkpoint",
-           "train_prior", "train_recipe", "train_vqvae"]
+__all__ = [
+    "RECIPES",
+    "GoalRecipe",
+    "TrainingError",
+    "TrainOptions",
+    "TrainResult",
+    "get_recipe",
+    "latest_checkpoint",
+    "train_prior",
+    "train_recipe",
+    "train_vqvae",
+]

@@ -22,7 +22,7 @@ import math
 import shutil
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -85,8 +85,9 @@ class ResumableBatchSampler(Sampler[list[tuple[int, int]]]):
     the number of workers or the loader's prefetching, which makes `--resume` exact.
     """
 
-    def __init__(self, make_sampler, batch_size: int, num_batches: int, seed: int, start_batch: int = 0,
-                 block: int = 4096):
+    def __init__(
+        self, make_sampler, batch_size: int, num_batches: int, seed: int, start_batch: int = 0, block: int = 4096
+    ):
         self.make_sampler = make_sampler
         self.batch_size = batch_size
         self.num_batches = num_batches
@@ -137,8 +138,9 @@ def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size
     if split != "train":  # augmentation is for training; held-out metrics are measured on the frames as they are
         dataset_kwargs = {k: v for k, v in dataset_kwargs.items() if k != "hflip"}
     try:
-        return FramePairDataset([str(r) for r in roots], split=split, seed=seed, image_size=image_size,
-                                **dataset_kwargs)
+        return FramePairDataset(
+            [str(r) for r in roots], split=split, seed=seed, image_size=image_size, **dataset_kwargs
+        )
     except (FileNotFoundError, ValueError) as e:
         raise TrainingError(f"cannot read the datasets {', '.join(map(str, roots))}: {e}") from e
 
@@ -160,8 +162,10 @@ def _describe_datasets(config, train_set) -> dict:
     if not config.input_features:
         config.input_features = {k: f for k, f in features.items() if k not in config.output_features}
     stats_list = [{k: v for k, v in (meta.stats or {}).items() if k in features} for meta in metas]
-    shapes = {key: {tuple(np.shape(stats[key]["mean"])) for stats in stats_list if key in stats and "mean" in stats[key]}
-              for key in features}
+    shapes = {
+        key: {tuple(np.shape(stats[key]["mean"])) for stats in stats_list if key in stats and "mean" in stats[key]}
+        for key in features
+    }
     stats_list = [{k: v for k, v in stats.items() if len(shapes.get(k, ())) == 1} for stats in stats_list]
     return aggregate_stats(stats_list) if len(stats_list) > 1 else stats_list[0]
 
@@ -241,8 +245,12 @@ def _prepare_out_dir(out_dir: Path, resume: bool) -> Path | None:
             print(f"{out_dir}: no checkpoint to resume from yet, starting from step 0")
             out_dir.mkdir(parents=True, exist_ok=True)
         return checkpoint
-    prepare_output_dir(out_dir, can_overwrite=False, error=TrainingError,
-                       occupied=lambda out: checkpoint is not None or (out / "policy").exists())
+    prepare_output_dir(
+        out_dir,
+        can_overwrite=False,
+        error=TrainingError,
+        occupied=lambda out: checkpoint is not None or (out / "policy").exists(),
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     return None
 
@@ -256,18 +264,18 @@ def _finished_result(out_dir: Path, stage: str) -> TrainResult | None:
     return TrainResult(stage, out_dir, out_dir / "policy", summary["steps"], summary["metrics"], 0.0)
 
 
-def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, datasets: list[str],
-         previous_metadata: dict) -> TrainResult:
+def _run(
+    policy, stage: str, train_set, holdout_set, options: TrainOptions, datasets: list[str], previous_metadata: dict
+) -> TrainResult:
     """Shared loop of both stages. `policy.config.stage` must already be `stage`.
 
     `previous_metadata` is the training metadata of the stage this run builds on (its metrics and training
     rows are carried into this run's model card).
     """
     from accelerate import Accelerator
-    from tqdm.auto import tqdm
-
     from lerobot.scripts.lerobot_train import update_policy
     from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
+    from tqdm.auto import tqdm
 
     from affordhub.policies.affordance import make_affordance_pre_post_processors
     from affordhub.policies.affordance.modeling_affordance import AffordancePolicy
@@ -311,8 +319,12 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     if len(train_set) == 0:
         raise TrainingError(f"no training pairs in {', '.join(datasets)}")
     sampler = ResumableBatchSampler(train_set.make_sampler, batch_size, options.steps, options.seed, start_step)
-    loader = DataLoader(SeededItems(train_set), batch_sampler=sampler, num_workers=options.num_workers,
-                        persistent_workers=options.num_workers > 0)
+    loader = DataLoader(
+        SeededItems(train_set),
+        batch_sampler=sampler,
+        num_workers=options.num_workers,
+        persistent_workers=options.num_workers > 0,
+    )
     model, optimizer, loader = accelerator.prepare(policy, optimizer, loader)
     holdout = _fixed_batches(holdout_set, batch_size, options.max_eval_samples)
     evaluate = evaluate_vqvae if stage == "vqvae" else evaluate_prior
@@ -321,11 +333,20 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
     metrics_log = (out_dir / "metrics.jsonl").open("a")
     unwrapped = accelerator.unwrap_model(model)
     preprocessor, _ = make_affordance_pre_post_processors(config, policy.dataset_stats)
-    tracker = MetricsTracker(batch_size, len(train_set), max(sum(train_set.episodes_per_dataset), 1),
-                             {"loss": AverageMeter("loss"), "grad_norm": AverageMeter("grad_norm"),
-                              "lr": AverageMeter("lr"), "update_s": AverageMeter("update_s"),
-                              **({"gpu_mem_gb": AverageMeter("gpu_mem_gb")} if cuda else {})},
-                             initial_step=start_step, accelerator=accelerator)
+    tracker = MetricsTracker(
+        batch_size,
+        len(train_set),
+        max(sum(train_set.episodes_per_dataset), 1),
+        {
+            "loss": AverageMeter("loss"),
+            "grad_norm": AverageMeter("grad_norm"),
+            "lr": AverageMeter("lr"),
+            "update_s": AverageMeter("update_s"),
+            **({"gpu_mem_gb": AverageMeter("gpu_mem_gb")} if cuda else {}),
+        },
+        initial_step=start_step,
+        accelerator=accelerator,
+    )
 
     def run_eval(step: int) -> dict:
         if not holdout or not accelerator.is_main_process:
@@ -343,20 +364,35 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
         unwrapped.training_metadata = {
             "datasets": datasets,
             "metrics": {**previous_metadata.get("metrics", {}), **last_eval},
-            "training": [*previous_metadata.get("training", []), {"stage": stage, "steps": step, "batch_size": batch_size,
-                                              "lr": optimizer_config.lr, "seed": options.seed}],
+            "training": [
+                *previous_metadata.get("training", []),
+                {
+                    "stage": stage,
+                    "steps": step,
+                    "batch_size": batch_size,
+                    "lr": optimizer_config.lr,
+                    "seed": options.seed,
+                },
+            ],
         }
 
-    bar = tqdm(total=options.steps, initial=start_step, desc=f"train {stage}", unit="step",
-               disable=not (options.progress and accelerator.is_main_process), dynamic_ncols=True)
+    bar = tqdm(
+        total=options.steps,
+        initial=start_step,
+        desc=f"train {stage}",
+        unit="step",
+        disable=not (options.progress and accelerator.is_main_process),
+        dynamic_ncols=True,
+    )
     last_eval: dict = {}
     last_logs: dict = {}
     step = start_step
     for batch in loader:
         # lerobot-train's own step (forward, backward, clipping, optimizer, policy.update()) on the batch the
         # policy's pre-processor makes, exactly as `lerobot-train` runs it.
-        tracker, logs = update_policy(tracker, model, preprocessor(batch), optimizer, options.grad_clip_norm,
-                                      accelerator)
+        tracker, logs = update_policy(
+            tracker, model, preprocessor(batch), optimizer, options.grad_clip_norm, accelerator
+        )
         loss = tracker.loss.val
         step += 1
         if not math.isfinite(loss):
@@ -384,10 +420,16 @@ def _run(policy, stage: str, train_set, holdout_set, options: TrainOptions, data
         record_training(step)
         shutil.rmtree(policy_dir, ignore_errors=True)
         unwrapped.save_pretrained(policy_dir)
-        _write_preview(unwrapped, stage, holdout or [next(iter(DataLoader(train_set, batch_size=8)))], out_dir,
-                       options.seed)
-        summary = {"stage": stage, "steps": step, "elapsed_s": time.perf_counter() - started,
-                   "metrics": final_metrics, "policy_dir": str(policy_dir)}
+        _write_preview(
+            unwrapped, stage, holdout or [next(iter(DataLoader(train_set, batch_size=8)))], out_dir, options.seed
+        )
+        summary = {
+            "stage": stage,
+            "steps": step,
+            "elapsed_s": time.perf_counter() - started,
+            "metrics": final_metrics,
+            "policy_dir": str(policy_dir),
+        }
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     accelerator.wait_for_everyone()
     return TrainResult(stage, out_dir, policy_dir, step, final_metrics, time.perf_counter() - started, history)
@@ -419,14 +461,26 @@ def _resolve_vqvae_source(vqvae: str | Path) -> str:
     if (path / "policy" / "config.json").exists():
         return str(path / "policy")
     if path.exists() and not (path / "config.json").exists():
-        raise TrainingError(f"{path}: neither a VQ-VAE run folder (with policy/) nor a policy folder (with config.json)")
+        raise TrainingError(
+            f"{path}: neither a VQ-VAE run folder (with policy/) nor a policy folder (with config.json)"
+        )
     return str(vqvae)
 
 
-def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, preset: str = "small", steps: int = 2000,
-                seed: int = 0, batch_size: int | None = None, progress: bool = True, resume: bool = False,
-                config_overrides: dict | None = None, dataset_kwargs: dict | None = None,
-                **options) -> TrainResult:
+def train_vqvae(
+    dataset_roots: Sequence[str | Path],
+    *,
+    out_dir: str | Path,
+    preset: str = "small",
+    steps: int = 2000,
+    seed: int = 0,
+    batch_size: int | None = None,
+    progress: bool = True,
+    resume: bool = False,
+    config_overrides: dict | None = None,
+    dataset_kwargs: dict | None = None,
+    **options,
+) -> TrainResult:
     """Stage 1: train the VQ-VAE on the frames of `dataset_roots` (LeRobot datasets).
 
     Each step reconstructs the current and the goal frame of `batch_size` pairs. Returns a `TrainResult` whose
@@ -439,25 +493,51 @@ def train_vqvae(dataset_roots: Sequence[str | Path], *, out_dir: str | Path, pre
 
     try:
         gap_fields = AffordanceConfig.pair_fields((dataset_kwargs or {}).get("gap") or PairGap.paper_default())
-        config = AffordanceConfig.from_preset(preset, stage="vqvae", device=_device(),
-                                              **{**gap_fields, **(config_overrides or {})})
+        config = AffordanceConfig.from_preset(
+            preset, stage="vqvae", device=_device(), **{**gap_fields, **(config_overrides or {})}
+        )
     except (ValueError, TypeError) as e:
         raise TrainingError(str(e)) from e
     dataset_kwargs = dataset_kwargs or {}
     train_set = _pair_dataset(dataset_roots, "train", seed, config.image_size, dataset_kwargs)
     holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
-    run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
-                               progress=progress, resume=resume, **options)
+    run_options = TrainOptions(
+        steps=steps,
+        out_dir=Path(out_dir),
+        seed=seed,
+        batch_size=batch_size,
+        progress=progress,
+        resume=resume,
+        **options,
+    )
     stats = _describe_datasets(config, train_set)
     torch.manual_seed(seed)
-    return _run(AffordancePolicy(config, dataset_stats=stats), "vqvae", train_set, holdout_set, run_options,
-                [str(r) for r in dataset_roots], {})
+    return _run(
+        AffordancePolicy(config, dataset_stats=stats),
+        "vqvae",
+        train_set,
+        holdout_set,
+        run_options,
+        [str(r) for r in dataset_roots],
+        {},
+    )
 
 
-def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_dir: str | Path, preset: str = "small",
-                steps: int = 2000, seed: int = 0, batch_size: int | None = None, progress: bool = True,
-                resume: bool = False, config_overrides: dict | None = None, dataset_kwargs: dict | None = None,
-                **options) -> TrainResult:
+def train_prior(
+    vqvae: str | Path,
+    dataset_roots: Sequence[str | Path],
+    *,
+    out_dir: str | Path,
+    preset: str = "small",
+    steps: int = 2000,
+    seed: int = 0,
+    batch_size: int | None = None,
+    progress: bool = True,
+    resume: bool = False,
+    config_overrides: dict | None = None,
+    dataset_kwargs: dict | None = None,
+    **options,
+) -> TrainResult:
     """Stage 2: train the prior p(z_goal | z_current) on frame pairs, with the VQ-VAE of `vqvae` frozen.
 
     `vqvae` is a `train_vqvae` run folder, a policy folder or a Hub repo id. The prior's size comes from
@@ -482,8 +562,15 @@ def train_prior(vqvae: str | Path, dataset_roots: Sequence[str | Path], *, out_d
     stats = _describe_datasets(config, train_set)
     policy = AffordancePolicy(config, dataset_stats=stats)
     policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
-    run_options = TrainOptions(steps=steps, out_dir=Path(out_dir), seed=seed, batch_size=batch_size,
-                               progress=progress, resume=resume, **options)
+    run_options = TrainOptions(
+        steps=steps,
+        out_dir=Path(out_dir),
+        seed=seed,
+        batch_size=batch_size,
+        progress=progress,
+        resume=resume,
+        **options,
+    )
     previous = vq_policy.training_metadata
     datasets = list(dict.fromkeys([*previous.get("datasets", []), *map(str, dataset_roots)]))
     torch.manual_seed(seed)

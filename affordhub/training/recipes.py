@@ -43,10 +43,12 @@ class GoalRecipe:
 
 
 RECIPES: dict[str, GoalRecipe] = {
-    "small": GoalRecipe("small", "small", sim_episodes=400, vqvae_steps=1500, vqvae_batch_size=16,
-                        prior_steps=600, prior_batch_size=32),
-    "cpu": GoalRecipe("cpu", "small", sim_episodes=1200, vqvae_steps=1500, vqvae_batch_size=16,
-                      prior_steps=2400, prior_batch_size=32),
+    "small": GoalRecipe(
+        "small", "small", sim_episodes=400, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600, prior_batch_size=32
+    ),
+    "cpu": GoalRecipe(
+        "cpu", "small", sim_episodes=1200, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=2400, prior_batch_size=32
+    ),
 }
 
 
@@ -57,8 +59,15 @@ def get_recipe(name: str) -> GoalRecipe:
     return RECIPES[name]
 
 
-def train_recipe(recipe: GoalRecipe | str, dataset_roots: Sequence[str | Path], out_dir: str | Path, seed: int = 0,
-                 resume: bool = False, progress: bool = True, **options):
+def train_recipe(
+    recipe: GoalRecipe | str,
+    dataset_roots: Sequence[str | Path],
+    out_dir: str | Path,
+    seed: int = 0,
+    resume: bool = False,
+    progress: bool = True,
+    **options,
+):
     """Train the recipe's VQ-VAE (OUT/vqvae) then prior (OUT/prior) on `dataset_roots`; returns the prior's TrainResult.
 
     The policy folder is `result.policy_dir`. Extra keyword arguments are `TrainOptions` fields for both stages.
@@ -69,12 +78,31 @@ def train_recipe(recipe: GoalRecipe | str, dataset_roots: Sequence[str | Path], 
     out_dir = Path(out_dir)
     pairs = recipe.pair_options()
     vq_dir, prior_dir = out_dir / "vqvae", out_dir / "prior"
-    vq = train_vqvae(dataset_roots, out_dir=vq_dir, preset=recipe.preset, steps=recipe.vqvae_steps, seed=seed,
-                     batch_size=recipe.vqvae_batch_size, progress=progress, resume=resume and vq_dir.exists(),
-                     dataset_kwargs=pairs, **options)
-    return train_prior(vq.out_dir, dataset_roots, out_dir=prior_dir, preset=recipe.preset, steps=recipe.prior_steps,
-                       seed=seed, batch_size=recipe.prior_batch_size, progress=progress,
-                       resume=resume and prior_dir.exists(), dataset_kwargs=pairs, **options)
+    vq = train_vqvae(
+        dataset_roots,
+        out_dir=vq_dir,
+        preset=recipe.preset,
+        steps=recipe.vqvae_steps,
+        seed=seed,
+        batch_size=recipe.vqvae_batch_size,
+        progress=progress,
+        resume=resume and vq_dir.exists(),
+        dataset_kwargs=pairs,
+        **options,
+    )
+    return train_prior(
+        vq.out_dir,
+        dataset_roots,
+        out_dir=prior_dir,
+        preset=recipe.preset,
+        steps=recipe.prior_steps,
+        seed=seed,
+        batch_size=recipe.prior_batch_size,
+        progress=progress,
+        resume=resume and prior_dir.exists(),
+        dataset_kwargs=pairs,
+        **options,
+    )
 
 
 def recipe_commands(recipe: GoalRecipe | str, data: str = "data/sim", out: str = "runs") -> list[str]:

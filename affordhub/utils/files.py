@@ -56,10 +56,19 @@ def unusable_folder_reason(path: str | Path) -> str | None:
     return None
 
 
-def prepare_output_dir(out: str | Path, *, error: type[AffordhubError], resume: bool = False, overwrite: bool = False,
-                       can_resume: bool = True, can_overwrite: bool = True,
-                       occupied: Callable[[Path], bool] | None = None, is_ours: Callable[[Path], bool] | None = None,
-                       what: str = "output", delete_on_overwrite: bool = True) -> Literal["new", "resume", "overwrite"]:
+def prepare_output_dir(
+    out: str | Path,
+    *,
+    error: type[AffordhubError],
+    resume: bool = False,
+    overwrite: bool = False,
+    can_resume: bool = True,
+    can_overwrite: bool = True,
+    occupied: Callable[[Path], bool] | None = None,
+    is_ours: Callable[[Path], bool] | None = None,
+    what: str = "output",
+    delete_on_overwrite: bool = True,
+) -> Literal["new", "resume", "overwrite"]:
     """Apply the output-folder policy to `out`; returns what to do: "new", "resume" or "overwrite".
 
     `occupied(out)`: whether `out` holds an earlier output (default: it is a non-empty folder). With
@@ -84,6 +93,11 @@ def prepare_output_dir(out: str | Path, *, error: type[AffordhubError], resume: 
         return "overwrite"
     if resume and can_resume:
         return "resume"
-    flags = [flag for flag, allowed in (("--resume to continue it", can_resume), ("--overwrite to replace it", can_overwrite))
-             if allowed]
-    raise error(f"{out} already exists: pass {' or '.join(flags)}" if flags else f"{out} already exists: choose another folder")
+    flags = [
+        flag
+        for flag, allowed in (("--resume to continue it", can_resume), ("--overwrite to replace it", can_overwrite))
+        if allowed
+    ]
+    raise error(
+        f"{out} already exists: pass {' or '.join(flags)}" if flags else f"{out} already exists: choose another folder"
+    )

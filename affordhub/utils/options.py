@@ -20,8 +20,9 @@ import typing
 from typing import Any
 
 
-def option(default: Any = dataclasses.MISSING, help: str = "", *, choices: tuple | None = None,
-           metavar: str | None = None) -> Any:
+def option(
+    default: Any = dataclasses.MISSING, help: str = "", *, choices: tuple | None = None, metavar: str | None = None
+) -> Any:
     """A dataclass field with its command-line help (and choices)."""
     metadata = {"help": help, "choices": choices, "metavar": metavar}
     return dataclasses.field(default=default, metadata=metadata)

@@ -20,10 +20,13 @@ def spawn_context() -> multiprocessing.context.SpawnContext:
     return multiprocessing.get_context("spawn")
 
 
-def spawn_pool(workers: int, initializer: Callable[..., Any] | None = None, initargs: tuple = ()) -> ProcessPoolExecutor:
+def spawn_pool(
+    workers: int, initializer: Callable[..., Any] | None = None, initargs: tuple = ()
+) -> ProcessPoolExecutor:
     """A `ProcessPoolExecutor` of up to `workers` spawned processes, each running `initializer(*initargs)` first."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=spawn_context(), initializer=initializer,
-                               initargs=initargs)
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=spawn_context(), initializer=initializer, initargs=initargs
+    )
 
 
 @contextmanager

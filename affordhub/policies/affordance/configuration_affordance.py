@@ -70,7 +70,10 @@ def check_field_values(config) -> None:
         or len(hidden) > MAX_ACTION_HIDDEN_LAYERS
         or any(type(width) is not int or not 1 <= width <= 65536 for width in hidden)
     ):
-        raise ValueError(f"action_hidden_dims must be at most {MAX_ACTION_HIDDEN_LAYERS} integers in [1, 65536], got {hidden!r}")
+        raise ValueError(
+            f"action_hidden_dims must be at most {MAX_ACTION_HIDDEN_LAYERS} integers in [1, 65536], got {hidden!r}"
+        )
+
 
 PRESETS: dict[str, dict] = {
     # Appendix of the paper: 64x64x3 -> 32x32 codes, codebook 1024 x 256, EMA gamma 0.99, Adam 5e-4, batch 32;
@@ -263,7 +266,9 @@ class AffordanceConfig(PreTrainedConfig):
 
     def with_prior_from(self, other: AffordanceConfig) -> AffordanceConfig:
         """Return a copy of this config whose prior and action-head fields come from `other` (VQ-VAE fields kept)."""
-        taken = {f.name: getattr(other, f.name) for f in dataclasses.fields(self) if f.name.startswith(("prior_", "action_"))}
+        taken = {
+            f.name: getattr(other, f.name) for f in dataclasses.fields(self) if f.name.startswith(("prior_", "action_"))
+        }
         return dataclasses.replace(self, **taken, preset=other.preset, batch_size=other.batch_size)
 
     @property

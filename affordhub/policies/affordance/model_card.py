@@ -22,10 +22,13 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
     metrics = training_metadata.get("metrics", {})
     preset = config.matching_preset()
     if preset is None:
-        differences = ", ".join(f"{k} {mine} (not {theirs})" for k, (mine, theirs) in config.preset_differences().items())
+        differences = ", ".join(
+            f"{k} {mine} (not {theirs})" for k, (mine, theirs) in config.preset_differences().items()
+        )
         preset_title = "custom size"
-        preset_note = (f"This configuration matches no preset: it starts from `{config.preset}` and differs in "
-                       f"{differences}.\n\n")
+        preset_note = (
+            f"This configuration matches no preset: it starts from `{config.preset}` and differs in {differences}.\n\n"
+        )
     else:
         preset_title, preset_note = f"{preset} preset", ""
     card_data = ModelCardData(
@@ -34,7 +37,9 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         pipeline_tag="robotics",
         tags=sorted(set(config.tags or []) | {"robotics", "lerobot", "affordance", "vq-vae", "affordhub"}),
         # Hub YAML lists only real Hub dataset ids; local folders appear in the card body.
-        datasets=[d for d in training_metadata.get("datasets", []) if HUB_REPO_ID.match(d) and not d.startswith("local/")]
+        datasets=[
+            d for d in training_metadata.get("datasets", []) if HUB_REPO_ID.match(d) and not d.startswith("local/")
+        ]
         or None,
         metrics=sorted(metrics) or None,
         model_name=f"affordance-{preset or 'custom'}",
@@ -58,8 +63,11 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         prior_n_head=config.prior_n_head,
         prior_n_embd=config.prior_n_embd,
         prior_ffn_dim=config.prior_ffn_dim,
-        copy_note=(", with a gated copy of each cell's current code (not in the paper; see affordhub's docs/model.md)"
-                   if config.prior_copy_current else ""),
+        copy_note=(
+            ", with a gated copy of each cell's current code (not in the paper; see affordhub's docs/model.md)"
+            if config.prior_copy_current
+            else ""
+        ),
         action_widths=" -> ".join(str(w) for w in widths),
         action_dim=config.action_dim,
         action_status="trained" if config.stage == "action" else "untrained: trained by the exploration stage",

@@ -22,10 +22,9 @@ import torch
 import torch.nn.functional as F
 from huggingface_hub import hf_hub_download
 from huggingface_hub.errors import EntryNotFoundError, HFValidationError, LocalEntryNotFoundError
+from lerobot.policies.pretrained import PreTrainedPolicy
 from safetensors import SafetensorError, safe_open
 from torch import nn
-
-from lerobot.policies.pretrained import PreTrainedPolicy
 
 from affordhub.errors import AffordhubError
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
@@ -121,7 +120,9 @@ class AffordancePolicy(PreTrainedPolicy):
 
     def _check_images(self, images: torch.Tensor, what: str = "images") -> torch.Tensor:
         if not torch.is_tensor(images) or images.ndim != 4 or images.shape[1] != 3:
-            raise ValueError(f"{what} must be a float tensor (B, 3, H, W), got {getattr(images, 'shape', type(images))}")
+            raise ValueError(
+                f"{what} must be a float tensor (B, 3, H, W), got {getattr(images, 'shape', type(images))}"
+            )
         if not images.is_floating_point():
             raise ValueError(f"{what} must be float in [0, 1], got dtype {images.dtype} (divide uint8 by 255)")
         size = self.config.image_size
@@ -146,15 +147,24 @@ class AffordancePolicy(PreTrainedPolicy):
             return self.vqvae.decode(codes.to(self.device)).float()
 
     @torch.no_grad()
-    def sample_goal_codes(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                          top_k: int | None = None, top_p: float | None = None,
-                          generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
+    def sample_goal_codes(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        top_k: int | None = None,
+        top_p: float | None = None,
+        generator: torch.Generator | None = None,
+        copy_bias: float = 0.0,
+    ) -> torch.Tensor:
         """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w).
 
         `copy_bias` shifts the prior's copy gate (logit; < 0 copies the scene less), for priors with the copy path.
         """
         if self.config.stage == "vqvae":
-            raise RuntimeError("this checkpoint has no trained prior (stage 'vqvae'); train it with `affordhub train prior`")
+            raise RuntimeError(
+                "this checkpoint has no trained prior (stage 'vqvae'); train it with `affordhub train prior`"
+            )
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
         codes = self.encode(images)
@@ -164,9 +174,16 @@ class AffordancePolicy(PreTrainedPolicy):
         return goals.view(b, num_samples, h, w)
 
     @torch.no_grad()
-    def sample_goals(self, images: torch.Tensor, num_samples: int = 8, temperature: float = 1.0,
-                     top_k: int | None = None, top_p: float | None = None,
-                     generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
+    def sample_goals(
+        self,
+        images: torch.Tensor,
+        num_samples: int = 8,
+        temperature: float = 1.0,
+        top_k: int | None = None,
+        top_p: float | None = None,
+        generator: torch.Generator | None = None,
+        copy_bias: float = 0.0,
+    ) -> torch.Tensor:
         """Imagine `num_samples` goal images per input: (B, 3, H, W) in [0, 1] -> (B, num_samples, 3, H, W) in [0, 1].
 
         Seeded through `generator` (sampling happens on the generator's device), so a fixed seed gives the
@@ -269,15 +286,17 @@ class AffordancePolicy(PreTrainedPolicy):
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, torch.Tensor] | None = None) -> None:
         """config.json + model.safetensors (LeRobot), then processors, training metadata and the model card."""
         super()._save_pretrained(save_directory, state_dict=state_dict)
-        from .processor_affordance import make_affordance_pre_post_processors
         from .model_card import render_model_card
+        from .processor_affordance import make_affordance_pre_post_processors
 
         if self._processor_source is not None and self.dataset_stats is None:
             from lerobot.policies.factory import make_pre_post_processors
 
             source, revision = self._processor_source
             preprocessor, postprocessor = make_pre_post_processors(
-                self.config, pretrained_path=source, pretrained_revision=revision,
+                self.config,
+                pretrained_path=source,
+                pretrained_revision=revision,
                 preprocessor_overrides={"device_processor": {"device": self.config.device}},
             )
         else:
@@ -297,27 +316,50 @@ class AffordancePolicy(PreTrainedPolicy):
         if self._lerobot_dataset is None or self._optimizer_steps == 0:
             return self.training_metadata
         previous = self.training_metadata
-        row = {"stage": self.config.stage, "steps": self._optimizer_steps, "batch_size": self._batch_size,
-               "trainer": "lerobot-train"}
-        return {**previous, "datasets": list(dict.fromkeys([*previous.get("datasets", []), self._lerobot_dataset])),
-                "training": [*previous.get("training", []), row]}
+        row = {
+            "stage": self.config.stage,
+            "steps": self._optimizer_steps,
+            "batch_size": self._batch_size,
+            "trainer": "lerobot-train",
+        }
+        return {
+            **previous,
+            "datasets": list(dict.fromkeys([*previous.get("datasets", []), self._lerobot_dataset])),
+            "training": [*previous.get("training", []), row],
+        }
 
     # ---------------------------------------------------------------- loading
 
     @classmethod
-    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: AffordanceConfig | None = None,
-                        force_download: bool = False, resume_download: bool | None = None,
-                        proxies: dict | None = None, token: str | bool | None = None,
-                        cache_dir: str | Path | None = None, local_files_only: bool = False,
-                        revision: str | None = None, strict: bool = True, **kwargs) -> AffordancePolicy:
+    def from_pretrained(
+        cls,
+        pretrained_name_or_path: str | Path,
+        *,
+        config: AffordanceConfig | None = None,
+        force_download: bool = False,
+        resume_download: bool | None = None,
+        proxies: dict | None = None,
+        token: str | bool | None = None,
+        cache_dir: str | Path | None = None,
+        local_files_only: bool = False,
+        revision: str | None = None,
+        strict: bool = True,
+        **kwargs,
+    ) -> AffordancePolicy:
         """Load a policy from a folder, the Hugging Face cache (works with HF_HUB_OFFLINE=1) or the Hub.
 
         Every tensor of `model.safetensors` is checked against the model (names and shapes) before loading;
         a mismatch, a corrupt file or an invalid config raises `CheckpointError` naming the file.
         `strict=False` tolerates missing/unexpected tensor names (never wrong shapes).
         """
-        hub_kwargs = dict(force_download=force_download, proxies=proxies, token=token, cache_dir=cache_dir,
-                          local_files_only=local_files_only, revision=revision)
+        hub_kwargs = dict(
+            force_download=force_download,
+            proxies=proxies,
+            token=token,
+            cache_dir=cache_dir,
+            local_files_only=local_files_only,
+            revision=revision,
+        )
         source = str(pretrained_name_or_path)
         config_path = _resolve_file(source, CONFIG_NAME, hub_kwargs, required=config is None)
         weights_path = _resolve_file(source, WEIGHTS_NAME, hub_kwargs, required=True)
@@ -401,7 +443,7 @@ def _weight_shapes(weights_path: str) -> dict[str, tuple[int, ...]]:
     """Name -> shape of every tensor in a safetensors file, read from its header only (no tensor is loaded)."""
     try:
         with safe_open(weights_path, framework="pt", device="cpu") as f:
-            return {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}
+            return {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}  # noqa: SIM118 (safe_open is not iterable)
     except (SafetensorError, OSError, ValueError) as e:
         raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
 
@@ -413,18 +455,26 @@ def _check_weights_fit(cls: type[AffordancePolicy], config: AffordanceConfig, we
         with torch.device("meta"):
             expected = {name: tuple(t.shape) for name, t in cls(config).state_dict().items()}
     except (ValueError, TypeError, RuntimeError) as e:
-        raise CheckpointError(f"{weights_path}: no model can be built from its config.json ({type(e).__name__}: {e})") from e
+        raise CheckpointError(
+            f"{weights_path}: no model can be built from its config.json ({type(e).__name__}: {e})"
+        ) from e
     missing = sorted(set(expected) - set(shapes))
     unexpected = sorted(set(shapes) - set(expected))
     if strict and (missing or unexpected):
         raise CheckpointError(
             f"{weights_path}: tensors do not match the model described by its config.json"
             + (f"; missing: {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}" if missing else "")
-            + (f"; unexpected: {', '.join(unexpected[:5])}{' ...' if len(unexpected) > 5 else ''}" if unexpected else "")
+            + (
+                f"; unexpected: {', '.join(unexpected[:5])}{' ...' if len(unexpected) > 5 else ''}"
+                if unexpected
+                else ""
+            )
         )
     for name, shape in shapes.items():
         if name in expected and shape != expected[name]:
-            raise CheckpointError(f"{weights_path}: tensor {name} has shape {shape}, the model expects {expected[name]}")
+            raise CheckpointError(
+                f"{weights_path}: tensor {name} has shape {shape}, the model expects {expected[name]}"
+            )
 
 
 def _load_weights(policy: AffordancePolicy, weights_path: str, strict: bool) -> None:
@@ -435,7 +485,7 @@ def _load_weights(policy: AffordancePolicy, weights_path: str, strict: bool) -> 
     expected = policy.state_dict()
     try:
         with safe_open(weights_path, framework="pt", device="cpu") as f:
-            tensors = {name: f.get_tensor(name) for name in f.keys() if name in expected}
+            tensors = {name: f.get_tensor(name) for name in f.keys() if name in expected}  # noqa: SIM118
     except (SafetensorError, OSError, ValueError) as e:
         raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
     for name, tensor in tensors.items():

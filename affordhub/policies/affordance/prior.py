@@ -39,8 +39,16 @@ class PriorConfig:
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
         """The prior's part of an `AffordanceConfig`."""
-        return cls(config.codebook_size, config.num_codes, config.prior_n_layer, config.prior_n_head,
-                   config.prior_n_embd, config.prior_ffn_dim, config.prior_dropout, config.prior_copy_current)
+        return cls(
+            config.codebook_size,
+            config.num_codes,
+            config.prior_n_layer,
+            config.prior_n_head,
+            config.prior_n_embd,
+            config.prior_ffn_dim,
+            config.prior_dropout,
+            config.prior_copy_current,
+        )
 
 
 class KVCache:
@@ -51,8 +59,9 @@ class KVCache:
 
     def __init__(self, config: PriorConfig, batch_size: int, max_len: int, device, dtype):
         head_dim = config.n_embd // config.n_head
-        self.data = torch.empty(config.n_layer, 2, batch_size, config.n_head, max_len, head_dim,
-                                device=device, dtype=dtype)
+        self.data = torch.empty(
+            config.n_layer, 2, batch_size, config.n_head, max_len, head_dim, device=device, dtype=dtype
+        )
         self.tokens = torch.empty(batch_size, max_len, dtype=torch.long, device=device)
         self.length = 0  # number of positions filled so far
 
@@ -134,7 +143,9 @@ class AffordancePrior(nn.Module):
         self.position_embedding = nn.Embedding(config.num_codes, config.n_embd)
         self.segment_embedding = nn.Embedding(2, config.n_embd)
         if config.copy_current:
-            self.aligned_embedding = nn.Embedding(config.vocab_size, config.n_embd)  # current code of the cell predicted
+            self.aligned_embedding = nn.Embedding(
+                config.vocab_size, config.n_embd
+            )  # current code of the cell predicted
             self.copy_gate = nn.Linear(config.n_embd, 1)  # logit of "copy the current code" per goal cell
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
@@ -171,17 +182,21 @@ class AffordancePrior(nn.Module):
             raise ValueError(f"sequence of {start + t} tokens exceeds the prior's {self.sequence_length}")
         sequence = tokens
         if cache is not None:
-            cache.tokens[:, start:start + t] = tokens
-            sequence = cache.tokens[:, :start + t]
+            cache.tokens[:, start : start + t] = tokens
+            sequence = cache.tokens[:, : start + t]
         n = self.config.num_codes
         positions = torch.arange(start, start + t, device=tokens.device)
-        x = self.token_embedding(tokens) + self.position_embedding(positions % n) + self.segment_embedding(positions // n)
+        x = (
+            self.token_embedding(tokens)
+            + self.position_embedding(positions % n)
+            + self.segment_embedding(positions // n)
+        )
         # position j predicts token j + 1, which is goal cell j + 1 - n from position n - 1 on
         goal_cells = positions[positions >= n - 1] + 1 - n
         predicts_goal = slice(t - len(goal_cells), t)
         if self.config.copy_current and len(goal_cells):
             current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
-            x = torch.cat([x[:, :predicts_goal.start], x[:, predicts_goal] + self.aligned_embedding(current)], 1)
+            x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + self.aligned_embedding(current)], 1)
         x = self.drop(x)
         for layer, block in enumerate(self.blocks):
             x = block(x, cache.data[layer] if cache is not None else None, start)
@@ -191,11 +206,17 @@ class AffordancePrior(nn.Module):
         logits = self.head(h)
         if not self.config.copy_current or not len(goal_cells):
             return logits
-        return torch.cat([logits[:, :predicts_goal.start].float(),
-                          self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current, copy_bias)], 1)
+        return torch.cat(
+            [
+                logits[:, : predicts_goal.start].float(),
+                self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current, copy_bias),
+            ],
+            1,
+        )
 
-    def _mix_copy(self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor,
-                  copy_bias: float = 0.0) -> torch.Tensor:
+    def _mix_copy(
+        self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor, copy_bias: float = 0.0
+    ) -> torch.Tensor:
         """log((1 - g) softmax(logits) + g onehot(current)), g = sigmoid(copy_gate(hidden) + copy_bias), in float32."""
         gate = self.copy_gate(hidden).float() + copy_bias  # (B, T, 1)
         log_probs = torch.log_softmax(logits.float(), -1) + F.logsigmoid(-gate)
@@ -206,13 +227,20 @@ class AffordancePrior(nn.Module):
     def loss(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
         """Mean cross-entropy (nats per code) of the goal codes given the current codes; both (B, num_codes)."""
         sequence = torch.cat([current_codes, goal_codes], dim=1)
-        logits = self(sequence[:, :-1])[:, self.config.num_codes - 1:]
+        logits = self(sequence[:, :-1])[:, self.config.num_codes - 1 :]
         return F.cross_entropy(logits.float().reshape(-1, logits.shape[-1]), goal_codes.reshape(-1))
 
     @torch.no_grad()
-    def sample(self, current_codes: torch.Tensor, num_samples: int = 1, temperature: float = 1.0,
-               top_k: int | None = None, top_p: float | None = None,
-               generator: torch.Generator | None = None, copy_bias: float = 0.0) -> torch.Tensor:
+    def sample(
+        self,
+        current_codes: torch.Tensor,
+        num_samples: int = 1,
+        temperature: float = 1.0,
+        top_k: int | None = None,
+        top_p: float | None = None,
+        generator: torch.Generator | None = None,
+        copy_bias: float = 0.0,
+    ) -> torch.Tensor:
         """Sample `num_samples` goal code sequences per row of `current_codes` (B, num_codes) -> (B, N, num_codes).
 
         Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache.
@@ -233,12 +261,17 @@ class AffordancePrior(nn.Module):
         for i in range(n):
             goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
             if i + 1 < n:
-                logits = self(goal[:, i:i + 1], cache, copy_bias)[:, -1]
+                logits = self(goal[:, i : i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
 
 
-def sample_from_logits(logits: torch.Tensor, temperature: float = 1.0, top_k: int | None = None,
-                       top_p: float | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
+def sample_from_logits(
+    logits: torch.Tensor,
+    temperature: float = 1.0,
+    top_k: int | None = None,
+    top_p: float | None = None,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """One token per row of `logits` (B, V): temperature, then optional top-k and nucleus (top-p) filtering.
 
     temperature 0 means greedy. A generator on another device than the logits is honoured by sampling there.

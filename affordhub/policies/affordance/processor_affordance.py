@@ -88,7 +88,9 @@ class FramePairsProcessorStep(ProcessorStep):
 
 def make_affordance_pre_post_processors(
     config: AffordanceConfig, dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None
-) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
+) -> tuple[
+    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]
+]:
     """Build the preprocessor (rename, batch, frame pairs, device, normalize) and postprocessor (unnormalize, cpu)."""
     steps = make_default_policy_processor_steps(config, dataset_stats, normalizer_device=config.device)
     pairs = FramePairsProcessorStep(image_key=config.image_key, image_size=config.image_size)

@@ -28,8 +28,15 @@ def _distributed() -> bool:
 class EMAQuantizer(nn.Module):
     """Vector quantizer with EMA codebook updates, data-based init and dead-code restart."""
 
-    def __init__(self, codebook_size: int, dim: int, decay: float = 0.99, epsilon: float = 1e-5,
-                 commitment_beta: float = 0.25, dead_code_threshold: float = 1.0):
+    def __init__(
+        self,
+        codebook_size: int,
+        dim: int,
+        decay: float = 0.99,
+        epsilon: float = 1e-5,
+        commitment_beta: float = 0.25,
+        dead_code_threshold: float = 1.0,
+    ):
         super().__init__()
         self.codebook_size = codebook_size
         self.dim = dim
@@ -45,9 +52,7 @@ class EMAQuantizer(nn.Module):
     def indices(self, latents: torch.Tensor) -> torch.Tensor:
         """Nearest-code index for each row of `latents` (N, D) -> (N,)."""
         distances = (
-            latents.pow(2).sum(1, keepdim=True)
-            - 2 * latents @ self.codebook.t()
-            + self.codebook.pow(2).sum(1)[None, :]
+            latents.pow(2).sum(1, keepdim=True) - 2 * latents @ self.codebook.t() + self.codebook.pow(2).sum(1)[None, :]
         )
         return distances.argmin(1)
 
@@ -140,8 +145,10 @@ class ResidualBlock(nn.Module):
     def __init__(self, channels: int, res_channels: int):
         super().__init__()
         self.block = nn.Sequential(
-            nn.ReLU(), nn.Conv2d(channels, res_channels, 3, padding=1),
-            nn.ReLU(), nn.Conv2d(res_channels, channels, 1),
+            nn.ReLU(),
+            nn.Conv2d(channels, res_channels, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(res_channels, channels, 1),
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -207,12 +214,28 @@ class VQVAE(nn.Module):
 
     def __init__(self, config):
         super().__init__()
-        self.encoder = Encoder(config.vq_hidden_channels, config.vq_res_channels, config.vq_num_res_blocks,
-                               config.vq_num_downsamples, config.codebook_dim)
-        self.quantizer = EMAQuantizer(config.codebook_size, config.codebook_dim, config.ema_decay,
-                                      config.ema_epsilon, config.commitment_beta, config.dead_code_threshold)
-        self.decoder = Decoder(config.vq_hidden_channels, config.vq_res_channels, config.vq_num_res_blocks,
-                               config.vq_num_downsamples, config.codebook_dim)
+        self.encoder = Encoder(
+            config.vq_hidden_channels,
+            config.vq_res_channels,
+            config.vq_num_res_blocks,
+            config.vq_num_downsamples,
+            config.codebook_dim,
+        )
+        self.quantizer = EMAQuantizer(
+            config.codebook_size,
+            config.codebook_dim,
+            config.ema_decay,
+            config.ema_epsilon,
+            config.commitment_beta,
+            config.dead_code_threshold,
+        )
+        self.decoder = Decoder(
+            config.vq_hidden_channels,
+            config.vq_res_channels,
+            config.vq_num_res_blocks,
+            config.vq_num_downsamples,
+            config.codebook_dim,
+        )
 
     def forward(self, images: torch.Tensor) -> VQVAEOutput:
         """Reconstruct `images` (B, 3, H, W) in [0, 1]; the loss is MSE (in [-1, 1] scale) + commitment."""
