@@ -1,6 +1,8 @@
 """End to end in headless Chromium: a worker answers a study by clicking, the server is SIGKILLed in the middle
 and restarted, the worker finishes, and the report counts every acknowledged answer exactly once. The same run
-tries the "try the model" page and writes the screenshots in docs/images/.
+tries the "try the model" page and takes screenshots of both pages: into a temporary folder, or into the folder
+AFFORDHUB_SCREENSHOTS_DIR names (`AFFORDHUB_SCREENSHOTS_DIR=docs/images` refreshes the README's pictures), so an
+ordinary test run leaves the checkout as it was.
 
 Needs Debian's `chromium` and `chromium-driver` (`apt-get install -y chromium chromium-driver`; `.ci/run` installs
 them). Without them the tests are skipped with that reason, unless AFFORDHUB_REQUIRE_BROWSER=1 (CI), where they fail.
@@ -8,7 +10,9 @@ them). Without them the tests are skipped with that reason, unless AFFORDHUB_REQ
 
 import os
 import shutil
+import tempfile
 import time
+from pathlib import Path
 
 import pytest
 from study_helpers import (
@@ -32,7 +36,7 @@ MISSING = (
 if not (CHROMIUM and CHROMEDRIVER) and os.environ.get("AFFORDHUB_REQUIRE_BROWSER") != "1":
     pytest.skip(MISSING, allow_module_level=True)
 
-SCREENSHOTS = REPO / "docs" / "images"
+SCREENSHOTS = Path(os.environ.get("AFFORDHUB_SCREENSHOTS_DIR") or tempfile.mkdtemp(prefix="affordhub-screenshots-"))
 TIMEOUT = 60
 
 
