@@ -43,11 +43,11 @@ from dataset_builders.writer import (
     ConversionError,
     ConversionReport,
     ConvertOptions,
-    _quiet_libraries,
     contiguous_shard,
     conversion_fingerprint,
     convert,
     prepare_out,
+    quiet_libraries,
 )
 
 PIPELINE_FILE = "pipeline.json"
@@ -162,7 +162,7 @@ class AggregateShards(PipelineStep):
     def run(self, data=None, rank: int = 0, world_size: int = 1):
         """Aggregate on rank 0 (the stage has a single task)."""
         if rank == 0:
-            _quiet_libraries()
+            quiet_libraries()
             with self.track_time(unit="pipeline"):
                 aggregate_shards(self.out, self.tasks, self.repo_id)
         return None

@@ -245,7 +245,7 @@ def prepare_episode(episode: Episode, source_cls: type[Source], fps: int, size: 
     )
 
 
-def _quiet_libraries() -> None:
+def quiet_libraries() -> None:
     """Keep the terminal for the progress bar: no per-episode encoder banners or HF map bars."""
     import logging
 
@@ -302,7 +302,7 @@ def write_part(
     `in_worker`: stop when the conversion process that started this worker has died, so an orphan never
     races a resumed run on the same part.
     """
-    _quiet_libraries()
+    quiet_libraries()
     with _exclusive_lock(spec.directory.with_name(spec.directory.name + ".lock")):
         # An orphaned worker of a killed run may have been finishing this part: it held the lock until now.
         if (spec.directory / "part.json").is_file():
