@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 from affordhub.utils import options as typed_options
 from dataset_builders.base import DecodeLimits, Source
-from dataset_builders.writer import ConversionError, ConvertOptions
+from dataset_builders.conversion import ConversionError, ConvertOptions
 
 if TYPE_CHECKING:
     from dataset_builders.distributed import ExecutorOptions

@@ -36,19 +36,17 @@ from datatrove.pipeline.base import PipelineStep
 
 from affordhub.utils.files import write_json_atomic
 from dataset_builders.base import Source, SourceError
-from dataset_builders.writer import (
+from dataset_builders.conversion import (
     MAX_WORKERS,
     REPORT_FILE,
     WORK_DIR,
     ConversionError,
     ConversionReport,
     ConvertOptions,
-    contiguous_shard,
-    conversion_fingerprint,
-    convert,
-    prepare_out,
-    quiet_libraries,
 )
+from dataset_builders.parts import quiet_libraries
+from dataset_builders.planning import contiguous_shard, conversion_fingerprint, prepare_out
+from dataset_builders.writer import convert
 
 PIPELINE_FILE = "pipeline.json"
 

@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from affordhub.utils.files import prepare_output_dir
-from dataset_builders.writer import PROVENANCE_FILE, REPORT_FILE, ConversionError, ConversionReport
+from dataset_builders.assembly import finish_dataset, join_datasets, write_provenance
+from dataset_builders.conversion import PROVENANCE_FILE, REPORT_FILE, ConversionError, ConversionReport
 
 
 def merge_datasets(
@@ -22,10 +23,6 @@ def merge_datasets(
     input holds an episode (every item skipped), OUT gets only the report. Raises ConversionError for a
     missing input, a non-LeRobot folder or an existing OUT.
     """
-    from lerobot.datasets.aggregate import aggregate_datasets
-
-    from dataset_builders.card import write_dataset_card
-
     inputs = [Path(p) for p in inputs]
     out = Path(out)
     if not inputs:
@@ -50,24 +47,12 @@ def merge_datasets(
     repo_id = repo_id or f"local/{out.resolve().name}"
     staging = out.with_name(out.name + ".merging")
     shutil.rmtree(staging, ignore_errors=True)
-    if inputs:
-        try:
-            aggregate_datasets([repo_id] * len(inputs), repo_id, roots=inputs, aggr_root=staging)
-        except (ValueError, KeyError) as error:
-            shutil.rmtree(staging, ignore_errors=True)
-            raise ConversionError(f"cannot merge: {error}") from error
-    (staging / "meta").mkdir(parents=True, exist_ok=True)
-    episode_offset = 0
-    with (staging / "meta" / PROVENANCE_FILE).open("w") as handle:
-        for path in inputs:
-            provenance = path / "meta" / PROVENANCE_FILE
-            count = json.loads((path / "meta" / "info.json").read_text())["total_episodes"]
-            if provenance.is_file():
-                for line in provenance.read_text().splitlines():
-                    record = json.loads(line)
-                    record["episode_index"] += episode_offset
-                    handle.write(json.dumps(record) + "\n")
-            episode_offset += count
+    try:
+        join_datasets(inputs, repo_id, staging)
+    except (ValueError, KeyError) as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise ConversionError(f"cannot merge: {error}") from error
+    write_provenance(staging, _offset_provenance(inputs))
     names = list(dict.fromkeys(r.source for r in reports))
     fps = {r.fps for r in reports if r.episodes_written}
     if sharded:  # the report of the unsharded conversion, which these shards together are
@@ -94,16 +79,28 @@ def merge_datasets(
         source_options=reports[0].source_options,
         parts=sum(r.parts for r in reports) if sharded else len(inputs),
         resumed=any(r.resumed for r in reports) if sharded else False,
-        elapsed_s=round(time.time() - started, 3),
-        finished_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     )
-    report.save(staging / "meta" / REPORT_FILE)
-    if inputs:
-        write_dataset_card(staging, report)
+    finish_dataset(staging, report, started)
     if out.exists():
         out.rmdir()  # empty, as checked above
     staging.rename(out)
     return report
+
+
+def _offset_provenance(inputs: Sequence[Path]):
+    """The provenance rows of `inputs` in order, each `episode_index` shifted to its place in the merged dataset.
+
+    A dataset without a provenance table (not written by affordhub) adds no rows but still shifts the indices.
+    """
+    episode_offset = 0
+    for path in inputs:
+        provenance = path / "meta" / PROVENANCE_FILE
+        if provenance.is_file():
+            for line in provenance.read_text().splitlines():
+                record = json.loads(line)
+                record["episode_index"] += episode_offset
+                yield record
+        episode_offset += json.loads((path / "meta" / "info.json").read_text())["total_episodes"]
 
 
 def _shards_of_one_conversion(reports: Sequence[ConversionReport]) -> bool:

@@ -13,7 +13,8 @@ from pathlib import Path
 from affordhub.sim.registry import TASK_NAMES
 from affordhub.utils.options import option
 from dataset_builders.base import Episode, Source, SourceError, register_source
-from dataset_builders.writer import ConversionReport, ConvertOptions, convert
+from dataset_builders.conversion import ConversionReport, ConvertOptions
+from dataset_builders.writer import convert
 
 
 @dataclass(frozen=True)

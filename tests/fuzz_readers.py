@@ -66,7 +66,7 @@ def mutate_json(value, rng: random.Random):
 def read_all(source, items) -> str:
     """Read every item the way the writer does; 'ok' / 'skip' / 'BUG ...'."""
     from dataset_builders.base import SourceError
-    from dataset_builders.writer import prepare_episode
+    from dataset_builders.parts import prepare_episode
 
     outcomes = []
     for item in items:

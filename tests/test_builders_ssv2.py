@@ -83,7 +83,7 @@ def test_qualcomm_layout_test_split_uses_answers(tmp_path):
 
 
 def test_not_an_ssv2_root_is_a_clear_error(tmp_path):
-    from dataset_builders.writer import ConversionError
+    from dataset_builders.conversion import ConversionError
 
     with pytest.raises(ConversionError, match="not an SSv2 root"):
         convert(SSv2Source(tmp_path, ssv2_args()), tmp_path / "out", ConvertOptions(progress=False))

@@ -14,9 +14,10 @@ import pytest
 from test_builders_helpers import assert_scene_layout, dataset_content, episode_frames, open_dataset
 
 from dataset_builders.base import Episode, Source, SourceError
+from dataset_builders.conversion import WORK_DIR, ConversionError, ConvertOptions
 from dataset_builders.merge import merge_datasets
 from dataset_builders.samples import draw_scene
-from dataset_builders.writer import WORK_DIR, ConversionError, ConvertOptions, convert
+from dataset_builders.writer import convert
 
 TESTS_DIR = Path(__file__).parent
 
@@ -134,8 +135,6 @@ class _Crash(Exception):
 def test_crash_at_each_commit_point_then_resume_is_exact(reference, tmp_path, monkeypatch, crash_at):
     """Every durable step of the writer is an os.replace; dying right before the k-th one and resuming
     must give exactly the reference dataset."""
-    import dataset_builders.writer as writer
-
     real_replace, calls = os.replace, []
 
     def crashing_replace(src, dst):
@@ -144,11 +143,11 @@ def test_crash_at_each_commit_point_then_resume_is_exact(reference, tmp_path, mo
             raise _Crash(f"simulated crash before replace #{crash_at} -> {dst}")
         return real_replace(src, dst)
 
-    monkeypatch.setattr(writer.os, "replace", crashing_replace)
+    monkeypatch.setattr(os, "replace", crashing_replace)
     out = tmp_path / "toy"
     with pytest.raises(_Crash):
         convert(toy(), out, ConvertOptions(**OPTIONS))
-    monkeypatch.setattr(writer.os, "replace", real_replace)
+    monkeypatch.setattr(os, "replace", real_replace)
     with pytest.raises(ConversionError, match="already exists"):
         convert(toy(), out, ConvertOptions(**OPTIONS))
     report = convert(toy(), out, ConvertOptions(**OPTIONS, resume=True))
@@ -175,8 +174,6 @@ def test_sigkill_mid_conversion_then_resume_is_exact(reference, tmp_path):
 
 
 def test_resume_with_other_options_is_refused(tmp_path, monkeypatch):
-    import dataset_builders.writer as writer
-
     real_replace, calls = os.replace, []
 
     def crash_on_second(src, dst):
@@ -185,10 +182,10 @@ def test_resume_with_other_options_is_refused(tmp_path, monkeypatch):
             raise _Crash()
         return real_replace(src, dst)
 
-    monkeypatch.setattr(writer.os, "replace", crash_on_second)
+    monkeypatch.setattr(os, "replace", crash_on_second)
     with pytest.raises(_Crash):
         convert(toy(), tmp_path / "toy", ConvertOptions(**OPTIONS))
-    monkeypatch.setattr(writer.os, "replace", real_replace)
+    monkeypatch.setattr(os, "replace", real_replace)
     with pytest.raises(ConversionError, match="different size"):
         convert(toy(), tmp_path / "toy", ConvertOptions(**{**OPTIONS, "size": 32}, resume=True))
 

@@ -23,9 +23,9 @@ def test_every_error_class_derives_from_affordhub_error():
     from affordhub.sim.simdata import UnstableEpisodeError
     from affordhub.training import TrainingError
     from dataset_builders.base import SourceError
+    from dataset_builders.conversion import ConversionError
     from dataset_builders.hub import HubPushError
     from dataset_builders.safe_pickle import UnsafePickleError
-    from dataset_builders.writer import ConversionError
 
     for cls in (
         DemoError,

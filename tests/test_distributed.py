@@ -13,8 +13,9 @@ from test_builders_helpers import dataset_content
 from test_builders_writer import OPTIONS, TESTS_DIR, toy
 
 from affordhub.cli import main
+from dataset_builders.conversion import REPORT_FILE, WORK_DIR, ConversionError, ConvertOptions
 from dataset_builders.distributed import ExecutorOptions, SlurmSubmission, run_pipeline, shard_dir
-from dataset_builders.writer import REPORT_FILE, WORK_DIR, ConversionError, ConvertOptions, convert
+from dataset_builders.writer import convert
 
 REPO_ROOT = TESTS_DIR.parent
 
@@ -101,7 +102,7 @@ def test_rank_sigkilled_mid_way_then_relaunch_gives_the_same_dataset(reference, 
     script = (
         "import sys; from test_builders_writer import toy;"
         "from dataset_builders.distributed import ExecutorOptions, run_pipeline;"
-        "from dataset_builders.writer import ConvertOptions;"
+        "from dataset_builders.conversion import ConvertOptions;"
         f"run_pipeline(toy(delay=0.4), sys.argv[1], ConvertOptions(**{options!r}), ExecutorOptions(tasks=2, workers=2))"
     )
     env = {

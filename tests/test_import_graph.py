@@ -141,3 +141,26 @@ def test_imports_point_down_the_layers():
         if upward:
             problems.append(f"{module} ({LAYERS[own][0]}) imports the higher layer(s) {upward}")
     assert not problems, "\n".join(problems)
+
+
+# The writer's modules, lowest first (docs/ARCHITECTURE.md, "The dataset writer"): each imports only lower rows.
+WRITER_MODULES = [
+    ["dataset_builders.conversion"],
+    ["dataset_builders.parts"],
+    ["dataset_builders.planning", "dataset_builders.workers"],
+    ["dataset_builders.assembly"],
+    ["dataset_builders.writer", "dataset_builders.merge"],
+]
+
+
+def test_the_writer_modules_import_downwards():
+    graph = import_graph()
+    rank = {module: index for index, row in enumerate(WRITER_MODULES) for module in row}
+    assert set(rank) <= set(graph)
+    problems = [
+        f"{module} imports {name}"
+        for module in rank
+        for name in sorted(graph[module])
+        if name in rank and rank[name] >= rank[module]
+    ]
+    assert not problems, "\n".join(problems)

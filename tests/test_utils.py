@@ -42,7 +42,7 @@ def test_every_source_declares_typed_options():
         parser = argparse.ArgumentParser()
         add_arguments(parser, source_cls.options_class)  # every field maps onto an argument
     source = SimSource(SimSource.default_src(), SimOptions(episodes=2, behaviours="push"), image_size=32)
-    from dataset_builders.writer import source_option_values
+    from dataset_builders.conversion import source_option_values
 
     assert source_option_values(source) == {
         "episodes": 2,

@@ -43,8 +43,8 @@ def register(subparsers) -> None:
 def run_convert(args: argparse.Namespace) -> int:
     """Run one conversion; 0 when episodes were written, 1 when nothing usable came out or the push failed."""
     from dataset_builders.cli import print_submission, print_summary, run_conversion, source_options_from_args
+    from dataset_builders.conversion import ConversionReport
     from dataset_builders.hub import HubPushError
-    from dataset_builders.writer import ConversionReport
 
     source = args.source_cls(args.src, source_options_from_args(args.source_cls, args))
     try:

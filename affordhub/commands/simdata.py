@@ -31,8 +31,8 @@ def run_simdata(args: argparse.Namespace) -> int:
     import time
 
     from dataset_builders.cli import print_submission, print_summary, run_conversion, source_options_from_args
+    from dataset_builders.conversion import ConversionReport
     from dataset_builders.sim import SimSource
-    from dataset_builders.writer import ConversionReport
 
     source = SimSource(SimSource.default_src(), source_options_from_args(SimSource, args), image_size=args.size)
     started = time.perf_counter()
