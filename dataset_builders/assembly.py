@@ -19,13 +19,15 @@ from pathlib import Path
 from dataset_builders.conversion import PROVENANCE_FILE, REPORT_FILE, ConversionReport, json_default
 
 
-def join_datasets(roots: Sequence[Path], repo_id: str, staging: Path) -> None:
-    """Join the LeRobot datasets at `roots`, in order, into the new folder `staging`.
+def join_datasets(roots: Sequence[Path], repo_id: str, staging: Path, *, copy_single: bool = False) -> None:
+    """Join the LeRobot datasets at `roots`, in order, into the new folder `staging` with lerobot's
+    `aggregate_datasets` (ValueError or KeyError for datasets that do not fit together); none gives an empty
+    folder.
 
-    One dataset is copied, several are joined with lerobot's `aggregate_datasets` (which raises ValueError
-    or KeyError for datasets that do not fit together), none gives an empty folder.
+    `copy_single`: one dataset is copied as it is (a conversion's only part) instead of rewritten by
+    `aggregate_datasets`, which recomputes its per-episode statistics.
     """
-    if len(roots) == 1:
+    if copy_single and len(roots) == 1:
         shutil.copytree(roots[0], staging)
     elif roots:
         from lerobot.datasets.aggregate import aggregate_datasets
@@ -64,7 +66,8 @@ def assemble_parts(work: Path, summaries: list[dict], report: ConversionReport, 
     report.skipped = [entry for s in summaries for entry in s["skipped"]]
     report.episodes_written = sum(len(s["records"]) for s in written)
     report.frames_written = sum(s["frames"] for s in written)
-    join_datasets([work / "parts" / f"part-{s['index']:05d}" / "dataset" for s in written], report.repo_id, staging)
+    parts = [work / "parts" / f"part-{s['index']:05d}" / "dataset" for s in written]
+    join_datasets(parts, report.repo_id, staging, copy_single=True)
     records = [record for s in written for record in s["records"]]
     # the dataset's episode index wins over a source's own (simdata's metadata has its episode number)
     write_provenance(
