@@ -6,7 +6,9 @@ Stages (each writes under OUT and records itself in OUT/demo_state.json when it 
 3. vqvae     — the `small` preset VQ-VAE on the simulated frames (+ the converted samples).
 4. prior     — the `small` preset Transformer prior on the simulated pairs; ends with the complete policy folder.
 5. goals     — reload the policy with `from_pretrained`, imagine 8 goals for evaluation scenes with unseen objects.
-6. eval      — the scripted expert and a random policy on push / pick_place / stack as reference rows.
+6. explore   — affordance-guided exploration (`affordhub explore --goals ours:POLICY`): goals from the prior just
+               trained, position-mode actions, hindsight-relabelled BC of the action head; a policy folder.
+7. eval      — that policy, the scripted expert and a random policy on push / pick_place / stack.
 
 `--resume` skips completed stages and resumes an interrupted one where its own tool supports it.
 """
@@ -21,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
+from affordhub.experiments.table2 import BUDGETS, EVAL_EPISODE_STEPS
 from affordhub.training.recipes import RECIPES
 from affordhub.utils.files import prepare_output_dir, write_json_atomic
 
@@ -37,11 +40,16 @@ class DemoSizes:
     prior_batch_size: int
     num_goals: int
     metric_scenes: int
+    explore_episodes: int
+    explore_episode_steps: int
+    explore_episodes_per_round: int
+    explore_updates_per_round: int
     eval_episodes: int
     videos: int
 
 
 _SMALL = RECIPES["small"]  # the demo trains the `small` recipe
+_EXPLORE = BUDGETS["small"]  # and explores like one method of the small Table II budget
 FULL = DemoSizes(
     sim_episodes=_SMALL.sim_episodes,
     sample_clips=4,
@@ -51,6 +59,10 @@ FULL = DemoSizes(
     prior_batch_size=_SMALL.prior_batch_size,
     num_goals=8,
     metric_scenes=24,
+    explore_episodes=_EXPLORE.explore_episodes,
+    explore_episode_steps=_EXPLORE.episode_steps,
+    explore_episodes_per_round=_EXPLORE.episodes_per_round,
+    explore_updates_per_round=_EXPLORE.updates_per_round,
     eval_episodes=10,
     videos=2,
 )
@@ -63,6 +75,10 @@ QUICK = DemoSizes(
     prior_batch_size=8,
     num_goals=4,
     metric_scenes=2,
+    explore_episodes=2,
+    explore_episode_steps=2,
+    explore_episodes_per_round=1,
+    explore_updates_per_round=2,
     eval_episodes=1,
     videos=1,
 )
@@ -285,8 +301,50 @@ def _goal_quality(out: Path, policy, policy_dir: str, sizes: DemoSizes, seed: in
     return rows
 
 
-def _stage_eval(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+def _stage_explore(out: Path, state: DemoState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+    """What `affordhub explore --goals ours:POLICY` does, with the demo's policy as goal sampler and encoder."""
+    from affordhub.exploration.dataset import export_dataset
+    from affordhub.exploration.loop import explore
+    from affordhub.exploration.report import exploration_statistics
+    from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.policies.affordance import AffordancePolicy
+
+    model = state.stages["prior"]["policy_dir"]
+    run = out / "runs" / "explore"
+    config = ExploreConfig(
+        method="ours",
+        encoder=model,
+        goal_model=model,
+        episodes=sizes.explore_episodes,
+        episode_steps=sizes.explore_episode_steps,
+        episodes_per_round=sizes.explore_episodes_per_round,
+        updates_per_round=sizes.explore_updates_per_round,
+        seed=seed,
+    )
+    result = explore(config, run, workers=workers, resume=run.exists())
+    report = export_dataset(run, workers=1, progress=False)
+    statistics = exploration_statistics(run, AffordancePolicy.from_pretrained(model).vqvae.code_vectors)
+    bc_loss = result.history[-1]["bc_loss"]
+    print(
+        f"  {config.episodes} episodes x {config.episode_steps} actions, final BC loss {bc_loss:.4g}; an object moved "
+        f"> 2 cm in {100 * statistics['moved']:.0f}% of the episodes -> {result.policy_dir}"
+    )
+    return {
+        "run": str(run),
+        "policy_dir": str(result.policy_dir),
+        "dataset": str(run / "dataset"),
+        "dataset_episodes": report.episodes_written,
+        "bc_loss": bc_loss,
+        "statistics": statistics,
+    }
+
+
+AFFORDANCE_ROW = "affordance (explored, position mode)"
+
+
+def _stage_eval(out: Path, state: DemoState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
     from affordhub.evaluation import evaluate, format_results_table, write_results_md
+    from affordhub.experiments.table2 import evaluate_position_mode
     from affordhub.sim import TASK_NAMES
 
     rows, infos = {}, []
@@ -307,6 +365,24 @@ def _stage_eval(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict[st
             "videos": [str(p) for p in result.video_paths],
             "problems": len(result.problem_episodes),
         }
+    # The explored policy acts in position mode (absolute end-effector targets), evaluated as Table II does.
+    explored = evaluate_position_mode(
+        state.stages["explore"]["policy_dir"],
+        out / "eval" / "affordance",
+        sizes.eval_episodes,
+        seed,
+        workers,
+        videos=1,
+        progress=True,
+        label=AFFORDANCE_ROW,
+    )
+    infos.insert(0, json.loads(Path(explored["eval_info"]).read_text()))
+    rows["affordance"] = {
+        "pc_success": {task: explored["tasks"][task]["pc_success"] for task in TASK_NAMES}
+        | {"overall": explored["overall"]["pc_success"]},
+        "videos": explored["videos"],
+        "problems": explored["problems"],
+    }
     table = write_results_md(infos, out / "results.md")
     print(format_results_table(infos))
     return {"table": str(table), "rows": rows}
@@ -355,9 +431,18 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     )
     run_stage(
         state,
+        "explore",
+        f"affordance-guided exploration: {sizes.explore_episodes} episodes, goals from the prior, relabelled BC",
+        lambda: _stage_explore(out, state, sizes, seed, workers),
+    )
+    evaluated = state.stages.get("eval")
+    if evaluated is not None and "affordance" not in evaluated["rows"]:
+        del state.stages["eval"]  # recorded by a demo from before the exploration stage: evaluate again, with it
+    run_stage(
+        state,
         "eval",
-        "goal-reaching evaluation: scripted expert and random policy",
-        lambda: _stage_eval(out, sizes, seed, workers),
+        "goal-reaching evaluation: the explored policy, the scripted expert and a random policy",
+        lambda: _stage_eval(out, state, sizes, seed, workers),
     )
     _print_where(out, state, time.perf_counter() - started)
     return state.stages
@@ -367,14 +452,16 @@ def _print_where(out: Path, state: DemoState, seconds: float) -> None:
     """The closing summary: where each artefact is and how to read its figures."""
     stages = state.stages
     vq, prior = stages["vqvae"]["metrics"], stages["prior"]["metrics"]
-    rows = stages["eval"]["rows"]
-    videos = rows["scripted"]["videos"]
+    rows, explored = stages["eval"]["rows"], stages["explore"]
+    videos = rows["scripted"]["videos"] + rows["affordance"]["videos"]
     print(f"""
 Demo finished in {seconds / 60:.1f} min. Everything is under {out}/
   data/sim/            simulated passive dataset (LeRobot v3; LeRobotDataset("local/sim", root=...) opens it)
   data/<source>/       the converted sample clips (ssv2, berkeley, costar), with meta/conversion_report.json
   runs/vqvae, runs/prior   training runs (checkpoints, metrics); the policy folder: {stages["prior"]["policy_dir"]}
   goals.png            each row: an evaluation scene with objects never seen in training, then imagined goals
+  runs/explore/        affordance-guided exploration: episodes/ (replay buffer), dataset/ (the episodes as a
+                       LeRobot dataset with the sampled goal images), the trained policy: {explored["policy_dir"]}
   results.md           goal-reaching success (Table II protocol) with 95% Wilson intervals
   eval/<policy>/eval_info.json   per-episode results in lerobot-eval's shape; videos: {", ".join(videos) or "none"}
 
@@ -384,12 +471,16 @@ How to read the figures:
   prior bits/code      held-out negative log-likelihood of goal codes given current codes ({_fmt(prior, "bits_per_code")})
   goal quality         metrics/metrics.md: objects kept in colour, objects invented, change rate (an object
                        moved >= 2 cm), diversity; against copying the input and the real interactions' own figures
-  success rates        scripted expert (an upper reference) {rows["scripted"]["pc_success"]["overall"]:.0f}% and random
-                       actions (a floor) {rows["random"]["pc_success"]["overall"]:.0f}%; the affordance policy's action head
-                       is trained by affordance-guided exploration, which is not part of this demo.
-Load the policy yourself:
+  exploration          goals from the prior guided {explored["dataset_episodes"]} episodes; an object moved > 2 cm in {100 * explored["statistics"]["moved"]:.0f}% of
+                       them; final BC loss {explored["bc_loss"]:.3g} (hindsight-relabelled behaviour cloning)
+  success rates        the explored affordance policy {rows["affordance"]["pc_success"]["overall"]:.0f}% (position mode, {EVAL_EPISODE_STEPS} steps per episode);
+                       scripted expert (an upper reference) {rows["scripted"]["pc_success"]["overall"]:.0f}%; random actions (a floor) {rows["random"]["pc_success"]["overall"]:.0f}%.
+                       Expect the explored policy near random actions at this budget, far below the paper's
+                       (docs/exploration.md measures the small Table II budget, {_EXPLORE.explore_episodes} episodes per method).
+Load the policies yourself:
   from affordhub.policies.affordance import AffordancePolicy
-  policy = AffordancePolicy.from_pretrained("{stages["prior"]["policy_dir"]}")
+  policy = AffordancePolicy.from_pretrained("{stages["prior"]["policy_dir"]}")   # goals
+  explored = AffordancePolicy.from_pretrained("{explored["policy_dir"]}")   # goals + trained action head
 """)
 
 

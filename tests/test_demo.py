@@ -1,15 +1,17 @@
 """`affordhub demo --quick`: the README's main job, end to end at toy sizes."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from PIL import Image
 
-from affordhub.demo import QUICK, DemoError, run_demo
+from affordhub.demo import AFFORDANCE_ROW, QUICK, DemoError, run_demo
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +23,7 @@ def quick_demo(tmp_path_factory):
 
 def test_quick_demo_produces_every_artefact(quick_demo):
     out, stages = quick_demo
-    assert list(stages) == ["simdata", "convert", "vqvae", "prior", "goals", "eval"]
+    assert list(stages) == ["simdata", "convert", "vqvae", "prior", "goals", "explore", "eval"]
     assert stages["simdata"]["episodes"] == QUICK.sim_episodes
     assert all(entry["episodes"] > 0 for entry in stages["convert"]["datasets"].values())
 
@@ -43,11 +45,38 @@ def test_quick_demo_produces_every_artefact(quick_demo):
     card = (Path(stages["prior"]["policy_dir"]) / "README.md").read_text()
     assert "## Goal quality (held-out simulator scenes)" in card and "| copy the input |" in card
 
+    # The exploration stage: goals from the demo's own prior, a trained action head, a normal policy folder.
+    explored = AffordancePolicy.from_pretrained(stages["explore"]["policy_dir"])
+    assert explored.config.stage == "action" and explored.config.action_mode == "position"
+    metadata = json.loads((Path(stages["explore"]["policy_dir"]) / "training_metadata.json").read_text())
+    assert metadata["exploration"]["method"] == "ours"
+    assert metadata["exploration"]["episodes"] == QUICK.explore_episodes
+    assert Path(metadata["exploration"]["encoder"]) == Path(stages["prior"]["policy_dir"])
+    from affordhub.exploration.learner import reset_parameters
+    from affordhub.exploration.loop import hash_seed
+
+    reset_parameters(policy.action_head, hash_seed(0, 7))  # the untrained head exploration started from (seed 0)
+    untrained, trained = policy.action_head.state_dict(), explored.action_head.state_dict()
+    assert any(not torch.equal(trained[k], untrained[k]) for k in trained), "BC updates changed the head"
+    rounds = (Path(stages["explore"]["run"]) / "metrics.jsonl").read_text().splitlines()
+    assert len(rounds) == QUICK.explore_episodes // QUICK.explore_episodes_per_round
+    episodes = sorted((Path(stages["explore"]["run"]) / "episodes").glob("episode_*.npz"))
+    assert len(episodes) == QUICK.explore_episodes == stages["explore"]["dataset_episodes"]
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset("local/explore", root=stages["explore"]["dataset"])
+    assert dataset.meta.total_episodes == QUICK.explore_episodes
+    assert dataset.meta.total_frames == QUICK.explore_episodes * (QUICK.explore_episode_steps + 1)
+
     results = (out / "results.md").read_text()
-    assert "scripted" in results and "random" in results
-    for policy_name in ("scripted", "random"):
+    for row in (AFFORDANCE_ROW, "scripted", "random"):
+        assert f"| {row} |" in results
+    for policy_name in ("affordance", "scripted", "random"):
         info = json.loads((out / "eval" / policy_name / "eval_info.json").read_text())
         assert len(info["per_episode"]) == scenes * QUICK.eval_episodes
+    affordance_info = json.loads((out / "eval" / "affordance" / "eval_info.json").read_text())
+    assert affordance_info["config"]["action_mode"] == "position"
+    assert set(stages["eval"]["rows"]) == {"affordance", "scripted", "random"}
     assert stages["eval"]["rows"]["scripted"]["videos"], "the scripted rollouts come with a video"
 
 
@@ -57,7 +86,23 @@ def test_existing_out_is_refused_and_resume_reuses_stages(quick_demo, capsys):
         run_demo(out, quick=True)
     again = run_demo(out, quick=True, resume=True)
     assert again == stages
-    assert capsys.readouterr().out.count("done in an earlier run, reused") == 6
+    assert capsys.readouterr().out.count("done in an earlier run, reused") == 7
+
+
+def test_resume_of_a_demo_from_before_the_exploration_stage_explores_and_evaluates_again(quick_demo, tmp_path):
+    out, stages = quick_demo
+    old = tmp_path / "out"
+    shutil.copytree(out, old)
+    state = json.loads((old / "demo_state.json").read_text())
+    del state["stages"]["explore"], state["stages"]["eval"]["rows"]["affordance"]
+    (old / "demo_state.json").write_text(json.dumps(state))
+    shutil.rmtree(old / "runs" / "explore")
+
+    again = run_demo(old, quick=True, resume=True)
+    assert Path(again["explore"]["policy_dir"]) == old / "runs" / "explore" / "policy"
+    assert set(again["eval"]["rows"]) == {"affordance", "scripted", "random"}
+    assert again["eval"]["rows"]["affordance"]["pc_success"] == stages["eval"]["rows"]["affordance"]["pc_success"]
+    assert f"| {AFFORDANCE_ROW} |" in (old / "results.md").read_text()
 
 
 def test_cli_refuses_existing_out_with_exit_code_2(quick_demo):

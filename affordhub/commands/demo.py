@@ -10,15 +10,18 @@ def register(subparsers) -> None:
     """Add the `demo` subcommand."""
     parser = subparsers.add_parser(
         "demo",
-        help="end to end: simulated data, sample conversions, train, imagine goals, evaluate",
+        help="end to end: simulated data, sample conversions, train, imagine goals, explore, evaluate",
         description="Generate simulated data, convert sample clips of each real format, train the small "
-        "affordance model, imagine goals for unseen scenes and evaluate reference policies.",
+        "affordance model, imagine goals for unseen scenes, explore with those goals to train the policy's "
+        "action head, and evaluate that policy beside the scripted expert and random actions.",
     )
     parser.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default: demo_out)")
     parser.add_argument("--quick", action="store_true", help="the same path at toy sizes (about 2 minutes)")
     parser.add_argument("--resume", action="store_true", help="continue a run in --out, reusing completed stages")
     parser.add_argument("--seed", type=int, default=0, help="seed of every stage (default: 0)")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes for data and evaluation (default: 2)")
+    parser.add_argument(
+        "--workers", type=int, default=2, help="worker processes for data, exploration and evaluation (default: 2)"
+    )
     parser.set_defaults(func=run)
 
 

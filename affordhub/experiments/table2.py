@@ -413,9 +413,11 @@ def _stage_explore(
     }
 
 
-def _evaluate(
+def evaluate_position_mode(
     policy: str, out: Path, episodes: int, seed: int, workers: int, videos: int, progress: bool, label: str
 ) -> dict:
+    """Evaluate `policy` on every task's test goals in position mode, `EVAL_EPISODE_STEPS` steps per episode
+    (`episodes` trials per goal); returns the per-task and overall successes (eval_info.json is under `out`)."""
     from affordhub.evaluation import evaluate
     from affordhub.sim import TASK_NAMES
 
@@ -452,7 +454,7 @@ def _evaluate(
 def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
     explored = state.stages[f"explore_{method}_seed{seed}"]
     base = out / "eval" / f"{method}_seed{seed}"
-    final = _evaluate(
+    final = evaluate_position_mode(
         explored["policy_dir"],
         base / "final",
         sizes.eval_episodes_per_goal,
@@ -466,7 +468,7 @@ def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers
     for count, directory in sorted(explored["snapshots"].items(), key=lambda kv: int(kv[0])):
         if int(count) == sizes.explore_episodes:
             continue
-        curve[count] = _evaluate(
+        curve[count] = evaluate_position_mode(
             directory,
             base / f"episodes_{int(count):06d}",
             sizes.curve_episodes_per_goal,
@@ -483,7 +485,7 @@ def _stage_references(out: Path, sizes: Budget, seeds: int, workers: int, progre
     rows = {}
     for policy in REFERENCES:
         rows[policy] = {
-            f"seed{seed}": _evaluate(
+            f"seed{seed}": evaluate_position_mode(
                 policy,
                 out / "eval" / f"{policy}_seed{seed}",
                 sizes.eval_episodes_per_goal,
