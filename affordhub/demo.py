@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
-from affordhub.experiments.table2 import BUDGETS, EVAL_EPISODE_STEPS
+from affordhub.exploration.evaluation import EVAL_EPISODE_STEPS
 from affordhub.training.recipes import RECIPES
 from affordhub.utils.files import prepare_output_dir, write_json_atomic
 
@@ -49,7 +49,6 @@ class DemoSizes:
 
 
 _SMALL = RECIPES["small"]  # the demo trains the `small` recipe
-_EXPLORE = BUDGETS["small"]  # and explores like one method of the small Table II budget
 FULL = DemoSizes(
     sim_episodes=_SMALL.sim_episodes,
     sample_clips=4,
@@ -59,10 +58,11 @@ FULL = DemoSizes(
     prior_batch_size=_SMALL.prior_batch_size,
     num_goals=8,
     metric_scenes=24,
-    explore_episodes=_EXPLORE.explore_episodes,
-    explore_episode_steps=_EXPLORE.episode_steps,
-    explore_episodes_per_round=_EXPLORE.episodes_per_round,
-    explore_updates_per_round=_EXPLORE.updates_per_round,
+    # one method's exploration at the small Table II budget (tests/test_demo.py checks they agree)
+    explore_episodes=40,
+    explore_episode_steps=15,
+    explore_episodes_per_round=10,
+    explore_updates_per_round=40,
     eval_episodes=10,
     videos=2,
 )
@@ -344,7 +344,7 @@ AFFORDANCE_ROW = "affordance (explored, position mode)"
 
 def _stage_eval(out: Path, state: DemoState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
     from affordhub.evaluation import evaluate, format_results_table, write_results_md
-    from affordhub.experiments.table2 import evaluate_position_mode
+    from affordhub.exploration.evaluation import evaluate_position_mode, record_evaluation_in_card
     from affordhub.sim import TASK_NAMES
 
     rows, infos = {}, []
@@ -376,6 +376,7 @@ def _stage_eval(out: Path, state: DemoState, sizes: DemoSizes, seed: int, worker
         progress=True,
         label=AFFORDANCE_ROW,
     )
+    record_evaluation_in_card(state.stages["explore"]["policy_dir"], explored, sizes.eval_episodes)
     infos.insert(0, json.loads(Path(explored["eval_info"]).read_text()))
     rows["affordance"] = {
         "pc_success": {task: explored["tasks"][task]["pc_success"] for task in TASK_NAMES}
@@ -476,7 +477,7 @@ How to read the figures:
   success rates        the explored affordance policy {rows["affordance"]["pc_success"]["overall"]:.0f}% (position mode, {EVAL_EPISODE_STEPS} steps per episode);
                        scripted expert (an upper reference) {rows["scripted"]["pc_success"]["overall"]:.0f}%; random actions (a floor) {rows["random"]["pc_success"]["overall"]:.0f}%.
                        Expect the explored policy near random actions at this budget, far below the paper's
-                       (docs/exploration.md measures the small Table II budget, {_EXPLORE.explore_episodes} episodes per method).
+                       (docs/exploration.md measures the small Table II budget, 40 episodes per method).
 Load the policies yourself:
   from affordhub.policies.affordance import AffordancePolicy
   policy = AffordancePolicy.from_pretrained("{stages["prior"]["policy_dir"]}")   # goals

@@ -11,7 +11,7 @@ import pytest
 import torch
 from PIL import Image
 
-from affordhub.demo import AFFORDANCE_ROW, QUICK, DemoError, run_demo
+from affordhub.demo import AFFORDANCE_ROW, FULL, QUICK, DemoError, run_demo
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +76,23 @@ def test_quick_demo_produces_every_artefact(quick_demo):
         assert len(info["per_episode"]) == scenes * QUICK.eval_episodes
     affordance_info = json.loads((out / "eval" / "affordance" / "eval_info.json").read_text())
     assert affordance_info["config"]["action_mode"] == "position"
+    overall = f"{stages['eval']['rows']['affordance']['pc_success']['overall']:.0f}%"
+    explored_card = (Path(stages["explore"]["policy_dir"]) / "README.md").read_text()
+    assert f"**Table II row** (success on the test goals, {QUICK.eval_episodes} trials per goal)" in explored_card
+    assert f"overall {overall}." in explored_card and "ours (affordance model) goals from" in explored_card
     assert set(stages["eval"]["rows"]) == {"affordance", "scripted", "random"}
     assert stages["eval"]["rows"]["scripted"]["videos"], "the scripted rollouts come with a video"
+
+
+def test_demo_explores_like_one_method_of_the_small_table2_budget():
+    from affordhub.experiments.table2 import BUDGETS
+
+    small = BUDGETS["small"]
+    assert (FULL.explore_episodes, FULL.explore_episode_steps) == (small.explore_episodes, small.episode_steps)
+    assert (FULL.explore_episodes_per_round, FULL.explore_updates_per_round) == (
+        small.episodes_per_round,
+        small.updates_per_round,
+    )
 
 
 def test_existing_out_is_refused_and_resume_reuses_stages(quick_demo, capsys):

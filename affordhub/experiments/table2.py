@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
+from affordhub.exploration.evaluation import evaluate_position_mode, record_evaluation_in_card
 
 METHOD_ORDER = ("ours", "cvae", "pix2pix", "curiosity", "oracle", "none")
 REFERENCES = ("scripted", "random")
@@ -35,43 +36,6 @@ STATE_FILE = "table2_state.json"
 
 class ExperimentError(AffordhubError, ValueError):
     """An experiment request that cannot run (bad options, an output folder in the way)."""
-
-
-EVAL_EPISODE_STEPS = 25  # position-mode steps per evaluation episode (the scripted expert needs 5-16)
-
-
-@dataclass(frozen=True)
-class PositionPandaSuite:
-    """The Panda tasks in position action mode (the exploration's), `EVAL_EPISODE_STEPS` steps per episode."""
-
-    max_episode_steps: int = EVAL_EPISODE_STEPS
-
-    def task_names(self) -> tuple[str, ...]:
-        from affordhub.sim import TASK_NAMES
-
-        return tuple(TASK_NAMES)
-
-    def make_env(self, task: str, goal_index: int | None, image_size: int, action_mode: str = "position"):
-        import gymnasium as gym
-
-        import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
-        from affordhub.sim import env_id
-
-        if action_mode != "position":
-            raise ExperimentError(f"Table II policies act in position mode, not {action_mode!r}")
-        return gym.make(
-            env_id(task),
-            goal_index=goal_index,
-            image_size=image_size,
-            render_mode="rgb_array",
-            action_mode="position",
-            max_episode_steps=self.max_episode_steps,
-        )
-
-    def make_expert(self, env):
-        from affordhub.sim.experts import make_expert
-
-        return make_expert(env)
 
 
 @dataclass(frozen=True)
@@ -413,44 +377,6 @@ def _stage_explore(
     }
 
 
-def evaluate_position_mode(
-    policy: str, out: Path, episodes: int, seed: int, workers: int, videos: int, progress: bool, label: str
-) -> dict:
-    """Evaluate `policy` on every task's test goals in position mode, `EVAL_EPISODE_STEPS` steps per episode
-    (`episodes` trials per goal); returns the per-task and overall successes (eval_info.json is under `out`)."""
-    from affordhub.evaluation import evaluate
-    from affordhub.sim import TASK_NAMES
-
-    result = evaluate(
-        policy,
-        list(TASK_NAMES),
-        episodes=episodes,
-        seed=seed,
-        workers=workers,
-        out=out,
-        videos=videos,
-        progress=progress,
-        overwrite=True,
-        label=label,
-        suite=PositionPandaSuite(),
-        action_mode="position",
-    )
-    return {
-        "eval_info": str(result.eval_info_path),
-        "tasks": {
-            task: {"successes": s.n_successes, "episodes": s.n_episodes, "pc_success": s.pc_success}
-            for task, s in result.per_task.items()
-        },
-        "overall": {
-            "successes": result.overall.n_successes,
-            "episodes": result.overall.n_episodes,
-            "pc_success": result.pc_success,
-        },
-        "videos": [str(p) for p in result.video_paths],
-        "problems": len(result.problem_episodes),
-    }
-
-
 def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
     explored = state.stages[f"explore_{method}_seed{seed}"]
     base = out / "eval" / f"{method}_seed{seed}"
@@ -646,24 +572,14 @@ def _report(
 
 def _update_model_cards(stages, methods, seeds, rows, sizes: Budget) -> None:
     """Write each trained policy's Table II row (and the budget) into its training metadata and model card."""
-    from affordhub.policies.affordance import AffordancePolicy
-    from affordhub.policies.affordance.model_card import render_model_card
-    from affordhub.sim import TASK_NAMES
-
     for method in methods:
         for seed in range(seeds):
-            policy_dir = Path(stages[f"explore_{method}_seed{seed}"]["policy_dir"])
-            evaluation = stages[f"eval_{method}_seed{seed}"]["final"]
-            metadata = json.loads((policy_dir / "training_metadata.json").read_text())
-            metadata["exploration"]["budget"] = sizes.name
-            metadata["exploration"]["table2_row"] = {
-                "episodes_per_goal": sizes.eval_episodes_per_goal,
-                "tasks": {t: f"{evaluation['tasks'][t]['pc_success']:.0f}%" for t in TASK_NAMES},
-                "overall": f"{evaluation['overall']['pc_success']:.0f}%",
-            }
-            (policy_dir / "training_metadata.json").write_text(json.dumps(metadata, indent=2))
-            config = AffordancePolicy.config_class.from_pretrained(str(policy_dir))
-            render_model_card(config, metadata).save(str(policy_dir / "README.md"))
+            record_evaluation_in_card(
+                stages[f"explore_{method}_seed{seed}"]["policy_dir"],
+                stages[f"eval_{method}_seed{seed}"]["final"],
+                sizes.eval_episodes_per_goal,
+                budget=sizes.name,
+            )
 
 
 def _plot_curves(curves: dict[str, dict[int, float]], path: Path, sizes: Budget) -> Path:
