@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 # Keys whose values are wall-clock times or durations of the run, not its content.
-VOLATILE_KEYS = frozenset({"elapsed_s", "finished_at"})
+VOLATILE_KEYS = frozenset({"elapsed_s", "finished_at", "eval_s", "eval_ep_s"})
 
 
 def folder_digests(out: Path, volatile_keys: frozenset[str] = VOLATILE_KEYS) -> dict[str, str]:

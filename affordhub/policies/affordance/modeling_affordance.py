@@ -12,9 +12,13 @@ Loading validates every tensor name and shape and never unpickles anything.
 
 from __future__ import annotations
 
+import contextlib
+import inspect
+import io
 import json
 import math
 import os
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +41,15 @@ WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 METADATA_NAME = "training_metadata.json"
 PREPROCESSOR_NAME = "policy_preprocessor.json"
+# The Hub arguments of lerobot's `PreTrainedPolicy.from_pretrained` (revision, force_download, token, ...):
+# `from_pretrained` hands them to lerobot and uses them for its own files (metadata, processors) too.
+_HUB_ARGUMENTS = tuple(
+    name
+    for name, parameter in inspect.signature(PreTrainedPolicy.from_pretrained).parameters.items()
+    if parameter.kind is parameter.KEYWORD_ONLY and name not in ("config", "strict")
+)
+# While `from_pretrained` runs: the keyword arguments of the policy and the default device to build it on.
+_BUILDING: ContextVar[tuple[dict, torch.device]] = ContextVar("affordance_policy_building")
 
 
 class CheckpointError(AffordhubError, ValueError):
@@ -89,9 +102,9 @@ class AffordancePolicy(PreTrainedPolicy):
         self._lerobot_dataset = getattr(dataset_meta, "repo_id", None)
         self._optimizer_steps = 0
         self._batch_size: int | None = None
-        # Where the processors of a loaded checkpoint live (source, revision): re-saving copies them (with their
-        # normalization stats) instead of writing fresh ones. Loaded only then: lerobot's factory import is slow.
-        self._processor_source: tuple[str, str | None] | None = None
+        # Where the processors of a loaded checkpoint live (source, Hub arguments): re-saving copies them (with
+        # their normalization stats) instead of writing fresh ones.
+        self._processor_source: tuple[str, dict] | None = None
         self._episode_goal_codes: torch.Tensor | None = None
         # lerobot-eval's prediction slot: the imagined goal codes (B, 1, 1, h, w) of the latest select_action.
         self.last_predicted_latents: torch.Tensor | None = None
@@ -287,17 +300,12 @@ class AffordancePolicy(PreTrainedPolicy):
         """config.json + model.safetensors (LeRobot), then processors, training metadata and the model card."""
         super()._save_pretrained(save_directory, state_dict=state_dict)
         from .model_card import render_model_card
-        from .processor_affordance import make_affordance_pre_post_processors
+        from .processor_affordance import load_affordance_pre_post_processors, make_affordance_pre_post_processors
 
         if self._processor_source is not None and self.dataset_stats is None:
-            from lerobot.policies.factory import make_pre_post_processors
-
-            source, revision = self._processor_source
-            preprocessor, postprocessor = make_pre_post_processors(
-                self.config,
-                pretrained_path=source,
-                pretrained_revision=revision,
-                preprocessor_overrides={"device_processor": {"device": self.config.device}},
+            source, hub_kwargs = self._processor_source
+            preprocessor, postprocessor = load_affordance_pre_post_processors(
+                source, device=self.config.device, **hub_kwargs
             )
         else:
             preprocessor, postprocessor = make_affordance_pre_post_processors(self.config, self.dataset_stats)
@@ -336,40 +344,49 @@ class AffordancePolicy(PreTrainedPolicy):
         pretrained_name_or_path: str | Path,
         *,
         config: AffordanceConfig | None = None,
-        force_download: bool = False,
-        resume_download: bool | None = None,
-        proxies: dict | None = None,
-        token: str | bool | None = None,
-        cache_dir: str | Path | None = None,
-        local_files_only: bool = False,
-        revision: str | None = None,
         strict: bool = True,
         **kwargs,
     ) -> AffordancePolicy:
         """Load a policy from a folder, the Hugging Face cache (works with HF_HUB_OFFLINE=1) or the Hub.
 
-        Every tensor of `model.safetensors` is checked against the model (names and shapes) before loading;
-        a mismatch, a corrupt file or an invalid config raises `CheckpointError` naming the file.
-        `strict=False` tolerates missing/unexpected tensor names (never wrong shapes).
+        lerobot's `PreTrainedPolicy.from_pretrained` loads it, so each of its arguments (`revision`,
+        `force_download`, `cache_dir`, `token`, `local_files_only`, ...) means what it means there, and the other
+        keyword arguments go to `AffordancePolicy(config, **kwargs)`. affordhub adds its checks where lerobot
+        lets it: `config.json` is validated first (`CheckpointError` naming the file); lerobot builds the policy
+        before it reads the weights, so that one is built on the meta device (no memory) and
+        `_load_as_safetensor` compares every tensor name and shape of `model.safetensors`'s header with it
+        before the real policy is allocated, and refuses NaN or infinite weights. Nothing is unpickled.
+        `strict=False` (lerobot's default; affordhub's is True) tolerates missing/unexpected tensor names,
+        never wrong shapes.
         """
-        hub_kwargs = dict(
-            force_download=force_download,
-            proxies=proxies,
-            token=token,
-            cache_dir=cache_dir,
-            local_files_only=local_files_only,
-            revision=revision,
-        )
         source = str(pretrained_name_or_path)
-        config_path = _resolve_file(source, CONFIG_NAME, hub_kwargs, required=config is None)
-        weights_path = _resolve_file(source, WEIGHTS_NAME, hub_kwargs, required=True)
+        hub_kwargs = {name: kwargs[name] for name in _HUB_ARGUMENTS if name in kwargs}
+        if not os.path.isdir(source) and (source.startswith((os.sep, ".", "~")) or os.path.exists(source)):
+            raise CheckpointError(f"{source}: no such policy folder")
         if config is None:
+            config_path = _resolve_file(source, CONFIG_NAME, hub_kwargs, required=True)
             config = _load_config(config_path)
-        # Every tensor's name and shape is checked against a model built on the meta device (no memory) before
-        # the real one is built, so a config that does not fit its weights never allocates anything.
-        _check_weights_fit(cls, config, weights_path, strict)
-        policy = cls(config, **kwargs)
-        _load_weights(policy, weights_path, strict)
+        else:
+            config_path = source
+        try:
+            with torch.device("meta"):
+                cls(config)
+        except (ValueError, TypeError, RuntimeError) as e:
+            raise CheckpointError(f"{config_path}: no model can be built from it ({type(e).__name__}: {e})") from e
+        policy_kwargs = {name: value for name, value in kwargs.items() if name not in _HUB_ARGUMENTS}
+        building = _BUILDING.set((policy_kwargs, torch.get_default_device()))
+        try:
+            # lerobot prints "Loading weights from local directory"; affordhub's commands keep stdout for their output
+            with torch.device("meta"), contextlib.redirect_stdout(io.StringIO()):
+                policy = super().from_pretrained(source, config=config, strict=strict, **kwargs)
+        except HFValidationError as e:
+            raise CheckpointError(f"{source}: neither a policy folder nor a valid Hub repo id ({e})") from e
+        except (EntryNotFoundError, FileNotFoundError) as e:  # lerobot turns the Hub's 404 into FileNotFoundError
+            raise CheckpointError(
+                f"{source}/{WEIGHTS_NAME}: not found locally, in the HF cache or on the Hub ({e})"
+            ) from e
+        finally:
+            _BUILDING.reset(building)
 
         metadata_path = _resolve_file(source, METADATA_NAME, hub_kwargs, required=False)
         if metadata_path is not None:
@@ -378,9 +395,29 @@ class AffordancePolicy(PreTrainedPolicy):
             except json.JSONDecodeError as e:
                 raise CheckpointError(f"{metadata_path}: not valid JSON ({e})") from e
         if _resolve_file(source, PREPROCESSOR_NAME, hub_kwargs, required=False) is not None:
-            policy._processor_source = (source, revision)
-        policy.to(config.device)
-        policy.eval()
+            policy._processor_source = (source, hub_kwargs)
+        return policy
+
+    @classmethod
+    def _load_as_safetensor(
+        cls, model: AffordancePolicy, model_file: str, map_location: str, strict: bool
+    ) -> AffordancePolicy:
+        """lerobot's hook for reading `model.safetensors` into the policy it built (here on the meta device).
+
+        The file's header is checked against that policy's tensors first; only then is the real policy built
+        (with the keyword arguments given to `from_pretrained`) and its weights loaded, checked finite. A policy
+        that is not on the meta device is loaded into as it is.
+        """
+        if not os.path.isfile(model_file):
+            raise CheckpointError(f"{model_file}: file not found")
+        expected = {name: tuple(tensor.shape) for name, tensor in model.state_dict().items()}
+        _check_weights_fit(expected, model_file, strict)
+        policy = model
+        if any(tensor.is_meta for tensor in model.state_dict().values()):
+            policy_kwargs, device = _BUILDING.get(({}, torch.device("cpu")))
+            with torch.device(device):
+                policy = cls(model.config, **policy_kwargs)
+        _load_weights(policy, model_file, strict)
         return policy
 
 
@@ -409,8 +446,6 @@ def _resolve_file(source: str, filename: str, hub_kwargs: dict, required: bool) 
         if required:
             raise CheckpointError(f"{path}: file not found")
         return None
-    if source.startswith((os.sep, ".", "~")) or os.path.exists(source):
-        raise CheckpointError(f"{source}: no such policy folder")
     try:
         return hf_hub_download(repo_id=source, filename=filename, **hub_kwargs)
     except HFValidationError as e:
@@ -448,16 +483,9 @@ def _weight_shapes(weights_path: str) -> dict[str, tuple[int, ...]]:
         raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
 
 
-def _check_weights_fit(cls: type[AffordancePolicy], config: AffordanceConfig, weights_path: str, strict: bool) -> None:
-    """Raise CheckpointError unless the tensors in `weights_path` have the names and shapes `config` describes."""
+def _check_weights_fit(expected: dict[str, tuple[int, ...]], weights_path: str, strict: bool) -> None:
+    """Raise CheckpointError unless the tensors in `weights_path` have the names and `expected` shapes."""
     shapes = _weight_shapes(weights_path)
-    try:
-        with torch.device("meta"):
-            expected = {name: tuple(t.shape) for name, t in cls(config).state_dict().items()}
-    except (ValueError, TypeError, RuntimeError) as e:
-        raise CheckpointError(
-            f"{weights_path}: no model can be built from its config.json ({type(e).__name__}: {e})"
-        ) from e
     missing = sorted(set(expected) - set(shapes))
     unexpected = sorted(set(shapes) - set(expected))
     if strict and (missing or unexpected):

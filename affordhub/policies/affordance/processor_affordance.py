@@ -98,3 +98,40 @@ def make_affordance_pre_post_processors(
         input_steps=[steps.rename_observations, steps.add_batch_dim, pairs, steps.to_device, steps.normalize],
         output_steps=[steps.unnormalize, steps.to_cpu],
     )
+
+
+def load_affordance_pre_post_processors(
+    pretrained_path: str, *, device: str | None = None, **hub_kwargs: Any
+) -> tuple[
+    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]
+]:
+    """The preprocessor and postprocessor saved with a policy (a folder or a Hub repo), with their statistics.
+
+    Loaded as lerobot's `make_pre_post_processors(config, pretrained_path=...)` loads them, without its policy
+    factory; `device` overrides the preprocessor's device step, `hub_kwargs` (`revision`, `cache_dir`, `token`,
+    `local_files_only`, ...) go to `PolicyProcessorPipeline.from_pretrained`.
+    """
+    from lerobot.processor.converters import (
+        batch_to_transition,
+        policy_action_to_transition,
+        transition_to_batch,
+        transition_to_policy_action,
+    )
+    from lerobot.utils.constants import POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
+
+    preprocessor = PolicyProcessorPipeline.from_pretrained(
+        pretrained_path,
+        config_filename=f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json",
+        overrides={"device_processor": {"device": device}} if device is not None else {},
+        to_transition=batch_to_transition,
+        to_output=transition_to_batch,
+        **hub_kwargs,
+    )
+    postprocessor = PolicyProcessorPipeline.from_pretrained(
+        pretrained_path,
+        config_filename=f"{POLICY_POSTPROCESSOR_DEFAULT_NAME}.json",
+        to_transition=policy_action_to_transition,
+        to_output=transition_to_policy_action,
+        **hub_kwargs,
+    )
+    return preprocessor, postprocessor
