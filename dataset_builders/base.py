@@ -2,7 +2,8 @@
 
 A source module only knows how to find its work items and read one of them into `Episode`s.
 Everything else (resizing, LeRobot writing, sharding, parallel workers, resume, the error report)
-belongs to `dataset_builders.writer`. Adding a source is one new module that subclasses `Source`
+belongs to the writer (`dataset_builders.writer` and the steps it runs: planning, parts, workers,
+assembly). Adding a source is one new module that subclasses `Source`
 and decorates it with `@register_source`; its options are a small frozen dataclass (`options_class`), from
 which the CLI makes its arguments (`affordhub.utils.options`) and the writer its resume fingerprint.
 """
