@@ -117,6 +117,19 @@ def test_relabelled_goals_are_later_frames_of_the_same_trajectory():
             assert torch.equal(goal[:, 0, 1], torch.tensor(steps)[current[:, 0, 0].long()])
 
 
+def blob_episode(index: int, steps: int, rng: np.random.Generator, size: int = 32) -> EpisodeRecord:
+    """An episode of frames each showing one white square at a random place; a_t = (where it is in o_t, where it is
+    in o_T), so a pixel head can learn the actions from (o_t, o_g = o_T) and nothing else."""
+    corners = rng.integers(0, size - 4, (steps + 1, 2))
+    frames = np.zeros((steps + 1, size, size, 3), np.uint8)
+    for frame, (x, y) in zip(frames, corners):
+        frame[y : y + 4, x : x + 4] = 255
+    where = corners / (size - 4) * 1.6 - 0.8  # in [-0.8, 0.8]
+    actions = np.concatenate([where[:-1], np.repeat(where[-1:], steps, 0)], 1).astype(np.float32)
+    episode = synthetic_episode(index, steps, rng)
+    return EpisodeRecord(**{**episode.__dict__, "frames": frames, "actions": actions})
+
+
 def test_bc_loss_falls_on_a_tiny_buffer():
     torch.manual_seed(0)
     policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
@@ -131,6 +144,38 @@ def test_bc_loss_falls_on_a_tiny_buffer():
     bc.update(300, generator)
     last = bc.update(5, generator)
     assert last < 0.3 * first
+
+
+def test_keypoint_head_bc_loss_falls_and_it_reads_where_things_are():
+    """The pixel head learns a_t = (square in o_t, square in o_g) by relabelled BC, also for unseen squares; its
+    action depends on the images of o_t and o_g, not on their codes."""
+    from affordhub.exploration.learner import use_action_head
+    from affordhub.policies.affordance.keypoint_head import KeypointActionHead
+
+    torch.manual_seed(0)
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    use_action_head(policy, "keypoint")
+    assert policy.config.action_head_type == "keypoint" and isinstance(policy.action_head, KeypointActionHead)
+    bc = BehaviourCloning(policy, lr=3e-3, batch_size=32, relabel="final")
+    rng = np.random.default_rng(1)
+    for index in range(24):
+        bc.add(blob_episode(index, 6, rng))
+    generator = torch.Generator().manual_seed(0)
+    first = bc.update(5, generator)
+    bc.update(300, generator)
+    last = bc.update(5, generator)
+    assert last < 0.1 * first
+    codes = torch.zeros(2, 4, 4, dtype=torch.long)
+    for seed in range(3):
+        test = blob_episode(99, 1, np.random.default_rng(100 + seed))
+        images = torch.from_numpy(test.frames).permute(0, 3, 1, 2).float() / 255
+        with torch.no_grad():
+            predicted = policy._action(codes[:1], codes[1:], images[:1], images[1:])[0]
+            other_codes = policy._action(codes[:1] + 3, codes[1:] + 5, images[:1], images[1:])[0]
+        assert torch.equal(predicted, other_codes)
+        assert float((predicted - torch.from_numpy(test.actions[0])).abs().max()) < 0.15
+    with pytest.raises(ValueError, match="needs the images of o_t"):
+        policy._action(codes[:1], codes[1:])
 
 
 def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
@@ -184,6 +229,8 @@ def test_bad_explore_requests_are_one_line_errors(models, tmp_path, capsys):
     assert "pass --resume" in capsys.readouterr().err
     assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume", "--noise-std", "0.1") == 2
     assert "different noise_std" in capsys.readouterr().err
+    assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume", "--head", "keypoint") == 2
+    assert "different head" in capsys.readouterr().err
 
 
 def run_files(run: Path) -> dict[str, bytes]:
@@ -192,14 +239,18 @@ def run_files(run: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in files}
 
 
-def test_results_do_not_depend_on_workers(models, tmp_path):
-    assert run_explore(tmp_path / "one", "oracle", models, "--no-dataset") == 0
-    assert run_explore(tmp_path / "two", "oracle", models, "--no-dataset", "--workers", "2") == 0
+@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+def test_results_do_not_depend_on_workers(models, tmp_path, head):
+    assert run_explore(tmp_path / "one", "oracle", models, "--no-dataset", "--head", head) == 0
+    assert run_explore(tmp_path / "two", "oracle", models, "--no-dataset", "--workers", "2", "--head", head) == 0
     assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
 
 
-def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path):
+@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head):
     args = [
+        "--head",
+        head,
         "--goals",
         "curiosity",
         "--encoder",
@@ -231,7 +282,8 @@ def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path):
     assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
 
 
-def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path):
+@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path, head):
     from lerobot.configs.default import EvalConfig
     from lerobot.configs.eval import EvalPipelineConfig
     from lerobot.configs.policies import PreTrainedConfig
@@ -240,11 +292,13 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
 
     from affordhub.evaluation.lerobot_env import AffordhubEnvConfig
 
-    assert run_explore(tmp_path / "run", "oracle", models, "--no-dataset") == 0
+    assert run_explore(tmp_path / "run", "oracle", models, "--no-dataset", "--head", head) == 0
     directory = tmp_path / "run" / "policy"
     policy = AffordancePolicy.from_pretrained(directory)
-    head = load_file(tmp_path / "run" / "state" / "action_head.safetensors")
-    assert all(torch.equal(policy.action_head.state_dict()[k], v) for k, v in head.items())
+    assert policy.config.action_head_type == head
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["head"] == head
+    trained = load_file(tmp_path / "run" / "state" / "action_head.safetensors")
+    assert all(torch.equal(policy.action_head.state_dict()[k], v) for k, v in trained.items())
     from affordhub.evaluation.policies import PretrainedPolicy
 
     adapter = PretrainedPolicy(directory)  # what `affordhub eval` runs: the env's images reach the head
@@ -257,6 +311,8 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
     assert adapter.act(observation, "push").shape == (4,)
     metadata = json.loads((directory / "training_metadata.json").read_text())
     assert metadata["exploration"]["method"] == "oracle" and metadata["exploration"]["episodes"] == 4
+    assert metadata["exploration"]["head"] == head
+    assert f"action head `{head}`" in (directory / "README.md").read_text()
 
     policy_cfg = PreTrainedConfig.from_pretrained(directory)
     policy_cfg.pretrained_path = directory

@@ -38,6 +38,8 @@ def with_config(saved, folder, **changes):
         ({"ema_decay": 2.5}, r"ema_decay must be a number"),
         ({"action_hidden_dims": [10**7]}, r"action_hidden_dims must be"),
         ({"prior_copy_current": "yes"}, r"prior_copy_current"),
+        ({"action_head_type": "transformer"}, r"action_head_type must be one of"),
+        ({"action_keypoints": 10**6}, r"action_keypoints must be an integer"),
         ({"codebook_size": [512]}, r"codebook_size"),
     ],
 )

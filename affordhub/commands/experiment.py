@@ -2,6 +2,7 @@
 
     affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--resume]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
+                                [--relabel final|future] [--head mlp|keypoint]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
@@ -56,6 +57,12 @@ def register(subparsers) -> None:
         default="final",
         help="hindsight goal for BC: the final frame (the paper's) or a random later frame",
     )
+    table2.add_argument(
+        "--head",
+        choices=["mlp", "keypoint"],
+        default="mlp",
+        help="every method's action head: mlp (the paper's) or keypoint (pixels -> keypoints -> MLP)",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -77,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         pix2pix=args.pix2pix,
         methods=methods,
         relabel=args.relabel,
+        head=args.head,
         progress=not args.no_progress,
         command=command,
     )

@@ -5,7 +5,8 @@
     affordhub explore --goals oracle|none|curiosity --encoder RUN2/policy --episodes 200 --out runs/explore_oracle
 
 Every method trains the same policy (the affordance policy's action head on its frozen VQ-VAE, `--encoder`,
-default the `ours:` model) with the same relabelled BC and budget; only what steers the exploration differs.
+default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head) with the same
+relabelled BC and budget; only what steers the exploration differs.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -69,6 +70,13 @@ def register(subparsers) -> None:
         default=d.relabel,
         help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)",
     )
+    parser.add_argument(
+        "--head",
+        choices=["mlp", "keypoint"],
+        default=d.head,
+        help="the policy's action head: mlp, the paper's (VQ code vectors -> MLP), or keypoint (pixels -> "
+        "spatial soft-argmax keypoints -> MLP; not in the paper) (default: mlp)",
+    )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
     parser.add_argument(
         "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
@@ -119,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         lr=args.lr,
         noise_std=args.noise_std,
         relabel=args.relabel,
+        head=args.head,
         seed=args.seed,
         temperature=args.temperature,
         image_size=image_size,

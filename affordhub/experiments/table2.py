@@ -137,6 +137,7 @@ def run_table2(
     pix2pix: str | None = None,
     methods: tuple[str, ...] = METHOD_ORDER,
     relabel: str = "final",
+    head: str = "mlp",
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
@@ -164,13 +165,14 @@ def run_table2(
         "workers": workers,
         "methods": list(methods),
         "relabel": relabel,
+        "head": head,
         "model": model,
         "cvae": cvae,
         "pix2pix": pix2pix,
     }
-    if "settings" in state.stages and {
-        k: v for k, v in state.stages["settings"].items() if k != "seconds"
-    } != json.loads(json.dumps(settings)):
+    # An experiment started before the head option trained the paper's head.
+    saved = {"head": "mlp", **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"}}
+    if "settings" in state.stages and saved != json.loads(json.dumps(settings)):
         raise ExperimentError(f"{out} was started with other settings ({out / STATE_FILE}); use another --out")
     run_stage(state, "settings", "experiment settings", lambda: json.loads(json.dumps(settings)))
 
@@ -215,7 +217,7 @@ def run_table2(
                 f"explore_{key}",
                 f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
                 lambda m=method, s=seed: _stage_explore(
-                    out, m, s, model, goal_models, sizes, workers, relabel, progress
+                    out, m, s, model, goal_models, sizes, workers, relabel, head, progress
                 ),
             )
             run_stage(
@@ -231,7 +233,9 @@ def run_table2(
         lambda: _stage_references(out, sizes, seeds, workers, progress),
     )
     run_stage(state, "videos", "exploration videos", lambda: _stage_videos(out, methods))
-    return _report(out, state, sizes, seeds, methods, model, goal_models, command, time.perf_counter() - started)
+    return _report(
+        out, state, sizes, seeds, methods, model, goal_models, command, time.perf_counter() - started, relabel, head
+    )
 
 
 # -- stages ------------------------------------------------------------------------------------------------
@@ -341,6 +345,7 @@ def _stage_explore(
     sizes: Budget,
     workers: int,
     relabel: str,
+    head: str,
     progress: bool,
 ) -> dict:
     from affordhub.exploration.dataset import export_dataset
@@ -359,6 +364,7 @@ def _stage_explore(
         episodes_per_round=sizes.episodes_per_round,
         updates_per_round=sizes.updates_per_round,
         relabel=relabel,
+        head=head,
         seed=seed,
     )
     result = explore(
@@ -474,7 +480,17 @@ def _cell(entry: dict) -> str:
 
 
 def _report(
-    out: Path, state, sizes: Budget, seeds: int, methods, model: str, goal_models: dict, command: str, wall_s: float
+    out: Path,
+    state,
+    sizes: Budget,
+    seeds: int,
+    methods,
+    model: str,
+    goal_models: dict,
+    command: str,
+    wall_s: float,
+    relabel: str,
+    head: str,
 ) -> dict:
     from affordhub.exploration.report import METHOD_TITLES
     from affordhub.sim import TASK_NAMES
@@ -505,6 +521,8 @@ def _report(
         "command": command,
         "budget": asdict(sizes),
         "seeds": seeds,
+        "relabel": relabel,
+        "head": head,
         "goal_models": goal_models,
         "encoder": model,
         "rows": rows,
@@ -523,7 +541,10 @@ def _report(
         "",
         f"Budget `{sizes.name}`: {sizes.explore_episodes} exploration episodes x {sizes.episode_steps} position-mode "
         f"actions per method and seed, {sizes.updates_per_round} BC updates after every {sizes.episodes_per_round} "
-        f"episodes; {seeds} seed(s); evaluation {sizes.eval_episodes_per_goal} trials per test goal (2 per task). "
+        f"episodes; {seeds} seed(s); evaluation {sizes.eval_episodes_per_goal} trials per test goal (2 per task); "
+        f"action head `{head}`"
+        + (" (the paper's)" if head == "mlp" else " (pixel keypoints, not the paper's)")
+        + f", hindsight relabelling `{relabel}`. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",
         "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",

@@ -1,12 +1,15 @@
 """Goal-conditioned behaviour cloning with hindsight relabelling on the replay buffer.
 
-The policy is the affordance policy's head (`ActionHead`: codebook vectors of o_t and o_g -> MLP -> 4-D
-action) on the frozen VQ-VAE of the affordance model; only the head is trained, by MSE between its output and
-the executed action (actions are position-mode targets in [-1, 1]). Batches come from `sample_relabelled`
-with a generator seeded per round, so training is a pure function of the buffer and the seed.
+The policy is the affordance policy's head: the paper's (`ActionHead`: codebook vectors of o_t and o_g -> MLP ->
+4-D action, on the frozen VQ-VAE of the affordance model) or the pixel keypoint head (`KeypointActionHead`, the
+images of o_t and o_g); only the head is trained, by MSE between its output and the executed action (actions are
+position-mode targets in [-1, 1]). Batches come from `sample_relabelled` with a generator seeded per round, so
+training is a pure function of the buffer and the seed.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import torch
 import torch.nn.functional as F
@@ -25,8 +28,20 @@ def reset_parameters(module: nn.Module, seed: int) -> None:
                 layer.reset_parameters()
 
 
+def use_action_head(policy, head_type: str) -> None:
+    """Give `policy` an action head of type `head_type` ("mlp" or "keypoint"), in its config too (an encoder folder
+    may have been saved with another); a head of the right type already there is kept."""
+    from affordhub.policies.affordance.modeling_affordance import make_action_head
+
+    if policy.config.action_head_type == head_type:
+        return
+    policy.config = dataclasses.replace(policy.config, action_head_type=head_type)
+    policy.action_head = make_action_head(policy.config).to(policy.device).eval()
+
+
 class BehaviourCloning:
-    """Relabelled BC of `policy.action_head` on the code grids and actions of the buffer's episodes."""
+    """Relabelled BC of `policy.action_head` on the buffer's episodes: their code grids (the paper's head) or frames
+    (a pixel head), and actions."""
 
     def __init__(self, policy, lr: float, batch_size: int, relabel: str):
         self.policy = policy
@@ -35,14 +50,19 @@ class BehaviourCloning:
         self.batch_size = int(batch_size)
         self.relabel = relabel
         self.optimizer = torch.optim.Adam(self.head.parameters(), lr=lr)
-        self._codes: list[torch.Tensor] = []  # per episode (T+1, h, w) int64
+        self.takes_pixels = bool(self.head.takes_pixels)
+        # Per episode: (T+1, h, w) int64 code grids, or (T+1, 3, S, S) uint8 frames for a pixel head.
+        self._codes: list[torch.Tensor] = []
         self._actions: list[torch.Tensor] = []  # per episode (T, 4)
         self._flat_codes: torch.Tensor | None = None
         self._flat_actions: torch.Tensor | None = None
 
     def add(self, episode: EpisodeRecord) -> None:
         """Make an episode's transitions available to the updates."""
-        self._codes.append(torch.from_numpy(episode.codes.astype("int64")))
+        if self.takes_pixels:
+            self._codes.append(torch.from_numpy(episode.frames).permute(0, 3, 1, 2).contiguous())
+        else:
+            self._codes.append(torch.from_numpy(episode.codes.astype("int64")))
         self._actions.append(torch.from_numpy(episode.actions.astype("float32")))
         self._flat_codes = self._flat_actions = None
 
@@ -57,7 +77,8 @@ class BehaviourCloning:
         return self._flat_codes, self._flat_actions
 
     def relabelled_batch(self, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One relabelled batch: code grids of o_t (B, h, w), of its goal o_g from the same episode, and a_t (B, 4)."""
+        """One relabelled batch: o_t, its goal o_g from the same episode, and a_t (B, 4); o_t and o_g are code grids
+        (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
         codes, actions = self._flat()
         episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
         current = codes[self._frame_offsets[episode] + t]
@@ -67,6 +88,8 @@ class BehaviourCloning:
     def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
         """The MSE of one relabelled batch."""
         current, goal, target = self.relabelled_batch(generator)
+        if self.takes_pixels:
+            return F.mse_loss(self.head(current.float() / 255.0, goal.float() / 255.0), target)
         vectors = self.policy.vqvae.code_vectors
         predicted = self.head(vectors(current).detach(), vectors(goal).detach())
         return F.mse_loss(predicted, target)

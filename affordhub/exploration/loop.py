@@ -120,7 +120,7 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
             raise ExploreError(
                 f"{out} already holds an exploration run: pass --resume to continue it or pick another --out"
             )
-        saved = json.loads(run_file.read_text())
+        saved = {"head": "mlp", **json.loads(run_file.read_text())}  # runs from before the head option: the paper's
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
             raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")
@@ -266,7 +266,7 @@ def explore(
     from tqdm import tqdm
 
     from affordhub.exploration.curiosity import CuriosityTrainer
-    from affordhub.exploration.learner import BehaviourCloning, reset_parameters
+    from affordhub.exploration.learner import BehaviourCloning, reset_parameters, use_action_head
     from affordhub.policies.affordance import AffordancePolicy
 
     if workers < 1:
@@ -283,6 +283,7 @@ def explore(
                 f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
                 f"the run was configured for {config.image_size}px"
             )
+        use_action_head(policy, config.head)
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
         bc = BehaviourCloning(policy, config.lr, config.batch_size, config.relabel)
         curiosity = None

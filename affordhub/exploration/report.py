@@ -41,6 +41,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "batch_size": config.batch_size,
         "noise_std": config.noise_std,
         "relabel": config.relabel,
+        "head": config.head,
         "seed": config.seed,
         **extra,
     }

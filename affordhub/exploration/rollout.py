@@ -42,6 +42,7 @@ class ExploreConfig:
     lr: float = 1e-3
     noise_std: float = 0.5
     relabel: str = "final"
+    head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
     seed: int = 0
     temperature: float = 1.0
     curiosity_candidates: int = 16
@@ -50,6 +51,7 @@ class ExploreConfig:
 
     def __post_init__(self):
         from affordhub.exploration.relabel import RELABEL_STRATEGIES
+        from affordhub.policies.affordance.configuration_affordance import ACTION_HEAD_TYPES
 
         problems = []
         if self.method not in METHODS:
@@ -58,6 +60,8 @@ class ExploreConfig:
             problems.append(f"method {self.method} needs a goal model path")
         if self.relabel not in RELABEL_STRATEGIES:
             problems.append(f"relabel must be one of {', '.join(RELABEL_STRATEGIES)}, got {self.relabel!r}")
+        if self.head not in ACTION_HEAD_TYPES:
+            problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
         for name in ("episodes", "episode_steps", "episodes_per_round", "batch_size", "curiosity_candidates"):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -103,11 +107,13 @@ class RolloutContext:
     """What a process needs to run episodes: the scene, the encoder + policy head, the goal model, the ICM."""
 
     def __init__(self, config: ExploreConfig):
+        from affordhub.exploration.learner import use_action_head
         from affordhub.exploration.world import ExplorationWorld
         from affordhub.policies.affordance import AffordancePolicy
 
         self.config = config
         self.policy = AffordancePolicy.from_pretrained(config.encoder)
+        use_action_head(self.policy, config.head)
         self.world = ExplorationWorld(config.image_size)
         self.sampler = None
         if config.method in GOAL_MODEL_METHODS:
@@ -183,7 +189,8 @@ class RolloutContext:
             goal_image = first.copy()
             metadata["goal_sampler"] = {"type": config.method, "note": "no goal: the goal input is o_1"}
         metadata["oracle_goal_positions"] = oracle_positions.tolist()
-        goal_codes = self._encode(goal_image)
+        goal_tensor = to_tensor_images(goal_image[None])
+        goal_codes = self.policy.encode(goal_tensor)
         noise = episode_rng(config.seed, index, 2)
 
         frames, codes, states, actions = [first], [], [world.state()], []
@@ -191,9 +198,10 @@ class RolloutContext:
         image = first
         unstable = ""
         for _ in range(config.episode_steps):
-            current = self._encode(image)
+            image_tensor = to_tensor_images(image[None])
+            current = self.policy.encode(image_tensor)
             codes.append(current[0])
-            mean = self.policy._action(current, goal_codes)[0].numpy().astype(np.float64)
+            mean = self.policy._action(current, goal_codes, image_tensor, goal_tensor)[0].numpy().astype(np.float64)
             if self.icm is not None:
                 candidates = np.clip(
                     mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1

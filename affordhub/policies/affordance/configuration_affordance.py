@@ -18,6 +18,7 @@ from affordhub.keys import OBS_IMAGE
 from affordhub.sim import ACTION_MODES
 
 STAGES = ("vqvae", "prior", "action")
+ACTION_HEAD_TYPES = ("mlp", "keypoint")  # the paper's head on VQ code vectors; a pixel keypoint head (keypoint_head.py)
 
 # Accepted ranges of the size fields, checked before any module is built (a checkpoint's config.json is input):
 # generous for real models, but they keep a hostile or mistyped value from allocating gigabytes.
@@ -34,6 +35,8 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "prior_n_embd": (1, 16384),
     "prior_ffn_dim": (1, 65536),
     "action_code_channels": (1, 4096),
+    "action_conv_channels": (1, 1024),
+    "action_keypoints": (1, 1024),
     "action_dim": (1, 1024),
     "batch_size": (1, 65536),
 }
@@ -143,6 +146,10 @@ class AffordanceConfig(PreTrainedConfig):
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
+        action_head_type: "mlp", the paper's head on the frozen codebook vectors of o_t and o_g (`ActionHead`), or
+            "keypoint", not in the paper: convolutions on the pixels of o_t and o_g, spatial soft-argmax keypoints,
+            then the same MLP widths (`keypoint_head.KeypointActionHead`).
+        action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count.
         action_dim: size of the action (paper: delta xyz + gripper = 4).
         vqvae_lr / prior_lr / action_lr / batch_size: optimiser settings of each stage.
         image_key: the camera the model sees. Under `lerobot-train` the pre-processor centre-crops and resizes
@@ -187,6 +194,9 @@ class AffordanceConfig(PreTrainedConfig):
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
+    action_head_type: str = "mlp"
+    action_conv_channels: int = 16
+    action_keypoints: int = 16
     action_dim: int = 4
     action_mode: str = "delta"
 
@@ -218,6 +228,8 @@ class AffordanceConfig(PreTrainedConfig):
         if self.stage not in STAGES:
             raise ValueError(f"stage must be one of {STAGES}, got {self.stage!r}")
         check_field_values(self)
+        if self.action_head_type not in ACTION_HEAD_TYPES:
+            raise ValueError(f"action_head_type must be one of {ACTION_HEAD_TYPES}, got {self.action_head_type!r}")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.image_size % (2**self.vq_num_downsamples) != 0:

@@ -44,7 +44,16 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         metrics=sorted(metrics) or None,
         model_name=f"affordance-{preset or 'custom'}",
     )
-    widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims]
+    if config.action_head_type == "keypoint":
+        widths = [2 * config.action_keypoints, *config.action_hidden_dims, config.action_dim]
+        action_head = (
+            f"pixels of o_t, o_g, o_g - o_t and two coordinate channels -> 3 convolutions "
+            f"({config.action_conv_channels} channels) -> {config.action_keypoints} spatial soft-argmax keypoints -> "
+            f"MLP {' -> '.join(str(w) for w in widths)} (the `keypoint` head, not the paper's)"
+        )
+    else:
+        widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims, config.action_dim]
+        action_head = f"codebook vectors of o_t and o_g -> MLP {' -> '.join(str(w) for w in widths)}"
     template = read_template("policy_card.md")
     return ModelCard.from_template(
         card_data,
@@ -68,8 +77,7 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
             if config.prior_copy_current
             else ""
         ),
-        action_widths=" -> ".join(str(w) for w in widths),
-        action_dim=config.action_dim,
+        action_head=action_head,
         action_status="trained" if config.stage == "action" else "untrained: trained by the exploration stage",
         repo_id=training_metadata.get("repo_id") or config.repo_id or "PATH_OR_REPO_ID",
         datasets=training_metadata.get("datasets", []),

@@ -34,6 +34,7 @@ from affordhub.errors import AffordhubError
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
 
 from .configuration_affordance import AffordanceConfig
+from .keypoint_head import KeypointActionHead
 from .prior import AffordancePrior, PriorConfig
 from .vqvae import VQVAE
 
@@ -64,6 +65,8 @@ class ActionHead(nn.Module):
     presets) and go through ReLU MLP layers `action_hidden_dims` -> `action_dim`.
     """
 
+    takes_pixels = False
+
     def __init__(self, config: AffordanceConfig):
         super().__init__()
         self.project = nn.Conv2d(config.codebook_dim, config.action_code_channels, 1)
@@ -80,6 +83,11 @@ class ActionHead(nn.Module):
         return self.mlp(features)
 
 
+def make_action_head(config: AffordanceConfig) -> nn.Module:
+    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp") or `KeypointActionHead`."""
+    return KeypointActionHead(config) if config.action_head_type == "keypoint" else ActionHead(config)
+
+
 class AffordancePolicy(PreTrainedPolicy):
     """VQ-VAE + Transformer affordance model packaged as a LeRobot policy."""
 
@@ -92,7 +100,7 @@ class AffordancePolicy(PreTrainedPolicy):
             _check_dataset(config, dataset_meta)
         self.vqvae = VQVAE(config)
         self.prior = AffordancePrior(PriorConfig.from_affordance_config(config))
-        self.action_head = ActionHead(config)
+        self.action_head = make_action_head(config)
         for name, module in self._stage_modules().items():
             module.requires_grad_(name == config.stage)
         self.dataset_stats = dataset_stats
@@ -235,13 +243,15 @@ class AffordancePolicy(PreTrainedPolicy):
         one goal per batch row from the prior at the first call after `reset()` and keeps it for the rest of the
         episode. A sampled goal is also left in `last_predicted_latents`, lerobot-eval's prediction slot.
         """
-        current = self.encode(batch[OBS_IMAGE])
+        images = batch[OBS_IMAGE]
+        current = self.encode(images)
         if OBS_GOAL_IMAGE in batch and not self.config.imagine_goals:
-            return self._action(current, self.encode(batch[OBS_GOAL_IMAGE]))
+            goal_images = batch[OBS_GOAL_IMAGE]
+            return self._action(current, self.encode(goal_images), images, goal_images)
         if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
-            self._episode_goal_codes = self.sample_goal_codes(batch[OBS_IMAGE], num_samples=1)[:, 0]
+            self._episode_goal_codes = self.sample_goal_codes(images, num_samples=1)[:, 0]
         self.last_predicted_latents = self._episode_goal_codes[:, None, None]
-        return self._action(current, self._episode_goal_codes)
+        return self._action(current, self._episode_goal_codes, images)
 
     @torch.no_grad()
     def decode_predicted_latents(self, latents: torch.Tensor) -> np.ndarray:
@@ -259,7 +269,21 @@ class AffordancePolicy(PreTrainedPolicy):
         """A chunk of one action: (B, 1, action_dim)."""
         return self.select_action(batch)[:, None]
 
-    def _action(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
+    def _action(
+        self,
+        current_codes: torch.Tensor,
+        goal_codes: torch.Tensor,
+        current_images: torch.Tensor | None = None,
+        goal_images: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The head's action for o_t and o_g: from their code grids (the paper's head) or, for a pixel head, from
+        their images (a goal known only by its codes, e.g. imagined by the prior, is decoded)."""
+        if self.action_head.takes_pixels:
+            if current_images is None:
+                raise ValueError(f"the {self.config.action_head_type} action head needs the images of o_t")
+            if goal_images is None:
+                goal_images = self.decode(goal_codes)
+            return self.action_head(self._check_images(current_images), self._check_images(goal_images, "goal images"))
         vectors = self.vqvae.code_vectors
         return self.action_head(vectors(current_codes).detach(), vectors(goal_codes).detach())
 
@@ -290,7 +314,7 @@ class AffordancePolicy(PreTrainedPolicy):
             return loss, {"bits_per_code": loss.item() / math.log(2)}
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
-        predicted = self._action(current, goal)
+        predicted = self._action(current, goal, batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
         loss = F.mse_loss(predicted, batch[ACTION].to(predicted.dtype).view_as(predicted))
         return loss, {"action_mse": loss.item()}
 
