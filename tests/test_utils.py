@@ -105,3 +105,28 @@ def test_output_folder_policy(tmp_path):
         prepare_output_dir(out, overwrite=True, is_ours=lambda p: (p / "meta").exists(), what="dataset", error=Refused)
     assert (out / "result.json").exists()  # refused: nothing deleted
     assert prepare_output_dir(out, overwrite=True, error=Refused) == "overwrite" and not out.exists()
+
+
+def test_publish_folder_replaces_and_recovers_after_a_kill(tmp_path):
+    from affordhub.utils.files import fresh_staging_folder, publish_folder, recover_folder
+
+    final = tmp_path / "state"
+    staging = fresh_staging_folder(final)
+    (staging / "round.txt").write_text("1")
+    publish_folder(staging, final)
+    assert (final / "round.txt").read_text() == "1" and not staging.exists()
+
+    staging = fresh_staging_folder(final)
+    (staging / "round.txt").write_text("2")
+    publish_folder(staging, final)
+    assert (final / "round.txt").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["state"]  # no staging or .old folder left
+
+    # A process killed between the two renames leaves only state.old: recovery puts it back, once.
+    final.rename(tmp_path / "state.old")
+    assert recover_folder(final) and (final / "round.txt").read_text() == "2"
+    assert not recover_folder(final)
+    # Leftovers of an interrupted build are cleared by the next staging folder.
+    (tmp_path / "state.tmp").mkdir()
+    (tmp_path / "state.tmp" / "junk").write_text("x")
+    assert list(fresh_staging_folder(final).iterdir()) == []

@@ -11,14 +11,14 @@ as o_g (`PairGap.last()`), mirrored left-right half of the time. Run folder:
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+
+from affordhub.utils.files import fresh_staging_folder, publish_folder
 
 GOAL_MODELS = ("cvae", "pix2pix")
 CARD = """---
@@ -142,8 +142,7 @@ def train_goal_model(
     model.eval()
     elapsed = time.perf_counter() - started
     _write_preview(model, holdout if len(holdout) else pairs, out_dir / "preview.png", seed)
-    tmp = model_dir.with_name("model.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
+    tmp = fresh_staging_folder(model_dir)
     model.save_pretrained(tmp)
     titles = {"cvae": "CVAE", "pix2pix": "Pix2Pix"}
     (tmp / "README.md").write_text(
@@ -163,7 +162,7 @@ def train_goal_model(
             losses=", ".join(f"{k} {v:.4g}" for k, v in logs.items()),
         )
     )
-    os.replace(tmp, model_dir)
+    publish_folder(tmp, model_dir)
     (out_dir / "summary.json").write_text(
         json.dumps(
             {"kind": kind, "steps": steps, "elapsed_s": round(elapsed, 1), "final": logs, "model_dir": str(model_dir)},

@@ -23,8 +23,6 @@ the speed.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +32,13 @@ import torch
 from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
 from affordhub.exploration.rollout import ExploreConfig, RolloutContext
+from affordhub.utils.files import (
+    fresh_staging_folder,
+    publish_folder,
+    recover_folder,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
@@ -53,13 +58,6 @@ class ExploreResult:
     history: list[dict] = field(default_factory=list)
     snapshots: dict[int, Path] = field(default_factory=dict)
     elapsed_s: float = 0.0
-
-
-def _write_json_atomic(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
 
 
 # -- worker processes -----------------------------------------------------------------------------
@@ -127,7 +125,7 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
         return True
     if out.exists() and any(out.iterdir()):
         raise ExploreError(f"{out} exists and is not an exploration run folder")
-    _write_json_atomic(run_file, config.to_dict())
+    write_json_atomic(run_file, config.to_dict(), indent=2)
     return False
 
 
@@ -140,9 +138,7 @@ def _save_state(out: Path, round_index: int, bc, curiosity, history: list[dict])
     from safetensors.torch import save_file
 
     root = out / STATE_DIR
-    tmp = root.with_name(root.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    tmp = fresh_staging_folder(root)
     save_file(_state_tensors(bc.head), tmp / "action_head.safetensors")
     optimizers = {"action_head": bc.optimizer}
     if curiosity is not None:
@@ -150,12 +146,7 @@ def _save_state(out: Path, round_index: int, bc, curiosity, history: list[dict])
         optimizers["icm"] = curiosity.optimizer
     save_optimizer_state(optimizers, tmp / "optimizers")
     (tmp / "progress.json").write_text(json.dumps({"round": round_index, "history": history}))
-    old = root.with_name(root.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if root.exists():
-        os.replace(root, old)
-    os.replace(tmp, root)
-    shutil.rmtree(old, ignore_errors=True)
+    publish_folder(tmp, root)
 
 
 def _load_state(out: Path, bc, curiosity) -> tuple[int, list[dict]]:
@@ -164,12 +155,9 @@ def _load_state(out: Path, bc, curiosity) -> tuple[int, list[dict]]:
     from safetensors.torch import load_file
 
     root = out / STATE_DIR
+    recover_folder(root)  # killed between the two renames of _save_state
     if not (root / "progress.json").is_file():
-        old = root.with_name(root.name + ".old")  # killed between the two renames of _save_state
-        if (old / "progress.json").is_file():
-            os.replace(old, root)
-        else:
-            return -1, []
+        return -1, []
     bc.head.load_state_dict(load_file(root / "action_head.safetensors"))
     optimizers = {"action_head": bc.optimizer}
     if curiosity is not None:
@@ -206,8 +194,7 @@ def save_policy_folder(
     from affordhub.exploration.report import exploration_card_metadata
 
     directory = Path(directory)
-    tmp = directory.with_name(directory.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
+    tmp = fresh_staging_folder(directory)
     previous = dict(policy.training_metadata)
     # The head was trained on position-mode actions: the config records it (`action_mode`, read by affordhub eval
     # and lerobot-eval) where this version of the config has the field.
@@ -245,9 +232,7 @@ def save_policy_folder(
         policy.save_pretrained(tmp)
     finally:
         policy.training_metadata = previous
-    shutil.rmtree(directory, ignore_errors=True)
-    os.replace(tmp, directory)
-    return directory
+    return publish_folder(tmp, directory)
 
 
 def explore(
@@ -342,10 +327,7 @@ def explore(
             bar.close()
             if explorers is not None:
                 explorers.close()
-        with (out / "metrics.jsonl.tmp").open("w") as handle:
-            for row in history:
-                handle.write(json.dumps(row) + "\n")
-        os.replace(out / "metrics.jsonl.tmp", out / "metrics.jsonl")
+        write_text_atomic(out / "metrics.jsonl", "".join(json.dumps(row) + "\n" for row in history))
         for count, directory in snapshots.items():  # a resume after the last round: make any missing one now
             if not (directory / "config.json").is_file() and count == config.episodes:
                 save_policy_folder(policy, directory, config, history, count)

@@ -31,7 +31,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from affordhub.errors import AffordhubError
 from affordhub.keys import OBS_IMAGE
-from affordhub.utils.files import prepare_output_dir
+from affordhub.utils.files import fresh_staging_folder, prepare_output_dir, publish_folder
 
 LATEST = "latest"
 
@@ -184,7 +184,11 @@ def _fixed_batches(dataset: Dataset, batch_size: int, limit: int) -> list[dict]:
 
 def _checkpoint_dirs(out_dir: Path) -> list[Path]:
     root = out_dir / "checkpoints"
-    return sorted(p for p in root.glob("step-*") if (p / "training_state" / "training_step.json").exists())
+    return sorted(
+        p
+        for p in root.glob("step-*")
+        if "." not in p.name and (p / "training_state" / "training_step.json").exists()  # not a staging folder
+    )
 
 
 def latest_checkpoint(out_dir: Path) -> Path | None:
@@ -205,15 +209,13 @@ def _save_checkpoint(out_dir: Path, policy, optimizer, step: int, history: list[
 
     root = out_dir / "checkpoints"
     final = root / f"step-{step:07d}"
-    tmp = root / f".tmp-step-{step:07d}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / "training_state").mkdir(parents=True)
+    tmp = fresh_staging_folder(final)
+    (tmp / "training_state").mkdir()
     policy.save_pretrained(tmp / "pretrained_model")
     save_optimizer_state(optimizer, tmp / "training_state")
     save_rng_state(tmp / "training_state")
     (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step, "history": history}))
-    shutil.rmtree(final, ignore_errors=True)
-    tmp.rename(final)
+    publish_folder(tmp, final)
     (root / LATEST).write_text(final.name)
     for old in _checkpoint_dirs(out_dir)[:-keep] if keep > 0 else []:
         shutil.rmtree(old, ignore_errors=True)
@@ -418,8 +420,9 @@ def _run(
     if accelerator.is_main_process:
         unwrapped.eval()
         record_training(step)
-        shutil.rmtree(policy_dir, ignore_errors=True)
-        unwrapped.save_pretrained(policy_dir)
+        staging = fresh_staging_folder(policy_dir)
+        unwrapped.save_pretrained(staging)
+        publish_folder(staging, policy_dir)
         _write_preview(
             unwrapped, stage, holdout or [next(iter(DataLoader(train_set, batch_size=8)))], out_dir, options.seed
         )

@@ -37,6 +37,42 @@ def write_json_atomic(path: str | Path, data: Any, *, newline: bool = False, **d
     return write_text_atomic(path, json.dumps(data, **dumps_kwargs) + ("\n" if newline else ""))
 
 
+def publish_folder(staging: str | Path, final: str | Path) -> Path:
+    """Move the complete folder `staging` into place as `final`, replacing an earlier `final`; returns `final`.
+
+    The earlier folder is renamed to `final.old` first and deleted only after the move, so a process killed in
+    between leaves `final.old` behind, which `recover_folder(final)` puts back: a reader always finds the old
+    folder or the new one, never a mix.
+    """
+    staging, final = Path(staging), Path(final)
+    old = final.with_name(final.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(staging, final)
+    shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def recover_folder(final: str | Path) -> bool:
+    """Put back the folder a `publish_folder` killed between its two renames left as `final.old`; True if it did."""
+    final = Path(final)
+    old = final.with_name(final.name + ".old")
+    if final.exists() or not old.is_dir():
+        return False
+    os.replace(old, final)
+    return True
+
+
+def fresh_staging_folder(final: str | Path, suffix: str = ".tmp") -> Path:
+    """An empty sibling folder of `final` to build it in (whatever an interrupted run left there is removed)."""
+    final = Path(final)
+    staging = final.with_name(final.name + suffix)
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    return staging
+
+
 def unusable_folder_reason(path: str | Path) -> str | None:
     """Why `path` cannot be used (or created) as an output folder, or None when it can.
 
