@@ -231,6 +231,9 @@ def test_bad_explore_requests_are_one_line_errors(models, tmp_path, capsys):
     assert "different noise_std" in capsys.readouterr().err
     assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume", "--head", "keypoint") == 2
     assert "different head" in capsys.readouterr().err
+    run_json = tmp_path / "b" / "run.json"  # a run from before the head option trained the paper's head
+    run_json.write_text(json.dumps({k: v for k, v in json.loads(run_json.read_text()).items() if k != "head"}))
+    assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume") == 0
 
 
 def run_files(run: Path) -> dict[str, bytes]:
@@ -327,3 +330,11 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
     eval_main(cfg)
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["per_group"]["push"]["n_episodes"] == 2
+
+
+def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
+    from affordhub.experiments.table2 import ExperimentError, run_table2
+
+    with pytest.raises(ExperimentError, match="unknown head 'cnn'; choose one of mlp, keypoint"):
+        run_table2(tmp_path / "t2", budget="toy", head="cnn")
+    assert not (tmp_path / "t2").exists()

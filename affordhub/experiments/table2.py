@@ -151,6 +151,10 @@ def run_table2(
     unknown = [m for m in methods if m not in METHOD_ORDER]
     if unknown or not methods:
         raise ExperimentError(f"unknown methods {unknown}; choose from {', '.join(METHOD_ORDER)}")
+    from affordhub.policies.affordance.configuration_affordance import ACTION_HEAD_TYPES
+
+    if head not in ACTION_HEAD_TYPES:
+        raise ExperimentError(f"unknown head {head!r}; choose one of {', '.join(ACTION_HEAD_TYPES)}")
     if seeds < 1 or workers < 1:
         raise ExperimentError(f"--seeds ({seeds}) and --workers ({workers}) must be >= 1")
     out = Path(out)
