@@ -20,6 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from affordhub.utils.images import to_float
+
 FORWARD_LOSS_WEIGHT = 0.2  # beta in noreward-rl (FORWARD_LOSS_WT)
 
 
@@ -46,7 +48,7 @@ class ICM(nn.Module):
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         """uint8 (B, S, S, 3) or float (B, 3, S, S) in [0, 1] images -> features (B, feature_dim)."""
         if images.dtype == torch.uint8:
-            images = images.permute(0, 3, 1, 2).float() / 255.0
+            images = to_float(images)
         return self.features(images)
 
     def forward_error(self, phi: torch.Tensor, actions: torch.Tensor, phi_next: torch.Tensor) -> torch.Tensor:

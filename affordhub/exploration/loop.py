@@ -34,11 +34,13 @@ from affordhub.exploration.buffer import EpisodeRecord, episode_path
 from affordhub.exploration.rollout import ExploreConfig, RolloutContext
 from affordhub.utils.files import (
     fresh_staging_folder,
+    prepare_output_dir,
     publish_folder,
     recover_folder,
     write_json_atomic,
     write_text_atomic,
 )
+from affordhub.utils.pool import spawn_pool
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
@@ -83,12 +85,7 @@ class _Explorers:
         self.pool = None
         self.local: RolloutContext | None = None
         if workers > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            self.pool = ProcessPoolExecutor(
-                max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(config,)
-            )
+            self.pool = spawn_pool(workers, initializer=_init_worker, initargs=(config,))
         else:
             self.local = RolloutContext(config)
 
@@ -111,20 +108,19 @@ class _Explorers:
 
 
 def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
-    """Create or check the run folder; True when resuming an existing run."""
+    """Create or check the run folder (the shared output-folder policy); True when resuming an existing run."""
     run_file = out / RUN_FILE
-    if run_file.is_file():
-        if not resume:
-            raise ExploreError(
-                f"{out} already holds an exploration run: pass --resume to continue it or pick another --out"
-            )
+    if out.is_dir() and any(out.iterdir()) and not run_file.is_file():
+        raise ExploreError(f"{out} exists and is not an exploration run folder")
+    action = prepare_output_dir(
+        out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
+    )
+    if action == "resume":
         saved = {"head": "mlp", **json.loads(run_file.read_text())}  # runs from before the head option: the paper's
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
             raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")
         return True
-    if out.exists() and any(out.iterdir()):
-        raise ExploreError(f"{out} exists and is not an exploration run folder")
     write_json_atomic(run_file, config.to_dict(), indent=2)
     return False
 

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.utils.images import to_float, to_uint8
 
 GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
@@ -93,16 +94,6 @@ def episode_rng(seed: int, index: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([seed, index, stream])
 
 
-def to_tensor_images(images: np.ndarray) -> torch.Tensor:
-    """uint8 (B, S, S, 3) -> float (B, 3, S, S) in [0, 1]."""
-    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
-
-
-def to_uint8_image(image: torch.Tensor) -> np.ndarray:
-    """float (3, S, S) in [0, 1] -> uint8 (S, S, 3)."""
-    return (image.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).contiguous().numpy()
-
-
 class RolloutContext:
     """What a process needs to run episodes: the scene, the encoder + policy head, the goal model, the ICM."""
 
@@ -143,7 +134,7 @@ class RolloutContext:
         self.world.close()
 
     def _encode(self, image: np.ndarray) -> torch.Tensor:
-        return self.policy.encode(to_tensor_images(image[None]))
+        return self.policy.encode(to_float(image[None]))
 
     @torch.no_grad()
     def run(self, index: int) -> EpisodeRecord:
@@ -167,9 +158,9 @@ class RolloutContext:
         if config.method in GOAL_MODEL_METHODS:
             generator = torch.Generator().manual_seed(int(episode_rng(config.seed, index, 3).integers(2**62)))
             goal = self.sampler.sample_goals(
-                to_tensor_images(first[None]), num_samples=1, temperature=config.temperature, generator=generator
+                to_float(first[None]), num_samples=1, temperature=config.temperature, generator=generator
             )
-            goal_image = to_uint8_image(goal[0, 0])
+            goal_image = to_uint8(goal[0, 0])
             metadata["goal_sampler"] = {
                 "type": config.method,
                 "source": config.goal_model,
@@ -189,7 +180,7 @@ class RolloutContext:
             goal_image = first.copy()
             metadata["goal_sampler"] = {"type": config.method, "note": "no goal: the goal input is o_1"}
         metadata["oracle_goal_positions"] = oracle_positions.tolist()
-        goal_tensor = to_tensor_images(goal_image[None])
+        goal_tensor = to_float(goal_image[None])
         goal_codes = self.policy.encode(goal_tensor)
         noise = episode_rng(config.seed, index, 2)
 
@@ -198,7 +189,7 @@ class RolloutContext:
         image = first
         unstable = ""
         for _ in range(config.episode_steps):
-            image_tensor = to_tensor_images(image[None])
+            image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
             codes.append(current[0])
             mean = self.policy._action(current, goal_codes, image_tensor, goal_tensor)[0].numpy().astype(np.float64)
