@@ -3,12 +3,13 @@
 The bare baseline steps the same exploration scene (`affordhub.exploration.world`: red and blue cubes plus an
 extra object, position-mode actions, the retreat at the end of each episode) with uniform random actions and
 nothing else. The loop is `RolloutContext.run`, which adds per episode a goal from the affordance model's prior
-(one sample) and per step the VQ encoding of the frame and the policy head; it is timed in this process
-(1 worker) and through `explore`'s spawned worker pool (2 workers, per-round head broadcast and episode
-pickling included; worker start-up excluded by a warm-up round). Ratio = loop steps/s / bare steps/s with the
-same number of processes. Target: >= 0.7.
+(one sample) and per step the VQ encoding of the frame and the policy head. With 1 worker both run in this
+process; with 2 workers both run in a spawned pool of 2 and return their frames to this process (the loop through
+`explore`'s own pool, head broadcast and episode pickling included). Worker start-up and simulator builds are
+excluded by a warm-up; then bare and loop chunks alternate `--repeats` times, so both share whatever else the
+machine is doing. Ratio = loop steps/s / bare steps/s with the same number of processes. Target: >= 0.7.
 
-    MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15]
+    MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 
 Without `--model` a randomly initialised `small`-preset policy is used (same cost as a trained one).
 """
@@ -26,54 +27,107 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 
 
-def bare_steps_per_second(episodes: int, steps: int, seed: int = 100) -> float:
-    """Uniform random position-mode actions in the exploration scene, retreat included; env steps / s."""
-    from affordhub.exploration.rollout import episode_rng
-    from affordhub.exploration.world import ExplorationWorld, draw_scene
+def _bare_world():
+    from affordhub.exploration.world import ExplorationWorld
 
-    world = ExplorationWorld(64)
-    rng = np.random.default_rng(0)
-    world.reset(draw_scene(episode_rng(seed, 0, 0)))  # warm-up: simulators and renderers built
-    started = time.perf_counter()
-    for index in range(episodes):
-        world.reset(draw_scene(episode_rng(seed, index, 0)))
-        for _ in range(steps):
-            world.step(rng.uniform(-1, 1, 4))
-        world.finish()
-    elapsed = time.perf_counter() - started
-    world.close()
-    return episodes * steps / elapsed
+    return ExplorationWorld(64)
 
 
-def _bare_in_worker(args) -> float:
+_world = None
+
+
+def _init_bare_worker() -> None:
+    global _world
     import torch
 
     torch.set_num_threads(1)
-    return bare_steps_per_second(*args)
+    _world = _bare_world()
 
 
-def loop_steps_per_second(config, episodes: int, workers: int) -> float:
-    """`RolloutContext.run` over `episodes` episodes with `workers` processes; env steps / s."""
-    import torch
+def bare_episode(index: int, steps: int, world=None) -> np.ndarray:
+    """One exploration-scene episode of uniform random position actions and the retreat; its frames (what the
+    loop's workers send back too)."""
+    from affordhub.exploration.rollout import episode_rng
+    from affordhub.exploration.world import draw_scene
 
-    from affordhub.exploration.loop import _Explorers
+    world = world or _world
+    rng = np.random.default_rng(index)
+    frames = [world.reset(draw_scene(episode_rng(100, index, 0)))]
+    for _ in range(steps):
+        frames.append(world.step(rng.uniform(-1, 1, 4)))
+    frames.append(world.finish())
+    return np.stack(frames)
 
-    explorers = _Explorers(config, workers)
+
+class BareRunner:
+    """The bare scene in this process (1 worker) or in a spawned pool (2 workers), driven like the loop's."""
+
+    def __init__(self, workers: int, steps: int):
+        from affordhub.utils.pool import spawn_pool
+
+        self.steps = steps
+        self.pool = spawn_pool(workers, initializer=_init_bare_worker) if workers > 1 else None
+        self.world = None if self.pool else _bare_world()
+
+    def run(self, indices: list[int]) -> None:
+        if self.pool is None:
+            for index in indices:
+                bare_episode(index, self.steps, self.world)
+        else:
+            for future in [self.pool.submit(bare_episode, index, self.steps) for index in indices]:
+                future.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+        else:
+            self.world.close()
+
+
+class LoopRunner:
+    """`RolloutContext.run` (goal sampling, VQ encoding and the head every step) through `explore`'s workers."""
+
+    def __init__(self, config, workers: int):
+        import torch
+
+        from affordhub.exploration.loop import _Explorers
+        from affordhub.policies.affordance import AffordancePolicy
+
+        self.explorers = _Explorers(config, workers)
+        head = AffordancePolicy.from_pretrained(config.encoder).action_head
+        self.head = {k: v.clone() for k, v in torch.nn.Module.state_dict(head).items()}
+
+    def run(self, indices: list[int]) -> None:
+        list(self.explorers.run(indices, self.head, None))
+
+    def close(self) -> None:
+        self.explorers.close()
+
+
+def compare(config, workers: int, episodes: int, repeats: int) -> tuple[float, float]:
+    """Steps/s of the bare scene and of the loop with `workers` processes, timed in alternating chunks.
+
+    Both runners are built and warmed up first (worker start-up and simulator builds excluded); then `repeats`
+    times: a chunk of `episodes` bare episodes, then the same episodes through the loop. Alternating makes the two
+    share whatever else the machine is doing, so the ratio stays meaningful on a loaded machine.
+    """
+    bare, loop = BareRunner(workers, config.episode_steps), LoopRunner(config, workers)
     try:
-        head = {k: v.clone() for k, v in torch.nn.Module.state_dict(_head(config)).items()}
-        list(explorers.run(list(range(1000, 1000 + workers)), head, None))  # warm-up (start-up, first builds)
-        started = time.perf_counter()
-        list(explorers.run(list(range(episodes)), head, None))
-        elapsed = time.perf_counter() - started
+        warm = list(range(1000, 1000 + workers))
+        bare.run(warm)
+        loop.run(warm)
+        elapsed = {"bare": 0.0, "loop": 0.0}
+        for repeat in range(repeats):
+            indices = list(range(repeat * episodes, (repeat + 1) * episodes))
+            for name, runner in (("bare", bare), ("loop", loop)):
+                started = time.perf_counter()
+                runner.run(indices)
+                elapsed[name] += time.perf_counter() - started
     finally:
-        explorers.close()
-    return episodes * config.episode_steps / elapsed
-
-
-def _head(config):
-    from affordhub.policies.affordance import AffordancePolicy
-
-    return AffordancePolicy.from_pretrained(config.encoder).action_head
+        bare.close()
+        loop.close()
+    steps = repeats * episodes * config.episode_steps
+    return steps / elapsed["bare"], steps / elapsed["loop"]
 
 
 def main() -> None:
@@ -81,9 +135,8 @@ def main() -> None:
     parser.add_argument("--model", help="affordance policy folder (default: a random small-preset one)")
     parser.add_argument("--episodes", type=int, default=12)
     parser.add_argument("--steps", type=int, default=15)
+    parser.add_argument("--repeats", type=int, default=3, help="alternating bare / loop chunks of --episodes each")
     args = parser.parse_args()
-
-    import multiprocessing as mp
 
     import torch
 
@@ -99,17 +152,12 @@ def main() -> None:
     config = ExploreConfig(
         method="ours", encoder=model, goal_model=model, episodes=args.episodes, episode_steps=args.steps
     )
-    bare_1 = bare_steps_per_second(args.episodes, args.steps)
-    loop_1 = loop_steps_per_second(config, args.episodes, workers=1)
-    with mp.get_context("spawn").Pool(2) as pool:
-        half = max(1, args.episodes // 2)
-        pool.map(_bare_in_worker, [(1, args.steps, 300), (1, args.steps, 400)])  # warm-up: worker start-up
-        rates = pool.map(_bare_in_worker, [(half, args.steps, 100), (half, args.steps, 200)])
-        bare_2 = sum(rates)  # each worker's own timing excludes its simulator build, like the loop's warm-up
-    loop_2 = loop_steps_per_second(config, args.episodes, workers=2)
-    print(f"load average at the end: {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
+    load_before = os.getloadavg()[0]
+    rates = {workers: compare(config, workers, args.episodes, args.repeats) for workers in (1, 2)}
+    print(f"load average before / after: {load_before:.1f} / {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
     print(f"{'':24s}{'bare env':>12s}{'exploration':>14s}{'ratio':>8s}")
-    for name, bare, loop in (("1 worker  (steps/s)", bare_1, loop_1), ("2 workers (steps/s)", bare_2, loop_2)):
+    for workers, (bare, loop) in rates.items():
+        name = f"{workers} worker{'s' if workers > 1 else ' '} (steps/s)"
         print(f"{name:24s}{bare:12.1f}{loop:14.1f}{loop / bare:8.2f}")
     print("target: ratio >= 0.7")
 
