@@ -36,9 +36,10 @@ else:
     frames, actions, lengths = np.concatenate(F_), np.concatenate(A_), np.array(L_)
     np.savez(cache, frames=frames, actions=actions, lengths=lengths)
 print(f"{len(lengths)} expert episodes, {lengths.sum()} actions, data {time.time()-t0:.0f}s", flush=True)
+import dataclasses, os
 policy = AffordancePolicy.from_pretrained("/work/scratch_learner/encoder")
+policy.config = dataclasses.replace(policy.config, action_conv_channels=int(os.environ.get("CHANNELS", "16")))
 use_action_head(policy, head_type)
-import dataclasses
 policy.config = dataclasses.replace(policy.config, stage="action", action_mode="position")
 torch.manual_seed(0)
 for m in policy.action_head.modules():
@@ -50,7 +51,7 @@ with torch.no_grad():
 actions_t = torch.from_numpy(actions); lengths_t = torch.from_numpy(lengths).long()
 fo = torch.cumsum(lengths_t + 1, 0) - (lengths_t + 1); ao = torch.cumsum(lengths_t, 0) - lengths_t
 vec = policy.vqvae.code_vectors
-opt = torch.optim.Adam(head.parameters(), lr=1e-3); g = torch.Generator().manual_seed(0)
+opt = torch.optim.Adam(head.parameters(), lr=float(os.environ.get("LR", "1e-3"))); g = torch.Generator().manual_seed(0)
 for step in range(updates):
     e, t, gt = sample_relabelled(lengths_t, 128, "final", g)
     ci, gi = fo[e] + t, fo[e] + gt

@@ -3,7 +3,7 @@ import json, re, sys
 from pathlib import Path
 rows = []
 for name, log in (("keypoint", "expert.log"), ("mlp", "expert.log"), ("keypoint_3000", "expert3000.log"),
-                  ("mlp_3000", "expert_more.log"), ("keypoint_450demos_3000", "expert_more.log")):
+                  ("mlp_3000", "expert_more.log"), ("keypoint_450demos_3000", "expert_more.log"), ("keypoint32_lr3e-3_3000", "expert_k32.log")):
     run = Path("/work/scratch_learner/expert") / name
     if not (run / "result.json").is_file():
         continue
@@ -12,7 +12,8 @@ for name, log in (("keypoint", "expert.log"), ("mlp", "expert.log"), ("keypoint_
     demos = 450 if "450" in name else 150
     updates = 3000 if "3000" in name else 600
     meta = json.loads((run / "policy" / "config.json").read_text())
-    rows.append(dict(head=meta["action_head_type"], demos=demos, updates=updates, tasks=r["tasks"], overall=r["overall"],
+    variant = f"{meta['action_head_type']} ({meta['action_conv_channels']} ch, lr 3e-3)" if "lr3e-3" in name else meta["action_head_type"]
+    rows.append(dict(head=variant, demos=demos, updates=updates, tasks=r["tasks"], overall=r["overall"],
                      push_final_cm=r["push_diagnostics"]["final_cm"], push_start_cm=r["push_diagnostics"]["start_cm"],
                      push_cube_moved_2cm=r["push_diagnostics"]["cube_moved_2cm"],
                      ee_low=sum(t["min_low_ee_cube_cm"] < 99 for t in trials) / len(trials),
