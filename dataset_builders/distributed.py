@@ -35,7 +35,7 @@ from typing import Literal
 from datatrove.pipeline.base import PipelineStep
 
 from affordhub.utils.files import write_json_atomic
-from dataset_builders.base import Source, SourceError
+from dataset_builders.base import Source
 from dataset_builders.conversion import (
     MAX_WORKERS,
     REPORT_FILE,
@@ -45,7 +45,7 @@ from dataset_builders.conversion import (
     ConvertOptions,
 )
 from dataset_builders.parts import quiet_libraries
-from dataset_builders.planning import contiguous_shard, conversion_fingerprint, prepare_out
+from dataset_builders.planning import contiguous_shard, conversion_fingerprint, listed_items, prepare_out
 from dataset_builders.writer import convert
 
 PIPELINE_FILE = "pipeline.json"
@@ -214,12 +214,7 @@ def _prepare_pipeline(
     finished = prepare_out(out, options)
     if finished is not None:
         return finished, []
-    try:
-        items = list(source.list_items())
-    except SourceError as error:
-        raise ConversionError(f"cannot read the source: {error}") from error
-    if options.limit is not None:
-        items = items[: options.limit]
+    items = listed_items(source, options)
     record = _pipeline_record(source, options, executor.tasks)
     path = out / WORK_DIR / PIPELINE_FILE
     if path.is_file():

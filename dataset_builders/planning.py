@@ -36,6 +36,15 @@ def contiguous_shard(items: list[str], num_shards: int, shard_index: int) -> lis
     return items[bounds[shard_index] : bounds[shard_index + 1]]
 
 
+def listed_items(source: Source, options: ConvertOptions) -> list[str]:
+    """The source's items in order, cut to `--limit` (before sharding); ConversionError if it cannot be listed."""
+    try:
+        items = list(source.list_items())
+    except SourceError as error:
+        raise ConversionError(f"cannot read the source: {error}") from error
+    return items[: options.limit] if options.limit is not None else items
+
+
 def _part_bounds(num_items: int, items_per_part: int, workers: int) -> list[tuple[int, int]]:
     # Small conversions are cut finer so every worker gets a part.
     per_part = max(1, min(items_per_part, math.ceil(num_items / workers))) if num_items else 1
@@ -121,12 +130,7 @@ def load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> 
     """
     state_path = work / STATE_FILE
     fingerprint = conversion_fingerprint(source, options)
-    try:
-        items = list(source.list_items())
-    except SourceError as error:
-        raise ConversionError(f"cannot read the source: {error}") from error
-    if options.limit is not None:
-        items = items[: options.limit]
+    items = listed_items(source, options)
     items_total = len(items)
     items = contiguous_shard(items, options.num_shards, options.shard_index)
     if state_path.is_file():
