@@ -114,6 +114,7 @@ class AffordancePolicy(PreTrainedPolicy):
         # their normalization stats) instead of writing fresh ones.
         self._processor_source: tuple[str, dict] | None = None
         self._episode_goal_codes: torch.Tensor | None = None
+        self._episode_goal_images: torch.Tensor | None = None  # decoded once per episode, for a pixel head
         # lerobot-eval's prediction slot: the imagined goal codes (B, 1, 1, h, w) of the latest select_action.
         self.last_predicted_latents: torch.Tensor | None = None
 
@@ -224,6 +225,7 @@ class AffordancePolicy(PreTrainedPolicy):
     def reset(self) -> None:
         """Forget the goal sampled for the current episode(s)."""
         self._episode_goal_codes = None
+        self._episode_goal_images = None
         self.last_predicted_latents = None
 
     def update(self) -> None:
@@ -250,8 +252,9 @@ class AffordancePolicy(PreTrainedPolicy):
             return self._action(current, self.encode(goal_images), images, goal_images)
         if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
             self._episode_goal_codes = self.sample_goal_codes(images, num_samples=1)[:, 0]
+            self._episode_goal_images = self.decode(self._episode_goal_codes) if self.action_head.takes_pixels else None
         self.last_predicted_latents = self._episode_goal_codes[:, None, None]
-        return self._action(current, self._episode_goal_codes, images)
+        return self._action(current, self._episode_goal_codes, images, self._episode_goal_images)
 
     @torch.no_grad()
     def decode_predicted_latents(self, latents: torch.Tensor) -> np.ndarray:
