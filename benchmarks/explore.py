@@ -2,12 +2,14 @@
 
 The bare baseline steps the same exploration scene (`affordhub.exploration.world`: red and blue cubes plus an
 extra object, position-mode actions, the retreat at the end of each episode) with uniform random actions and
-nothing else. The loop is `RolloutContext.run`, which adds per episode a goal from the affordance model's prior
-(one sample) and per step the VQ encoding of the frame and the policy head. With 1 worker both run in this
-process; with 2 workers both run in a spawned pool of 2 and return their frames to this process (the loop through
-`explore`'s own pool, head broadcast and episode pickling included). Worker start-up and simulator builds are
-excluded by a warm-up; then bare and loop chunks alternate `--repeats` times, so both share whatever else the
-machine is doing. Ratio = loop steps/s / bare steps/s with the same number of processes. Target: >= 0.7.
+nothing else. The loop is `RolloutContext.run`, which adds per round the goals of its episodes from the affordance
+model's prior (one batched call, `RolloutContext.round_goals`) and per step the VQ encoding of the frame and the
+policy head. With 1 worker both run in this process; with 2 workers both run in a spawned pool of 2 and return
+their frames to this process (the loop through `explore`'s own pool: a worker samples the round's goals, then the
+episodes are handed out, head broadcast and episode pickling included; the next round's goals, which `explore`
+queues behind the episodes, are waited for inside the chunk). Worker start-up and simulator builds are excluded by
+a warm-up; then bare and loop chunks of one round each alternate `--repeats` times, so both share whatever else
+the machine is doing. Ratio = loop steps/s / bare steps/s with the same number of processes. Target: >= 0.7.
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 
@@ -99,6 +101,8 @@ class LoopRunner:
 
     def run(self, indices: list[int]) -> None:
         list(self.explorers.run(indices, self.head, None))
+        for queued in list(self.explorers.goal_futures.values()):  # the next round's goals count as this chunk's
+            queued.result()
 
     def close(self) -> None:
         self.explorers.close()
@@ -107,18 +111,19 @@ class LoopRunner:
 def compare(config, workers: int, episodes: int, repeats: int) -> tuple[float, float]:
     """Steps/s of the bare scene and of the loop with `workers` processes, timed in alternating chunks.
 
-    Both runners are built and warmed up first (worker start-up and simulator builds excluded); then `repeats`
-    times: a chunk of `episodes` bare episodes, then the same episodes through the loop. Alternating makes the two
-    share whatever else the machine is doing, so the ratio stays meaningful on a loaded machine.
+    Both runners are built and warmed up first on episodes of the last round (worker start-up and simulator
+    builds excluded); then `repeats` times: a chunk of `episodes` bare episodes, then the same episodes through
+    the loop (one round of `config`, its goals sampled in one batch). Alternating makes the two share whatever
+    else the machine is doing, so the ratio stays meaningful on a loaded machine.
     """
     bare, loop = BareRunner(workers, config.episode_steps), LoopRunner(config, workers)
     try:
-        warm = list(range(1000, 1000 + workers))
+        warm = list(config.round_episodes(repeats))[:workers]
         bare.run(warm)
         loop.run(warm)
         elapsed = {"bare": 0.0, "loop": 0.0}
         for repeat in range(repeats):
-            indices = list(range(repeat * episodes, (repeat + 1) * episodes))
+            indices = list(config.round_episodes(repeat))
             for name, runner in (("bare", bare), ("loop", loop)):
                 started = time.perf_counter()
                 runner.run(indices)
@@ -133,7 +138,7 @@ def compare(config, workers: int, episodes: int, repeats: int) -> tuple[float, f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", help="affordance policy folder (default: a random small-preset one)")
-    parser.add_argument("--episodes", type=int, default=12)
+    parser.add_argument("--episodes", type=int, default=12, help="episodes per chunk (one exploration round)")
     parser.add_argument("--steps", type=int, default=15)
     parser.add_argument("--repeats", type=int, default=3, help="alternating bare / loop chunks of --episodes each")
     args = parser.parse_args()
@@ -149,8 +154,13 @@ def main() -> None:
         model = str(Path(tempfile.mkdtemp()) / "policy")
         torch.manual_seed(0)
         AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior")).save_pretrained(model)
-    config = ExploreConfig(
-        method="ours", encoder=model, goal_model=model, episodes=args.episodes, episode_steps=args.steps
+    config = ExploreConfig(  # one round per chunk, and one more for the warm-up
+        method="ours",
+        encoder=model,
+        goal_model=model,
+        episodes=(args.repeats + 1) * args.episodes,
+        episodes_per_round=args.episodes,
+        episode_steps=args.steps,
     )
     load_before = os.getloadavg()[0]
     rates = {workers: compare(config, workers, args.episodes, args.repeats) for workers in (1, 2)}

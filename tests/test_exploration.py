@@ -285,6 +285,70 @@ def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head)
     assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
 
 
+ROUNDS_OF_THREE = ["--no-dataset", "--episodes", "6", "--episodes-per-round", "3"]
+
+
+@pytest.fixture(scope="module")
+def vivid_ours(tmp_path_factory):
+    """A tiny affordance policy whose decoder draws each code grid in saturated colours, so that goals sampled
+    from other random streams are visibly other images (an untrained decoder draws every grid a flat grey)."""
+    torch.manual_seed(1)
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior", **TINY))
+    with torch.no_grad():
+        policy.vqvae.decoder.net[-1].weight.mul_(300)
+    folder = tmp_path_factory.mktemp("vivid") / "ours"
+    policy.save_pretrained(folder)
+    return folder
+
+
+def run_vivid(out: Path, model: Path, *extra: str) -> int:
+    return cli_main(["explore", "--goals", f"ours:{model}", "--out", str(out), *TOY, *ROUNDS_OF_THREE, *extra])
+
+
+def test_goal_model_goals_are_batched_per_round_and_do_not_depend_on_workers(vivid_ours, tmp_path):
+    from affordhub.exploration.rollout import goal_generator
+    from affordhub.goals import load_goal_sampler
+    from affordhub.utils.images import to_float, to_uint8
+
+    assert run_vivid(tmp_path / "one", vivid_ours) == 0
+    assert run_vivid(tmp_path / "two", vivid_ours, "--workers", "2") == 0
+    assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
+    episodes = [EpisodeRecord.load(path) for path in sorted((tmp_path / "one" / "episodes").glob("*.npz"))]
+    for a in range(6):  # six visibly different goals
+        for b in range(a):
+            changed = np.abs(episodes[a].goal_image.astype(int) - episodes[b].goal_image).max(-1) > 64
+            assert changed.sum() >= 10
+    # each goal is its episode's first frame sampled alone with the episode's own generator
+    sampler = load_goal_sampler(vivid_ours)
+    for episode in episodes:
+        alone = sampler.sample_goals(to_float(episode.frames[:1]), 1, generator=goal_generator(0, episode.index))
+        assert np.abs(to_uint8(alone[0, 0]).astype(int) - episode.goal_image).max() <= 1
+
+
+class Killed(Exception):
+    """Stands for a kill between two episode files."""
+
+
+def test_a_run_killed_mid_round_resumes_to_the_same_goals(vivid_ours, tmp_path, monkeypatch):
+    """Resuming round 1 with only its last episodes to explore still samples their goals with the whole round."""
+    assert run_vivid(tmp_path / "whole", vivid_ours) == 0
+    save, saved = EpisodeRecord.save, []
+
+    def save_then_die(episode, path):
+        if len(saved) == 4:  # round 0 and episode 3 of round 1 are on disk
+            raise Killed
+        saved.append(episode.index)
+        save(episode, path)
+
+    monkeypatch.setattr(EpisodeRecord, "save", save_then_die)
+    with pytest.raises(Killed):
+        run_vivid(tmp_path / "killed", vivid_ours)
+    monkeypatch.setattr(EpisodeRecord, "save", save)
+    assert saved == [0, 1, 2, 3]
+    assert run_vivid(tmp_path / "killed", vivid_ours, "--resume") == 0
+    assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
+
+
 @pytest.mark.parametrize("head", ["mlp", "keypoint"])
 def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path, head):
     from lerobot.configs.default import EvalConfig

@@ -77,3 +77,43 @@ def test_unloadable_sources_give_one_line_errors(affordance_dir, tmp_path):
     (broken / "model.safetensors").write_bytes(b"not safetensors")
     with pytest.raises(GoalSamplerError, match="cannot load the affordance goal model"):
         load_goal_sampler(broken)
+
+
+@pytest.fixture(scope="module")
+def samplers(affordance_dir):
+    """The three goal-sampler kinds, small and untrained (their noise is what matters here)."""
+    from affordhub.baselines import CVAEConfig, CVAEGoalModel, Pix2PixConfig, Pix2PixGoalModel
+
+    torch.manual_seed(0)
+    return {
+        "affordance": load_goal_sampler(affordance_dir),
+        "cvae": CVAEGoalModel(CVAEConfig(image_size=32, channels=(32, 64, 128))).eval(),
+        "pix2pix": Pix2PixGoalModel(Pix2PixConfig(image_size=32, ngf=8, ndf=8)).eval(),
+    }
+
+
+@pytest.mark.parametrize("kind", ["affordance", "cvae", "pix2pix"])
+def test_one_generator_per_image_samples_each_image_of_a_batch_as_if_alone(kind, samplers):
+    """What lets exploration sample a round's goals in one call: row i's goals come from generator i only."""
+    sampler = samplers[kind]
+    scene = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
+    others = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(1))
+    images = torch.cat([scene, scene, others])  # one scene twice: a shared stream would give its rows other goals
+    seeds = [11, 12, 13, 14]
+
+    def streams(chosen):
+        return [torch.Generator().manual_seed(seed) for seed in chosen]
+
+    batch = sampler.sample_goals(images, num_samples=2, generator=streams(seeds))
+    alone = [
+        sampler.sample_goals(images[i : i + 1], num_samples=2, generator=streams([s])) for i, s in enumerate(seeds)
+    ]
+    torch.testing.assert_close(batch, torch.cat(alone), rtol=0, atol=1e-6)
+    for i, seed in enumerate(seeds):  # a one-image batch with its generator is the plain single-generator call
+        single = sampler.sample_goals(images[i : i + 1], num_samples=2, generator=torch.Generator().manual_seed(seed))
+        torch.testing.assert_close(alone[i], single, rtol=0, atol=1e-6)
+    assert (batch[0] - batch[1]).abs().max() > 1e-4  # the same scene with another stream: other goals (100x atol)
+    reordered = sampler.sample_goals(images.flip(0), num_samples=2, generator=streams(seeds[::-1]))
+    torch.testing.assert_close(reordered.flip(0), batch, rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match="one per image"):
+        sampler.sample_goals(images, num_samples=2, generator=streams(seeds[:2]))

@@ -13,6 +13,7 @@ Sampling draws z from the learned prior p(z | x) with its standard deviation tim
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -20,6 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings
+from affordhub.utils.generators import per_image_generators
 
 
 @dataclass
@@ -130,21 +132,27 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         images: torch.Tensor,
         num_samples: int = 8,
         temperature: float = 1.0,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
     ) -> torch.Tensor:
-        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S): z ~ p(z | x) with std x temperature."""
+        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S): z ~ p(z | x) with std x temperature.
+
+        `generator`: one for the batch, or B, one per image (image i's noise then comes from generator i only).
+        """
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
         b = len(images)
+        per_image = per_image_generators(generator, b)
         repeated = images.repeat_interleave(num_samples, 0)
         context = self._run(self.context, repeated)
         mean, log_var = self._gaussian(self.prior_head, context[-1])
-        noise = (
-            torch.randn(mean.shape, generator=generator, device=mean.device)
-            if generator is not None
-            else torch.randn_like(mean)
-        )
+        if per_image is not None:
+            shape = (num_samples, *mean.shape[1:])
+            noise = torch.cat([torch.randn(shape, generator=g, device=mean.device) for g in per_image])
+        elif generator is not None:
+            noise = torch.randn(mean.shape, generator=generator, device=mean.device)
+        else:
+            noise = torch.randn_like(mean)
         z = mean + temperature * noise * (0.5 * log_var).exp()
         goals = self._decode(z, context)
         return goals.view(b, num_samples, *goals.shape[1:])

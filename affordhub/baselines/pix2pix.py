@@ -14,12 +14,14 @@ goal model is the generator; the discriminator is only used for training.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings, seeded_global_rng
+from affordhub.utils.generators import per_image_generators
 
 
 @dataclass
@@ -144,20 +146,33 @@ class Pix2PixGoalModel(
         images: torch.Tensor,
         num_samples: int = 8,
         temperature: float = 1.0,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
     ) -> torch.Tensor:
-        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S); each sample draws its own dropout masks."""
+        """(B, 3, S, S) in [0, 1] -> (B, num_samples, 3, S, S); each sample draws its own dropout masks.
+
+        `generator`: one for the batch, or B, one per image: image i's masks then come from generator i only (the
+        masks are drawn by torch's dropout from the global RNG, so each image runs through the network on its own).
+        """
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        per_image = per_image_generators(generator, len(images))
         was_training = self.training
         self.eval()
         for module in self.modules():
             if isinstance(module, nn.Dropout):
                 module.train()  # pix2pix's noise source stays on at test time
         try:
-            with seeded_global_rng(generator):
-                goals = self(images.repeat_interleave(num_samples, 0))
+            if per_image is None:
+                with seeded_global_rng(generator):
+                    goals = self(images.repeat_interleave(num_samples, 0))
+            else:
+                goals = torch.cat([self._dropout_samples(image, num_samples, g) for image, g in zip(images, per_image)])
         finally:
             self.train(was_training)
         return goals.view(len(images), num_samples, *goals.shape[1:])
+
+    def _dropout_samples(self, image: torch.Tensor, num_samples: int, generator: torch.Generator) -> torch.Tensor:
+        """`num_samples` goals (N, 3, S, S) for one image (3, S, S), dropout seeded from `generator`."""
+        with seeded_global_rng(generator):
+            return self(image[None].expand(num_samples, -1, -1, -1))

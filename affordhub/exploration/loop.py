@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import time
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +32,7 @@ import torch
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
-from affordhub.exploration.rollout import ExploreConfig, RolloutContext
+from affordhub.exploration.rollout import GOAL_MODEL_METHODS, ExploreConfig, RolloutContext, SampledGoal
 from affordhub.utils.files import (
     fresh_staging_folder,
     prepare_output_dir,
@@ -72,18 +73,28 @@ def _init_worker(config: ExploreConfig) -> None:
     _context = RolloutContext(config)
 
 
-def _run_in_worker(index: int, head_state: dict, icm_state: dict | None) -> EpisodeRecord:
+def _run_in_worker(index: int, goal: SampledGoal | None, head_state: dict, icm_state: dict | None) -> EpisodeRecord:
     _context.set_weights(head_state, icm_state)
-    return _context.run(index)
+    return _context.run(index, goal)
+
+
+def _round_goals_in_worker(round_index: int) -> dict[int, SampledGoal]:
+    return _context.round_goals(round_index)
 
 
 class _Explorers:
-    """Runs a round's episodes in this process or in `workers` spawned processes (same results)."""
+    """Runs a round's episodes in this process or in `workers` spawned processes (same results).
+
+    With a goal model and workers, one worker samples a round's goals (one batched call) before its episodes are
+    handed out, and the next round's goals are queued behind this round's episodes: they do not depend on the
+    policy, so a worker that runs out of episodes samples them while the others finish and this process trains.
+    """
 
     def __init__(self, config: ExploreConfig, workers: int):
         self.config, self.workers = config, workers
         self.pool = None
         self.local: RolloutContext | None = None
+        self.goal_futures: dict[int, Future] = {}
         if workers > 1:
             self.pool = spawn_pool(workers, initializer=_init_worker, initargs=(config,))
         else:
@@ -96,9 +107,23 @@ class _Explorers:
             for index in indices:
                 yield self.local.run(index)
             return
-        futures = [self.pool.submit(_run_in_worker, index, head_state, icm_state) for index in indices]
+        samples_goals = self.config.method in GOAL_MODEL_METHODS
+        futures = []
+        for index in indices:
+            goal = self._goals(index // self.config.episodes_per_round).result()[index] if samples_goals else None
+            futures.append(self.pool.submit(_run_in_worker, index, goal, head_state, icm_state))
+        if samples_goals:
+            self._goals(indices[-1] // self.config.episodes_per_round + 1)
         for future in futures:
             yield future.result()
+
+    def _goals(self, round_index: int) -> Future:
+        """The (queued) goals of round `round_index`; earlier rounds' are dropped."""
+        for done in [r for r in self.goal_futures if r < round_index]:
+            del self.goal_futures[done]
+        if round_index not in self.goal_futures and round_index < self.config.num_rounds:
+            self.goal_futures[round_index] = self.pool.submit(_round_goals_in_worker, round_index)
+        return self.goal_futures.get(round_index)
 
     def close(self) -> None:
         if self.pool is not None:

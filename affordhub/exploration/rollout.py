@@ -9,7 +9,10 @@ Explorers (the rows of the experiment; everything else is shared):
   forward error (`curiosity.ICM`).
 
 Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
-those at the start of its round, so an episode is the same whichever process runs it.
+those at the start of its round, so an episode is the same whichever process runs it. The goal models sample the
+goals of a whole round in one batched call (`RolloutContext.round_goals`: the round's first frames, each with its
+episode's own random stream), always over all the round's episodes, so a goal does not depend on which process
+asked for it or on which of the round's episodes a resumed run still has to explore.
 """
 
 from __future__ import annotations
@@ -94,6 +97,20 @@ def episode_rng(seed: int, index: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([seed, index, stream])
 
 
+def goal_generator(seed: int, index: int) -> torch.Generator:
+    """The torch generator episode `index`'s goal is sampled with (its row of the round's batched call)."""
+    return torch.Generator().manual_seed(int(episode_rng(seed, index, 3).integers(2**62)))
+
+
+@dataclass(frozen=True)
+class SampledGoal:
+    """A goal model's goal for one episode: the first frame it was sampled for, the goal image and its VQ codes."""
+
+    first_frame: np.ndarray  # uint8 (S, S, 3), o_1
+    image: np.ndarray  # uint8 (S, S, 3)
+    codes: np.ndarray  # int64 (h, w), the encoder's codes of `image`
+
+
 class RolloutContext:
     """What a process needs to run episodes: the scene, the encoder + policy head, the goal model, the ICM."""
 
@@ -122,6 +139,7 @@ class RolloutContext:
 
             self.icm = ICM(config.image_size)
             self.icm.eval()
+        self._goals: tuple[int, dict[int, SampledGoal]] | None = None  # the last round's goals (round, goals)
 
     def set_weights(self, head_state: dict[str, torch.Tensor], icm_state: dict[str, torch.Tensor] | None) -> None:
         """Load the policy head (and ICM) of the current round."""
@@ -137,11 +155,51 @@ class RolloutContext:
         return self.policy.encode(to_float(image[None]))
 
     @torch.no_grad()
-    def run(self, index: int) -> EpisodeRecord:
-        """Explore episode `index` with the weights set by `set_weights`."""
+    def round_goals(self, round_index: int) -> dict[int, SampledGoal]:
+        """The goal-model goals of every episode of round `round_index`, sampled in one batched call.
+
+        Each episode's first frame is rendered (the scene reset its episode will start from) and its row draws from
+        its own generator (`goal_generator`), so each goal is what sampling that episode alone would give, up to
+        the float rounding of the batched network; the batch is always the whole round, so it is exactly the same
+        goal whoever asks and whenever.
+        """
+        from affordhub.exploration.world import draw_scene
+
+        config = self.config
+        if self.sampler is None:
+            raise ValueError(f"method {config.method} samples no goals from a goal model")
+        indices = list(config.round_episodes(round_index))
+        if not indices:
+            raise ValueError(f"round {round_index} is not in a run of {config.num_rounds} rounds")
+        firsts = np.stack([self.world.reset(draw_scene(episode_rng(config.seed, i, 0))) for i in indices])
+        goals = self.sampler.sample_goals(
+            to_float(firsts),
+            num_samples=1,
+            temperature=config.temperature,
+            generator=[goal_generator(config.seed, i) for i in indices],
+        )
+        images = to_uint8(goals[:, 0])
+        codes = self.policy.encode(to_float(images)).numpy()
+        return {i: SampledGoal(first, image, code) for i, first, image, code in zip(indices, firsts, images, codes)}
+
+    def goal_for(self, index: int) -> SampledGoal:
+        """Episode `index`'s goal-model goal (its round's goals are sampled on the first request and kept)."""
+        round_index = index // self.config.episodes_per_round
+        if self._goals is None or self._goals[0] != round_index:
+            self._goals = (round_index, self.round_goals(round_index))
+        return self._goals[1][index]
+
+    @torch.no_grad()
+    def run(self, index: int, goal: SampledGoal | None = None) -> EpisodeRecord:
+        """Explore episode `index` with the weights set by `set_weights`.
+
+        `goal`: the episode's goal-model goal from `round_goals` (sampled here with its round when not given).
+        """
         from affordhub.exploration.world import draw_oracle_goal, draw_scene
 
         config, world = self.config, self.world
+        if config.method in GOAL_MODEL_METHODS:
+            goal = goal or self.goal_for(index)  # before the reset: sampling a round's goals resets the scene
         scene = draw_scene(episode_rng(config.seed, index, 0))
         first = world.reset(scene)
         metadata: dict = {
@@ -155,12 +213,11 @@ class RolloutContext:
             ],
         }
         oracle_positions = np.full_like(scene.positions, np.nan, dtype=np.float32)
+        goal_codes = None
         if config.method in GOAL_MODEL_METHODS:
-            generator = torch.Generator().manual_seed(int(episode_rng(config.seed, index, 3).integers(2**62)))
-            goal = self.sampler.sample_goals(
-                to_float(first[None]), num_samples=1, temperature=config.temperature, generator=generator
-            )
-            goal_image = to_uint8(goal[0, 0])
+            if not np.array_equal(goal.first_frame, first):
+                raise RuntimeError(f"episode {index}: its goal was sampled for another first frame")
+            goal_image, goal_codes = goal.image, torch.from_numpy(goal.codes[None])
             metadata["goal_sampler"] = {
                 "type": config.method,
                 "source": config.goal_model,
@@ -181,7 +238,8 @@ class RolloutContext:
             metadata["goal_sampler"] = {"type": config.method, "note": "no goal: the goal input is o_1"}
         metadata["oracle_goal_positions"] = oracle_positions.tolist()
         goal_tensor = to_float(goal_image[None])
-        goal_codes = self.policy.encode(goal_tensor)
+        if goal_codes is None:
+            goal_codes = self.policy.encode(goal_tensor)
         noise = episode_rng(config.seed, index, 2)
 
         frames, codes, states, actions = [first], [], [world.state()], []

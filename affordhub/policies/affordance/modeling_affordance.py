@@ -18,6 +18,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
 from contextvars import ContextVar
 from pathlib import Path
 
@@ -176,7 +177,7 @@ class AffordancePolicy(PreTrainedPolicy):
         temperature: float = 1.0,
         top_k: int | None = None,
         top_p: float | None = None,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
         copy_bias: float = 0.0,
     ) -> torch.Tensor:
         """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w).
@@ -203,13 +204,14 @@ class AffordancePolicy(PreTrainedPolicy):
         temperature: float = 1.0,
         top_k: int | None = None,
         top_p: float | None = None,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
         copy_bias: float = 0.0,
     ) -> torch.Tensor:
         """Imagine `num_samples` goal images per input: (B, 3, H, W) in [0, 1] -> (B, num_samples, 3, H, W) in [0, 1].
 
         Seeded through `generator` (sampling happens on the generator's device), so a fixed seed gives the
-        same goals for the same weights. `copy_bias`: see `sample_goal_codes`.
+        same goals for the same weights; B generators, one per input, give each input its own stream (its goals
+        are those it gets alone with its generator). `copy_bias`: see `sample_goal_codes`.
         """
         goals = self.sample_goal_codes(images, num_samples, temperature, top_k, top_p, generator, copy_bias)
         b, n, h, w = goals.shape

@@ -16,11 +16,14 @@ it, a small prior trained on a few hundred scenes memorises their goal frames be
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from affordhub.utils.generators import per_image_generators
 
 COPY_GATE_INIT = 2.0  # initial logit of the copy gate
 
@@ -238,19 +241,22 @@ class AffordancePrior(nn.Module):
         temperature: float = 1.0,
         top_k: int | None = None,
         top_p: float | None = None,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
         copy_bias: float = 0.0,
     ) -> torch.Tensor:
         """Sample `num_samples` goal code sequences per row of `current_codes` (B, num_codes) -> (B, N, num_codes).
 
         Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache.
-        `copy_bias` shifts the copy gate's logit (see `forward`); it needs the copy path.
+        `generator`: one generator for the batch, or B generators, one per row (`affordhub.utils.generators`):
+        row i's samples then draw from generator i only. `copy_bias` shifts the copy gate's logit (see `forward`);
+        it needs the copy path.
         """
         if copy_bias and not self.config.copy_current:
             raise ValueError("copy_bias needs a prior with the copy path (prior_copy_current)")
         b, n = current_codes.shape[0], self.config.num_codes
         if current_codes.shape[1] != n:
             raise ValueError(f"expected {n} current codes per image, got {current_codes.shape[1]}")
+        generator = per_image_generators(generator, b) or generator
         prompt = current_codes.repeat_interleave(num_samples, dim=0)
         dtype = next(self.parameters()).dtype
         if torch.is_autocast_enabled(prompt.device.type):
@@ -270,11 +276,13 @@ def sample_from_logits(
     temperature: float = 1.0,
     top_k: int | None = None,
     top_p: float | None = None,
-    generator: torch.Generator | None = None,
+    generator: torch.Generator | list[torch.Generator] | None = None,
 ) -> torch.Tensor:
     """One token per row of `logits` (B, V): temperature, then optional top-k and nucleus (top-p) filtering.
 
-    temperature 0 means greedy. A generator on another device than the logits is honoured by sampling there.
+    temperature 0 means greedy. `generator`: one generator for every row, or a list of G generators for G equal
+    contiguous groups of rows (group g, e.g. the samples of image g, draws from generator g only). A generator on
+    another device than the logits is honoured by sampling there.
     """
     logits = logits.float()
     if temperature == 0:
@@ -295,6 +303,16 @@ def sample_from_logits(
         remove = cumulative - sorted_logits.softmax(-1) >= top_p  # keep the smallest set reaching top_p
         logits = logits.masked_fill(remove.scatter(1, order, remove), float("-inf"))
     probs = logits.softmax(-1)
+    if isinstance(generator, list):
+        if len(probs) % len(generator):
+            raise ValueError(f"{len(probs)} rows cannot be split into {len(generator)} equal groups")
+        groups = probs.view(len(generator), -1, probs.shape[-1])
+        return torch.cat([_multinomial(group, g) for group, g in zip(groups, generator)])
+    return _multinomial(probs, generator)
+
+
+def _multinomial(probs: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    """One index per row of `probs` (B, V) drawn from `generator`, on the generator's device."""
     if generator is not None and generator.device != probs.device:
         return torch.multinomial(probs.to(generator.device), 1, generator=generator).squeeze(1).to(probs.device)
     return torch.multinomial(probs, 1, generator=generator).squeeze(1)
