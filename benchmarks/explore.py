@@ -61,15 +61,48 @@ def bare_episode(index: int, steps: int, world=None) -> np.ndarray:
     return np.stack(frames)
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """CPU time (user + system) used so far by this process and the processes `pids` (Linux `/proc`)."""
+    total = time.process_time()
+    for pid in pids:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    return total
+
+
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def wait_until_started(pool, workers: int) -> None:
+    """Return once each of the pool's `workers` processes has started and run a task, so that no worker's
+    start-up (imports, models, simulators) falls into a timed chunk."""
+    seen: set[int] = set()
+    while len(seen) < workers:
+        seen |= {future.result() for future in [pool.submit(_pid_after, 0.2) for _ in range(workers)]}
+
+
+def pool_pids(pool) -> list[int]:
+    """The worker processes of a process pool (none for work done in this process)."""
+    return [] if pool is None else list(pool._processes)
+
+
 class BareRunner:
     """The bare scene in this process (1 worker) or in a spawned pool (2 workers), driven like the loop's."""
 
     def __init__(self, workers: int, steps: int):
-        from affordhub.utils.pool import spawn_pool
+        from affordhub.utils.pool import spawn_pool, start_all_workers
 
         self.steps = steps
         self.pool = spawn_pool(workers, initializer=_init_bare_worker) if workers > 1 else None
+        if self.pool is not None:
+            start_all_workers(self.pool, workers)
         self.world = None if self.pool else _bare_world()
+
+    @property
+    def pids(self) -> list[int]:
+        return pool_pids(self.pool)
 
     def run(self, indices: list[int]) -> None:
         if self.pool is None:
@@ -99,6 +132,14 @@ class LoopRunner:
         head = AffordancePolicy.from_pretrained(config.encoder).action_head
         self.head = {k: v.clone() for k, v in torch.nn.Module.state_dict(head).items()}
 
+    @property
+    def pool(self):
+        return self.explorers.pool
+
+    @property
+    def pids(self) -> list[int]:
+        return pool_pids(self.explorers.pool)
+
     def run(self, indices: list[int]) -> None:
         list(self.explorers.run(indices, self.head, None))
         for queued in list(self.explorers.goal_futures.values()):  # the next round's goals count as this chunk's
@@ -108,31 +149,37 @@ class LoopRunner:
         self.explorers.close()
 
 
-def compare(config, workers: int, episodes: int, repeats: int) -> tuple[float, float]:
-    """Steps/s of the bare scene and of the loop with `workers` processes, timed in alternating chunks.
+def compare(config, workers: int, episodes: int, repeats: int) -> dict[str, tuple[float, float]]:
+    """Steps/s and CPU seconds per step of the bare scene and of the loop with `workers` processes, timed in
+    alternating chunks: {"bare": (steps/s, CPU s/step), "loop": (...)}.
 
-    Both runners are built and warmed up first on episodes of the last round (worker start-up and simulator
-    builds excluded); then `repeats` times: a chunk of `episodes` bare episodes, then the same episodes through
+    Both runners are built and warmed up first on the last round's episodes, until every worker has started
+    (start-up and simulator builds excluded); then `repeats` times: a chunk of `episodes` bare episodes, then the same episodes through
     the loop (one round of `config`, its goals sampled in one batch). Alternating makes the two share whatever
-    else the machine is doing, so the ratio stays meaningful on a loaded machine.
+    else the machine is doing, so the ratio stays meaningful on a loaded machine. The CPU time (this process and
+    the runner's workers) does not depend on the load much at all: its ratio says what the loop adds per step.
     """
     bare, loop = BareRunner(workers, config.episode_steps), LoopRunner(config, workers)
     try:
-        warm = list(config.round_episodes(repeats))[:workers]
-        bare.run(warm)
-        loop.run(warm)
+        warm = list(config.round_episodes(repeats))
+        for runner in (bare, loop):
+            runner.run(warm)
+            if runner.pool is not None:
+                wait_until_started(runner.pool, workers)
         elapsed = {"bare": 0.0, "loop": 0.0}
+        cpu = {"bare": 0.0, "loop": 0.0}
         for repeat in range(repeats):
             indices = list(config.round_episodes(repeat))
             for name, runner in (("bare", bare), ("loop", loop)):
-                started = time.perf_counter()
+                started, cpu_started = time.perf_counter(), cpu_seconds(runner.pids)
                 runner.run(indices)
                 elapsed[name] += time.perf_counter() - started
+                cpu[name] += cpu_seconds(runner.pids) - cpu_started
     finally:
         bare.close()
         loop.close()
     steps = repeats * episodes * config.episode_steps
-    return steps / elapsed["bare"], steps / elapsed["loop"]
+    return {name: (steps / elapsed[name], cpu[name] / steps) for name in elapsed}
 
 
 def main() -> None:
@@ -166,10 +213,12 @@ def main() -> None:
     rates = {workers: compare(config, workers, args.episodes, args.repeats) for workers in (1, 2)}
     print(f"load average before / after: {load_before:.1f} / {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
     print(f"{'':24s}{'bare env':>12s}{'exploration':>14s}{'ratio':>8s}")
-    for workers, (bare, loop) in rates.items():
-        name = f"{workers} worker{'s' if workers > 1 else ' '} (steps/s)"
-        print(f"{name:24s}{bare:12.1f}{loop:14.1f}{loop / bare:8.2f}")
-    print("target: ratio >= 0.7")
+    for workers, measured in rates.items():
+        (bare, bare_cpu), (loop, loop_cpu) = measured["bare"], measured["loop"]
+        name = f"{workers} worker{'s' if workers > 1 else ' '}"
+        print(f"{name + ' (steps/s)':24s}{bare:12.1f}{loop:14.1f}{loop / bare:8.2f}")
+        print(f"{name + ' (CPU ms/step)':24s}{bare_cpu * 1e3:12.1f}{loop_cpu * 1e3:14.1f}{bare_cpu / loop_cpu:8.2f}")
+    print("target: ratio (of steps/s) >= 0.7")
 
 
 if __name__ == "__main__":

@@ -130,3 +130,21 @@ def test_publish_folder_replaces_and_recovers_after_a_kill(tmp_path):
     (tmp_path / "state.tmp").mkdir()
     (tmp_path / "state.tmp" / "junk").write_text("x")
     assert list(fresh_staging_folder(final).iterdir()) == []
+
+
+def test_start_all_workers_starts_every_process_of_a_spawned_pool_at_once():
+    import multiprocessing
+    import os
+
+    from affordhub.utils.pool import spawn_pool, start_all_workers
+
+    before = {child.pid for child in multiprocessing.active_children()}
+    pool = spawn_pool(2)
+    try:
+        assert not {child.pid for child in multiprocessing.active_children()} - before  # a pool starts none itself
+        start_all_workers(pool, 2)
+        started = {child.pid for child in multiprocessing.active_children()} - before
+        assert len(started) == 2  # both now, not the second only once a task finds no idle process
+        assert pool.submit(os.getpid).result() in started
+    finally:
+        pool.shutdown()

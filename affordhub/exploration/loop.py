@@ -41,7 +41,7 @@ from affordhub.utils.files import (
     write_json_atomic,
     write_text_atomic,
 )
-from affordhub.utils.pool import spawn_pool
+from affordhub.utils.pool import spawn_pool, start_all_workers
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
@@ -97,6 +97,7 @@ class _Explorers:
         self.goal_futures: dict[int, Future] = {}
         if workers > 1:
             self.pool = spawn_pool(workers, initializer=_init_worker, initargs=(config,))
+            start_all_workers(self.pool, workers)  # the first round's goals are one task: start the rest with it
         else:
             self.local = RolloutContext(config)
 

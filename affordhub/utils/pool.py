@@ -7,6 +7,7 @@ child does not inherit safely. `workers_ignore_ctrl_c` lets a stage keep Ctrl-C 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -27,6 +28,17 @@ def spawn_pool(
     return ProcessPoolExecutor(
         max_workers=workers, mp_context=spawn_context(), initializer=initializer, initargs=initargs
     )
+
+
+def start_all_workers(pool: ProcessPoolExecutor, workers: int) -> None:
+    """Start the `workers` processes of a fresh spawned pool now, together.
+
+    A spawned pool starts a process only for a task that finds no idle one, so work handed out a task at a time (a
+    first task, then the rest once it is done) would start the others late, their start-up (imports, models) in
+    the middle of the work instead of beside the first task.
+    """
+    for _ in range(workers):
+        pool.submit(os.getpid)
 
 
 @contextmanager
