@@ -153,23 +153,24 @@ def compare(config, workers: int, episodes: int, repeats: int) -> dict[str, tupl
     """Steps/s and CPU seconds per step of the bare scene and of the loop with `workers` processes, timed in
     alternating chunks: {"bare": (steps/s, CPU s/step), "loop": (...)}.
 
-    Both runners are built and warmed up first on the last round's episodes, until every worker has started
-    (start-up and simulator builds excluded); then `repeats` times: a chunk of `episodes` bare episodes, then the same episodes through
-    the loop (one round of `config`, its goals sampled in one batch). Alternating makes the two share whatever
+    Both runners are built and warmed up first on round 0, until every worker has started (start-up and
+    simulator builds excluded); then for rounds 1..`repeats`: a chunk of the round's `episodes` bare, then the same
+    episodes through the loop, which samples their goals in one batch (with workers: the round's goals were queued
+    behind the previous round's episodes, and this chunk waits for the next round's, so each chunk holds one
+    round's goal sampling, as in `explore`'s steady state). Alternating makes the two share whatever
     else the machine is doing, so the ratio stays meaningful on a loaded machine. The CPU time (this process and
     the runner's workers) does not depend on the load much at all: its ratio says what the loop adds per step.
     """
     bare, loop = BareRunner(workers, config.episode_steps), LoopRunner(config, workers)
     try:
-        warm = list(config.round_episodes(repeats))
         for runner in (bare, loop):
-            runner.run(warm)
+            runner.run(list(config.round_episodes(0)))
             if runner.pool is not None:
                 wait_until_started(runner.pool, workers)
         elapsed = {"bare": 0.0, "loop": 0.0}
         cpu = {"bare": 0.0, "loop": 0.0}
-        for repeat in range(repeats):
-            indices = list(config.round_episodes(repeat))
+        for round_index in range(1, repeats + 1):
+            indices = list(config.round_episodes(round_index))
             for name, runner in (("bare", bare), ("loop", loop)):
                 started, cpu_started = time.perf_counter(), cpu_seconds(runner.pids)
                 runner.run(indices)
@@ -201,11 +202,11 @@ def main() -> None:
         model = str(Path(tempfile.mkdtemp()) / "policy")
         torch.manual_seed(0)
         AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior")).save_pretrained(model)
-    config = ExploreConfig(  # one round per chunk, and one more for the warm-up
+    config = ExploreConfig(  # the warm-up round, one round per chunk, and one whose goals the last chunk queues
         method="ours",
         encoder=model,
         goal_model=model,
-        episodes=(args.repeats + 1) * args.episodes,
+        episodes=(args.repeats + 2) * args.episodes,
         episodes_per_round=args.episodes,
         episode_steps=args.steps,
     )
