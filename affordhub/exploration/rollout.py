@@ -198,8 +198,8 @@ class RolloutContext:
         from affordhub.exploration.world import draw_oracle_goal, draw_scene
 
         config, world = self.config, self.world
-        if config.method in GOAL_MODEL_METHODS:
-            goal = goal or self.goal_for(index)  # before the reset: sampling a round's goals resets the scene
+        if config.method in GOAL_MODEL_METHODS and goal is None:  # before the reset: it resets the scene
+            goal = self.goal_for(index)
         scene = draw_scene(episode_rng(config.seed, index, 0))
         first = world.reset(scene)
         metadata: dict = {
