@@ -110,7 +110,7 @@ def test_relabelled_goals_are_later_frames_of_the_same_trajectory():
         steps = [3, 7, 1, 4]
         for index, n in enumerate(steps):
             bc.add(synthetic_episode(index, n, rng))
-        current, goal, _ = bc.relabelled_batch(torch.Generator().manual_seed(1))
+        current, goal, _, _ = bc.relabelled_batch(torch.Generator().manual_seed(1))
         assert torch.equal(current[:, 0, 0], goal[:, 0, 0])  # same episode, never another
         assert bool((goal[:, 0, 1] > current[:, 0, 1]).all())
         if strategy == "final":
@@ -178,6 +178,59 @@ def test_keypoint_head_bc_loss_falls_and_it_reads_where_things_are():
         policy._action(codes[:1], codes[1:])
 
 
+def state_episode(index: int, steps: int, rng: np.random.Generator) -> EpisodeRecord:
+    """A blob episode whose states are random hand poses and whose actions need them: the target is the hand's
+    position plus an offset toward where the square is in o_T; the gripper closes when the hand is open."""
+    from affordhub.sim.scene import POSITION_BOX_HIGH, POSITION_BOX_LOW, position_action
+
+    episode = blob_episode(index, steps, rng)
+    ee = rng.uniform(POSITION_BOX_LOW + 0.03, POSITION_BOX_HIGH - 0.03, (steps + 1, 3))
+    opening = rng.uniform(0.0, 0.08, (steps + 1, 1))
+    states = np.concatenate([ee, opening], 1).astype(np.float32)
+    here = np.stack([position_action(p) for p in ee[:-1]])
+    offset = 0.3 * episode.actions[:, 2:4]  # toward the square of o_T
+    gripper = np.where(opening[:-1] > 0.04, 1.0, -1.0)
+    actions = np.concatenate([here[:, :2] + offset, here[:, 2:3], gripper], 1).astype(np.float32)
+    return EpisodeRecord(**{**episode.__dict__, "states": states, "actions": actions})
+
+
+def test_state_keypoint_head_learns_from_the_state_and_the_images():
+    """The keypoint_state head learns actions that need both the hand's state and the goal image by relabelled
+    BC, for unseen episodes too; moving the hand moves its target; without a state it refuses."""
+    from affordhub.exploration.learner import use_action_head
+    from affordhub.policies.affordance.keypoint_head import StateKeypointActionHead
+    from affordhub.sim.scene import POSITION_BOX_HIGH, POSITION_BOX_LOW
+
+    torch.manual_seed(0)
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    use_action_head(policy, "keypoint_state")
+    assert isinstance(policy.action_head, StateKeypointActionHead)
+    bc = BehaviourCloning(policy, lr=3e-3, batch_size=32, relabel="final")
+    rng = np.random.default_rng(2)
+    for index in range(24):
+        bc.add(state_episode(index, 6, rng))
+    generator = torch.Generator().manual_seed(0)
+    first = bc.update(5, generator)
+    bc.update(400, generator)
+    last = bc.update(5, generator)
+    assert last < 0.1 * first
+    codes = torch.zeros(2, 4, 4, dtype=torch.long)
+    for seed in range(3):
+        test = state_episode(99, 1, np.random.default_rng(100 + seed))
+        images = torch.from_numpy(test.frames).permute(0, 3, 1, 2).float() / 255
+        state = torch.from_numpy(test.states[:1])
+        with torch.no_grad():
+            predicted = policy._action(codes[:1], codes[1:], images[:1], images[1:], state)[0]
+            moved = state.clone()
+            moved[0, 0] += 0.05  # the hand 5 cm further in x: the target follows
+            shifted = policy._action(codes[:1], codes[1:], images[:1], images[1:], moved)[0]
+        assert float((predicted - torch.from_numpy(test.actions[0])).abs().max()) < 0.2
+        expected_shift = 2 * 0.05 / (POSITION_BOX_HIGH[0] - POSITION_BOX_LOW[0])
+        assert abs(float(shifted[0] - predicted[0]) - expected_shift) < 0.1
+    with pytest.raises(ValueError, match="needs 'observation.state'"):
+        policy._action(codes[:1], codes[1:], images[:1], images[1:])
+
+
 def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
     encoder = ["--encoder", str(models / "ours")] if not goals.startswith("ours") else []
     return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
@@ -242,14 +295,14 @@ def run_files(run: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in files}
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state"])
 def test_results_do_not_depend_on_workers(models, tmp_path, head):
     assert run_explore(tmp_path / "one", "oracle", models, "--no-dataset", "--head", head) == 0
     assert run_explore(tmp_path / "two", "oracle", models, "--no-dataset", "--workers", "2", "--head", head) == 0
     assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+@pytest.mark.parametrize("head", ["mlp", "keypoint_state"])
 def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head):
     args = [
         "--head",
@@ -349,7 +402,7 @@ def test_a_run_killed_mid_round_resumes_to_the_same_goals(vivid_ours, tmp_path, 
     assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint"])
+@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state"])
 def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path, head):
     from lerobot.configs.default import EvalConfig
     from lerobot.configs.eval import EvalPipelineConfig
@@ -369,7 +422,10 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
     from affordhub.evaluation.policies import PretrainedPolicy
 
     adapter = PretrainedPolicy(directory)  # what `affordhub eval` runs: the env's images reach the head
-    assert adapter.match.sources == {"observation.image": "pixels", "observation.goal_image": "goal_image"}
+    expected_sources = {"observation.image": "pixels", "observation.goal_image": "goal_image"}
+    if head == "keypoint_state":  # the hand's state reaches the head through observation.state
+        expected_sources["observation.state"] = "agent_pos"
+    assert adapter.match.sources == expected_sources
     observation = {
         "pixels": np.zeros((32, 32, 3), np.uint8),
         "goal_image": np.full((32, 32, 3), 200, np.uint8),
@@ -399,6 +455,6 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
 def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
     from affordhub.experiments.table2 import ExperimentError, run_table2
 
-    with pytest.raises(ExperimentError, match="unknown head 'cnn'; choose one of mlp, keypoint"):
+    with pytest.raises(ExperimentError, match="unknown head 'cnn'; choose one of mlp, keypoint, keypoint_state"):
         run_table2(tmp_path / "t2", budget="toy", head="cnn")
     assert not (tmp_path / "t2").exists()

@@ -2,7 +2,7 @@
 
     affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--resume]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
-                                [--relabel final|future] [--head mlp|keypoint]
+                                [--relabel final|future] [--head mlp|keypoint|keypoint_state]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
@@ -59,9 +59,10 @@ def register(subparsers) -> None:
     )
     table2.add_argument(
         "--head",
-        choices=["mlp", "keypoint"],
+        choices=["mlp", "keypoint", "keypoint_state"],
         default="mlp",
-        help="every method's action head: mlp (the paper's) or keypoint (pixels -> keypoints -> MLP)",
+        help="every method's action head: mlp (the paper's), keypoint (pixels -> keypoints -> MLP) or "
+        "keypoint_state (the keypoint head with the hand's state, observation.state)",
     )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))

@@ -5,7 +5,8 @@
     affordhub explore --goals oracle|none|curiosity --encoder RUN2/policy --episodes 200 --out runs/explore_oracle
 
 Every method trains the same policy (the affordance policy's action head on its frozen VQ-VAE, `--encoder`,
-default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head) with the same
+default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head, `--head
+keypoint_state` for the keypoint head that also reads the hand's state, observation.state) with the same
 relabelled BC and budget; only what steers the exploration differs.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
@@ -72,10 +73,12 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--head",
-        choices=["mlp", "keypoint"],
+        choices=["mlp", "keypoint", "keypoint_state"],
         default=d.head,
-        help="the policy's action head: mlp, the paper's (VQ code vectors -> MLP), or keypoint (pixels -> "
-        "spatial soft-argmax keypoints -> MLP; not in the paper) (default: mlp)",
+        help="the policy's action head: mlp, the paper's (VQ code vectors -> MLP), keypoint (pixels -> "
+        "spatial soft-argmax keypoints -> MLP; not in the paper) or keypoint_state (the keypoint head that also "
+        "reads observation.state, the hand's position and gripper, and targets an offset from the hand) "
+        "(default: mlp)",
     )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
     parser.add_argument(

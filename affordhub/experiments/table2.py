@@ -547,7 +547,9 @@ def _report(
         f"actions per method and seed, {sizes.updates_per_round} BC updates after every {sizes.episodes_per_round} "
         f"episodes; {seeds} seed(s); evaluation {sizes.eval_episodes_per_goal} trials per test goal (2 per task); "
         f"action head `{head}`"
-        + (" (the paper's)" if head == "mlp" else " (pixel keypoints, not the paper's)")
+        + {"mlp": " (the paper's)", "keypoint": " (pixel keypoints, not the paper's)"}.get(
+            head, " (pixel keypoints and the hand's state, not the paper's)"
+        )
         + f", hindsight relabelling `{relabel}`. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",

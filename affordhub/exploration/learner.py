@@ -1,8 +1,9 @@
 """Goal-conditioned behaviour cloning with hindsight relabelling on the replay buffer.
 
 The policy is the affordance policy's head: the paper's (`ActionHead`: codebook vectors of o_t and o_g -> MLP ->
-4-D action, on the frozen VQ-VAE of the affordance model) or the pixel keypoint head (`KeypointActionHead`, the
-images of o_t and o_g); only the head is trained, by MSE between its output and the executed action (actions are
+4-D action, on the frozen VQ-VAE of the affordance model), the pixel keypoint head (`KeypointActionHead`, the
+images of o_t and o_g) or the keypoint head with the state (`StateKeypointActionHead`: also s_t, the end effector's
+position and gripper opening recorded with o_t); only the head is trained, by MSE between its output and the executed action (actions are
 position-mode targets in [-1, 1]). Batches come from `sample_relabelled` with a generator seeded per round, so
 training is a pure function of the buffer and the seed.
 """
@@ -54,6 +55,9 @@ class BehaviourCloning:
         # Per episode: (T+1, h, w) int64 code grids, or (T+1, 3, S, S) uint8 frames for a pixel head.
         self._codes: list[torch.Tensor] = []
         self._actions: list[torch.Tensor] = []  # per episode (T, 4)
+        self.takes_state = bool(getattr(self.head, "takes_state", False))
+        self._states: list[torch.Tensor] = []  # per episode (T+1, 4), for a head that reads the state
+        self._flat_states: torch.Tensor | None = None
         self._flat_codes: torch.Tensor | None = None
         self._flat_actions: torch.Tensor | None = None
 
@@ -64,32 +68,39 @@ class BehaviourCloning:
         else:
             self._codes.append(torch.from_numpy(episode.codes.astype("int64")))
         self._actions.append(torch.from_numpy(episode.actions.astype("float32")))
-        self._flat_codes = self._flat_actions = None
+        self._states.append(torch.from_numpy(episode.states.astype("float32")))
+        self._flat_codes = self._flat_actions = self._flat_states = None
 
     def _flat(self):
         if self._flat_codes is None:
             self._flat_codes = torch.cat(self._codes)
             self._flat_actions = torch.cat(self._actions)
+            self._flat_states = torch.cat(self._states)
             self._lengths = torch.tensor([len(a) for a in self._actions])
             frames = torch.tensor([len(c) for c in self._codes])
             self._frame_offsets = torch.cumsum(frames, 0) - frames
             self._action_offsets = torch.cumsum(self._lengths, 0) - self._lengths
         return self._flat_codes, self._flat_actions
 
-    def relabelled_batch(self, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One relabelled batch: o_t, its goal o_g from the same episode, and a_t (B, 4); o_t and o_g are code grids
-        (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
+    def relabelled_batch(
+        self, generator: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One relabelled batch: o_t, its goal o_g from the same episode, a_t (B, 4) and s_t (B, 4), the state
+        recorded with o_t; o_t and o_g are code grids (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
         codes, actions = self._flat()
         episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
-        current = codes[self._frame_offsets[episode] + t]
+        current_index = self._frame_offsets[episode] + t
         goal = codes[self._frame_offsets[episode] + goal_t]
-        return current, goal, actions[self._action_offsets[episode] + t]
+        return codes[current_index], goal, actions[self._action_offsets[episode] + t], self._flat_states[current_index]
 
     def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
         """The MSE of one relabelled batch."""
-        current, goal, target = self.relabelled_batch(generator)
+        current, goal, target, state = self.relabelled_batch(generator)
         if self.takes_pixels:
-            return F.mse_loss(self.head(current.float() / 255.0, goal.float() / 255.0), target)
+            images = (current.float() / 255.0, goal.float() / 255.0)
+            if self.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
+                return self.head.loss(*images, state, target)
+            return F.mse_loss(self.head(*images), target)
         vectors = self.policy.vqvae.code_vectors
         predicted = self.head(vectors(current).detach(), vectors(goal).detach())
         return F.mse_loss(predicted, target)

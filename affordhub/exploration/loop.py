@@ -225,10 +225,12 @@ def save_policy_folder(
     # The features the evaluators map the env's observation onto (a trained prior's config may list none).
     from lerobot.configs.types import FeatureType, PolicyFeature
 
-    from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
+    from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
     image = PolicyFeature(type=FeatureType.VISUAL, shape=(3, config.image_size, config.image_size))
     policy.config.input_features = {OBS_IMAGE: image, OBS_GOAL_IMAGE: image}
+    if getattr(policy.action_head, "takes_state", False):  # the env's agent_pos: ee x, y, z and gripper opening
+        policy.config.input_features[OBS_STATE] = PolicyFeature(type=FeatureType.STATE, shape=(4,))
     policy.config.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(policy.config.action_dim,))}
     # Actions are position-mode targets already in [-1, 1]: min-max stats of [-1, 1] make the (un)normalizer
     # the identity, so lerobot-eval and affordhub eval feed the env exactly what the head outputs.

@@ -250,7 +250,9 @@ class RolloutContext:
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
             codes.append(current[0])
-            mean = self.policy._action(current, goal_codes, image_tensor, goal_tensor)[0].numpy().astype(np.float64)
+            state = torch.from_numpy(states[-1][None])
+            mean = self.policy._action(current, goal_codes, image_tensor, goal_tensor, state)[0].numpy()
+            mean = mean.astype(np.float64)
             if self.icm is not None:
                 candidates = np.clip(
                     mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1

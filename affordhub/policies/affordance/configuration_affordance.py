@@ -18,7 +18,8 @@ from affordhub.keys import OBS_IMAGE
 from affordhub.sim import ACTION_MODES
 
 STAGES = ("vqvae", "prior", "action")
-ACTION_HEAD_TYPES = ("mlp", "keypoint")  # the paper's head on VQ code vectors; a pixel keypoint head (keypoint_head.py)
+# The paper's head on VQ code vectors; a pixel keypoint head; the keypoint head with the state (keypoint_head.py).
+ACTION_HEAD_TYPES = ("mlp", "keypoint", "keypoint_state")
 
 # Accepted ranges of the size fields, checked before any module is built (a checkpoint's config.json is input):
 # generous for real models, but they keep a hostile or mistyped value from allocating gigabytes.
@@ -37,6 +38,7 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "action_code_channels": (1, 4096),
     "action_conv_channels": (1, 1024),
     "action_keypoints": (1, 1024),
+    "action_modes": (1, 64),
     "action_dim": (1, 1024),
     "batch_size": (1, 65536),
 }
@@ -148,8 +150,12 @@ class AffordanceConfig(PreTrainedConfig):
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
         action_head_type: "mlp", the paper's head on the frozen codebook vectors of o_t and o_g (`ActionHead`), or
             "keypoint", not in the paper: convolutions on the pixels of o_t and o_g, spatial soft-argmax keypoints,
-            then the same MLP widths (`keypoint_head.KeypointActionHead`).
+            then the same MLP widths (`keypoint_head.KeypointActionHead`); or "keypoint_state", the keypoint head
+            that also reads `observation.state` and outputs the end-effector target as an offset from where the
+            hand is (`keypoint_head.StateKeypointActionHead`).
         action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count.
+        action_modes: action hypotheses of the keypoint_state head (1: one action, trained by MSE; K > 1: K actions
+            and a classifier over them, trained winner-take-all, for goals several behaviours reach).
         action_dim: size of the action (paper: delta xyz + gripper = 4).
         vqvae_lr / prior_lr / action_lr / batch_size: optimiser settings of each stage.
         image_key: the camera the model sees. Under `lerobot-train` the pre-processor centre-crops and resizes
@@ -197,6 +203,7 @@ class AffordanceConfig(PreTrainedConfig):
     action_head_type: str = "mlp"
     action_conv_channels: int = 16
     action_keypoints: int = 16
+    action_modes: int = 1
     action_dim: int = 4
     action_mode: str = "delta"
 

@@ -8,12 +8,27 @@ two CoordConv channels (Liu et al. 2018), and turns each of `action_keypoints` f
 position by a spatial soft-argmax (Levine et al. 2016, "End-to-end training of deep visuomotor policies"); the
 keypoint coordinates go through the same MLP widths as the paper's head (`action_hidden_dims`) to the action.
 Trained end to end by the same relabelled BC (MSE on the executed actions).
+
+`StateKeypointActionHead` (`action_head_type = "keypoint_state"`) also takes the proprioceptive state
+(`observation.state`, the env's `agent_pos`: end-effector x, y, z in m and gripper opening in m). From overhead the
+image shows the hand's height poorly (and not at all while the arm starts out of view), yet a position-mode
+expert's next waypoint is "where the hand is, plus at most one step toward the current sub-goal". So this head
+feeds the state (mapped to the action's units) to the MLP beside the keypoints and outputs the position target as
+the current end-effector position plus a learned offset (a residual in action units); the gripper command stays
+absolute. With `action_modes = K > 1` it proposes K actions and scores them: one goal image can be reached by
+different behaviours (a cube moved across the table was pushed, or picked and put down), and MSE on such data
+learns their average, which does neither. Training is winner-take-all (multiple-choice learning, Guzman-Rivera et
+al. 2012; relaxed as in Rupprecht et al. 2017): the hypothesis closest to the demonstrated action takes the loss
+(the others a small share), and a classifier learns which one wins; acting takes the best-scored hypothesis.
 """
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
+
+GRIPPER_MAX_OPENING = 0.08  # m, the Panda's fully open fingers (agent_pos[3] is in 0 .. 0.08)
 
 
 class SpatialSoftArgmax(nn.Module):
@@ -52,8 +67,10 @@ class KeypointActionHead(nn.Module):
     """
 
     takes_pixels = True
+    takes_state = False
+    extra_mlp_inputs = 0  # the state head adds its normalized state here
 
-    def __init__(self, config):
+    def __init__(self, config, outputs: int | None = None):
         super().__init__()
         width = config.action_conv_channels
         self.features = nn.Sequential(
@@ -64,11 +81,11 @@ class KeypointActionHead(nn.Module):
             nn.Conv2d(width, config.action_keypoints, 3, padding=1),
         )
         self.keypoints = SpatialSoftArgmax()
-        widths = [2 * config.action_keypoints, *config.action_hidden_dims]
+        widths = [2 * config.action_keypoints + self.extra_mlp_inputs, *config.action_hidden_dims]
         layers: list[nn.Module] = []
         for width_in, width_out in zip(widths[:-1], widths[1:]):
             layers += [nn.Linear(width_in, width_out), nn.ReLU()]
-        layers.append(nn.Linear(widths[-1], config.action_dim))
+        layers.append(nn.Linear(widths[-1], outputs or config.action_dim))
         self.mlp = nn.Sequential(*layers)
 
     def keypoint_positions(self, current_images: torch.Tensor, goal_images: torch.Tensor) -> torch.Tensor:
@@ -83,3 +100,70 @@ class KeypointActionHead(nn.Module):
     def forward(self, current_images: torch.Tensor, goal_images: torch.Tensor) -> torch.Tensor:
         """Images (B, 3, H, W) in [0, 1] of o_t and o_g -> action (B, action_dim)."""
         return self.mlp(self.keypoint_positions(current_images, goal_images).flatten(1))
+
+
+def state_in_action_units(state: torch.Tensor) -> torch.Tensor:
+    """`agent_pos` (B, 4) in m -> (B, 4): x, y, z as the position-mode action that targets them (the position box
+    mapped onto [-1, 1], not clipped) and the gripper opening mapped onto [-1, 1] (-1 closed, +1 open)."""
+    from affordhub.sim.scene import POSITION_BOX_HIGH, POSITION_BOX_LOW  # the simulator only when a state is used
+
+    low = torch.as_tensor(POSITION_BOX_LOW, dtype=state.dtype, device=state.device)
+    high = torch.as_tensor(POSITION_BOX_HIGH, dtype=state.dtype, device=state.device)
+    xyz = 2.0 * (state[:, :3] - low) / (high - low) - 1.0
+    gripper = 2.0 * state[:, 3:4] / GRIPPER_MAX_OPENING - 1.0
+    return torch.cat([xyz, gripper], 1)
+
+
+class StateKeypointActionHead(KeypointActionHead):
+    """The keypoint head with the proprioceptive state: (o_t, o_g, s_t) -> action (see the module docstring).
+
+    The MLP sees the keypoints and `state_in_action_units(s_t)` and outputs `action_modes` hypotheses (and, for
+    more than one, their scores); in each, the first three components are added to the current end-effector
+    position in action units (the target is "here plus an offset"), the fourth is the gripper.
+    """
+
+    takes_state = True
+    extra_mlp_inputs = 4
+    relaxation = 0.05  # winner-take-all: the share of the loss the losing hypotheses get (all of them together)
+
+    def __init__(self, config):
+        self.modes = int(config.action_modes)
+        self.action_dim = int(config.action_dim)
+        super().__init__(config, outputs=self.modes * self.action_dim + (self.modes if self.modes > 1 else 0))
+
+    def hypotheses(
+        self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> the candidate actions
+        (B, action_modes, action_dim) and their scores (B, action_modes) (zeros for a single mode)."""
+        if state.ndim != 2 or state.shape[1] != 4:
+            raise ValueError(f"the state must be (B, 4) [ee x, y, z, gripper opening], got {tuple(state.shape)}")
+        here = state_in_action_units(state.to(current_images.dtype))
+        keypoints = self.keypoint_positions(current_images, goal_images).flatten(1)
+        out = self.mlp(torch.cat([keypoints, here], 1))
+        b, k = out.shape[0], self.modes
+        actions = out[:, : k * self.action_dim].view(b, k, self.action_dim)
+        offset = torch.zeros_like(actions)
+        offset[..., :3] = here[:, None, :3]
+        scores = out[:, k * self.action_dim :] if k > 1 else out.new_zeros(b, 1)
+        return actions + offset, scores
+
+    def forward(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> action (B, action_dim): the
+        best-scored hypothesis."""
+        actions, scores = self.hypotheses(current_images, goal_images, state)
+        return actions[torch.arange(len(actions), device=actions.device), scores.argmax(1)]
+
+    def loss(
+        self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor, target: torch.Tensor
+    ) -> torch.Tensor:
+        """The BC loss against the executed actions `target` (B, action_dim): MSE for one mode; for several, the
+        relaxed winner-take-all MSE plus the cross-entropy of the scores against the winning hypothesis."""
+        actions, scores = self.hypotheses(current_images, goal_images, state)
+        errors = ((actions - target[:, None].to(actions.dtype)) ** 2).mean(-1)  # (B, K)
+        if self.modes == 1:
+            return errors.mean()
+        winner = errors.argmin(1)
+        weights = torch.full_like(errors, self.relaxation / (self.modes - 1))
+        weights[torch.arange(len(winner), device=winner.device), winner] = 1.0 - self.relaxation
+        return (weights * errors).sum(1).mean() + F.cross_entropy(scores, winner)

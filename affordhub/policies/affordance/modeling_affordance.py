@@ -32,10 +32,10 @@ from safetensors import SafetensorError, safe_open
 from torch import nn
 
 from affordhub.errors import AffordhubError
-from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE
+from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
-from .keypoint_head import KeypointActionHead
+from .keypoint_head import KeypointActionHead, StateKeypointActionHead
 from .prior import AffordancePrior, PriorConfig
 from .vqvae import VQVAE
 
@@ -67,6 +67,7 @@ class ActionHead(nn.Module):
     """
 
     takes_pixels = False
+    takes_state = False
 
     def __init__(self, config: AffordanceConfig):
         super().__init__()
@@ -85,8 +86,10 @@ class ActionHead(nn.Module):
 
 
 def make_action_head(config: AffordanceConfig) -> nn.Module:
-    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp") or `KeypointActionHead`."""
-    return KeypointActionHead(config) if config.action_head_type == "keypoint" else ActionHead(config)
+    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead` or
+    `StateKeypointActionHead` ("keypoint_state")."""
+    heads = {"mlp": ActionHead, "keypoint": KeypointActionHead, "keypoint_state": StateKeypointActionHead}
+    return heads[config.action_head_type](config)
 
 
 class AffordancePolicy(PreTrainedPolicy):
@@ -248,15 +251,16 @@ class AffordancePolicy(PreTrainedPolicy):
         episode. A sampled goal is also left in `last_predicted_latents`, lerobot-eval's prediction slot.
         """
         images = batch[OBS_IMAGE]
+        states = batch.get(OBS_STATE)
         current = self.encode(images)
         if OBS_GOAL_IMAGE in batch and not self.config.imagine_goals:
             goal_images = batch[OBS_GOAL_IMAGE]
-            return self._action(current, self.encode(goal_images), images, goal_images)
+            return self._action(current, self.encode(goal_images), images, goal_images, states)
         if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
             self._episode_goal_codes = self.sample_goal_codes(images, num_samples=1)[:, 0]
             self._episode_goal_images = self.decode(self._episode_goal_codes) if self.action_head.takes_pixels else None
         self.last_predicted_latents = self._episode_goal_codes[:, None, None]
-        return self._action(current, self._episode_goal_codes, images, self._episode_goal_images)
+        return self._action(current, self._episode_goal_codes, images, self._episode_goal_images, states)
 
     @torch.no_grad()
     def decode_predicted_latents(self, latents: torch.Tensor) -> np.ndarray:
@@ -280,15 +284,22 @@ class AffordancePolicy(PreTrainedPolicy):
         goal_codes: torch.Tensor,
         current_images: torch.Tensor | None = None,
         goal_images: torch.Tensor | None = None,
+        states: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The head's action for o_t and o_g: from their code grids (the paper's head) or, for a pixel head, from
-        their images (a goal known only by its codes, e.g. imagined by the prior, is decoded)."""
+        their images (a goal known only by its codes, e.g. imagined by the prior, is decoded); a head that reads
+        the proprioceptive state also gets `states` (B, 4), `observation.state`."""
         if self.action_head.takes_pixels:
             if current_images is None:
                 raise ValueError(f"the {self.config.action_head_type} action head needs the images of o_t")
             if goal_images is None:
                 goal_images = self.decode(goal_codes)
-            return self.action_head(self._check_images(current_images), self._check_images(goal_images, "goal images"))
+            images = (self._check_images(current_images), self._check_images(goal_images, "goal images"))
+            if self.action_head.takes_state:
+                if states is None:
+                    raise ValueError(f"the {self.config.action_head_type} action head needs '{OBS_STATE}'")
+                return self.action_head(*images, states.to(images[0].dtype))
+            return self.action_head(*images)
         vectors = self.vqvae.code_vectors
         return self.action_head(vectors(current_codes).detach(), vectors(goal_codes).detach())
 
@@ -319,8 +330,15 @@ class AffordancePolicy(PreTrainedPolicy):
             return loss, {"bits_per_code": loss.item() / math.log(2)}
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
-        predicted = self._action(current, goal, batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
-        loss = F.mse_loss(predicted, batch[ACTION].to(predicted.dtype).view_as(predicted))
+        target = batch[ACTION].float().view(-1, self.config.action_dim)
+        if self.action_head.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
+            if OBS_STATE not in batch:
+                raise KeyError(f"the {self.config.action_head_type} action head needs '{OBS_STATE}' in the batch")
+            images = (self._check_images(batch[OBS_IMAGE]), self._check_images(batch[OBS_GOAL_IMAGE], "goal images"))
+            loss = self.action_head.loss(*images, batch[OBS_STATE].float(), target)
+        else:
+            predicted = self._action(current, goal, batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
+            loss = F.mse_loss(predicted, target.to(predicted.dtype))
         return loss, {"action_mse": loss.item()}
 
     # ---------------------------------------------------------------- saving
