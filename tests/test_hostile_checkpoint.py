@@ -40,6 +40,7 @@ def with_config(saved, folder, **changes):
         ({"prior_copy_current": "yes"}, r"prior_copy_current"),
         ({"action_head_type": "transformer"}, r"action_head_type must be one of"),
         ({"action_keypoints": 10**6}, r"action_keypoints must be an integer"),
+        ({"action_modes": 10**6}, r"action_modes must be an integer"),
         ({"codebook_size": [512]}, r"codebook_size"),
     ],
 )
