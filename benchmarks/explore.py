@@ -6,7 +6,7 @@ nothing else. The loop is `RolloutContext.run`, which adds per round the goals o
 model's prior (one batched call, `RolloutContext.round_goals`) and per step the VQ encoding of the frame and the
 policy head. With 1 worker both run in this process; with 2 workers both run in a spawned pool of 2 and return
 their frames to this process (the loop through `explore`'s own pool: a worker samples the round's goals, then the
-episodes are handed out, head broadcast and episode pickling included; the next round's goals, which `explore`
+episodes are handed out, the round's weights file and episode pickling included; the next round's goals, which `explore`
 queues behind the episodes, are waited for inside the chunk). Worker start-up and simulator builds are excluded by
 a warm-up; then bare and loop chunks of one round each alternate `--repeats` times, so both share whatever else
 the machine is doing. Ratio = loop steps/s / bare steps/s with the same number of processes. Target: >= 0.7.

@@ -378,6 +378,13 @@ def test_goal_model_goals_are_batched_per_round_and_do_not_depend_on_workers(viv
         assert np.abs(to_uint8(alone[0, 0]).astype(int) - episode.goal_image).max() <= 1
 
 
+def test_curiosity_with_workers_reads_each_rounds_head_and_icm_like_one_process(models, tmp_path):
+    assert run_explore(tmp_path / "one", "curiosity", models, "--no-dataset") == 0
+    assert run_explore(tmp_path / "two", "curiosity", models, "--no-dataset", "--workers", "2") == 0
+    assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
+    assert not (tmp_path / "two" / "worker_weights").exists()  # the round weights' scratch folder is removed
+
+
 class Killed(Exception):
     """Stands for a kill between two episode files."""
 

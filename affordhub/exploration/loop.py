@@ -10,6 +10,7 @@ Run folder:
     episodes/episode_*.npz   the replay buffer, one atomic file per episode (`buffer.EpisodeRecord`)
     state/                   after each round: policy head, ICM, optimizers (safetensors), round metrics
     snapshots/episodes_N/    policy folders at the requested episode counts (learning curves)
+    worker_weights/          while exploring with workers: the current round's weights they read
     policy/                  the final policy folder (with its model card)
     metrics.jsonl            one line per round
 
@@ -23,12 +24,15 @@ the speed.
 from __future__ import annotations
 
 import json
+import shutil
+import tempfile
 import time
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
+from safetensors.torch import load_file, save_file
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
@@ -45,6 +49,7 @@ from affordhub.utils.pool import spawn_pool, start_all_workers
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
+WORKER_WEIGHTS_DIR = "worker_weights"
 
 
 class ExploreError(AffordhubError, ValueError):
@@ -65,6 +70,7 @@ class ExploreResult:
 
 # -- worker processes -----------------------------------------------------------------------------
 _context: RolloutContext | None = None
+_weights_file: str | None = None  # the round weights the worker's context holds
 
 
 def _init_worker(config: ExploreConfig) -> None:
@@ -73,9 +79,21 @@ def _init_worker(config: ExploreConfig) -> None:
     _context = RolloutContext(config)
 
 
-def _run_in_worker(index: int, goal: SampledGoal | None, head_state: dict, icm_state: dict | None) -> EpisodeRecord:
-    _context.set_weights(head_state, icm_state)
+def _run_in_worker(index: int, goal: SampledGoal | None, weights_file: str) -> EpisodeRecord:
+    global _weights_file
+    if weights_file != _weights_file:  # a new round: read its weights once
+        _context.set_weights(*_split_weights(load_file(weights_file)))
+        _weights_file = weights_file
     return _context.run(index, goal)
+
+
+def _split_weights(tensors: dict[str, torch.Tensor]) -> tuple[dict, dict | None]:
+    """The head and ICM states of a round's weights file (`_Explorers._publish_weights`)."""
+    parts: dict[str, dict] = {"action_head": {}, "icm": {}}
+    for key, tensor in tensors.items():
+        part, name = key.split(".", 1)
+        parts[part][name] = tensor
+    return parts["action_head"], parts["icm"] or None
 
 
 def _round_goals_in_worker(round_index: int) -> dict[int, SampledGoal]:
@@ -85,19 +103,30 @@ def _round_goals_in_worker(round_index: int) -> dict[int, SampledGoal]:
 class _Explorers:
     """Runs a round's episodes in this process or in `workers` spawned processes (same results).
 
+    With workers, each round's policy weights go to one file in `scratch_dir / worker_weights` (a temporary folder
+    without `scratch_dir`), which every worker reads once per round.
+
     With a goal model and workers, one worker samples a round's goals (one batched call) before its episodes are
     handed out, and the next round's goals are queued behind this round's episodes: they do not depend on the
     policy, so a worker that runs out of episodes samples them while the others finish and this process trains.
     """
 
-    def __init__(self, config: ExploreConfig, workers: int):
+    def __init__(self, config: ExploreConfig, workers: int, scratch_dir: Path | None = None):
         self.config, self.workers = config, workers
         self.pool = None
         self.local: RolloutContext | None = None
         self.goal_futures: dict[int, Future] = {}
+        self.weights_dir: Path | None = None
+        self.weights_version = 0
         if workers > 1:
             self.pool = spawn_pool(workers, initializer=_init_worker, initargs=(config,))
             start_all_workers(self.pool, workers)  # the first round's goals are one task: start the rest with it
+            if scratch_dir is None:
+                self.weights_dir = Path(tempfile.mkdtemp(prefix="affordhub-worker-weights-"))
+            else:
+                self.weights_dir = Path(scratch_dir) / WORKER_WEIGHTS_DIR
+                shutil.rmtree(self.weights_dir, ignore_errors=True)  # left by a killed run
+                self.weights_dir.mkdir(parents=True)
         else:
             self.local = RolloutContext(config)
 
@@ -108,11 +137,12 @@ class _Explorers:
             for index in indices:
                 yield self.local.run(index)
             return
+        weights = self._publish_weights(head_state, icm_state)
         samples_goals = self.config.method in GOAL_MODEL_METHODS
         futures = []
         for index in indices:
             goal = self._goals(index // self.config.episodes_per_round).result()[index] if samples_goals else None
-            futures.append(self.pool.submit(_run_in_worker, index, goal, head_state, icm_state))
+            futures.append(self.pool.submit(_run_in_worker, index, goal, weights))
         if samples_goals:
             self._goals(indices[-1] // self.config.episodes_per_round + 1)
         for future in futures:
@@ -126,9 +156,23 @@ class _Explorers:
             self.goal_futures[round_index] = self.pool.submit(_round_goals_in_worker, round_index)
         return self.goal_futures.get(round_index)
 
+    def _publish_weights(self, head_state: dict, icm_state: dict | None) -> str:
+        """Write the round's weights to one file that each worker reads once (a tensor argument would be sent,
+        through shared memory, with every task: about 3 ms of CPU on each side per episode)."""
+        self.weights_version += 1
+        path = self.weights_dir / f"weights_{self.weights_version:06d}.safetensors"
+        tensors = {f"action_head.{k}": v.contiguous() for k, v in head_state.items()}
+        tensors |= {f"icm.{k}": v.contiguous() for k, v in (icm_state or {}).items()}
+        save_file(tensors, path)
+        for previous in self.weights_dir.glob("weights_*.safetensors"):  # the last round's episodes are all done
+            if previous != path:
+                previous.unlink()
+        return str(path)
+
     def close(self) -> None:
         if self.pool is not None:
             self.pool.shutdown(cancel_futures=True)
+            shutil.rmtree(self.weights_dir, ignore_errors=True)
         if self.local is not None:
             self.local.close()
 
@@ -157,7 +201,6 @@ def _state_tensors(module: torch.nn.Module) -> dict[str, torch.Tensor]:
 
 def _save_state(out: Path, round_index: int, bc, curiosity, history: list[dict]) -> None:
     from lerobot.optim import save_optimizer_state
-    from safetensors.torch import save_file
 
     root = out / STATE_DIR
     tmp = fresh_staging_folder(root)
@@ -174,7 +217,6 @@ def _save_state(out: Path, round_index: int, bc, curiosity, history: list[dict])
 def _load_state(out: Path, bc, curiosity) -> tuple[int, list[dict]]:
     """The last complete round and the history; -1 when no round finished yet."""
     from lerobot.optim import load_optimizer_state
-    from safetensors.torch import load_file
 
     root = out / STATE_DIR
     recover_folder(root)  # killed between the two renames of _save_state
@@ -321,7 +363,7 @@ def explore(
                 indices = list(config.round_episodes(round_index))
                 todo = [i for i in indices if not episode_path(out, i).is_file()]
                 if todo and explorers is None:
-                    explorers = _Explorers(config, workers)
+                    explorers = _Explorers(config, workers, scratch_dir=out)
                 fresh = {}
                 if todo:
                     icm_state = _state_tensors(curiosity.icm) if curiosity is not None else None
