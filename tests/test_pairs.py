@@ -96,6 +96,20 @@ def test_last_and_first_last_modes(clips):
     assert [(first_last[i]["frame_index"], first_last[i]["goal_frame_index"]) for i in (0, 3)] == [(0, 11), (0, 29)]
 
 
+def test_start_mode_pairs_the_first_seconds_with_the_last_frame(clips):
+    lengths = [12, 25, 8, 30, 15, 20, 4]
+    fps = FramePairDataset([clips / "a"]).sources[0].fps
+    window = 5  # frames 0..4 of each episode, never the last frame itself
+    start = FramePairDataset([clips / "a"], gap=PairGap.start((window - 1) / fps))
+    assert len(start) == sum(min(window, n - 1) for n in lengths)
+    pairs = {
+        (start[i]["episode_index"], start[i]["frame_index"], start[i]["goal_frame_index"]) for i in range(len(start))
+    }
+    assert pairs == {(e, t, n - 1) for e, n in enumerate(lengths) for t in range(min(window, n - 1))}
+    with pytest.raises(ValueError, match="max_seconds >= 0"):
+        PairGap("start", 0.0, -1.0)
+
+
 def test_split_is_by_episode_and_deterministic(clips):
     gap = PairGap.last()
     train = FramePairDataset([clips / "a"], gap=gap, split="train", holdout_fraction=0.3, seed=1)

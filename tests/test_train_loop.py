@@ -240,6 +240,8 @@ def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
     assert "AffordanceConfig field" in capsys.readouterr().err
     assert cli_main([*bad, "--last-frame-goal", "--first-last-goal"]) == 2
     assert "exclude each other" in capsys.readouterr().err
+    assert cli_main([*bad, "--last-frame-goal", "--start-goal", "0.5"]) == 2
+    assert "exclude each other" in capsys.readouterr().err
 
 
 def test_recipes_load_and_train_a_few_steps(squares, tmp_path):

@@ -59,6 +59,13 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="one pair per episode: its first frame and its last frame (the scene before and after)",
     )
+    parser.add_argument(
+        "--start-goal",
+        type=float,
+        metavar="SECONDS",
+        help="pairs (a frame of the episode's first SECONDS, its last frame): the scene before the interaction "
+        "and after it (0 = --first-last-goal)",
+    )
     parser.add_argument("--hflip", action="store_true", help="mirror training pairs left-right with probability 1/2")
     parser.add_argument(
         "--set",
@@ -168,12 +175,23 @@ def run(args: argparse.Namespace) -> int:
         overrides.setdefault(
             "image_key", args.camera_key
         )  # the checkpoint remembers its camera (lerobot-train reads it)
-    if args.last_frame_goal and args.first_last_goal:
-        raise ValueError("--last-frame-goal and --first-last-goal exclude each other")
+    chosen = [
+        flag
+        for flag, value in (
+            ("--last-frame-goal", args.last_frame_goal),
+            ("--first-last-goal", args.first_last_goal),
+            ("--start-goal", args.start_goal is not None),
+        )
+        if value
+    ]
+    if len(chosen) > 1:
+        raise ValueError(f"{' and '.join(chosen)} exclude each other")
     if args.last_frame_goal:
         gap = PairGap.last()
     elif args.first_last_goal:
         gap = PairGap.first_last()
+    elif args.start_goal is not None:
+        gap = PairGap.start(args.start_goal)
     else:
         gap = PairGap.seconds(args.min_gap, args.max_gap)
     dataset_kwargs = {

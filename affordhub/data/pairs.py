@@ -6,7 +6,9 @@ the pairs were cut; `PairGap` makes that choice explicit:
   after o_c (uniformly drawn each time an item is read); `max_s=None` reaches the episode's end.
 - `PairGap.last()`: o_g is the last frame of the episode (the hindsight relabelling the paper uses
   for behaviour cloning, o_g = o_T).
-- `PairGap.first_last()`: one pair per episode, (first frame, last frame).
+- `PairGap.start(max_s)`: o_c is one of the episode's first `max_s` seconds (the scene before the
+  interaction), o_g its last frame (the scene after it).
+- `PairGap.first_last()`: one pair per episode, (first frame, last frame): `start(0)`.
 `PairGap.paper_default()` is `seconds(1.0, None)`: a goal at least one second ahead, so the pair
 shows the result of an interaction, anywhere up to the end of the clip.
 
@@ -159,11 +161,10 @@ class FramePairDataset(torch.utils.data.Dataset):
             for e, length in enumerate(source.episode_length.tolist()):
                 if (self.split == "train" and e in held_out) or (self.split == "holdout" and e not in held_out):
                     continue
-                low, high = self.gap.offsets(length, source.fps)
-                if high < low:
+                anchors = self.gap.current_frames(length, source.fps)
+                if not anchors:
                     self.num_excluded_episodes += 1
                     continue
-                anchors = [0] if self.gap.mode == "first_last" else range(length - low)
                 datasets.extend([d] * len(anchors))
                 episodes.extend([e] * len(anchors))
                 frames.extend(anchors)

@@ -26,13 +26,15 @@ import torch
 class PairGap:
     """How the goal frame o_g is chosen for a current frame o_c (see the module docstring)."""
 
-    mode: Literal["seconds", "last", "first_last"] = "seconds"
+    mode: Literal["seconds", "last", "start"] = "seconds"
     min_seconds: float = 1.0
     max_seconds: float | None = None
 
     def __post_init__(self):
-        if self.mode not in ("seconds", "last", "first_last"):
-            raise ValueError(f"PairGap mode must be 'seconds', 'last' or 'first_last', got {self.mode!r}")
+        if self.mode not in ("seconds", "last", "start"):
+            raise ValueError(f"PairGap mode must be 'seconds', 'last' or 'start', got {self.mode!r}")
+        if self.mode == "start" and (self.max_seconds is None or self.max_seconds < 0):
+            raise ValueError(f"a 'start' gap needs max_seconds >= 0, got {self.max_seconds}")
         if self.mode == "seconds":
             if self.min_seconds < 0:
                 raise ValueError(f"min_seconds must be >= 0, got {self.min_seconds}")
@@ -50,9 +52,15 @@ class PairGap:
         return cls("last")
 
     @classmethod
+    def start(cls, max_seconds: float) -> PairGap:
+        """Current frames from the episode's first `max_seconds` (the scene before the interaction), goal = its
+        last frame (the scene after it)."""
+        return cls("start", 0.0, max_seconds)
+
+    @classmethod
     def first_last(cls) -> PairGap:
-        """One pair per episode: its first and its last frame."""
-        return cls("first_last")
+        """One pair per episode: its first and its last frame (`start(0)`)."""
+        return cls.start(0.0)
 
     @classmethod
     def paper_default(cls) -> PairGap:
@@ -66,6 +74,15 @@ class PairGap:
         low = max(1, math.ceil(self.min_seconds * fps - 1e-6))
         high = length - 1 if self.max_seconds is None else min(length - 1, math.floor(self.max_seconds * fps + 1e-6))
         return low, high
+
+    def current_frames(self, length: int, fps: float) -> range:
+        """The frames of an episode of `length` frames that get a goal under this gap (empty if none does)."""
+        low, high = self.offsets(length, fps)
+        if high < low:
+            return range(0)
+        if self.mode == "start":
+            return range(min(math.floor(self.max_seconds * fps + 1e-6) + 1, length - 1))
+        return range(length - low)
 
 
 # A delta index no episode reaches: lerobot clamps it to the episode's last frame.
@@ -81,7 +98,7 @@ def hindsight_goal_frames(
 ) -> torch.Tensor:
     """The goal frame index of each frame `frame_index` of an episode of `episode_length` frames.
 
-    `gap` "last" / "first_last": the episode's last frame. "seconds": uniform over the frames
+    `gap` "last" / "start": the episode's last frame. "seconds": uniform over the frames
     `gap.min_seconds..gap.max_seconds` after the frame, clipped to the episode (at least one frame ahead).
     A frame with no frame that far ahead gets the episode's last frame. Broadcasts over tensors; draws from
     torch's RNG (or `generator`).

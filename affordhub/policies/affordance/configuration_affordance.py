@@ -271,7 +271,7 @@ class AffordanceConfig(PreTrainedConfig):
 
     @staticmethod
     def pair_fields(gap: PairGap) -> dict:
-        """The `pair_*` field values that describe `gap` (the inverse of `pair_gap`; `first_last` has none)."""
+        """The `pair_*` field values that describe `gap` (the inverse of `pair_gap`; a `start` gap has none)."""
         if gap.mode == "seconds":
             return {"pair_min_gap_s": gap.min_seconds, "pair_max_gap_s": gap.max_seconds, "pair_last_frame_goal": False}
         return {"pair_last_frame_goal": True} if gap.mode == "last" else {}
