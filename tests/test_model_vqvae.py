@@ -71,3 +71,19 @@ def test_reconstruction_improves_and_codebook_stays_used():
         first = first if first is not None else out.reconstruction_loss.item()
     assert out.reconstruction_loss.item() < 0.5 * first
     assert out.stats["usage"] * config.codebook_size >= 2  # more than one code in use (no collapse)
+
+
+def test_code_flicker_counts_code_changes_only_where_the_pixels_stayed():
+    from affordhub.training.metrics import code_flicker
+
+    current = torch.zeros(1, 3, 8, 8)
+    goal = current.clone()
+    goal[0, :, 0:4, 0:4] = 1.0  # the top-left cell of a 2x2 grid changes
+    codes = torch.tensor([[[1, 2], [3, 4]]])
+    assert code_flicker(current, goal, codes, codes) == (0, 3)
+    moved_code = torch.tensor([[[9, 2], [3, 4]]])  # only the changed cell's code differs: no flicker
+    assert code_flicker(current, goal, codes, moved_code) == (0, 3)
+    flickering = torch.tensor([[[9, 2], [3, 7]]])  # and an unchanged cell's code too
+    assert code_flicker(current, goal, codes, flickering) == (1, 3)
+    rounding = current + 2 / 255  # within the tolerance: still unchanged
+    assert code_flicker(current, rounding, codes, flickering) == (2, 4)

@@ -1,4 +1,4 @@
-"""Held-out evaluation: VQ-VAE reconstruction PSNR / SSIM and codebook use; prior bits per code."""
+"""Held-out evaluation: VQ-VAE reconstruction PSNR / SSIM, codebook use and code flicker; prior bits per code."""
 
 from __future__ import annotations
 
@@ -12,17 +12,42 @@ from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
 from affordhub.policies.affordance.vqvae import codebook_stats
 
 
+# A cell counts as unchanged between two frames when none of its pixels moved by more than this (0-1 scale, per
+# channel): rendering of the same scene is exact, so this only absorbs video/PNG rounding.
+UNCHANGED_PIXEL_TOLERANCE = 4 / 255
+
+
 def _images(batch: dict) -> torch.Tensor:
     return batch[OBS_IMAGE]
 
 
+def code_flicker(
+    current_images: torch.Tensor, goal_images: torch.Tensor, current_codes: torch.Tensor, goal_codes: torch.Tensor
+) -> tuple[int, int]:
+    """(cells whose code index changed although their pixels did not, cells whose pixels did not change).
+
+    Images (B, 3, H, W) in [0, 1], codes (B, h, w) on a grid that divides the image. A stable code is what lets
+    the prior copy the unchanged part of a scene; the ratio of the two counts is the VQ-VAE's "flicker".
+    """
+    b, _, height, width = current_images.shape
+    h, w = current_codes.shape[-2:]
+    moved = (current_images - goal_images).abs().amax(1).view(b, h, height // h, w, width // w).amax((2, 4))
+    unchanged = moved.to(current_codes.device) <= UNCHANGED_PIXEL_TOLERANCE
+    return int(((current_codes != goal_codes) & unchanged).sum()), int(unchanged.sum())
+
+
 @torch.no_grad()
 def evaluate_vqvae(policy, batches) -> dict:
-    """Mean PSNR / SSIM (data range 1) of reconstructions, and usage / perplexity of the codebook over all batches."""
+    """Mean PSNR / SSIM (data range 1) of reconstructions, usage / perplexity of the codebook over all batches, and
+    `code_flicker`: of the cells of a (current, goal) pair whose pixels did not change, the share whose code did."""
     psnrs, ssims, codes = [], [], []
+    flickered, unchanged = 0, 0
     for batch in batches:
         images = _images(batch).to(policy.device, torch.float32)
         indices = policy.encode(images)
+        goal_images = batch[OBS_GOAL_IMAGE].to(policy.device, torch.float32)
+        counts = code_flicker(images, goal_images, indices, policy.encode(goal_images))
+        flickered, unchanged = flickered + counts[0], unchanged + counts[1]
         reconstructions = policy.decode(indices)
         codes.append(indices.flatten().cpu())
         for target, recon in zip(images.cpu().numpy(), reconstructions.cpu().numpy()):
@@ -37,6 +62,7 @@ def evaluate_vqvae(policy, batches) -> dict:
         "ssim": float(np.mean(ssims)),
         "codebook_usage": stats["usage"],
         "codebook_perplexity": stats["perplexity"],
+        **({"code_flicker": flickered / unchanged} if unchanged else {}),
     }
 
 
