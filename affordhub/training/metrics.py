@@ -11,7 +11,6 @@ from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 from affordhub.keys import OBS_GOAL_IMAGE, OBS_IMAGE
 from affordhub.policies.affordance.vqvae import codebook_stats
 
-
 # A cell counts as unchanged between two frames when none of its pixels moved by more than this (0-1 scale, per
 # channel): rendering of the same scene is exact, so this only absorbs video/PNG rounding.
 UNCHANGED_PIXEL_TOLERANCE = 4 / 255
