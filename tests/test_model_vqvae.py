@@ -87,3 +87,17 @@ def test_code_flicker_counts_code_changes_only_where_the_pixels_stayed():
     assert code_flicker(current, goal, codes, flickering) == (1, 3)
     rounding = current + 2 / 255  # within the tolerance: still unchanged
     assert code_flicker(current, rounding, codes, flickering) == (2, 4)
+
+
+def test_local_codes_depend_on_their_own_cell_only():
+    torch.manual_seed(0)
+    config = AffordanceConfig.from_preset("small", vq_local_codes=True)
+    model = VQVAE(config).eval()
+    images = torch.rand(2, 3, 64, 64)
+    changed = images.clone()
+    changed[:, :, 8:16, 24:32] = torch.rand(2, 3, 8, 8)  # one 8x8 cell: code cell (1, 3)
+    latents, latents_changed = model.encoder(images * 2 - 1), model.encoder(changed * 2 - 1)
+    moved = (latents - latents_changed).abs().amax(1) > 0
+    assert moved[:, 1, 3].all() and moved.sum() == 2
+    overlapping = VQVAE(AffordanceConfig.from_preset("small")).eval()  # the default encoder mixes neighbours in
+    assert ((overlapping.encoder(images * 2 - 1) - overlapping.encoder(changed * 2 - 1)).abs().amax(1) > 0).sum() > 2

@@ -67,8 +67,9 @@ def check_field_values(config) -> None:
         value = getattr(config, name)
         if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
             raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
-    if type(config.prior_copy_current) is not bool:
-        raise ValueError(f"prior_copy_current must be true or false, got {config.prior_copy_current!r}")
+    for name in ("prior_copy_current", "vq_local_codes"):
+        if type(getattr(config, name)) is not bool:
+            raise ValueError(f"{name} must be true or false, got {getattr(config, name)!r}")
     hidden = config.action_hidden_dims
     if (
         not isinstance(hidden, list | tuple)
@@ -90,6 +91,7 @@ PRESETS: dict[str, dict] = {
         vq_hidden_channels=256,
         vq_res_channels=256,
         vq_num_res_blocks=2,
+        vq_local_codes=False,
         codebook_size=1024,
         codebook_dim=256,
         prior_n_layer=16,
@@ -111,6 +113,7 @@ PRESETS: dict[str, dict] = {
         vq_hidden_channels=64,
         vq_res_channels=32,
         vq_num_res_blocks=2,
+        vq_local_codes=False,
         codebook_size=512,
         codebook_dim=64,
         prior_n_layer=4,
@@ -138,6 +141,8 @@ class AffordanceConfig(PreTrainedConfig):
         image_size: side of the square RGB input, in pixels.
         vq_num_downsamples: stride-2 convolutions in the encoder; codes are image_size / 2**n on a side.
         vq_hidden_channels / vq_res_channels / vq_num_res_blocks: encoder/decoder widths (van den Oord et al.).
+        vq_local_codes: the encoder sees each code's own cell only (`vqvae.Encoder`), so unchanged parts of a scene
+            keep their codes (no "flicker") and the prior's copy path can keep them; not in the paper.
         codebook_size / codebook_dim: number and size of codebook vectors.
         ema_decay, ema_epsilon: EMA codebook update (replaces the codebook loss) and its Laplace smoothing.
         commitment_beta: weight of the commitment term ||E(o) - sg[e]||^2.
@@ -184,6 +189,7 @@ class AffordanceConfig(PreTrainedConfig):
     vq_hidden_channels: int = 64
     vq_res_channels: int = 32
     vq_num_res_blocks: int = 2
+    vq_local_codes: bool = False
     codebook_size: int = 512
     codebook_dim: int = 64
     ema_decay: float = 0.99

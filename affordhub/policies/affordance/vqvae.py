@@ -140,13 +140,13 @@ def codebook_stats(indices: torch.Tensor, codebook_size: int) -> dict:
 
 
 class ResidualBlock(nn.Module):
-    """ReLU, 3x3 conv, ReLU, 1x1 conv, added to the input."""
+    """ReLU, 3x3 conv (1x1 when `local`), ReLU, 1x1 conv, added to the input."""
 
-    def __init__(self, channels: int, res_channels: int):
+    def __init__(self, channels: int, res_channels: int, local: bool = False):
         super().__init__()
         self.block = nn.Sequential(
             nn.ReLU(),
-            nn.Conv2d(channels, res_channels, 3, padding=1),
+            nn.Conv2d(channels, res_channels, 1 if local else 3, padding=0 if local else 1),
             nn.ReLU(),
             nn.Conv2d(res_channels, channels, 1),
         )
@@ -156,18 +156,31 @@ class ResidualBlock(nn.Module):
 
 
 class Encoder(nn.Module):
-    """Image (B, 3, H, W) in [-1, 1] -> latents (B, codebook_dim, H / 2**n, W / 2**n)."""
+    """Image (B, 3, H, W) in [-1, 1] -> latents (B, codebook_dim, H / 2**n, W / 2**n).
 
-    def __init__(self, hidden: int, res_channels: int, num_res_blocks: int, num_downsamples: int, code_dim: int):
+    With `local`, every convolution sees only its own 2**n x 2**n cell (2x2 stride-2 downsamplings, 1x1 convolutions
+    after them), so a cell's code depends on that cell's pixels alone: a cell that did not change keeps its code.
+    """
+
+    def __init__(
+        self,
+        hidden: int,
+        res_channels: int,
+        num_res_blocks: int,
+        num_downsamples: int,
+        code_dim: int,
+        local: bool = False,
+    ):
         super().__init__()
         layers: list[nn.Module] = []
         in_channels = 3
+        kernel, padding = (2, 0) if local else (4, 1)
         for i in range(num_downsamples):
             out_channels = hidden if i == num_downsamples - 1 else max(hidden // 2, 1)
-            layers += [nn.Conv2d(in_channels, out_channels, 4, stride=2, padding=1), nn.ReLU()]
+            layers += [nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=padding), nn.ReLU()]
             in_channels = out_channels
-        layers.append(nn.Conv2d(in_channels, hidden, 3, padding=1))
-        layers += [ResidualBlock(hidden, res_channels) for _ in range(num_res_blocks)]
+        layers.append(nn.Conv2d(in_channels, hidden, 1 if local else 3, padding=0 if local else 1))
+        layers += [ResidualBlock(hidden, res_channels, local) for _ in range(num_res_blocks)]
         layers += [nn.ReLU(), nn.Conv2d(hidden, code_dim, 1)]
         self.net = nn.Sequential(*layers)
 
@@ -220,6 +233,7 @@ class VQVAE(nn.Module):
             config.vq_num_res_blocks,
             config.vq_num_downsamples,
             config.codebook_dim,
+            config.vq_local_codes,
         )
         self.quantizer = EMAQuantizer(
             config.codebook_size,
