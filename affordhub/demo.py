@@ -182,13 +182,9 @@ def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
     return roots, weights
 
 
-def _pair_options(weights: list[float] | None) -> dict[str, Any]:
-    """Training pairs: any frame of an episode as the current image, its last frame (the scene after the
-    interaction, the arm back out of view) as the goal, which is also what the evaluation goal images show;
-    mirrored left-right half of the time, which doubles the scenes the few hundred episodes show."""
-    from affordhub.data import PairGap
-
-    return {"weights": weights, "gap": PairGap.last(), "hflip": True}
+def _pair_options(stage: str, weights: list[float] | None) -> dict[str, Any]:
+    """The `small` recipe's training pairs of `stage` (`GoalRecipe.pair_options`), with the datasets' `weights`."""
+    return {"weights": weights, **_SMALL.pair_options(stage)}
 
 
 def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
@@ -204,7 +200,7 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
         seed=seed,
         batch_size=sizes.vqvae_batch_size,
         resume=run.exists(),
-        dataset_kwargs=_pair_options(weights),
+        dataset_kwargs=_pair_options("vqvae", weights),
     )
     _print_metrics("VQ-VAE", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
@@ -226,7 +222,7 @@ def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
         seed=seed,
         batch_size=sizes.prior_batch_size,
         resume=run.exists(),
-        dataset_kwargs=_pair_options(None),
+        dataset_kwargs=_pair_options("prior", None),
     )
     _print_metrics("prior", result.metrics)
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}

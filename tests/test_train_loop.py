@@ -247,9 +247,10 @@ def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
 def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
     import dataclasses
 
+    from affordhub.data import PairGap
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
     from affordhub.training import RECIPES, get_recipe, train_recipe
-    from affordhub.training.recipes import recipe_commands
+    from affordhub.training.recipes import pair_flags, recipe_commands
 
     assert set(RECIPES) == {"small", "cpu"} and get_recipe("cpu").prior_steps > get_recipe("small").prior_steps
     with pytest.raises(ValueError, match="unknown recipe"):
@@ -261,3 +262,9 @@ def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
         assert result.steps == 2 and AffordancePolicy.from_pretrained(result.policy_dir).config.stage == "prior"
         commands = recipe_commands(recipe)
         assert f"--episodes {recipe.sim_episodes}" in commands[0] and f"--steps {recipe.prior_steps}" in commands[2]
+        for command, stage in zip(commands[1:], ("vqvae", "prior")):
+            assert pair_flags(recipe.pair_options(stage)["gap"]) in command
+    assert pair_flags(PairGap.start(0.5)) == " --start-goal 0.5" and pair_flags(PairGap.last()) == " --last-frame-goal"
+    assert pair_flags(PairGap.seconds(1.0, 2.5)) == " --min-gap 1 --max-gap 2.5"
+    with pytest.raises(ValueError, match="not 'action'"):
+        get_recipe("small").pair_options("action")

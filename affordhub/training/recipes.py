@@ -14,12 +14,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from affordhub.data.relabel import PairGap
+
 
 @dataclass(frozen=True)
 class GoalRecipe:
     """A preset plus the data and steps to train it: simulated episodes, VQ-VAE and prior steps and batches.
 
-    Training pairs are (any frame, the episode's last frame) when `last_frame_goal`, mirrored left-right half
+    `vqvae_pairs` / `prior_pairs` cut each stage's training pairs (the VQ-VAE reconstructs both images of a pair,
+    so every frame counts; the prior learns p(goal | current) from the pairs it is given), mirrored left-right half
     of the time when `hflip`; `temperature` / `top_k` are the sampling settings its figures were measured with.
     """
 
@@ -30,16 +33,17 @@ class GoalRecipe:
     vqvae_batch_size: int
     prior_steps: int
     prior_batch_size: int
-    last_frame_goal: bool = True
+    vqvae_pairs: PairGap = PairGap.last()
+    prior_pairs: PairGap = PairGap.last()
     hflip: bool = True
     temperature: float = 1.0
     top_k: int | None = None
 
-    def pair_options(self) -> dict:
-        """`FramePairDataset` keyword arguments of the recipe's training pairs."""
-        from affordhub.data import PairGap
-
-        return {"gap": PairGap.last() if self.last_frame_goal else PairGap.paper_default(), "hflip": self.hflip}
+    def pair_options(self, stage: str) -> dict:
+        """`FramePairDataset` keyword arguments of the training pairs of `stage` ("vqvae" or "prior")."""
+        if stage not in ("vqvae", "prior"):
+            raise ValueError(f"a recipe trains the 'vqvae' and 'prior' stages, not {stage!r}")
+        return {"gap": self.vqvae_pairs if stage == "vqvae" else self.prior_pairs, "hflip": self.hflip}
 
 
 RECIPES: dict[str, GoalRecipe] = {
@@ -76,7 +80,6 @@ def train_recipe(
 
     recipe = get_recipe(recipe) if isinstance(recipe, str) else recipe
     out_dir = Path(out_dir)
-    pairs = recipe.pair_options()
     vq_dir, prior_dir = out_dir / "vqvae", out_dir / "prior"
     vq = train_vqvae(
         dataset_roots,
@@ -87,7 +90,7 @@ def train_recipe(
         batch_size=recipe.vqvae_batch_size,
         progress=progress,
         resume=resume and vq_dir.exists(),
-        dataset_kwargs=pairs,
+        dataset_kwargs=recipe.pair_options("vqvae"),
         **options,
     )
     return train_prior(
@@ -100,7 +103,7 @@ def train_recipe(
         batch_size=recipe.prior_batch_size,
         progress=progress,
         resume=resume and prior_dir.exists(),
-        dataset_kwargs=pairs,
+        dataset_kwargs=recipe.pair_options("prior"),
         **options,
     )
 
@@ -108,11 +111,22 @@ def train_recipe(
 def recipe_commands(recipe: GoalRecipe | str, data: str = "data/sim", out: str = "runs") -> list[str]:
     """The `affordhub` command lines that train the recipe from scratch (data, VQ-VAE, prior)."""
     recipe = get_recipe(recipe) if isinstance(recipe, str) else recipe
-    pairs = (" --last-frame-goal" if recipe.last_frame_goal else "") + (" --hflip" if recipe.hflip else "")
+    flip = " --hflip" if recipe.hflip else ""
     return [
         f"affordhub simdata {data} --episodes {recipe.sim_episodes} --workers 2 --exclude-eval-objects --image-format png",
         f"affordhub train vqvae --dataset {data} --preset {recipe.preset} --steps {recipe.vqvae_steps} "
-        f"--batch-size {recipe.vqvae_batch_size}{pairs} --out {out}/vqvae",
+        f"--batch-size {recipe.vqvae_batch_size}{pair_flags(recipe.vqvae_pairs)}{flip} --out {out}/vqvae",
         f"affordhub train prior --vqvae {out}/vqvae --dataset {data} --preset {recipe.preset} "
-        f"--steps {recipe.prior_steps} --batch-size {recipe.prior_batch_size}{pairs} --out {out}/prior",
+        f"--steps {recipe.prior_steps} --batch-size {recipe.prior_batch_size}{pair_flags(recipe.prior_pairs)}{flip} "
+        f"--out {out}/prior",
     ]
+
+
+def pair_flags(gap: PairGap) -> str:
+    """The `affordhub train` options that select `gap`."""
+    if gap.mode == "last":
+        return " --last-frame-goal"
+    if gap.mode == "start":
+        return f" --start-goal {gap.max_seconds:g}"
+    flags = f" --min-gap {gap.min_seconds:g}"
+    return flags if gap.max_seconds is None else f"{flags} --max-gap {gap.max_seconds:g}"
