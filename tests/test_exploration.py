@@ -302,9 +302,13 @@ def test_results_do_not_depend_on_workers(models, tmp_path, head):
     assert run_files(tmp_path / "one") == run_files(tmp_path / "two")
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint_state"])
-def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head):
+@pytest.mark.parametrize(
+    "head, workers", [("mlp", 1), ("keypoint_state", 1), pytest.param("mlp", 2, marks=pytest.mark.slow)]
+)
+def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head, workers):
     args = [
+        "--workers",
+        str(workers),
         "--head",
         head,
         "--goals",
@@ -327,11 +331,13 @@ def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head)
     assert cli_main(["explore", "--out", str(tmp_path / "whole"), *args]) == 0
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), "OMP_NUM_THREADS": "1"}
     command = [sys.executable, "-m", "affordhub.cli", "explore", "--out", str(tmp_path / "killed"), *args]
-    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 300
     while time.time() < deadline and len(list((tmp_path / "killed" / "episodes").glob("*.npz"))) < 3:
         time.sleep(0.05)
-    process.send_signal(signal.SIGKILL)
+    os.killpg(process.pid, signal.SIGKILL)  # the run and its workers
     process.wait()
     assert not (tmp_path / "killed" / "policy").exists()
     assert cli_main(["explore", "--out", str(tmp_path / "killed"), *args, "--resume"]) == 0
