@@ -3,8 +3,9 @@
 The policy is the affordance policy's head: the paper's (`ActionHead`: codebook vectors of o_t and o_g -> MLP ->
 4-D action, on the frozen VQ-VAE of the affordance model), the pixel keypoint head (`KeypointActionHead`, the
 images of o_t and o_g) or the keypoint head with the state (`StateKeypointActionHead`: also s_t, the end effector's
-position and gripper opening recorded with o_t); only the head is trained, by MSE between its output and the executed action (actions are
-position-mode targets in [-1, 1]). Batches come from `sample_relabelled` with a generator seeded per round, so
+position and gripper opening recorded with o_t); only the head is trained, by MSE between its output and the
+executed action (actions are position-mode targets in [-1, 1]; a state head with several action hypotheses uses its
+own winner-take-all loss). Batches come from `sample_relabelled` with a generator seeded per round, so
 training is a pure function of the buffer and the seed.
 """
 
