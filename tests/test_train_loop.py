@@ -268,3 +268,30 @@ def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
     assert pair_flags(PairGap.seconds(1.0, 2.5)) == " --min-gap 1 --max-gap 2.5"
     with pytest.raises(ValueError, match="not 'action'"):
         get_recipe("small").pair_options("action")
+
+
+def test_a_prior_with_a_change_plan_trains_reports_its_bits_and_round_trips(squares, vqvae_run, tmp_path):
+    result = train_prior(
+        vqvae_run.out_dir,
+        [squares],
+        out_dir=tmp_path / "planned",
+        steps=24,
+        batch_size=8,
+        config_overrides={**TINY, "prior_plan_cells": 2, "prior_plan_threshold": 0.02},
+        dataset_kwargs=DATA,
+        progress=False,
+        log_every=1,
+        eval_every=12,
+        save_every=24,
+    )
+    losses = train_losses(result.out_dir)
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+    assert 0 < result.metrics["plan_bits"] < np.log2(8 * 8 + 1)  # better than a uniform plan over 64 cells + none
+    policy = AffordancePolicy.from_pretrained(result.out_dir / "policy")
+    assert policy.config.prior_plan_cells == 2 and policy.prior.config.plan_cells == 2
+    trained = load_file(result.policy_dir / "model.safetensors")
+    assert torch.equal(policy.prior.plan_head.weight, trained["prior.plan_head.weight"])
+    images = torch.rand(2, 3, 32, 32)
+    a = policy.sample_goals(images, num_samples=3, generator=torch.Generator().manual_seed(0))
+    b = policy.sample_goals(images, num_samples=3, generator=torch.Generator().manual_seed(0))
+    assert a.shape == (2, 3, 3, 32, 32) and torch.equal(a, b)

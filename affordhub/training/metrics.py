@@ -67,13 +67,25 @@ def evaluate_vqvae(policy, batches) -> dict:
 
 @torch.no_grad()
 def evaluate_prior(policy, batches) -> dict:
-    """Negative log-likelihood of held-out goal codes given current codes, in bits per code."""
-    total_nats, total_codes = 0.0, 0
+    """Negative log-likelihood of held-out goal codes given current codes (and the change plan), in bits per code.
+
+    With a change plan, `plan_bits` is the plan tokens' NLL in bits per token, and `bits_per_code` stays the goal
+    codes' NLL given the true plan (their sum over a pair, divided by the codes, is the joint NLL).
+    """
+    total_nats, plan_nats, total_codes, plan_tokens = 0.0, 0.0, 0, 0
     for batch in batches:
         current = policy.encode(batch[OBS_IMAGE]).flatten(1)
         goal = policy.encode(batch[OBS_GOAL_IMAGE]).flatten(1)
-        total_nats += policy.prior.loss(current, goal).item() * goal.numel()
+        plan = policy.change_plan(batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
+        goal_loss, plan_loss = policy.prior.losses(current, goal, plan)
+        total_nats += goal_loss.item() * goal.numel()
         total_codes += goal.numel()
+        if plan_loss is not None:
+            plan_nats += plan_loss.item() * plan.numel()
+            plan_tokens += plan.numel()
     if not total_codes:
         return {}
-    return {"bits_per_code": total_nats / total_codes / math.log(2)}
+    return {
+        "bits_per_code": total_nats / total_codes / math.log(2),
+        **({"plan_bits": plan_nats / plan_tokens / math.log(2)} if plan_tokens else {}),
+    }

@@ -35,6 +35,7 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "prior_n_head": (1, 256),
     "prior_n_embd": (1, 16384),
     "prior_ffn_dim": (1, 65536),
+    "prior_plan_cells": (0, 4096),
     "action_code_channels": (1, 4096),
     "action_conv_channels": (1, 1024),
     "action_keypoints": (1, 1024),
@@ -48,6 +49,7 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {  # closed intervals
     "commitment_beta": (0.0, 100.0),
     "dead_code_threshold": (0.0, 1e6),
     "prior_dropout": (0.0, 1.0),
+    "prior_plan_threshold": (0.0, 1.0),
     "vqvae_lr": (0.0, 10.0),
     "prior_lr": (0.0, 10.0),
     "action_lr": (0.0, 10.0),
@@ -99,6 +101,7 @@ PRESETS: dict[str, dict] = {
         prior_n_embd=512,
         prior_ffn_dim=2048,
         prior_copy_current=False,
+        prior_plan_cells=0,
         vqvae_lr=5e-4,
         prior_lr=2e-4,
         batch_size=32,
@@ -121,6 +124,7 @@ PRESETS: dict[str, dict] = {
         prior_n_embd=128,
         prior_ffn_dim=512,
         prior_copy_current=True,
+        prior_plan_cells=0,
         vqvae_lr=1e-3,
         prior_lr=1e-3,
         batch_size=16,
@@ -150,6 +154,10 @@ class AffordanceConfig(PreTrainedConfig):
         prior_*: decoder-only Transformer over [current codes ; goal codes] in raster order.
         prior_copy_current: the prior's gated copy of the current code of each goal cell (see `prior.py`); not in
             the paper, which trains on far more scenes. On in `small`, where it is what makes goals keep the scene.
+        prior_plan_cells: the prior's change plan (see `prior.py`): it first names this many cells where the scene
+            changes, then draws the goal codes; 0 (both presets) turns it off. Not in the paper.
+        prior_plan_threshold: a training pair's cell enters its plan when its mean absolute pixel change (images in
+            [0, 1]) is at least this.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -203,6 +211,8 @@ class AffordanceConfig(PreTrainedConfig):
     prior_ffn_dim: int = 512
     prior_dropout: float = 0.0
     prior_copy_current: bool = True
+    prior_plan_cells: int = 0
+    prior_plan_threshold: float = 0.08
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])

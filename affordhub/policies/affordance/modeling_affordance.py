@@ -36,7 +36,7 @@ from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead
-from .prior import AffordancePrior, PriorConfig
+from .prior import AffordancePrior, PriorConfig, change_plan
 from .vqvae import VQVAE
 
 WEIGHTS_NAME = "model.safetensors"
@@ -173,6 +173,19 @@ class AffordancePolicy(PreTrainedPolicy):
             return self.vqvae.decode(codes.to(self.device)).float()
 
     @torch.no_grad()
+    def change_plan(self, current_images: torch.Tensor, goal_images: torch.Tensor) -> torch.Tensor | None:
+        """The prior's change-plan tokens of (current, goal) image pairs (`prior.change_plan`); None without a plan."""
+        if not self.config.prior_plan_cells:
+            return None
+        side = self.config.latent_size
+        return change_plan(
+            self._check_images(current_images),
+            self._check_images(goal_images, "goal images"),
+            (side, side),
+            self.config.prior_plan_cells,
+            self.config.prior_plan_threshold,
+        )
+
     def sample_goal_codes(
         self,
         images: torch.Tensor,
@@ -325,9 +338,14 @@ class AffordancePolicy(PreTrainedPolicy):
         current = self.encode(batch[OBS_IMAGE])
         goal = self.encode(batch[OBS_GOAL_IMAGE])
         if self.config.stage == "prior":
+            plan = self.change_plan(batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
             with self._autocast():
-                loss = self.prior.loss(current.flatten(1), goal.flatten(1))
-            return loss, {"bits_per_code": loss.item() / math.log(2)}
+                goal_loss, plan_loss = self.prior.losses(current.flatten(1), goal.flatten(1), plan)
+            loss = self.prior.combined_loss(goal_loss, plan_loss)
+            metrics = {"bits_per_code": goal_loss.item() / math.log(2)}
+            if plan_loss is not None:
+                metrics["plan_bits"] = plan_loss.item() / math.log(2)
+            return loss, metrics
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
         target = batch[ACTION].float().view(-1, self.config.action_dim)

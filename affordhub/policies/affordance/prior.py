@@ -11,6 +11,14 @@ cell. With it, the input that predicts goal cell i also gets an embedding of the
 output distribution is a mixture, gated per cell, of the Transformer's distribution and a point mass on that current
 code (a pointer-generator copy). The model then only has to learn where the scene changes and into what; without
 it, a small prior trained on a few hundred scenes memorises their goal frames before it learns to keep the scene.
+
+Optional change plan (`plan_cells` P > 0, off in the paper preset): P tokens between the two images name the cells
+where the scene changes most, most-changed first, or "none" (token `num_codes`) once the change falls below a
+threshold: [current ; plan ; goal]. Their targets come from the pixels of the training pair (`change_plan`); at
+sampling the prior draws them first. Without a plan, each goal cell decides on its own whether its object stays,
+so a sample often erases an object here without placing it there, or places a copy while keeping the original;
+with one, "which object moves, and where to" is decided once, up front, and every goal cell also sees whether
+the plan names it.
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ class PriorConfig:
     ffn_dim: int
     dropout: float = 0.0
     copy_current: bool = False  # the copy path of the module docstring
+    plan_cells: int = 0  # the change plan of the module docstring: P tokens before the goal codes
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
@@ -51,7 +60,18 @@ class PriorConfig:
             config.prior_ffn_dim,
             config.prior_dropout,
             config.prior_copy_current,
+            config.prior_plan_cells,
         )
+
+    @property
+    def none_cell(self) -> int:
+        """The plan token that says "no further change"."""
+        return self.num_codes
+
+    @property
+    def sequence_length(self) -> int:
+        """[current ; plan ; goal]."""
+        return 2 * self.num_codes + self.plan_cells
 
 
 class KVCache:
@@ -137,19 +157,25 @@ class Block(nn.Module):
 
 
 class AffordancePrior(nn.Module):
-    """Decoder-only Transformer over [current codes ; goal codes]."""
+    """Decoder-only Transformer over [current codes ; plan ; goal codes]."""
 
     def __init__(self, config: PriorConfig):
         super().__init__()
         self.config = config
+        plan = config.plan_cells > 0
         self.token_embedding = nn.Embedding(config.vocab_size, config.n_embd)
         self.position_embedding = nn.Embedding(config.num_codes, config.n_embd)
-        self.segment_embedding = nn.Embedding(2, config.n_embd)
+        self.segment_embedding = nn.Embedding(3 if plan else 2, config.n_embd)  # current, goal(, plan)
         if config.copy_current:
             self.aligned_embedding = nn.Embedding(
                 config.vocab_size, config.n_embd
             )  # current code of the cell predicted
             self.copy_gate = nn.Linear(config.n_embd, 1)  # logit of "copy the current code" per goal cell
+        if plan:
+            self.plan_embedding = nn.Embedding(config.num_codes + 1, config.n_embd)  # the cell named, or none
+            self.plan_slot_embedding = nn.Embedding(config.plan_cells, config.n_embd)
+            self.planned_embedding = nn.Embedding(2, config.n_embd)  # does the plan name the goal cell predicted?
+            self.plan_head = nn.Linear(config.n_embd, config.num_codes + 1, bias=False)
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -170,14 +196,22 @@ class AffordancePrior(nn.Module):
 
     @property
     def sequence_length(self) -> int:
-        return 2 * self.config.num_codes
+        return self.config.sequence_length
+
+    @property
+    def logits_width(self) -> int:
+        """Width of `forward`'s logits: the codebook, or the plan's cells + none when that is wider."""
+        plan_width = self.config.num_codes + 1 if self.config.plan_cells else 0
+        return max(self.config.vocab_size, plan_width)
 
     def forward(self, tokens: torch.Tensor, cache: KVCache | None = None, copy_bias: float = 0.0) -> torch.Tensor:
-        """Logits (B, T, vocab) for the next token after each of `tokens` (B, T) of the [current ; goal] sequence.
+        """Logits (B, T, width) for the next token after each of `tokens` (B, T) of the [current ; plan ; goal] sequence.
 
-        With a cache, `tokens` continue the sequence at position `cache.length` and the cache advances. With the
-        copy path the logits are normalised log-probabilities (softmax, sampling and cross-entropy are unchanged);
-        `copy_bias` is added to the copy gate's logit (a sampling-time knob: < 0 copies less, > 0 more).
+        Plan tokens are cell indices (or `none_cell`); the logits that predict them are the plan head's, those that
+        predict goal codes the codebook's, each padded with -inf to `logits_width`. With a cache, `tokens` continue the
+        sequence at position `cache.length` and the cache advances. With the copy path the goal logits are
+        normalised log-probabilities (softmax, sampling and cross-entropy are unchanged); `copy_bias` is added to
+        the copy gate's logit (a sampling-time knob: < 0 copies less, > 0 more).
         """
         start = cache.length if cache is not None else 0
         t = tokens.shape[1]
@@ -187,35 +221,65 @@ class AffordancePrior(nn.Module):
         if cache is not None:
             cache.tokens[:, start : start + t] = tokens
             sequence = cache.tokens[:, : start + t]
-        n = self.config.num_codes
+        n, p = self.config.num_codes, self.config.plan_cells
         positions = torch.arange(start, start + t, device=tokens.device)
-        x = (
-            self.token_embedding(tokens)
-            + self.position_embedding(positions % n)
-            + self.segment_embedding(positions // n)
-        )
-        # position j predicts token j + 1, which is goal cell j + 1 - n from position n - 1 on
-        goal_cells = positions[positions >= n - 1] + 1 - n
+        x = self._embed(tokens, positions, sequence)
+        # position j predicts token j + 1: a plan slot for n - 1 <= j < n + p - 1, then goal cell j + 1 - n - p
+        predicts_plan = (positions >= n - 1) & (positions < n + p - 1)
+        goal_cells = positions[positions >= n + p - 1] + 1 - n - p
         predicts_goal = slice(t - len(goal_cells), t)
-        if self.config.copy_current and len(goal_cells):
-            current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
-            x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + self.aligned_embedding(current)], 1)
+        if len(goal_cells):
+            hints = 0
+            if self.config.copy_current:
+                current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
+                hints = hints + self.aligned_embedding(current)
+            if p:
+                planned = (sequence[:, n : n + p, None] == goal_cells).any(1)  # (B, t_goal)
+                hints = hints + self.planned_embedding(planned.long())
+            x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + hints], 1)
         x = self.drop(x)
         for layer, block in enumerate(self.blocks):
             x = block(x, cache.data[layer] if cache is not None else None, start)
         if cache is not None:
             cache.length = start + t
         h = self.ln_f(x)
-        logits = self.head(h)
-        if not self.config.copy_current or not len(goal_cells):
-            return logits
-        return torch.cat(
-            [
-                logits[:, : predicts_goal.start].float(),
-                self._mix_copy(logits[:, predicts_goal], h[:, predicts_goal], current, copy_bias),
-            ],
-            1,
+        goal_logits = self.head(h[:, predicts_goal]).float()
+        if self.config.copy_current and len(goal_cells):
+            goal_logits = self._mix_copy(goal_logits, h[:, predicts_goal], current, copy_bias)
+        other = h[:, : predicts_goal.start]  # positions that predict a current code or a plan token
+        other_logits = self._pad(self.head(other).float())
+        if p:
+            plan_logits = self._pad(self.plan_head(other).float())
+            other_logits = torch.where(predicts_plan[: predicts_goal.start, None], plan_logits, other_logits)
+        return torch.cat([other_logits, self._pad(goal_logits)], 1)
+
+    def _embed(self, tokens: torch.Tensor, positions: torch.Tensor, sequence: torch.Tensor) -> torch.Tensor:
+        """Input vectors of `tokens` at `positions`: token + cell position + segment, or, for a plan token, the cell
+        it names (its plan embedding, position and current code) + its slot."""
+        n, p = self.config.num_codes, self.config.plan_cells
+        is_plan = (positions >= n) & (positions < n + p)
+        is_goal = positions >= n + p
+        cells = torch.where(is_goal, positions - n - p, positions).clamp(max=n - 1)
+        codes = tokens.masked_fill(is_plan, 0)
+        x = self.token_embedding(codes) + self.position_embedding(cells) + self.segment_embedding(is_goal.long())
+        if not p or not is_plan.any():
+            return x
+        named = tokens.masked_fill(~is_plan, n)  # the cell each plan token names (none elsewhere)
+        real = (named < n).unsqueeze(-1)
+        cell = named.clamp(max=n - 1)
+        current_code = sequence[:, :n].gather(1, cell)  # plan tokens come after every current code
+        plan = (
+            self.plan_embedding(named)
+            + self.plan_slot_embedding((positions - n).clamp(0, p - 1))
+            + self.segment_embedding.weight[2]
+            + real * (self.position_embedding(cell) + self.token_embedding(current_code))
         )
+        return torch.where(is_plan[:, None], plan, x)
+
+    def _pad(self, logits: torch.Tensor) -> torch.Tensor:
+        """Right-pad the last dimension with -inf to `logits_width`."""
+        missing = self.logits_width - logits.shape[-1]
+        return F.pad(logits, (0, missing), value=float("-inf")) if missing else logits
 
     def _mix_copy(
         self, logits: torch.Tensor, hidden: torch.Tensor, current: torch.Tensor, copy_bias: float = 0.0
@@ -227,11 +291,36 @@ class AffordancePrior(nn.Module):
         copied = torch.logaddexp(log_probs.gather(-1, index), F.logsigmoid(gate))
         return log_probs.scatter(-1, index, copied)
 
-    def loss(self, current_codes: torch.Tensor, goal_codes: torch.Tensor) -> torch.Tensor:
-        """Mean cross-entropy (nats per code) of the goal codes given the current codes; both (B, num_codes)."""
-        sequence = torch.cat([current_codes, goal_codes], dim=1)
-        logits = self(sequence[:, :-1])[:, self.config.num_codes - 1 :]
-        return F.cross_entropy(logits.float().reshape(-1, logits.shape[-1]), goal_codes.reshape(-1))
+    def losses(
+        self, current_codes: torch.Tensor, goal_codes: torch.Tensor, plan: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Mean cross-entropy (nats) of the goal codes given the current codes (and plan), and of the plan tokens.
+
+        `current_codes`, `goal_codes`: (B, num_codes); `plan` (B, plan_cells), needed with the change plan
+        (`change_plan`). The plan's loss is None without one.
+        """
+        n, p = self.config.num_codes, self.config.plan_cells
+        if p and (plan is None or plan.shape != (current_codes.shape[0], p)):
+            raise ValueError(f"this prior plans {p} cells: pass plan tokens of shape (B, {p})")
+        parts = [current_codes, plan, goal_codes] if p else [current_codes, goal_codes]
+        logits = self(torch.cat(parts, dim=1)[:, :-1])[:, n - 1 :].float()
+        goal_logits = logits[:, p:]
+        goal_loss = F.cross_entropy(goal_logits.reshape(-1, logits.shape[-1]), goal_codes.reshape(-1))
+        if not p:
+            return goal_loss, None
+        return goal_loss, F.cross_entropy(logits[:, :p].reshape(-1, logits.shape[-1]), plan.reshape(-1))
+
+    def loss(
+        self, current_codes: torch.Tensor, goal_codes: torch.Tensor, plan: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Training loss, nats per goal code (`combined_loss` of `losses`)."""
+        return self.combined_loss(*self.losses(current_codes, goal_codes, plan))
+
+    def combined_loss(self, goal_loss: torch.Tensor, plan_loss: torch.Tensor | None) -> torch.Tensor:
+        """NLL of the goal codes plus the plan's NLL spread over the goal codes: the joint NLL per goal code."""
+        if plan_loss is None:
+            return goal_loss
+        return goal_loss + plan_loss * self.config.plan_cells / self.config.num_codes
 
     @torch.no_grad()
     def sample(
@@ -246,14 +335,15 @@ class AffordancePrior(nn.Module):
     ) -> torch.Tensor:
         """Sample `num_samples` goal code sequences per row of `current_codes` (B, num_codes) -> (B, N, num_codes).
 
-        Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache.
+        Rows are expanded to B * N sequences that share one prefill-and-decode pass over a preallocated cache; with
+        the change plan, each draws its plan first (distinct cells; "none" ends it), at the same temperature.
         `generator`: one generator for the batch, or B generators, one per row (`affordhub.utils.generators`):
         row i's samples then draw from generator i only. `copy_bias` shifts the copy gate's logit (see `forward`);
         it needs the copy path.
         """
         if copy_bias and not self.config.copy_current:
             raise ValueError("copy_bias needs a prior with the copy path (prior_copy_current)")
-        b, n = current_codes.shape[0], self.config.num_codes
+        b, n, p = current_codes.shape[0], self.config.num_codes, self.config.plan_cells
         if current_codes.shape[1] != n:
             raise ValueError(f"expected {n} current codes per image, got {current_codes.shape[1]}")
         generator = per_image_generators(generator, b) or generator
@@ -262,13 +352,44 @@ class AffordancePrior(nn.Module):
         if torch.is_autocast_enabled(prompt.device.type):
             dtype = torch.get_autocast_dtype(prompt.device.type)
         cache = KVCache(self.config, prompt.shape[0], self.sequence_length - 1, prompt.device, dtype)
-        goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
         logits = self(prompt, cache, copy_bias)[:, -1]
+        plan = torch.empty(prompt.shape[0], p, dtype=torch.long, device=prompt.device)
+        for slot in range(p):
+            plan[:, slot] = sample_from_logits(
+                self._plan_constraints(logits, plan[:, :slot]), temperature, None, None, generator
+            )
+            logits = self(plan[:, slot : slot + 1], cache, copy_bias)[:, -1]
+        goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
         for i in range(n):
             goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
             if i + 1 < n:
                 logits = self(goal[:, i : i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
+
+    def _plan_constraints(self, logits: torch.Tensor, chosen: torch.Tensor) -> torch.Tensor:
+        """Plan logits (B, width) with the cells already chosen ruled out, and only "none" left after a "none"."""
+        if not chosen.shape[1]:
+            return logits
+        none = self.config.num_codes
+        logits = logits.scatter(1, chosen, float("-inf"))
+        only_none = torch.full_like(logits, float("-inf"))
+        only_none[:, none] = 0.0
+        return torch.where((chosen == none).any(1, keepdim=True), only_none, logits)
+
+
+def change_plan(
+    current_images: torch.Tensor, goal_images: torch.Tensor, grid: tuple[int, int], cells: int, threshold: float
+) -> torch.Tensor:
+    """The plan tokens of (current, goal) image pairs: (B, 3, H, W) x 2 -> (B, cells).
+
+    A cell's change is the mean absolute pixel difference over its patch of the image (the code grid `grid` laid
+    over the pixels); the plan names the `cells` most-changed cells, most-changed first, and "none" (index h * w)
+    for every slot whose change is below `threshold`.
+    """
+    h, w = grid
+    change = F.adaptive_avg_pool2d((goal_images.float() - current_images.float()).abs().mean(1, keepdim=True), (h, w))
+    scores, order = change.flatten(1).topk(cells, dim=1)
+    return order.masked_fill(scores < threshold, h * w)
 
 
 def sample_from_logits(
