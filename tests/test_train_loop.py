@@ -289,6 +289,7 @@ def test_a_prior_with_a_change_plan_trains_reports_its_bits_and_round_trips(squa
     assert 0 < result.metrics["plan_bits"] < np.log2(8 * 8 + 1)  # better than a uniform plan over 64 cells + none
     policy = AffordancePolicy.from_pretrained(result.out_dir / "policy")
     assert policy.config.prior_plan_cells == 2 and policy.prior.config.plan_cells == 2
+    assert "names the 2 cells where the scene changes most" in (result.policy_dir / "README.md").read_text()
     trained = load_file(result.policy_dir / "model.safetensors")
     assert torch.equal(policy.prior.plan_head.weight, trained["prior.plan_head.weight"])
     images = torch.rand(2, 3, 32, 32)

@@ -78,7 +78,13 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         codebook_dim=config.codebook_dim,
         ema_decay=config.ema_decay,
         commitment_beta=config.commitment_beta,
-        sequence_length=2 * config.num_codes,
+        sequence_length=2 * config.num_codes + config.prior_plan_cells,
+        plan_note=(
+            f"; it first names the {config.prior_plan_cells} cells where the scene changes most (a change plan, not in"
+            " the paper; see affordhub's docs/model.md)"
+            if config.prior_plan_cells
+            else ""
+        ),
         prior_n_layer=config.prior_n_layer,
         prior_n_head=config.prior_n_head,
         prior_n_embd=config.prior_n_embd,
