@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -27,7 +27,9 @@ class GoalSampler(Protocol):
     `image_size`: the side of the square images it takes and returns.
     `sample_goals(images, num_samples, temperature=1.0, generator=None)`: images (B, 3, H, W) float in [0, 1]
     -> goals (B, num_samples, 3, H, W) float in [0, 1]. A fixed `generator` seed gives the same goals for the
-    same weights; `temperature` scales the sampling noise (its exact meaning is the model's).
+    same weights; `generator` may also be a sequence of B generators, one per image, which makes each image's
+    goals independent of the rest of the batch (`affordhub.utils.generators`); `temperature` scales the sampling
+    noise (its exact meaning is the model's).
     """
 
     image_size: int
@@ -37,7 +39,7 @@ class GoalSampler(Protocol):
         images: torch.Tensor,
         num_samples: int = 8,
         temperature: float = 1.0,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
     ) -> torch.Tensor: ...
 
 

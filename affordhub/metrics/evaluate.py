@@ -71,29 +71,39 @@ def _to_scene_images(images, size: int) -> np.ndarray:
     return to_uint8(images)
 
 
+SCENES_PER_BATCH = 16  # scenes whose goals one sampler call draws (num_samples each)
+
+
 def sample_scene_goals(sampler, scenes: list[Scene], options: SamplingOptions) -> np.ndarray:
-    """Goals (S, N, H, W, 3) uint8 for every scene, one seeded batch per scene (independent of the scene count)."""
+    """Goals (S, N, H, W, 3) uint8 for every scene, each scene from its own seeded stream.
+
+    Scenes are sampled `SCENES_PER_BATCH` at a time with one generator per scene (`affordhub.utils.generators`),
+    so a scene's goals do not depend on the scene count or on the other scenes of its batch (up to the float
+    rounding of the batched network).
+    """
     import torch
 
     scene_size = scenes[0].image.shape[0]
     size = _model_size(sampler, scene_size)
+    device = getattr(sampler, "device", "cpu")
+    filtering = {
+        k: v
+        for k, v in (("top_k", options.top_k), ("top_p", options.top_p), ("copy_bias", options.copy_bias or None))
+        if v is not None
+    }
     goals = []
-    for scene in scenes:
-        generator = torch.Generator(getattr(sampler, "device", "cpu")).manual_seed(options.seed * 100003 + scene.index)
-        filtering = {
-            k: v
-            for k, v in (("top_k", options.top_k), ("top_p", options.top_p), ("copy_bias", options.copy_bias or None))
-            if v is not None
-        }
+    for first in range(0, len(scenes), SCENES_PER_BATCH):
+        batch = scenes[first : first + SCENES_PER_BATCH]
+        generators = [torch.Generator(device).manual_seed(options.seed * 100003 + scene.index) for scene in batch]
         with torch.no_grad():
             sampled = sampler.sample_goals(
-                _to_model_input(scene.image[None], size),
+                _to_model_input(np.stack([scene.image for scene in batch]), size),
                 num_samples=options.num_samples,
                 temperature=options.temperature,
-                generator=generator,
+                generator=generators,
                 **filtering,
-            )[0]
-        goals.append(_to_scene_images(sampled, scene_size))
+            )
+        goals.extend(_to_scene_images(scene_goals, scene_size) for scene_goals in sampled)
     return np.stack(goals)
 
 
