@@ -72,3 +72,39 @@ def test_expert_50_seeds(task, goal_index):
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_random_policy_30_episodes(task):
     assert success_rate(task, [0, 1, None], seeds=range(10), policy="random") <= 0.05
+
+
+def test_table_goals_push_pushes_on_table_pick_place_goals_and_picks_the_rest():
+    """`table_goals="push"`: a pick_place test goal (on the table) is pushed there with the gripper closed and
+    reached; a lifted random goal is still picked; the default stays the task's pick-and-place expert."""
+    from affordhub.sim.experts import CLOSE, PickPlaceExpert, PushExpert
+
+    env = gym.make(env_id("pick_place"), goal_index=0, action_mode="position", max_episode_steps=25)
+    try:
+        expert = make_expert(env, table_goals="push")
+        env.reset(seed=0)
+        expert.reset()
+        assert isinstance(expert.policy, PushExpert)
+        done = False
+        while not done:
+            action = expert.act()
+            assert action[3] == CLOSE  # a push never opens the gripper
+            _, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        assert info["is_success"]
+        default = make_expert(env)
+        default.reset()
+        assert isinstance(default.policy, PickPlaceExpert)
+    finally:
+        env.close()
+    env = gym.make(env_id("pick_place"), goal_index=None)
+    try:
+        expert = make_expert(env, table_goals="push")
+        lifted = next(s for s in range(50) if env.reset(seed=s) and env.unwrapped.episode.goal_positions[0, 2] > 0.05)
+        env.reset(seed=lifted)
+        expert.reset()
+        assert isinstance(expert.policy, PickPlaceExpert)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="unknown table_goals"):
+        make_expert(env, table_goals="always")

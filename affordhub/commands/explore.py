@@ -6,7 +6,8 @@
 
 Every method trains the same policy (the affordance policy's action head on its frozen VQ-VAE, `--encoder`,
 default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head, `--head
-keypoint_state` for the keypoint head that also reads the hand's state, observation.state) with the same
+keypoint_state` for the keypoint head that also reads the hand's state, observation.state; `--action-chunk K` makes
+that head plan K actions at once and execute them open loop) with the same
 relabelled BC and budget; only what steers the exploration differs.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
@@ -80,6 +81,13 @@ def register(subparsers) -> None:
         "reads observation.state, the hand's position and gripper, and targets an offset from the hand) "
         "(default: mlp)",
     )
+    parser.add_argument(
+        "--action-chunk",
+        type=int,
+        default=d.action_chunk,
+        help="actions the keypoint_state head plans at once and executes open loop before planning again, "
+        f"trained on the next K actions of each episode (action chunking; default: {d.action_chunk})",
+    )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
     parser.add_argument(
         "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
@@ -131,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         noise_std=args.noise_std,
         relabel=args.relabel,
         head=args.head,
+        action_chunk=args.action_chunk,
         seed=args.seed,
         temperature=args.temperature,
         image_size=image_size,

@@ -5,7 +5,8 @@ The policy is the affordance policy's head: the paper's (`ActionHead`: codebook 
 images of o_t and o_g) or the keypoint head with the state (`StateKeypointActionHead`: also s_t, the end effector's
 position and gripper opening recorded with o_t); only the head is trained, by MSE between its output and the
 executed action (actions are position-mode targets in [-1, 1]; a state head with several action hypotheses uses its
-own winner-take-all loss). Batches come from `sample_relabelled` with a generator seeded per round, so
+own winner-take-all loss; with `action_chunk` k > 1 it regresses the next k executed actions of the trajectory).
+Batches come from `sample_relabelled` with a generator seeded per round, so
 training is a pure function of the buffer and the seed.
 """
 
@@ -18,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.exploration.buffer import EpisodeRecord
-from affordhub.exploration.relabel import sample_relabelled
+from affordhub.exploration.relabel import action_chunk_indices, sample_relabelled
 
 
 def reset_parameters(module: nn.Module, seed: int) -> None:
@@ -30,14 +31,15 @@ def reset_parameters(module: nn.Module, seed: int) -> None:
                 layer.reset_parameters()
 
 
-def use_action_head(policy, head_type: str) -> None:
-    """Give `policy` an action head of type `head_type` ("mlp" or "keypoint"), in its config too (an encoder folder
-    may have been saved with another); a head of the right type already there is kept."""
+def use_action_head(policy, head_type: str, action_chunk: int = 1) -> None:
+    """Give `policy` an action head of type `head_type` ("mlp", "keypoint" or "keypoint_state") predicting chunks of
+    `action_chunk` actions, in its config too (an encoder folder may have been saved with another); a head of the
+    right type and chunk already there is kept."""
     from affordhub.policies.affordance.modeling_affordance import make_action_head
 
-    if policy.config.action_head_type == head_type:
+    if policy.config.action_head_type == head_type and policy.config.action_chunk == action_chunk:
         return
-    policy.config = dataclasses.replace(policy.config, action_head_type=head_type)
+    policy.config = dataclasses.replace(policy.config, action_head_type=head_type, action_chunk=action_chunk)
     policy.action_head = make_action_head(policy.config).to(policy.device).eval()
 
 
@@ -57,6 +59,7 @@ class BehaviourCloning:
         self._codes: list[torch.Tensor] = []
         self._actions: list[torch.Tensor] = []  # per episode (T, 4)
         self.takes_state = bool(getattr(self.head, "takes_state", False))
+        self.action_chunk = int(policy.config.action_chunk)
         self._states: list[torch.Tensor] = []  # per episode (T+1, 4), for a head that reads the state
         self._flat_states: torch.Tensor | None = None
         self._flat_codes: torch.Tensor | None = None
@@ -86,25 +89,29 @@ class BehaviourCloning:
     def relabelled_batch(
         self, generator: torch.Generator
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One relabelled batch: o_t, its goal o_g from the same episode, a_t (B, 4) and s_t (B, 4), the state
+        """One relabelled batch: o_t, its goal o_g from the same episode, the actions a_t .. a_{t+k-1} (B, k, 4) of
+        the same episode (k = `action_chunk`, the last repeated past the episode's end) and s_t (B, 4), the state
         recorded with o_t; o_t and o_g are code grids (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
         codes, actions = self._flat()
         episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
         current_index = self._frame_offsets[episode] + t
         goal = codes[self._frame_offsets[episode] + goal_t]
-        return codes[current_index], goal, actions[self._action_offsets[episode] + t], self._flat_states[current_index]
+        chunk = self._action_offsets[episode][:, None] + action_chunk_indices(
+            t, self._lengths[episode], self.action_chunk
+        )
+        return codes[current_index], goal, actions[chunk], self._flat_states[current_index]
 
     def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
         """The MSE of one relabelled batch."""
         current, goal, target, state = self.relabelled_batch(generator)
         if self.takes_pixels:
             images = (current.float() / 255.0, goal.float() / 255.0)
-            if self.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
+            if self.takes_state:  # the head's own loss (action chunks; several hypotheses train winner-take-all)
                 return self.head.loss(*images, state, target)
-            return F.mse_loss(self.head(*images), target)
+            return F.mse_loss(self.head(*images), target[:, 0])
         vectors = self.policy.vqvae.code_vectors
         predicted = self.head(vectors(current).detach(), vectors(goal).detach())
-        return F.mse_loss(predicted, target)
+        return F.mse_loss(predicted, target[:, 0])
 
     def update(self, steps: int, generator: torch.Generator) -> float:
         """`steps` Adam steps on relabelled batches; the mean loss (nan when there is nothing to learn from)."""

@@ -186,7 +186,8 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
         out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
     )
     if action == "resume":
-        saved = {"head": "mlp", **json.loads(run_file.read_text())}  # runs from before the head option: the paper's
+        # runs from before the head and chunk options: the paper's head, one action per step
+        saved = {"head": "mlp", "action_chunk": 1, **json.loads(run_file.read_text())}
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
             raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")
@@ -334,7 +335,7 @@ def explore(
                 f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
                 f"the run was configured for {config.image_size}px"
             )
-        use_action_head(policy, config.head)
+        use_action_head(policy, config.head, config.action_chunk)
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
         bc = BehaviourCloning(policy, config.lr, config.batch_size, config.relabel)
         curiosity = None

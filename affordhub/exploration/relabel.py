@@ -3,6 +3,9 @@
 - `final` (the paper's): o_g = o_T, the episode's last frame (after the arm's retreat);
 - `future` (GCSL / HER-future): o_g = a frame drawn uniformly from o_{t+1} .. o_T of the same episode.
 
+With action chunking the target of (o_t, o_g) is the chunk a_t .. a_{t+k-1} of the same trajectory
+(`action_chunk_indices`), the last action repeated past the episode's end.
+
 Tuples are drawn uniformly over all transitions of the buffer with a seeded `torch.Generator`, so a batch
 depends only on the buffer and the generator state. The goal frame itself comes from the project's one
 relabelling rule, `affordhub.data.relabel.hindsight_goal_frames` (also used by `FramePairDataset` and the
@@ -39,3 +42,12 @@ def sample_relabelled(
     t = flat - (offsets[episode] - lengths[episode])
     goal_t = hindsight_goal_frames(t, lengths[episode] + 1, GAPS[strategy], fps=1.0, generator=generator)
     return episode, t, goal_t
+
+
+def action_chunk_indices(t: torch.Tensor, lengths: torch.Tensor, chunk: int) -> torch.Tensor:
+    """Indices (B, chunk) of the actions a_t .. a_{t+chunk-1} within each row's episode, in order; past the
+    episode's last action (index `lengths - 1`) the last one is repeated. `t` and `lengths` are (B,) int64."""
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
+    ahead = t[:, None] + torch.arange(chunk, device=t.device)
+    return torch.minimum(ahead, (lengths - 1)[:, None])

@@ -42,6 +42,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "noise_std": config.noise_std,
         "relabel": config.relabel,
         "head": config.head,
+        "action_chunk": config.action_chunk,
         "seed": config.seed,
         **extra,
     }

@@ -47,6 +47,7 @@ class ExploreConfig:
     noise_std: float = 0.5
     relabel: str = "final"
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
+    action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
     seed: int = 0
     temperature: float = 1.0
     curiosity_candidates: int = 16
@@ -66,6 +67,8 @@ class ExploreConfig:
             problems.append(f"relabel must be one of {', '.join(RELABEL_STRATEGIES)}, got {self.relabel!r}")
         if self.head not in ACTION_HEAD_TYPES:
             problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
+        if self.action_chunk != 1 and (self.head != "keypoint_state" or not 1 <= self.action_chunk <= 64):
+            problems.append(f"action_chunk must be 1, or 2 .. 64 with head keypoint_state; got {self.action_chunk}")
         for name in ("episodes", "episode_steps", "episodes_per_round", "batch_size", "curiosity_candidates"):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -121,7 +124,7 @@ class RolloutContext:
 
         self.config = config
         self.policy = AffordancePolicy.from_pretrained(config.encoder)
-        use_action_head(self.policy, config.head)
+        use_action_head(self.policy, config.head, config.action_chunk)
         self.world = ExplorationWorld(config.image_size)
         self.sampler = None
         if config.method in GOAL_MODEL_METHODS:
@@ -246,13 +249,16 @@ class RolloutContext:
         positions = [world.object_positions()]
         image = first
         unstable = ""
+        planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
             codes.append(current[0])
-            state = torch.from_numpy(states[-1][None])
-            mean = self.policy._action(current, goal_codes, image_tensor, goal_tensor, state)[0].numpy()
-            mean = mean.astype(np.float64)
+            if not planned:
+                state = torch.from_numpy(states[-1][None])
+                chunk = self.policy._action_chunk(current, goal_codes, image_tensor, goal_tensor, state)[0]
+                planned = list(chunk.numpy().astype(np.float64))
+            mean = planned.pop(0)
             if self.icm is not None:
                 candidates = np.clip(
                     mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1

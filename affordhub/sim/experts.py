@@ -14,6 +14,11 @@ Recipes (docs/sim.md has the measured success):
   close for 4 steps -> lift to the goal height + 8 cm -> carry until the object is over the goal -> lower;
   a drop (object more than 3 cm from the gripper) restarts.
 - stack: pick_place onto the bottom object -> open -> wait 1.2 s -> retreat upward.
+
+`make_expert(env, table_goals="push")` is a diagnostic option: a pick_place episode whose goal rests on the table
+is pushed there (the push recipe) instead of picked and placed, so that demonstrations use one behaviour per goal
+image (a cube moved across the table is always a push; picks only where the goal needs lifting or stacking).
+The default, `"task"`, is each task's own expert (the one evaluations and simulated data use).
 """
 
 from __future__ import annotations
@@ -193,13 +198,24 @@ class StackExpert(PickPlaceExpert):
         return super().act()
 
 
-class TaskExpert:
-    """The scripted expert for a `PandaEnv`'s task; call `reset()` after each `env.reset()`, `act()` every step."""
+TABLE_GOAL_BEHAVIOURS = ("task", "push")
+ON_TABLE_TOLERANCE = 0.005  # m: a goal centre this close to the object's resting height is on the table
 
-    def __init__(self, env):
+
+class TaskExpert:
+    """The scripted expert for a `PandaEnv`'s task; call `reset()` after each `env.reset()`, `act()` every step.
+
+    `table_goals`: "task" (default) uses the task's own expert; "push" pushes a pick_place goal that rests on the
+    table instead of picking it up (see the module docstring).
+    """
+
+    def __init__(self, env, table_goals: str = "task"):
         self.env = env.unwrapped
         if self.env.task is None:
             raise ValueError("the exploration env has no task, so there is no expert for it")
+        if table_goals not in TABLE_GOAL_BEHAVIOURS:
+            raise ValueError(f"unknown table_goals {table_goals!r}; choose one of {', '.join(TABLE_GOAL_BEHAVIOURS)}")
+        self.table_goals = table_goals
         self.policy = None
         self._episode = None
 
@@ -209,7 +225,15 @@ class TaskExpert:
         if env.sim is None or env.episode is None:
             raise RuntimeError("reset the env before the expert")
         self._episode = env.episode
-        self.policy = env.task.make_expert(env.sim, env.episode, action_mode=env.action_mode)
+        if self.table_goals == "push" and env.task.name == "pick_place" and self._goal_on_table():
+            goal_xy = env.episode.goal_positions[0, :2]
+            self.policy = PushExpert(env.sim, 0, goal_xy, action_mode=env.action_mode)
+        else:
+            self.policy = env.task.make_expert(env.sim, env.episode, action_mode=env.action_mode)
+
+    def _goal_on_table(self) -> bool:
+        goal_height = float(self.env.episode.goal_positions[0, 2])
+        return abs(goal_height - self.env.sim.objects[0].half_size) < ON_TABLE_TOLERANCE
 
     def act(self) -> np.ndarray:
         """The expert's (4,) float32 action for the env's current state."""
@@ -218,6 +242,6 @@ class TaskExpert:
         return self.policy.act()
 
 
-def make_expert(env) -> TaskExpert:
-    """The scripted expert for `env`'s task (push, pick_place or stack)."""
-    return TaskExpert(env)
+def make_expert(env, table_goals: str = "task") -> TaskExpert:
+    """The scripted expert for `env`'s task (push, pick_place or stack); `table_goals`: see `TaskExpert`."""
+    return TaskExpert(env, table_goals)

@@ -40,6 +40,7 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "action_conv_channels": (1, 1024),
     "action_keypoints": (1, 1024),
     "action_modes": (1, 64),
+    "action_chunk": (1, 64),
     "action_dim": (1, 1024),
     "batch_size": (1, 65536),
 }
@@ -169,6 +170,9 @@ class AffordanceConfig(PreTrainedConfig):
         action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count.
         action_modes: action hypotheses of the keypoint_state head (1: one action, trained by MSE; K > 1: K actions
             and a classifier over them, trained winner-take-all, for goals several behaviours reach).
+        action_chunk: actions the keypoint_state head predicts at once (action chunking, as in ACT): 1, one action
+            per observation; k > 1, the next k actions, trained on the next k executed actions of the same episode
+            (the last repeated past its end) and executed open loop, k steps, before `select_action` plans again.
         action_dim: size of the action (paper: delta xyz + gripper = 4).
         vqvae_lr / prior_lr / action_lr / batch_size: optimiser settings of each stage.
         image_key: the camera the model sees. Under `lerobot-train` the pre-processor centre-crops and resizes
@@ -220,6 +224,7 @@ class AffordanceConfig(PreTrainedConfig):
     action_conv_channels: int = 16
     action_keypoints: int = 16
     action_modes: int = 1
+    action_chunk: int = 1
     action_dim: int = 4
     action_mode: str = "delta"
 
@@ -253,6 +258,10 @@ class AffordanceConfig(PreTrainedConfig):
         check_field_values(self)
         if self.action_head_type not in ACTION_HEAD_TYPES:
             raise ValueError(f"action_head_type must be one of {ACTION_HEAD_TYPES}, got {self.action_head_type!r}")
+        if self.action_chunk > 1 and self.action_head_type != "keypoint_state":
+            raise ValueError(
+                f"action_chunk {self.action_chunk} needs action_head_type 'keypoint_state', got {self.action_head_type!r}"
+            )
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.image_size % (2**self.vq_num_downsamples) != 0:
@@ -333,8 +342,10 @@ class AffordanceConfig(PreTrainedConfig):
         return gap.offsets(10**9, self.dataset_fps)[0] if gap.mode == "seconds" else 1
 
     @property
-    def action_delta_indices(self) -> None:
-        return None
+    def action_delta_indices(self) -> list[int] | None:
+        """Actions lerobot loads with each frame: the next `action_chunk` (lerobot repeats the episode's last past
+        its end), or only the current one (None) without chunking."""
+        return list(range(self.action_chunk)) if self.action_chunk > 1 else None
 
     @property
     def reward_delta_indices(self) -> None:

@@ -20,6 +20,10 @@ different behaviours (a cube moved across the table was pushed, or picked and pu
 learns their average, which does neither. Training is winner-take-all (multiple-choice learning, Guzman-Rivera et
 al. 2012; relaxed as in Rupprecht et al. 2017): the hypothesis closest to the demonstrated action takes the loss
 (the others a small share), and a classifier learns which one wins; acting takes the best-scored hypothesis.
+With `action_chunk = k > 1` each hypothesis is a chunk of the next k actions (action chunking, ACT: Zhao et al.
+2023), every position target an offset from the hand's position at t; BC regresses the next k executed actions of
+the same trajectory (`affordhub.exploration.relabel.action_chunk_indices`), and the policy executes a chunk open
+loop before it plans the next (`AffordancePolicy.select_action`).
 """
 
 from __future__ import annotations
@@ -118,8 +122,9 @@ class StateKeypointActionHead(KeypointActionHead):
     """The keypoint head with the proprioceptive state: (o_t, o_g, s_t) -> action (see the module docstring).
 
     The MLP sees the keypoints and `state_in_action_units(s_t)` and outputs `action_modes` hypotheses (and, for
-    more than one, their scores); in each, the first three components are added to the current end-effector
-    position in action units (the target is "here plus an offset"), the fourth is the gripper.
+    more than one, their scores), each a chunk of `action_chunk` actions; in each action, the first three
+    components are added to the current end-effector position in action units (the target is "here plus an
+    offset"), the fourth is the gripper.
     """
 
     takes_state = True
@@ -128,39 +133,55 @@ class StateKeypointActionHead(KeypointActionHead):
 
     def __init__(self, config):
         self.modes = int(config.action_modes)
+        self.chunk_size = int(config.action_chunk)
         self.action_dim = int(config.action_dim)
-        super().__init__(config, outputs=self.modes * self.action_dim + (self.modes if self.modes > 1 else 0))
+        outputs = self.modes * self.chunk_size * self.action_dim + (self.modes if self.modes > 1 else 0)
+        super().__init__(config, outputs=outputs)
 
-    def hypotheses(
+    def chunk_hypotheses(
         self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> the candidate actions
-        (B, action_modes, action_dim) and their scores (B, action_modes) (zeros for a single mode)."""
+        """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> the candidate action chunks
+        (B, action_modes, action_chunk, action_dim) and their scores (B, action_modes) (zeros for a single mode)."""
         if state.ndim != 2 or state.shape[1] != 4:
             raise ValueError(f"the state must be (B, 4) [ee x, y, z, gripper opening], got {tuple(state.shape)}")
         here = state_in_action_units(state.to(current_images.dtype))
         keypoints = self.keypoint_positions(current_images, goal_images).flatten(1)
         out = self.mlp(torch.cat([keypoints, here], 1))
-        b, k = out.shape[0], self.modes
-        actions = out[:, : k * self.action_dim].view(b, k, self.action_dim)
-        offset = torch.zeros_like(actions)
-        offset[..., :3] = here[:, None, :3]
-        scores = out[:, k * self.action_dim :] if k > 1 else out.new_zeros(b, 1)
-        return actions + offset, scores
+        b, k, c = out.shape[0], self.modes, self.chunk_size
+        chunks = out[:, : k * c * self.action_dim].view(b, k, c, self.action_dim)
+        offset = torch.zeros_like(chunks)
+        offset[..., :3] = here[:, None, None, :3]
+        scores = out[:, k * c * self.action_dim :] if k > 1 else out.new_zeros(b, 1)
+        return chunks + offset, scores
+
+    def hypotheses(
+        self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The first action of each candidate chunk (B, action_modes, action_dim) and the scores (B, action_modes)."""
+        chunks, scores = self.chunk_hypotheses(current_images, goal_images, state)
+        return chunks[:, :, 0], scores
+
+    def chunk(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> the best-scored chunk of the
+        next actions (B, action_chunk, action_dim)."""
+        chunks, scores = self.chunk_hypotheses(current_images, goal_images, state)
+        return chunks[torch.arange(len(chunks), device=chunks.device), scores.argmax(1)]
 
     def forward(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Images (B, 3, H, W) in [0, 1] of o_t and o_g, state (B, 4) `agent_pos` -> action (B, action_dim): the
-        best-scored hypothesis."""
-        actions, scores = self.hypotheses(current_images, goal_images, state)
-        return actions[torch.arange(len(actions), device=actions.device), scores.argmax(1)]
+        first action of the best-scored chunk."""
+        return self.chunk(current_images, goal_images, state)[:, 0]
 
     def loss(
         self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor, target: torch.Tensor
     ) -> torch.Tensor:
-        """The BC loss against the executed actions `target` (B, action_dim): MSE for one mode; for several, the
-        relaxed winner-take-all MSE plus the cross-entropy of the scores against the winning hypothesis."""
-        actions, scores = self.hypotheses(current_images, goal_images, state)
-        errors = ((actions - target[:, None].to(actions.dtype)) ** 2).mean(-1)  # (B, K)
+        """The BC loss against the executed actions `target`, (B, action_chunk, action_dim) (or (B, action_dim)
+        for a chunk of one): MSE for one mode; for several, the relaxed winner-take-all MSE plus the cross-entropy
+        of the scores against the winning hypothesis."""
+        chunks, scores = self.chunk_hypotheses(current_images, goal_images, state)
+        target = target.to(chunks.dtype).reshape(len(chunks), 1, self.chunk_size, self.action_dim)
+        errors = ((chunks - target) ** 2).mean((-2, -1))  # (B, K)
         if self.modes == 1:
             return errors.mean()
         winner = errors.argmin(1)

@@ -52,14 +52,15 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
             f"MLP {' -> '.join(str(w) for w in widths)} (the `keypoint` head, not the paper's)"
         )
     elif config.action_head_type == "keypoint_state":
-        modes = config.action_modes
-        outputs = modes * config.action_dim + (modes if modes > 1 else 0)
+        modes, chunk = config.action_modes, config.action_chunk
+        outputs = modes * chunk * config.action_dim + (modes if modes > 1 else 0)
         widths = [2 * config.action_keypoints + 4, *config.action_hidden_dims, outputs]
         action_head = (
             f"pixels of o_t, o_g, o_g - o_t and two coordinate channels -> 3 convolutions "
             f"({config.action_conv_channels} channels) -> {config.action_keypoints} spatial soft-argmax keypoints, "
             f"with `observation.state` (hand x, y, z, gripper) -> MLP {' -> '.join(str(w) for w in widths)}; "
             + (f"{modes} action hypotheses and their scores (winner-take-all BC), " if modes > 1 else "")
+            + (f"chunks of the next {chunk} actions, executed open loop, " if chunk > 1 else "")
             + "the target an offset from the hand's position (the `keypoint_state` head, not the paper's)"
         )
     else:

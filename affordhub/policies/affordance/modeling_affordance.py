@@ -18,6 +18,7 @@ import io
 import json
 import math
 import os
+from collections import deque
 from collections.abc import Sequence
 from contextvars import ContextVar
 from pathlib import Path
@@ -119,6 +120,8 @@ class AffordancePolicy(PreTrainedPolicy):
         self._processor_source: tuple[str, dict] | None = None
         self._episode_goal_codes: torch.Tensor | None = None
         self._episode_goal_images: torch.Tensor | None = None  # decoded once per episode, for a pixel head
+        # Planned actions (B, action_dim) not yet executed: a chunk is executed open loop before the next is planned.
+        self._action_queue: deque[torch.Tensor] = deque()
         # lerobot-eval's prediction slot: the imagined goal codes (B, 1, 1, h, w) of the latest select_action.
         self.last_predicted_latents: torch.Tensor | None = None
 
@@ -241,7 +244,8 @@ class AffordancePolicy(PreTrainedPolicy):
         return [p for p in self._stage_modules()[self.config.stage].parameters() if p.requires_grad]
 
     def reset(self) -> None:
-        """Forget the goal sampled for the current episode(s)."""
+        """Forget the goal sampled for the current episode(s) and the actions planned but not executed."""
+        self._action_queue.clear()
         self._episode_goal_codes = None
         self._episode_goal_images = None
         self.last_predicted_latents = None
@@ -259,6 +263,20 @@ class AffordancePolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
         """One action (B, action_dim) for the current observation.
 
+        Pops the next action of the current chunk; when none is left (always, for `action_chunk` 1), plans a new
+        chunk with `predict_action_chunk` from this observation, so a chunk of k actions runs open loop and the
+        policy re-plans every k steps (as lerobot's ACT with `n_action_steps` = its chunk size).
+        """
+        if self._action_queue and self._action_queue[0].shape[0] != batch[OBS_IMAGE].shape[0]:
+            self._action_queue.clear()  # another batch of environments: plan afresh
+        if not self._action_queue:
+            self._action_queue.extend(self.predict_action_chunk(batch).transpose(0, 1))
+        return self._action_queue.popleft()
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        """The next `action_chunk` actions (B, action_chunk, action_dim) from the current observation.
+
         Uses `observation.goal_image` when the batch has it (and `config.imagine_goals` is off); otherwise samples
         one goal per batch row from the prior at the first call after `reset()` and keeps it for the rest of the
         episode. A sampled goal is also left in `last_predicted_latents`, lerobot-eval's prediction slot.
@@ -268,12 +286,12 @@ class AffordancePolicy(PreTrainedPolicy):
         current = self.encode(images)
         if OBS_GOAL_IMAGE in batch and not self.config.imagine_goals:
             goal_images = batch[OBS_GOAL_IMAGE]
-            return self._action(current, self.encode(goal_images), images, goal_images, states)
+            return self._action_chunk(current, self.encode(goal_images), images, goal_images, states)
         if self._episode_goal_codes is None or self._episode_goal_codes.shape[0] != current.shape[0]:
             self._episode_goal_codes = self.sample_goal_codes(images, num_samples=1)[:, 0]
             self._episode_goal_images = self.decode(self._episode_goal_codes) if self.action_head.takes_pixels else None
         self.last_predicted_latents = self._episode_goal_codes[:, None, None]
-        return self._action(current, self._episode_goal_codes, images, self._episode_goal_images, states)
+        return self._action_chunk(current, self._episode_goal_codes, images, self._episode_goal_images, states)
 
     @torch.no_grad()
     def decode_predicted_latents(self, latents: torch.Tensor) -> np.ndarray:
@@ -287,10 +305,6 @@ class AffordancePolicy(PreTrainedPolicy):
         frames = (images.clamp(0, 1) * 255 + 0.5).to(torch.uint8).permute(1, 3, 0, 4, 2)  # (T, H, B, W, 3)
         return frames.reshape(t, frames.shape[1], b * frames.shape[3], 3).cpu().numpy()
 
-    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
-        """A chunk of one action: (B, 1, action_dim)."""
-        return self.select_action(batch)[:, None]
-
     def _action(
         self,
         current_codes: torch.Tensor,
@@ -299,9 +313,21 @@ class AffordancePolicy(PreTrainedPolicy):
         goal_images: torch.Tensor | None = None,
         states: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """The head's action for o_t and o_g: from their code grids (the paper's head) or, for a pixel head, from
-        their images (a goal known only by its codes, e.g. imagined by the prior, is decoded); a head that reads
-        the proprioceptive state also gets `states` (B, 4), `observation.state`."""
+        """The head's action for o_t and o_g (B, action_dim): the first of `_action_chunk`'s."""
+        return self._action_chunk(current_codes, goal_codes, current_images, goal_images, states)[:, 0]
+
+    def _action_chunk(
+        self,
+        current_codes: torch.Tensor,
+        goal_codes: torch.Tensor,
+        current_images: torch.Tensor | None = None,
+        goal_images: torch.Tensor | None = None,
+        states: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The head's next actions for o_t and o_g, (B, action_chunk, action_dim): from their code grids (the
+        paper's head) or, for a pixel head, from their images (a goal known only by its codes, e.g. imagined by the
+        prior, is decoded); a head that reads the proprioceptive state also gets `states` (B, 4),
+        `observation.state`. Heads without chunks give a chunk of one."""
         if self.action_head.takes_pixels:
             if current_images is None:
                 raise ValueError(f"the {self.config.action_head_type} action head needs the images of o_t")
@@ -311,17 +337,18 @@ class AffordancePolicy(PreTrainedPolicy):
             if self.action_head.takes_state:
                 if states is None:
                     raise ValueError(f"the {self.config.action_head_type} action head needs '{OBS_STATE}'")
-                return self.action_head(*images, states.to(images[0].dtype))
-            return self.action_head(*images)
+                return self.action_head.chunk(*images, states.to(images[0].dtype))
+            return self.action_head(*images)[:, None]
         vectors = self.vqvae.code_vectors
-        return self.action_head(vectors(current_codes).detach(), vectors(goal_codes).detach())
+        return self.action_head(vectors(current_codes).detach(), vectors(goal_codes).detach())[:, None]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         """Training loss of the part that `config.stage` names, and logging-friendly metrics.
 
         vqvae: reconstruction of `observation.image` (and `observation.goal_image` when present);
         prior: NLL of the goal codes given the current codes (reported in bits per code);
-        action: MSE of the head's action against `action` (normalized by the preprocessor).
+        action: MSE of the head's action against `action` (normalized by the preprocessor); with `action_chunk`
+        k > 1, `action` holds the next k actions (B, k, action_dim), lerobot's `action_delta_indices`.
         """
         self._batch_size = int(batch[OBS_IMAGE].shape[0])
         if self.config.stage == "vqvae":
@@ -348,7 +375,7 @@ class AffordancePolicy(PreTrainedPolicy):
             return loss, metrics
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
-        target = batch[ACTION].float().view(-1, self.config.action_dim)
+        target = batch[ACTION].float().reshape(len(current), -1, self.config.action_dim)
         if self.action_head.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
             if OBS_STATE not in batch:
                 raise KeyError(f"the {self.config.action_head_type} action head needs '{OBS_STATE}' in the batch")
@@ -356,7 +383,7 @@ class AffordancePolicy(PreTrainedPolicy):
             loss = self.action_head.loss(*images, batch[OBS_STATE].float(), target)
         else:
             predicted = self._action(current, goal, batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
-            loss = F.mse_loss(predicted, target.to(predicted.dtype))
+            loss = F.mse_loss(predicted, target[:, 0].to(predicted.dtype))
         return loss, {"action_mse": loss.item()}
 
     # ---------------------------------------------------------------- saving
