@@ -236,3 +236,20 @@ def test_change_plan_names_the_most_changed_cells_then_none():
     goal[0, 0, 8:9, 0:1] = 1.0  # cell (2, 0): one channel of one pixel, below the threshold
     plan = change_plan(current, goal, (4, 4), cells=3, threshold=0.05)
     assert plan.tolist() == [[1, 15, 16], [16, 16, 16]]
+
+
+def test_plan_keeps_rest_copies_every_cell_the_sampled_plan_does_not_name():
+    torch.manual_seed(0)
+    config = PriorConfig(**{**PLAN.__dict__, "plan_keeps_rest": True})
+    prior = AffordancePrior(config).eval()
+    with torch.no_grad():
+        prior.plan_head.weight.zero_()  # plans of every length
+    current = torch.randint(0, config.vocab_size, (3, config.num_codes))
+    goals = prior.sample(current, num_samples=50, generator=torch.Generator().manual_seed(0))
+    kept = goals == current[:, None]
+    # at most plan_cells cells of a goal differ from the scene, and some goals differ somewhere
+    assert (~kept).sum(-1).max() <= config.plan_cells and (~kept).any()
+    free = AffordancePrior(PLAN).eval()
+    free.load_state_dict(prior.state_dict())
+    unconstrained = free.sample(current, num_samples=50, generator=torch.Generator().manual_seed(0))
+    assert (unconstrained != current[:, None]).sum(-1).max() > config.plan_cells

@@ -70,7 +70,7 @@ def check_field_values(config) -> None:
         value = getattr(config, name)
         if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
             raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
-    for name in ("prior_copy_current", "vq_local_codes"):
+    for name in ("prior_copy_current", "prior_plan_keeps_rest", "vq_local_codes"):
         if type(getattr(config, name)) is not bool:
             raise ValueError(f"{name} must be true or false, got {getattr(config, name)!r}")
     hidden = config.action_hidden_dims
@@ -159,6 +159,8 @@ class AffordanceConfig(PreTrainedConfig):
             changes, then draws the goal codes; 0 (both presets) turns it off. Not in the paper.
         prior_plan_threshold: a training pair's cell enters its plan when its mean absolute pixel change (images in
             [0, 1]) is at least this.
+        prior_plan_keeps_rest: at sampling, every goal cell the sampled plan does not name keeps its current code
+            (a sampling-time rule; training is the same either way).
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -217,6 +219,7 @@ class AffordanceConfig(PreTrainedConfig):
     prior_copy_current: bool = True
     prior_plan_cells: int = 0
     prior_plan_threshold: float = 0.08
+    prior_plan_keeps_rest: bool = False
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])

@@ -15,7 +15,8 @@ it, a small prior trained on a few hundred scenes memorises their goal frames be
 Optional change plan (`plan_cells` P > 0, off in the paper preset): P tokens between the two images name the cells
 where the scene changes most, most-changed first, or "none" (token `num_codes`) once the change falls below a
 threshold: [current ; plan ; goal]. Their targets come from the pixels of the training pair (`change_plan`); at
-sampling the prior draws them first. Without a plan, each goal cell decides on its own whether its object stays,
+sampling the prior draws them first (with `plan_keeps_rest`, every cell the plan does not name then keeps its
+current code). Without a plan, each goal cell decides on its own whether its object stays,
 so a sample often erases an object here without placing it there, or places a copy while keeping the original;
 with one, "which object moves, and where to" is decided once, up front, and every goal cell also sees whether
 the plan names it.
@@ -47,6 +48,7 @@ class PriorConfig:
     dropout: float = 0.0
     copy_current: bool = False  # the copy path of the module docstring
     plan_cells: int = 0  # the change plan of the module docstring: P tokens before the goal codes
+    plan_keeps_rest: bool = False  # at sampling, cells the plan does not name keep their current code
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
@@ -61,6 +63,7 @@ class PriorConfig:
             config.prior_dropout,
             config.prior_copy_current,
             config.prior_plan_cells,
+            config.prior_plan_keeps_rest,
         )
 
     @property
@@ -359,9 +362,14 @@ class AffordancePrior(nn.Module):
                 self._plan_constraints(logits, plan[:, :slot]), temperature, None, None, generator
             )
             logits = self(plan[:, slot : slot + 1], cache, copy_bias)[:, -1]
+        keep = None
+        if p and self.config.plan_keeps_rest:  # (B * N, n): cells outside the plan, which keep their current code
+            keep = ~(plan[:, :, None] == torch.arange(n, device=plan.device)).any(1)
         goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
         for i in range(n):
             goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
+            if keep is not None:
+                goal[:, i] = torch.where(keep[:, i], prompt[:, i], goal[:, i])
             if i + 1 < n:
                 logits = self(goal[:, i : i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
