@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from affordhub.data import FramePairDataset, PairGap
+from affordhub.data.pairs import CHANNEL_ORDERS
 from dataset_builders.base import Episode, Source
 from dataset_builders.samples import draw_scene
 from dataset_builders.writer import ConvertOptions, convert
@@ -196,3 +197,18 @@ def test_hflip_mirrors_both_frames_of_a_pair_together(clips):
             want = expected[key].flip(-1) if item["hflip"] else expected[key]
             torch.testing.assert_close(item[key], want)
     assert any(flags) and not all(flags)  # about half of the pairs are mirrored (18 pairs here)
+
+
+def test_channel_shuffle_puts_both_frames_in_one_channel_order(clips):
+    plain = FramePairDataset([clips / "video"], gap=PairGap.last())
+    shuffling = FramePairDataset([clips / "video"], gap=PairGap.last(), channel_shuffle=True)
+    orders = set()
+    for index in range(len(plain)):
+        expected = plain[index]
+        item = shuffling[index]
+        orders.add(item["channel_order"])
+        assert expected["channel_order"] == 0
+        order = list(CHANNEL_ORDERS[item["channel_order"]])
+        for key in ("observation.image", "observation.goal_image"):
+            torch.testing.assert_close(item[key], expected[key][order], atol=0, rtol=0)
+    assert len(orders) >= 3 and CHANNEL_ORDERS[0] == (0, 1, 2)  # 18 pairs draw several of the 6 orders

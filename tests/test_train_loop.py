@@ -205,9 +205,13 @@ def test_cli_trains_and_reports_user_errors(squares, vqvae_run, tmp_path, capsys
 def test_augmentation_applies_to_training_pairs_only(squares):
     from affordhub.training.loop import _pair_dataset
 
-    kwargs = {**DATA, "hflip": True}
-    assert _pair_dataset([squares], "train", 0, 32, kwargs).hflip
-    assert not _pair_dataset([squares], "holdout", 0, 32, kwargs).hflip
+    kwargs = {**DATA, "hflip": True, "channel_shuffle": True}
+    train, holdout = (
+        _pair_dataset([squares], "train", 0, 32, kwargs),
+        _pair_dataset([squares], "holdout", 0, 32, kwargs),
+    )
+    assert train.hflip and train.channel_shuffle
+    assert not holdout.hflip and not holdout.channel_shuffle
 
 
 def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):

@@ -68,6 +68,12 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--hflip", action="store_true", help="mirror training pairs left-right with probability 1/2")
     parser.add_argument(
+        "--channel-shuffle",
+        action="store_true",
+        help="put both frames of a training pair in one of the 6 RGB channel orders, uniformly: objects are also "
+        "seen in other colours",
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -199,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
         "weights": args.weights,
         "holdout_fraction": args.holdout_fraction,
         "hflip": args.hflip,
+        "channel_shuffle": args.channel_shuffle,
         "camera_key": args.camera_key,
         "revision": args.revision,
     }

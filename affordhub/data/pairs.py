@@ -22,6 +22,7 @@ larger datasets decode only the two frames of each pair.
 
 from __future__ import annotations
 
+import itertools
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -52,6 +53,9 @@ class _Source:
     camera_key: str
 
 
+CHANNEL_ORDERS = list(itertools.permutations(range(3)))  # RGB channel orders of `channel_shuffle`; 0 is RGB
+
+
 class FramePairDataset(torch.utils.data.Dataset):
     """(current, goal) pairs over one or more LeRobot datasets: local folders or Hub repo ids.
 
@@ -67,6 +71,9 @@ class FramePairDataset(torch.utils.data.Dataset):
     dataset's episodes, chosen by a permutation seeded with (`seed`, dataset index).
     `hflip` mirrors both frames of a pair left-right with probability 1/2 (torch's RNG), an augmentation
     that doubles the scenes a small dataset shows; the item's "hflip" entry says whether it was applied.
+    `channel_shuffle` puts both frames' RGB channels in one of the 6 orders, uniformly (torch's RNG), so every
+    object is also seen in other colours; the item's "channel_order" entry is the index of the order in
+    `CHANNEL_ORDERS` (0: unchanged).
     """
 
     def __init__(
@@ -81,6 +88,7 @@ class FramePairDataset(torch.utils.data.Dataset):
         image_size: int | None = None,
         cache_bytes: int = 2 << 30,
         hflip: bool = False,
+        channel_shuffle: bool = False,
         camera_key: str = OBS_IMAGE,
         revision: str | None = None,
     ):
@@ -103,6 +111,7 @@ class FramePairDataset(torch.utils.data.Dataset):
         self.weights = list(weights) if weights is not None else None
         self.seed = seed
         self.hflip = hflip
+        self.channel_shuffle = channel_shuffle
         self.sources: list[_Source] = []
         for source in roots:
             root = resolve_dataset_root(source, revision)
@@ -212,6 +221,10 @@ class FramePairDataset(torch.utils.data.Dataset):
         flipped = self.hflip and bool(torch.rand(()) < 0.5)
         if flipped:
             current_image, goal_image = current_image.flip(-1), goal_image.flip(-1)
+        channel_order = int(torch.randint(len(CHANNEL_ORDERS), ())) if self.channel_shuffle else 0
+        if channel_order:
+            order = list(CHANNEL_ORDERS[channel_order])
+            current_image, goal_image = current_image[order], goal_image[order]
         return {
             OBS_IMAGE: current_image,
             OBS_GOAL_IMAGE: goal_image,
@@ -220,6 +233,7 @@ class FramePairDataset(torch.utils.data.Dataset):
             "frame_index": t,
             "goal_frame_index": goal,
             "hflip": flipped,
+            "channel_order": channel_order,
             "task": source.episode_task[e],
         }
 

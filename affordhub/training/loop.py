@@ -136,7 +136,7 @@ def _pair_dataset(roots: Sequence[str | Path], split: str, seed: int, image_size
     from affordhub.data import FramePairDataset
 
     if split != "train":  # augmentation is for training; held-out metrics are measured on the frames as they are
-        dataset_kwargs = {k: v for k, v in dataset_kwargs.items() if k != "hflip"}
+        dataset_kwargs = {k: v for k, v in dataset_kwargs.items() if k not in ("hflip", "channel_shuffle")}
     try:
         return FramePairDataset(
             [str(r) for r in roots], split=split, seed=seed, image_size=image_size, **dataset_kwargs
