@@ -194,7 +194,8 @@ def test_sampled_plans_name_distinct_cells_and_end_at_none():
     torch.manual_seed(0)
     prior = AffordancePrior(PLAN).eval()
     with torch.no_grad():
-        prior.plan_head.weight.zero_()  # uniform over the 16 cells and none
+        prior.plan_query.weight.zero_(), prior.plan_query.bias.zero_(), prior.plan_none.weight.zero_()
+        prior.plan_none.bias.zero_()  # uniform over the 16 cells and none
     current = torch.randint(0, PLAN.vocab_size, (4, PLAN.num_codes))
     cache = KVCache(PLAN, 400, prior.sequence_length - 1, "cpu", torch.float32)
     prompt = current.repeat_interleave(100, 0)
@@ -243,7 +244,8 @@ def test_plan_keeps_rest_copies_every_cell_the_sampled_plan_does_not_name():
     config = PriorConfig(**{**PLAN.__dict__, "plan_keeps_rest": True})
     prior = AffordancePrior(config).eval()
     with torch.no_grad():
-        prior.plan_head.weight.zero_()  # plans of every length
+        prior.plan_query.weight.zero_(), prior.plan_query.bias.zero_(), prior.plan_none.weight.zero_()
+        prior.plan_none.bias.zero_()  # plans of every length
     current = torch.randint(0, config.vocab_size, (3, config.num_codes))
     goals = prior.sample(current, num_samples=50, generator=torch.Generator().manual_seed(0))
     kept = goals == current[:, None]

@@ -295,7 +295,7 @@ def test_a_prior_with_a_change_plan_trains_reports_its_bits_and_round_trips(squa
     assert policy.config.prior_plan_cells == 2 and policy.prior.config.plan_cells == 2
     assert "names the 2 cells where the scene changes most" in (result.policy_dir / "README.md").read_text()
     trained = load_file(result.policy_dir / "model.safetensors")
-    assert torch.equal(policy.prior.plan_head.weight, trained["prior.plan_head.weight"])
+    assert torch.equal(policy.prior.plan_key.weight, trained["prior.plan_key.weight"])
     images = torch.rand(2, 3, 32, 32)
     a = policy.sample_goals(images, num_samples=3, generator=torch.Generator().manual_seed(0))
     b = policy.sample_goals(images, num_samples=3, generator=torch.Generator().manual_seed(0))

@@ -89,11 +89,18 @@ class KVCache:
             config.n_layer, 2, batch_size, config.n_head, max_len, head_dim, device=device, dtype=dtype
         )
         self.tokens = torch.empty(batch_size, max_len, dtype=torch.long, device=device)
+        # with the change plan: the pointer keys of the current cells (`AffordancePrior._plan_logits`)
+        self.cell_keys = (
+            torch.empty(batch_size, config.num_codes, config.n_embd, device=device, dtype=dtype)
+            if config.plan_cells
+            else None
+        )
         self.length = 0  # number of positions filled so far
 
     def nbytes(self) -> int:
         """Memory held by the cache."""
-        return self.data.numel() * self.data.element_size() + self.tokens.numel() * self.tokens.element_size()
+        tensors = [self.data, self.tokens] + ([self.cell_keys] if self.cell_keys is not None else [])
+        return sum(t.numel() * t.element_size() for t in tensors)
 
 
 class CausalSelfAttention(nn.Module):
@@ -178,7 +185,10 @@ class AffordancePrior(nn.Module):
             self.plan_embedding = nn.Embedding(config.num_codes + 1, config.n_embd)  # the cell named, or none
             self.plan_slot_embedding = nn.Embedding(config.plan_cells, config.n_embd)
             self.planned_embedding = nn.Embedding(2, config.n_embd)  # does the plan name the goal cell predicted?
-            self.plan_head = nn.Linear(config.n_embd, config.num_codes + 1, bias=False)
+            # the plan head points at current cells: query (the position predicting a plan slot) . key (a cell)
+            self.plan_query = nn.Linear(config.n_embd, config.n_embd)
+            self.plan_key = nn.Linear(config.n_embd, config.n_embd)
+            self.plan_none = nn.Linear(config.n_embd, 1)  # the logit of "no further change"
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -252,9 +262,29 @@ class AffordancePrior(nn.Module):
         other = h[:, : predicts_goal.start]  # positions that predict a current code or a plan token
         other_logits = self._pad(self.head(other).float())
         if p:
-            plan_logits = self._pad(self.plan_head(other).float())
+            plan_logits = self._pad(self._plan_logits(other, h, positions, cache))
             other_logits = torch.where(predicts_plan[: predicts_goal.start, None], plan_logits, other_logits)
         return torch.cat([other_logits, self._pad(goal_logits)], 1)
+
+    def _plan_logits(
+        self, queries: torch.Tensor, h: torch.Tensor, positions: torch.Tensor, cache: KVCache | None
+    ) -> torch.Tensor:
+        """Plan logits (B, T, num_codes + 1) at `queries`: a pointer over the current cells, then "none".
+
+        A cell's logit is the scaled dot product of the query with that cell's key, computed from the current
+        image's own output at the cell, so "is there something to move here" is read where the cell is, not
+        decoded from one vector. Keys of the current cells in `h` (at `positions`) are kept in the cache.
+        """
+        n = self.config.num_codes
+        is_cell = positions < n
+        if cache is not None:
+            if is_cell.any():
+                cache.cell_keys[:, positions[is_cell]] = self.plan_key(h[:, is_cell]).to(cache.cell_keys.dtype)
+            keys = cache.cell_keys
+        else:  # without a cache, every current cell is in this call
+            keys = self.plan_key(h[:, :n])
+        cells = self.plan_query(queries).float() @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])
+        return torch.cat([cells, self.plan_none(queries).float()], -1)
 
     def _embed(self, tokens: torch.Tensor, positions: torch.Tensor, sequence: torch.Tensor) -> torch.Tensor:
         """Input vectors of `tokens` at `positions`: token + cell position + segment, or, for a plan token, the cell

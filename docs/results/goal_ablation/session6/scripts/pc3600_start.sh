@@ -1,0 +1,10 @@
+#!/bin/bash
+# prior pc3600_start: vq_cell, 3600 episodes, (frame of the first 0.5 s, last frame) pairs mirrored half the time  (resumable: rerun)
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL=egl PYTHONPATH=/work/gq/code8
+cd /work/gq/code8
+D=/work/gq/data
+while [ ! -f $D/sim2400s2/.done ]; do sleep 10; done
+R=""; [ -d /work/gq/runs/pc3600_start ] && R="--resume"
+/usr/bin/time -v /work/main/.venv/bin/python -m affordhub.cli train prior --vqvae /work/gq/runs/vq_cell --dataset $D/sim400 $D/sim800s1 $D/sim2400s2 --preset small \
+   --steps 1500 --batch-size 32 --start-goal 0.5 --hflip  --save-every 250 --eval-every 250 --keep-checkpoints 20 \
+   --out /work/gq/runs/pc3600_start --no-progress $R
