@@ -2,7 +2,7 @@
 action chunking, then Table II's evaluation (position mode, 25 steps, EVAL trials per test goal, seed 0).
 
 python bc.py OUT  with env DATA (demos.py's npz), DEMOS (per task in DATA, default 50), TASKS, UPDATES, BATCH, LR,
-CHUNK (action_chunk, default 1), EVAL (trials per test goal, default 25)."""
+CHUNK (action_chunk, default 1), EVAL (trials per test goal, default 25), SEED (initialisation and batches, default 0)."""
 import dataclasses, json, os, sys, time
 from pathlib import Path
 import numpy as np, torch
@@ -15,7 +15,7 @@ E = os.environ.get
 out = Path(sys.argv[1]); out.mkdir(parents=True, exist_ok=True)
 data_path, per_task, updates = E("DATA", "/work/scratch_learner6/expert_50.npz"), int(E("DEMOS", "50")), int(E("UPDATES", "6000"))
 batch, lr, chunk, trials = int(E("BATCH", "128")), float(E("LR", "1e-3")), int(E("CHUNK", "1")), int(E("EVAL", "25"))
-tasks = E("TASKS", "push,pick_place,stack")
+tasks, seed = E("TASKS", "push,pick_place,stack"), int(E("SEED", "0"))
 t0 = time.time()
 d = np.load(data_path); frames, states, actions, lengths = d["frames"], d["states"], d["actions"], d["lengths"]
 keep = [i for i, name in enumerate(("push", "pick_place", "stack")) if name in tasks.split(",")]
@@ -29,7 +29,7 @@ print(f"{len(lengths)} expert episodes, {lengths.sum()} actions", flush=True)
 policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu"))
 use_action_head(policy, "keypoint_state", chunk)
 policy.config = dataclasses.replace(policy.config, stage="action", action_mode="position")
-torch.manual_seed(0)
+torch.manual_seed(seed)
 for m in policy.action_head.modules():
     if hasattr(m, "reset_parameters") and m is not policy.action_head: m.reset_parameters()
 head = policy.action_head; head.requires_grad_(True); head.train()
@@ -37,7 +37,7 @@ frames_t = torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
 states_t = torch.from_numpy(states).float()
 actions_t = torch.from_numpy(actions); lengths_t = torch.from_numpy(lengths).long()
 fo = torch.cumsum(lengths_t + 1, 0) - (lengths_t + 1); ao = torch.cumsum(lengths_t, 0) - lengths_t
-opt = torch.optim.Adam(head.parameters(), lr=lr); g = torch.Generator().manual_seed(0)
+opt = torch.optim.Adam(head.parameters(), lr=lr); g = torch.Generator().manual_seed(seed)
 losses = []
 for step in range(updates):
     e, t, gt = sample_relabelled(lengths_t, batch, "final", g)
@@ -71,7 +71,7 @@ from affordhub.exploration.evaluation import evaluate_position_mode
 t1 = time.time(); load_train = os.getloadavg()
 summary = evaluate_position_mode(str(out / "policy"), out / "eval", trials, 0, 1, videos=0, progress=False, label=out.name)
 row = dict(name=out.name, data=Path(data_path).name, train_tasks=tasks, demos=int(len(lengths)), actions=int(lengths.sum()),
-           updates=updates, batch=batch, lr=lr, chunk=chunk, loss_first=float(np.mean(losses[:50])), loss_last=float(np.mean(losses[-100:])),
+           updates=updates, batch=batch, lr=lr, chunk=chunk, seed=seed, loss_first=losses[0], loss_last=float(np.mean(losses[-100:])),
            train_mse=train_mse, train_mse_chunk=train_mse_chunk, train_s=round(train_s), eval_s=round(time.time() - t1),
            load_after_train=load_train, load_after_eval=os.getloadavg(), trials_per_goal=trials,
            tasks={k: f"{v['successes']}/{v['episodes']}" for k, v in summary["tasks"].items()},
