@@ -206,7 +206,7 @@ def test_sampled_plans_name_distinct_cells_and_end_at_none():
         token = sample_from_logits(prior._plan_constraints(logits, chosen), generator=g)
         chosen = torch.cat([chosen, token[:, None]], 1)
         logits = prior(token[:, None], cache)[:, -1]
-    none = PLAN.num_codes
+    none = PLAN.none_cell
     assert chosen.max() <= none and (chosen == none).any() and (chosen < none).all(1).any()
     for row in chosen.tolist():
         cells = [c for c in row if c != none]

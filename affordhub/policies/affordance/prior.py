@@ -19,7 +19,7 @@ sampling the prior draws them first (with `plan_keeps_rest`, every cell the plan
 current code). Without a plan, each goal cell decides on its own whether its object stays,
 so a sample often erases an object here without placing it there, or places a copy while keeping the original;
 with one, "which object moves, and where to" is decided once, up front, and every goal cell also sees whether
-the plan names it.
+the plan names it. The plan head is a pointer over the current cells (`_plan_logits`).
 """
 
 from __future__ import annotations
@@ -408,7 +408,7 @@ class AffordancePrior(nn.Module):
         """Plan logits (B, width) with the cells already chosen ruled out, and only "none" left after a "none"."""
         if not chosen.shape[1]:
             return logits
-        none = self.config.num_codes
+        none = self.config.none_cell
         logits = logits.scatter(1, chosen, float("-inf"))
         only_none = torch.full_like(logits, float("-inf"))
         only_none[:, none] = 0.0
