@@ -227,3 +227,9 @@ def test_hostile_and_corrupt_checkpoints_are_refused(saved, tmp_path):
 
     with pytest.raises(CheckpointError, match="no such policy folder"):
         AffordancePolicy.from_pretrained(str(tmp_path / "does-not-exist"))
+
+
+def test_a_change_plan_longer_than_the_code_grid_is_refused():
+    assert AffordanceConfig.from_preset("small", prior_plan_cells=64).prior_plan_cells == 64  # 8x8 codes
+    with pytest.raises(ValueError, match="prior_plan_cells 65 exceeds the 64 codes"):
+        AffordanceConfig.from_preset("small", prior_plan_cells=65)

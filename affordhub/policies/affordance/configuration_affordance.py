@@ -273,6 +273,8 @@ class AffordanceConfig(PreTrainedConfig):
             )
         if self.prior_n_embd % self.prior_n_head != 0:
             raise ValueError(f"prior_n_embd {self.prior_n_embd} is not divisible by prior_n_head {self.prior_n_head}")
+        if self.prior_plan_cells > self.num_codes:
+            raise ValueError(f"prior_plan_cells {self.prior_plan_cells} exceeds the {self.num_codes} codes of an image")
         if self.dataset_fps < 1:
             raise ValueError(f"dataset_fps must be >= 1, got {self.dataset_fps}")
         self.pair_gap()  # validates the gap
