@@ -55,12 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--row", nargs="+", action="append", required=True, metavar="NAME PATH [FIELD=VALUE]")
     parser.add_argument("--scenes", type=int, default=24)
     parser.add_argument("--scene-seed", type=int, default=1000)
+    parser.add_argument("--scene-objects", choices=("held-out", "seen"), default="held-out")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     rows_spec = [parse_row(entry) for entry in args.row]
 
     started = time.perf_counter()
-    scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
+    scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True, objects=args.scene_objects)
     table, settings, reconstructed = {}, {}, set()
     for name, path, options in rows_spec:
         row_started = time.perf_counter()

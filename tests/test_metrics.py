@@ -64,6 +64,18 @@ def test_scenes_have_held_out_cubes_and_distinct_colours(scenes):
         assert scene.image.shape == (64, 64, 3) and scene.bank.shape == (24, 64, 64, 3)
 
 
+def test_seen_object_scenes_hold_only_objects_training_shows():
+    from affordhub.metrics.scenes import HELD_OUT_OBJECTS
+
+    seen = make_scenes(3, seed=7, bank_size=4, objects="seen")
+    for scene in seen:
+        assert scene.object_set == "seen"
+        assert len(set(scene.colors)) == len(scene.colors) in (2, 3)
+        assert not {(o["shape"], o["color"]) for o in scene.objects} & set(HELD_OUT_OBJECTS)
+    with pytest.raises(ValueError, match="scene objects must be one of held-out, seen"):
+        make_scenes(1, objects="unseen")
+
+
 def test_input_itself_no_change_all_preserved(scenes, palette):
     for scene in scenes:
         (readback,) = score_goals(scene.image, scene.colors, scene.image[None], palette)
@@ -169,6 +181,13 @@ def test_metrics_cli_writes_table_per_model(model_dir, tmp_path, capsys):
     assert len(report["goals"]["tiny"]) == 4 and report["rows"]["tiny"]["goals"] == 4
     assert "| tiny |" in (out / "metrics.md").read_text()
     assert (out / "goals_tiny.png").exists()
+    assert report["meta"]["scene_objects"] == "held-out"
+    seen_out = tmp_path / "seen"
+    assert (
+        cli_main([*args[:3], "--scenes", "1", "--samples", "1", "--scene-objects", "seen", "--out", str(seen_out)]) == 0
+    )
+    assert json.loads((seen_out / "metrics.json").read_text())["meta"]["scene_objects"] == "seen"
+    assert "scenes with seen objects" in (seen_out / "metrics.md").read_text()
 
 
 def test_metrics_cli_errors(tmp_path, capsys):

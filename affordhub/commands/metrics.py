@@ -2,7 +2,8 @@
 
     affordhub metrics --model runs/prior/policy [--model NAME=PATH ...] --scenes 24 --out metrics/
 
-Each scene has the red / blue cubes that training never shows; for each model and scene N goals are sampled
+Each scene has the red / blue cubes that training never shows (`--scene-objects seen`: objects training shows
+instead, the in-distribution reference); for each model and scene N goals are sampled
 (seeded) and read back by colour: objects present in their colour, objects invented, change rate (an object
 moved >= 2 cm or stacked), diversity and distance to the scene's reachable configurations. The table also has a
 copy-the-input row and the held-out pairs' own figures (the real interaction of each scene). Writes
@@ -36,6 +37,13 @@ def register(subparsers) -> None:
     parser.add_argument("--samples", type=int, default=8, help="goals per scene (default: 8)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
     parser.add_argument("--scene-seed", type=int, default=1000, help="seed of the scenes (default: 1000)")
+    parser.add_argument(
+        "--scene-objects",
+        choices=["held-out", "seen"],
+        default="held-out",
+        help="held-out: every scene has a red or blue cube, which training never shows (default); "
+        "seen: objects training shows, to tell a failure to generalise from a failure on any scene",
+    )
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--top-k", type=int)
     parser.add_argument("--top-p", type=float)
@@ -81,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         top_p=args.top_p,
         copy_bias=args.copy_bias,
     )
-    scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True)
+    scenes = make_scenes(args.scenes, seed=args.scene_seed, progress=True, objects=args.scene_objects)
     command = "affordhub " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "affordhub metrics"
     rows = run_metrics(models, scenes, options, out=args.out, command=command, progress=True)
     print(markdown_table(rows))

@@ -189,7 +189,7 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
     payload = {"meta": meta, "rows": rows, "goals": details}
     write_json_atomic(json_path, payload, indent=1)
     text = (
-        f"# Goal quality on {meta['scenes']} held-out simulator scenes\n\n"
+        f"# Goal quality on {meta['scenes']} simulator scenes with {meta['scene_objects']} objects\n\n"
         f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
         "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
         "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
@@ -245,6 +245,7 @@ def run_metrics(
         meta = {
             "command": command,
             "scenes": len(scenes),
+            "scene_objects": scenes[0].object_set,
             "models": models,
             "seconds": time.perf_counter() - started,
             "sampling": (

@@ -3,7 +3,9 @@
 Each scene is the first frame of a simulated passive episode (`affordhub.sim.simdata.simulate_episode`) whose
 objects are drawn from the red and blue cubes that `--exclude-eval-objects` keeps out of training, plus one
 distractor of another colour that training did see: 2 or 3 objects of distinct colours, at least one of them
-a held-out cube. The episode's last frame (the scripted push, pick-and-place or stack done, the arm retreated)
+a held-out cube. `objects="seen"` draws them from the objects training does see instead (three of distinct
+colours, red and blue cubes excluded): the in-distribution reference that tells a failure to generalise to the
+held-out objects from a failure of the model on any scene. The episode's last frame (the scripted push, pick-and-place or stack done, the arm retreated)
 is the scene's real goal: the held-out (current, goal) pair the metrics use as the reference.
 
 The reachable bank of a scene: configurations of the same objects after one random valid move (an object
@@ -20,6 +22,7 @@ import numpy as np
 from affordhub.metrics.segmentation import find_objects, rendered_palette
 
 HELD_OUT_OBJECTS = (("cube", "red"), ("cube", "blue"))
+SCENE_OBJECTS = ("held-out", "seen")  # which objects the scenes hold (`make_scenes(objects=...)`)
 BANK_SIZE = 128
 STACK_SHARE = 0.25  # share of the bank's moves that stack the moved object on another one
 MIN_FREE_SEPARATION = 0.07  # metres between object centres at a free spot
@@ -38,6 +41,7 @@ class Scene:
     real_goal: np.ndarray  # the last frame of the scripted interaction
     bank: np.ndarray = field(repr=False, default=None)  # (K, H, W, 3) reachable configurations
     bank_poses: np.ndarray = field(repr=False, default=None)  # (K, n, 4)
+    object_set: str = "held-out"  # which objects the scene draws from (`SCENE_OBJECTS`)
 
     @property
     def colors(self) -> list[str]:
@@ -45,21 +49,37 @@ class Scene:
         return [o["color"] for o in self.objects]
 
 
-def scene_pool(rng: np.random.Generator) -> list[tuple[str, str]]:
-    """The held-out cubes plus one distractor (shape, colour) that training sees, of another colour."""
+def scene_pool(rng: np.random.Generator, objects: str = "held-out") -> list[tuple[str, str]]:
+    """The (shape, colour) pairs a scene draws its objects from, three of distinct colours.
+
+    "held-out": the held-out cubes plus one distractor that training sees, of another colour; "seen": three
+    objects that training sees.
+    """
     from affordhub.sim.simdata import object_pool
 
+    if objects not in SCENE_OBJECTS:
+        raise ValueError(f"scene objects must be one of {', '.join(SCENE_OBJECTS)}, got {objects!r}")
+    seen = object_pool(None, exclude_eval_objects=True)
+    if objects == "seen":
+        colors = rng.choice(sorted({color for _, color in seen}), size=3, replace=False)
+        return [(str(rng.choice([shape for shape, c in seen if c == color])), str(color)) for color in colors]
     held_out_colors = {color for _, color in HELD_OUT_OBJECTS}
-    seen = [pair for pair in object_pool(None, exclude_eval_objects=True) if pair[1] not in held_out_colors]
-    return [*HELD_OUT_OBJECTS, seen[int(rng.integers(len(seen)))]]
+    distractors = [pair for pair in seen if pair[1] not in held_out_colors]
+    return [*HELD_OUT_OBJECTS, distractors[int(rng.integers(len(distractors)))]]
 
 
 def make_scenes(
-    count: int, seed: int = 1000, image_size: int = 64, bank_size: int = BANK_SIZE, progress: bool = False
+    count: int,
+    seed: int = 1000,
+    image_size: int = 64,
+    bank_size: int = BANK_SIZE,
+    progress: bool = False,
+    objects: str = "held-out",
 ) -> list[Scene]:
     """`count` scenes (deterministic in `seed`), each with its real goal and a reachable bank of `bank_size`.
 
-    Episodes whose scripted interaction failed, or whose first frame does not show every object in its
+    `objects`: "held-out" (the default: every scene holds a red or blue cube, which training never shows) or
+    "seen" (objects training shows; see the module docstring). Episodes whose scripted interaction failed, or whose first frame does not show every object in its
     colour (an object under the arm), are skipped and the next episode index is used.
     """
     from tqdm import tqdm
@@ -74,7 +94,7 @@ def make_scenes(
         if index > 20 * count + 20:
             raise RuntimeError(f"only {len(scenes)} of {count} usable scenes in {index} episodes of seed {seed}")
         rng = np.random.default_rng([seed, index, 1])
-        pool = scene_pool(rng)
+        pool = scene_pool(rng, objects)
         try:
             episode = simulate_episode(seed, index, image_size=image_size, pool=pool)
         except UnstableEpisodeError:
@@ -93,6 +113,7 @@ def make_scenes(
             end_poses=np.array(meta["end_poses"]),
             image=episode.frames[0],
             real_goal=episode.frames[-1],
+            object_set=objects,
         )
         scene.bank, scene.bank_poses = reachable_bank(
             scene, bank_size, np.random.default_rng([seed, index, 2]), image_size
