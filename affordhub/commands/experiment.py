@@ -2,12 +2,14 @@
 
     affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--resume]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
-                                [--relabel final|future] [--head mlp|keypoint|keypoint_state]
+                                [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
+                                [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
 DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png and DIR/videos/. `--budget small` is sized for about
-15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's.
+15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk
+and the exploration noise apply identically to every method (see `affordhub explore --help`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
+    from affordhub.exploration.rollout import ExploreConfig
+
+    d = ExploreConfig(method="none", encoder="")
     parser = subparsers.add_parser(
         "experiment",
         help="run a paper experiment end to end (table2)",
@@ -64,6 +69,32 @@ def register(subparsers) -> None:
         help="every method's action head: mlp (the paper's), keypoint (pixels -> keypoints -> MLP) or "
         "keypoint_state (the keypoint head with the hand's state, observation.state)",
     )
+    table2.add_argument(
+        "--action-chunk",
+        type=int,
+        default=d.action_chunk,
+        help="actions the keypoint_state head plans at once and executes open loop (every method; "
+        f"default: {d.action_chunk})",
+    )
+    table2.add_argument(
+        "--noise-std",
+        type=float,
+        default=d.noise_std,
+        help=f"every method's exploration noise std (default: {d.noise_std})",
+    )
+    table2.add_argument(
+        "--noise-mode",
+        choices=["step", "chunk"],
+        default=d.noise_mode,
+        help=f"every method's noise: a fresh draw per action (step) or one per planned chunk (default: {d.noise_mode})",
+    )
+    table2.add_argument(
+        "--random-waypoint-prob",
+        type=float,
+        default=0.0,
+        metavar="EPS",
+        help="every method's probability that a planned chunk goes to a random waypoint over the objects (default: 0)",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -86,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
         methods=methods,
         relabel=args.relabel,
         head=args.head,
+        action_chunk=args.action_chunk,
+        noise_std=args.noise_std,
+        noise_mode=args.noise_mode,
+        random_waypoint_prob=args.random_waypoint_prob,
         progress=not args.no_progress,
         command=command,
     )

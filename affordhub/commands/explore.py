@@ -8,7 +8,8 @@ Every method trains the same policy (the affordance policy's action head on its 
 default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head, `--head
 keypoint_state` for the keypoint head that also reads the hand's state, observation.state; `--action-chunk K` makes
 that head plan K actions at once and execute them open loop) with the same
-relabelled BC and budget; only what steers the exploration differs.
+relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`); only what
+steers the exploration differs.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -65,6 +66,21 @@ def register(subparsers) -> None:
     parser.add_argument("--lr", type=float, default=d.lr, help=f"BC learning rate (default: {d.lr})")
     parser.add_argument(
         "--noise-std", type=float, default=d.noise_std, help=f"exploration noise (default: {d.noise_std})"
+    )
+    parser.add_argument(
+        "--noise-mode",
+        choices=["step", "chunk"],
+        default=d.noise_mode,
+        help="step: a fresh noise draw for every action; chunk: one draw per planned action chunk, added to all its "
+        f"waypoints (default: {d.noise_mode})",
+    )
+    parser.add_argument(
+        "--random-waypoint-prob",
+        type=float,
+        default=d.random_waypoint_prob,
+        metavar="EPS",
+        help="probability that a planned chunk is replaced by one random waypoint low over the objects, gripper "
+        f"open or closed at random (epsilon-greedy exploration; default: {d.random_waypoint_prob})",
     )
     parser.add_argument(
         "--relabel",
@@ -137,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         lr=args.lr,
         noise_std=args.noise_std,
+        noise_mode=args.noise_mode,
+        random_waypoint_prob=args.random_waypoint_prob,
         relabel=args.relabel,
         head=args.head,
         action_chunk=args.action_chunk,

@@ -7,8 +7,8 @@ interrupted one where its tool can):
 3. `cvae`, `pix2pix`: the baseline goal models on the same pairs, or `--cvae` / `--pix2pix`;
 4. `goals`: a goal grid per generative method for the evaluation scenes (objects never seen in training);
 5. per method and seed, `explore`: exploration + relabelled BC (`affordhub.exploration`), the same encoder,
-   head, BC recipe and budget for every method; then `eval`: the final policy on every task's test goals,
-   and its snapshots (learning curves) on fewer trials;
+   head, BC recipe, exploration noise and budget for every method; then `eval`: the final policy on every task's
+   test goals, and its snapshots (learning curves) on fewer trials;
 6. `references`: the scripted expert and random actions on the same trials;
 7. the report: table2.md, table2.json, learning_curves.png, exploration videos.
 
@@ -138,10 +138,18 @@ def run_table2(
     methods: tuple[str, ...] = METHOD_ORDER,
     relabel: str = "final",
     head: str = "mlp",
+    action_chunk: int = 1,
+    noise_std: float = 0.5,
+    noise_mode: str = "step",
+    random_waypoint_prob: float = 0.0,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
-    """Run the experiment into `out`; returns the table2.json document."""
+    """Run the experiment into `out`; returns the table2.json document.
+
+    `head`, `action_chunk` and the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`; see
+    `ExploreConfig`) are the same for every method: only the goal sampler / explorer differs between rows.
+    """
     from affordhub.demo import DemoState, run_stage
 
     if budget not in BUDGETS:
@@ -157,6 +165,19 @@ def run_table2(
         raise ExperimentError(f"unknown head {head!r}; choose one of {', '.join(ACTION_HEAD_TYPES)}")
     if seeds < 1 or workers < 1:
         raise ExperimentError(f"--seeds ({seeds}) and --workers ({workers}) must be >= 1")
+    policy_options = {
+        "head": head,
+        "action_chunk": action_chunk,
+        "noise_std": noise_std,
+        "noise_mode": noise_mode,
+        "random_waypoint_prob": random_waypoint_prob,
+    }
+    from affordhub.exploration.rollout import ExploreConfig
+
+    try:  # the options' own checks, before anything is written
+        ExploreConfig(method="none", encoder="", relabel=relabel, **policy_options)
+    except ValueError as error:
+        raise ExperimentError(str(error)) from None
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not resume:
         raise ExperimentError(f"{out} exists; pass --resume to continue that run or choose another --out")
@@ -169,13 +190,20 @@ def run_table2(
         "workers": workers,
         "methods": list(methods),
         "relabel": relabel,
-        "head": head,
+        **policy_options,
         "model": model,
         "cvae": cvae,
         "pix2pix": pix2pix,
     }
-    # An experiment started before the head option trained the paper's head.
-    saved = {"head": "mlp", **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"}}
+    # An experiment started before the head, chunk and noise options: the paper's head, one action, step noise.
+    before_options = {
+        "head": "mlp",
+        "action_chunk": 1,
+        "noise_std": 0.5,
+        "noise_mode": "step",
+        "random_waypoint_prob": 0.0,
+    }
+    saved = {**before_options, **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"}}
     if "settings" in state.stages and saved != json.loads(json.dumps(settings)):
         raise ExperimentError(f"{out} was started with other settings ({out / STATE_FILE}); use another --out")
     run_stage(state, "settings", "experiment settings", lambda: json.loads(json.dumps(settings)))
@@ -221,7 +249,7 @@ def run_table2(
                 f"explore_{key}",
                 f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
                 lambda m=method, s=seed: _stage_explore(
-                    out, m, s, model, goal_models, sizes, workers, relabel, head, progress
+                    out, m, s, model, goal_models, sizes, workers, relabel, policy_options, progress
                 ),
             )
             run_stage(
@@ -238,7 +266,17 @@ def run_table2(
     )
     run_stage(state, "videos", "exploration videos", lambda: _stage_videos(out, methods))
     return _report(
-        out, state, sizes, seeds, methods, model, goal_models, command, time.perf_counter() - started, relabel, head
+        out,
+        state,
+        sizes,
+        seeds,
+        methods,
+        model,
+        goal_models,
+        command,
+        time.perf_counter() - started,
+        relabel,
+        policy_options,
     )
 
 
@@ -349,7 +387,7 @@ def _stage_explore(
     sizes: Budget,
     workers: int,
     relabel: str,
-    head: str,
+    policy_options: dict,
     progress: bool,
 ) -> dict:
     from affordhub.exploration.dataset import export_dataset
@@ -368,8 +406,8 @@ def _stage_explore(
         episodes_per_round=sizes.episodes_per_round,
         updates_per_round=sizes.updates_per_round,
         relabel=relabel,
-        head=head,
         seed=seed,
+        **policy_options,
     )
     result = explore(
         config, run, workers=workers, resume=run.exists(), progress=progress, snapshot_episodes=sizes.curve_points
@@ -494,12 +532,13 @@ def _report(
     command: str,
     wall_s: float,
     relabel: str,
-    head: str,
+    policy_options: dict,
 ) -> dict:
     from affordhub.exploration.report import METHOD_TITLES
     from affordhub.sim import TASK_NAMES
 
     stages = state.stages
+    head = policy_options["head"]
     rows, stats, curves = {}, {}, {}
     for method in methods:
         evals = [stages[f"eval_{method}_seed{s}"]["final"] for s in range(seeds)]
@@ -526,7 +565,7 @@ def _report(
         "budget": asdict(sizes),
         "seeds": seeds,
         "relabel": relabel,
-        "head": head,
+        **policy_options,
         "goal_models": goal_models,
         "encoder": model,
         "rows": rows,
@@ -550,7 +589,8 @@ def _report(
         + {"mlp": " (the paper's)", "keypoint": " (pixel keypoints, not the paper's)"}.get(
             head, " (pixel keypoints and the hand's state, not the paper's)"
         )
-        + f", hindsight relabelling `{relabel}`. "
+        + (f" planning {chunk} actions at once" if (chunk := policy_options["action_chunk"]) > 1 else "")
+        + f", hindsight relabelling `{relabel}`; exploration noise {_noise_description(policy_options)}. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",
         "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
@@ -595,6 +635,15 @@ def _report(
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     _update_model_cards(stages, methods, seeds, rows, sizes)
     return document
+
+
+def _noise_description(policy_options: dict) -> str:
+    """The exploration noise of every row, in words."""
+    per = "planned chunk" if policy_options["noise_mode"] == "chunk" else "action"
+    text = f"N(0, {policy_options['noise_std']}^2) drawn per {per}"
+    if policy_options["random_waypoint_prob"]:
+        text += f", a chunk replaced by a random waypoint over the objects with probability {policy_options['random_waypoint_prob']}"
+    return text
 
 
 def _update_model_cards(stages, methods, seeds, rows, sizes: Budget) -> None:

@@ -186,8 +186,9 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
         out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
     )
     if action == "resume":
-        # runs from before the head and chunk options: the paper's head, one action per step
-        saved = {"head": "mlp", "action_chunk": 1, **json.loads(run_file.read_text())}
+        # runs from before the head, chunk and noise options: the paper's head, one action per step, step noise
+        before_options = {"head": "mlp", "action_chunk": 1, "noise_mode": "step", "random_waypoint_prob": 0.0}
+        saved = {**before_options, **json.loads(run_file.read_text())}
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
             raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")

@@ -40,6 +40,8 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "updates_per_round": config.updates_per_round,
         "batch_size": config.batch_size,
         "noise_std": config.noise_std,
+        "noise_mode": config.noise_mode,
+        "random_waypoint_prob": config.random_waypoint_prob,
         "relabel": config.relabel,
         "head": config.head,
         "action_chunk": config.action_chunk,

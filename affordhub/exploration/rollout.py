@@ -8,6 +8,11 @@ Explorers (the rows of the experiment; everything else is shared):
 - `curiosity`: no goal either; each step executes the candidate action with the highest predicted ICM
   forward error (`curiosity.ICM`).
 
+Exploration noise, the same for every explorer (`ExploreConfig`): each executed action is the policy's plus
+N(0, noise_std^2), drawn per action (`noise_mode="step"`) or once per planned action chunk and added to all its
+waypoints (`"chunk"`, a displaced motion rather than jitter); and with probability `random_waypoint_prob` a planned
+chunk is replaced by one random waypoint low over the objects (`random_waypoint`, epsilon-greedy on chunks).
+
 Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
 those at the start of its round, so an episode is the same whichever process runs it. The goal models sample the
 goals of a whole round in one batched call (`RolloutContext.round_goals`: the round's first frames, each with its
@@ -29,6 +34,9 @@ from affordhub.utils.images import to_float, to_uint8
 
 GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
+NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or one per planned chunk
+RANDOM_WAYPOINT_MARGIN = 0.03  # m: random waypoints reach this far beyond the area where objects are placed
+RANDOM_WAYPOINT_HEIGHT = (0.012, 0.10)  # m: their heights, from the table to a low ceiling (cube tops: 4 cm)
 
 
 @dataclass(frozen=True)
@@ -45,6 +53,8 @@ class ExploreConfig:
     batch_size: int = 128
     lr: float = 1e-3
     noise_std: float = 0.5
+    noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
+    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes one random waypoint (`random_waypoint`)
     relabel: str = "final"
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
     action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
@@ -77,6 +87,10 @@ class ExploreConfig:
                 problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.noise_std < 0:
             problems.append(f"noise_std must be >= 0, got {self.noise_std}")
+        if self.noise_mode not in NOISE_MODES:
+            problems.append(f"noise_mode must be one of {', '.join(NOISE_MODES)}, got {self.noise_mode!r}")
+        if not 0.0 <= self.random_waypoint_prob <= 1.0:
+            problems.append(f"random_waypoint_prob must be in [0, 1], got {self.random_waypoint_prob}")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -98,6 +112,20 @@ class ExploreConfig:
 def episode_rng(seed: int, index: int, stream: int) -> np.random.Generator:
     """The random stream `stream` of episode `index` (0 scene, 1 goal, 2 action noise, 3 goal-model sampling)."""
     return np.random.default_rng([seed, index, stream])
+
+
+def random_waypoint(rng: np.random.Generator) -> np.ndarray:
+    """A position-mode action (x, y, z, gripper) to a uniform random target in the box where objects can be: the
+    object area plus `RANDOM_WAYPOINT_MARGIN`, between `RANDOM_WAYPOINT_HEIGHT`; the gripper open or closed at random.
+
+    A box fitted to the objects, with a low ceiling, is what makes random targets touch things
+    (../shared/reference/EXPLORATION.md, "Random target positions").
+    """
+    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, position_action
+
+    low = np.array([*(OBJECT_AREA_LOW - RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[0]])
+    high = np.array([*(OBJECT_AREA_HIGH + RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[1]])
+    return np.array([*position_action(rng.uniform(low, high)), rng.choice([-1.0, 1.0])])
 
 
 def goal_generator(seed: int, index: int) -> torch.Generator:
@@ -192,6 +220,16 @@ class RolloutContext:
             self._goals = (round_index, self.round_goals(round_index))
         return self._goals[1][index]
 
+    def _noisy_action(self, image: np.ndarray, mean: np.ndarray, noise: np.random.Generator) -> np.ndarray:
+        """`mean` plus one N(0, noise_std^2) draw, clipped to [-1, 1]; with curiosity, the best of
+        `curiosity_candidates` draws by the ICM's predicted forward error on `image`."""
+        config = self.config
+        if self.icm is None:
+            return np.clip(mean + noise.normal(0.0, config.noise_std, 4), -1.0, 1.0)
+        candidates = np.clip(mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1)
+        scores = self.icm.predicted_error(torch.from_numpy(image[None]), torch.from_numpy(candidates).float())
+        return candidates[int(torch.argmax(scores))]
+
     @torch.no_grad()
     def run(self, index: int, goal: SampledGoal | None = None) -> EpisodeRecord:
         """Explore episode `index` with the weights set by `set_weights`.
@@ -211,6 +249,8 @@ class RolloutContext:
             "episode_index": index,
             "round": index // config.episodes_per_round,
             "noise_std": config.noise_std,
+            "noise_mode": config.noise_mode,
+            "random_waypoint_prob": config.random_waypoint_prob,
             "objects": [
                 {"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in scene.objects
             ],
@@ -250,6 +290,8 @@ class RolloutContext:
         image = first
         unstable = ""
         planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
+        chunk_noise = None  # noise_mode "chunk": the current chunk's one draw, (4,)
+        random_chunk, random_chunks = False, 0
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
@@ -258,15 +300,20 @@ class RolloutContext:
                 state = torch.from_numpy(states[-1][None])
                 chunk = self.policy._action_chunk(current, goal_codes, image_tensor, goal_tensor, state)[0]
                 planned = list(chunk.numpy().astype(np.float64))
+                # Epsilon-greedy on chunks: the whole chunk goes to one random waypoint instead (no noise added).
+                random_chunk = config.random_waypoint_prob > 0 and noise.random() < config.random_waypoint_prob
+                if random_chunk:
+                    planned = [random_waypoint(noise)] * len(planned)
+                    random_chunks += 1
+                elif config.noise_mode == "chunk":
+                    chunk_noise = self._noisy_action(image, planned[0], noise) - planned[0]
             mean = planned.pop(0)
-            if self.icm is not None:
-                candidates = np.clip(
-                    mean + noise.normal(0.0, config.noise_std, (config.curiosity_candidates, 4)), -1, 1
-                )
-                scores = self.icm.predicted_error(torch.from_numpy(image[None]), torch.from_numpy(candidates).float())
-                action = candidates[int(torch.argmax(scores))]
+            if random_chunk:
+                action = mean
+            elif config.noise_mode == "chunk":
+                action = np.clip(mean + chunk_noise, -1.0, 1.0)
             else:
-                action = np.clip(mean + noise.normal(0.0, config.noise_std, 4), -1.0, 1.0)
+                action = self._noisy_action(image, mean, noise)
             actions.append(action.astype(np.float32))
             image = world.step(action)
             positions.append(world.object_positions())
@@ -287,6 +334,7 @@ class RolloutContext:
         states.append(world.state())
         codes.append(self._encode(final)[0])
         metadata["unstable"] = unstable
+        metadata["random_waypoint_chunks"] = random_chunks
         return EpisodeRecord(
             index=index,
             frames=np.stack(frames),
