@@ -17,6 +17,7 @@ from affordhub.exploration.rollout import (
     RolloutContext,
     episode_rng,
     random_waypoint,
+    random_waypoint_chunk,
 )
 from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, position_target
 
@@ -56,6 +57,15 @@ def test_random_waypoints_lie_low_over_the_objects_with_the_gripper_open_or_clos
     assert set(actions[:, 3]) == {-1.0, 1.0}
 
 
+def test_a_random_chunk_holds_its_target_and_can_grasp_or_release():
+    rng = np.random.default_rng(1)
+    chunks = [np.stack(random_waypoint_chunk(rng, 4)) for _ in range(200)]
+    assert all((c[:, :3] == c[0, :3]).all() and c[0, 3] == c[1, 3] and c[2, 3] == c[3, 3] for c in chunks)
+    patterns = {(c[0, 3], c[2, 3]) for c in chunks}
+    assert patterns == {(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)}  # open, grasp, release, closed
+    assert len(random_waypoint_chunk(rng, 1)) == 1
+
+
 def test_step_noise_is_todays_draw_per_action(models):  # noqa: F811
     """The default reproduces the runs made before the options: one N(0, std^2) draw per action from stream 2."""
     config, episode, plans = explore_episode(models, noise_std=0.3)
@@ -84,7 +94,8 @@ def test_chunk_noise_displaces_a_whole_chunk_by_one_draw(models):  # noqa: F811
 def test_every_chunk_can_become_one_random_waypoint(models):  # noqa: F811
     _, episode, _ = explore_episode(models, noise_std=0.5, random_waypoint_prob=1.0)
     chunks = episode.actions.reshape(-1, CHUNK, 4)
-    assert (chunks == chunks[:, :1]).all()  # one target per chunk, no noise added
+    assert (chunks[..., :3] == chunks[:, :1, :3]).all()  # one target per chunk, no noise added
+    assert (chunks[:, 1:, 3] == chunks[:, 1:2, 3]).all()  # the gripper drawn again for the second half
     assert len({tuple(c[0]) for c in chunks}) == len(chunks)
     targets = position_target(chunks[:, 0, :3])
     assert (targets[:, 2] <= RANDOM_WAYPOINT_HEIGHT[1] + 1e-6).all() and set(chunks[:, 0, 3]) <= {-1.0, 1.0}
@@ -118,7 +129,9 @@ def test_noise_options_are_recorded_and_a_resume_must_match(models, tmp_path, ca
     old = tmp_path / "old"  # a run from before the options had per-step noise and no random waypoints
     assert run_explore(old, "none", models, "--no-dataset") == 0
     run_json = old / "run.json"
-    keep = {k: v for k, v in json.loads(run_json.read_text()).items() if k not in ("noise_mode", "random_waypoint_prob")}
+    keep = {
+        k: v for k, v in json.loads(run_json.read_text()).items() if k not in ("noise_mode", "random_waypoint_prob")
+    }
     run_json.write_text(json.dumps(keep))
     assert run_explore(old, "none", models, "--no-dataset", "--resume") == 0
     assert "per action" in (old / "policy" / "README.md").read_text()

@@ -11,7 +11,7 @@ Explorers (the rows of the experiment; everything else is shared):
 Exploration noise, the same for every explorer (`ExploreConfig`): each executed action is the policy's plus
 N(0, noise_std^2), drawn per action (`noise_mode="step"`) or once per planned action chunk and added to all its
 waypoints (`"chunk"`, a displaced motion rather than jitter); and with probability `random_waypoint_prob` a planned
-chunk is replaced by one random waypoint low over the objects (`random_waypoint`, epsilon-greedy on chunks).
+chunk is replaced by one random waypoint low over the objects (`random_waypoint_chunk`, epsilon-greedy on chunks).
 
 Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
 those at the start of its round, so an episode is the same whichever process runs it. The goal models sample the
@@ -126,6 +126,14 @@ def random_waypoint(rng: np.random.Generator) -> np.ndarray:
     low = np.array([*(OBJECT_AREA_LOW - RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[0]])
     high = np.array([*(OBJECT_AREA_HIGH + RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[1]])
     return np.array([*position_action(rng.uniform(low, high)), rng.choice([-1.0, 1.0])])
+
+
+def random_waypoint_chunk(rng: np.random.Generator, length: int) -> list[np.ndarray]:
+    """`length` actions to one `random_waypoint`; the gripper is drawn again for the chunk's second half, so a chunk
+    can grasp (open then closed) or release at its target."""
+    waypoint = random_waypoint(rng)
+    second = np.array([*waypoint[:3], rng.choice([-1.0, 1.0])]) if length > 1 else waypoint
+    return [waypoint if i < length // 2 else second for i in range(length)]
 
 
 def goal_generator(seed: int, index: int) -> torch.Generator:
@@ -303,7 +311,7 @@ class RolloutContext:
                 # Epsilon-greedy on chunks: the whole chunk goes to one random waypoint instead (no noise added).
                 random_chunk = config.random_waypoint_prob > 0 and noise.random() < config.random_waypoint_prob
                 if random_chunk:
-                    planned = [random_waypoint(noise)] * len(planned)
+                    planned = random_waypoint_chunk(noise, len(planned))
                     random_chunks += 1
                 elif config.noise_mode == "chunk":
                     chunk_noise = self._noisy_action(image, planned[0], noise) - planned[0]
