@@ -108,6 +108,12 @@ def test_noise_options_are_checked():
         ExploreConfig(method="none", encoder="x", noise_mode="burst")
     with pytest.raises(ValueError, match=r"random_waypoint_prob must be in \[0, 1\]"):
         ExploreConfig(method="none", encoder="x", random_waypoint_prob=1.5)
+    for field, value in (("noise_std", float("nan")), ("noise_std", float("inf")), ("temperature", -1.0)):
+        with pytest.raises(ValueError, match=f"{field} must be a finite number >= 0"):
+            ExploreConfig(method="none", encoder="x", **{field: value})
+    for value in (0.0, float("nan")):
+        with pytest.raises(ValueError, match="lr must be a finite number > 0"):
+            ExploreConfig(method="none", encoder="x", lr=value)
 
 
 def test_noise_options_are_recorded_and_a_resume_must_match(models, tmp_path, capsys):  # noqa: F811

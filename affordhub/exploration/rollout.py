@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,8 +86,11 @@ class ExploreConfig:
         for name in ("updates_per_round", "curiosity_updates_per_round"):
             if getattr(self, name) < 0:
                 problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.noise_std < 0:
-            problems.append(f"noise_std must be >= 0, got {self.noise_std}")
+        for name in ("noise_std", "temperature"):
+            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                problems.append(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
+        if not math.isfinite(self.lr) or self.lr <= 0:
+            problems.append(f"lr must be a finite number > 0, got {self.lr}")
         if self.noise_mode not in NOISE_MODES:
             problems.append(f"noise_mode must be one of {', '.join(NOISE_MODES)}, got {self.noise_mode!r}")
         if not 0.0 <= self.random_waypoint_prob <= 1.0:
