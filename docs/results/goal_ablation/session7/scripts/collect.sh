@@ -4,7 +4,7 @@ set -e
 for folder in $(cut -f1 scripts/rows.tsv scripts/seeds.tsv | sort -u); do
   cp /work/gq/eval/$folder/ablation.json evals/$folder.json
 done
-for run in pc9600_plan6 pc9600_plan6_5k; do
+for run in pc9600_plan6 pc9600_plan6_5k pc3600_plan6_3k; do
   [ -f /work/gq/runs/$run/metrics.jsonl ] || continue
   grep '"holdout"' /work/gq/runs/$run/metrics.jsonl > training/$run.holdout.jsonl
   [ -f /work/gq/runs/$run/summary.json ] && cp /work/gq/runs/$run/summary.json training/$run.summary.json

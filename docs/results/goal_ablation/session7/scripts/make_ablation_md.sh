@@ -13,7 +13,8 @@ PY=${PY:-/work/main/.venv/bin/python}
   $PY scripts/s7seeds.py scripts/seeds.tsv
   echo
   echo "Held-out bits per code / mean training bits per code over the 250 steps before (the held-out set is the same"
-  echo "256 pairs in all three runs: the first held-out items, from sim400 and sim800s1):"
+  echo "256 pairs in every run: the first held-out items, from sim400 and sim800s1):"
   echo
-  $PY scripts/holdout_table.py pc_plan6 pc3600_plan6 pc9600_plan6 $( [ -f /work/gq/runs/pc9600_plan6_5k/metrics.jsonl ] && echo pc9600_plan6_5k )
+  $PY scripts/holdout_table.py "1200 episodes (pc_plan6)=pc_plan6" "3600 episodes (pc3600_plan6, from 1500: pc3600_plan6_3k)=pc3600_plan6_3k" \
+    "9600 episodes (pc9600_plan6, from 3000: pc9600_plan6_5k)=pc9600_plan6_5k"
 } > ablation.md
