@@ -471,3 +471,13 @@ def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
     with pytest.raises(ExperimentError, match="unknown head 'cnn'; choose one of mlp, keypoint, keypoint_state"):
         run_table2(tmp_path / "t2", budget="toy", head="cnn")
     assert not (tmp_path / "t2").exists()
+
+
+@pytest.mark.parametrize("text", ['{"method": "none", "encoder"', "[1, 2]"])
+def test_a_damaged_run_file_is_refused_by_name(tmp_path, text):
+    from affordhub.exploration.loop import ExploreError, _prepare_run_dir
+    from affordhub.exploration.rollout import ExploreConfig
+
+    (tmp_path / "run.json").write_text(text)
+    with pytest.raises(ExploreError, match=r"run\.json: not a valid exploration run configuration"):
+        _prepare_run_dir(tmp_path, ExploreConfig(method="none", encoder="x"), resume=True)

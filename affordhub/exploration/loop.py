@@ -188,7 +188,10 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
     if action == "resume":
         # runs from before the head, chunk and noise options: the paper's head, one action per step, step noise
         before_options = {"head": "mlp", "action_chunk": 1, "noise_mode": "step", "random_waypoint_prob": 0.0}
-        saved = {**before_options, **json.loads(run_file.read_text())}
+        try:
+            saved = {**before_options, **json.loads(run_file.read_text())}
+        except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as error:
+            raise ExploreError(f"{run_file}: not a valid exploration run configuration ({error})") from None
         if saved != config.to_dict():
             changed = sorted(k for k in config.to_dict() if saved.get(k) != config.to_dict()[k])
             raise ExploreError(f"cannot resume {out}: it was started with different {', '.join(changed)}")
