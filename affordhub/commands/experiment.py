@@ -4,12 +4,13 @@
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
+                                [--bc-tuples all|contact] [--contact-threshold M] [--contact-window N]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
 DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png and DIR/videos/. `--budget small` is sized for about
-15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk
-and the exploration noise apply identically to every method (see `affordhub explore --help`).
+15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk,
+the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
+    from affordhub.exploration.relabel import BC_TUPLES
     from affordhub.exploration.rollout import ExploreConfig
 
     d = ExploreConfig(method="none", encoder="")
@@ -95,6 +97,27 @@ def register(subparsers) -> None:
         metavar="EPS",
         help="every method's probability that a planned chunk goes to a random waypoint over the objects (default: 0)",
     )
+    table2.add_argument(
+        "--bc-tuples",
+        choices=list(BC_TUPLES),
+        default=d.bc_tuples,
+        help="every method's BC tuples: all transitions (the paper's) or contact, those whose chunk moved an object "
+        f"in the simulator (privileged hindsight) (default: {d.bc_tuples})",
+    )
+    table2.add_argument(
+        "--contact-threshold",
+        type=float,
+        default=d.contact_threshold,
+        metavar="M",
+        help=f"with --bc-tuples contact: object motion (m) that makes a contact (default: {d.contact_threshold})",
+    )
+    table2.add_argument(
+        "--contact-window",
+        type=int,
+        default=d.contact_window,
+        metavar="N",
+        help=f"with --bc-tuples contact: transitions of approach kept before a contact (default: {d.contact_window})",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -121,6 +144,9 @@ def run(args: argparse.Namespace) -> int:
         noise_std=args.noise_std,
         noise_mode=args.noise_mode,
         random_waypoint_prob=args.random_waypoint_prob,
+        bc_tuples=args.bc_tuples,
+        contact_threshold=args.contact_threshold,
+        contact_window=args.contact_window,
         progress=not args.no_progress,
         command=command,
     )

@@ -9,7 +9,9 @@ default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel 
 keypoint_state` for the keypoint head that also reads the hand's state, observation.state; `--action-chunk K` makes
 that head plan K actions at once and execute them open loop) with the same
 relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`); only what
-steers the exploration differs.
+steers the exploration differs. `--bc-tuples contact` (not the paper's) trains only on the tuples whose action chunk
+moved an object (`--contact-threshold` m, from the simulator's object state: privileged hindsight), plus
+`--contact-window` transitions of approach before each; until the buffer holds one, on all tuples.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -22,6 +24,7 @@ import argparse
 
 def register(subparsers) -> None:
     """Add `affordhub explore`."""
+    from affordhub.exploration.relabel import BC_TUPLES
     from affordhub.exploration.rollout import ExploreConfig
 
     d = ExploreConfig(method="none", encoder="")
@@ -87,6 +90,30 @@ def register(subparsers) -> None:
         choices=["final", "future"],
         default=d.relabel,
         help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)",
+    )
+    parser.add_argument(
+        "--bc-tuples",
+        choices=list(BC_TUPLES),
+        default=d.bc_tuples,
+        help="the tuples BC draws from: all transitions (the paper's) or contact, those whose action chunk moved an "
+        "object in the simulator (privileged hindsight; all of them until the first contact) "
+        f"(default: {d.bc_tuples})",
+    )
+    parser.add_argument(
+        "--contact-threshold",
+        type=float,
+        default=d.contact_threshold,
+        metavar="M",
+        help="with --bc-tuples contact: an object moved more than this (m) during the chunk makes a contact "
+        f"(default: {d.contact_threshold})",
+    )
+    parser.add_argument(
+        "--contact-window",
+        type=int,
+        default=d.contact_window,
+        metavar="N",
+        help="with --bc-tuples contact: also the N transitions before each contact chunk, the approach "
+        f"(default: {d.contact_window})",
     )
     parser.add_argument(
         "--head",
@@ -156,6 +183,9 @@ def run(args: argparse.Namespace) -> int:
         noise_mode=args.noise_mode,
         random_waypoint_prob=args.random_waypoint_prob,
         relabel=args.relabel,
+        bc_tuples=args.bc_tuples,
+        contact_threshold=args.contact_threshold,
+        contact_window=args.contact_window,
         head=args.head,
         action_chunk=args.action_chunk,
         seed=args.seed,

@@ -142,13 +142,17 @@ def run_table2(
     noise_std: float = 0.5,
     noise_mode: str = "step",
     random_waypoint_prob: float = 0.0,
+    bc_tuples: str = "all",
+    contact_threshold: float = 0.005,
+    contact_window: int = 0,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
     """Run the experiment into `out`; returns the table2.json document.
 
-    `head`, `action_chunk` and the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`; see
-    `ExploreConfig`) are the same for every method: only the goal sampler / explorer differs between rows.
+    `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`) and the BC
+    tuples (`bc_tuples`, `contact_threshold`, `contact_window`; see `ExploreConfig`) are the same for every method:
+    only the goal sampler / explorer differs between rows.
     """
     from affordhub.demo import DemoState, run_stage
 
@@ -171,7 +175,11 @@ def run_table2(
         "noise_std": noise_std,
         "noise_mode": noise_mode,
         "random_waypoint_prob": random_waypoint_prob,
+        "bc_tuples": bc_tuples,
+        "contact_threshold": contact_threshold,
+        "contact_window": contact_window,
     }
+    from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
     from affordhub.exploration.rollout import ExploreConfig
 
     try:  # the options' own checks, before anything is written
@@ -195,13 +203,15 @@ def run_table2(
         "cvae": cvae,
         "pix2pix": pix2pix,
     }
-    # An experiment started before the head, chunk and noise options: the paper's head, one action, step noise.
+    # An experiment started before the head, chunk, noise and BC-tuple options: the paper's head, one action, step
+    # noise, all tuples.
     before_options = {
         "head": "mlp",
         "action_chunk": 1,
         "noise_std": 0.5,
         "noise_mode": "step",
         "random_waypoint_prob": 0.0,
+        **BC_TUPLE_DEFAULTS,
     }
     saved = {**before_options, **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"}}
     if "settings" in state.stages and saved != json.loads(json.dumps(settings)):
@@ -590,7 +600,8 @@ def _report(
             head, " (pixel keypoints and the hand's state, not the paper's)"
         )
         + (f" planning {chunk} actions at once" if (chunk := policy_options["action_chunk"]) > 1 else "")
-        + f", hindsight relabelling `{relabel}`; exploration noise {_noise_description(policy_options)}. "
+        + f", hindsight relabelling `{relabel}`{_bc_tuples_description(policy_options)}; exploration noise "
+        f"{_noise_description(policy_options)}. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",
         "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
@@ -635,6 +646,16 @@ def _report(
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     _update_model_cards(stages, methods, seeds, rows, sizes)
     return document
+
+
+def _bc_tuples_description(policy_options: dict) -> str:
+    """How BC drew its tuples, in words ("" for all tuples, the paper's)."""
+    if policy_options["bc_tuples"] == "all":
+        return ""
+    return (
+        f" on contact tuples only (an object moved > {1000 * policy_options['contact_threshold']:g} mm during the "
+        f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"
+    )
 
 
 def _noise_description(policy_options: dict) -> str:

@@ -7,7 +7,8 @@ position and gripper opening recorded with o_t); only the head is trained, by MS
 executed action (actions are position-mode targets in [-1, 1]; a state head with several action hypotheses uses its
 own winner-take-all loss; with `action_chunk` k > 1 it regresses the next k executed actions of the trajectory).
 Batches come from `sample_relabelled` with a generator seeded per round, so
-training is a pure function of the buffer and the seed.
+training is a pure function of the buffer and the seed. `bc_tuples="contact"` draws them only from the contact
+transitions (`relabel.contact_transitions`); until the buffer holds one, from all transitions.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.exploration.buffer import EpisodeRecord
-from affordhub.exploration.relabel import action_chunk_indices, sample_relabelled
+from affordhub.exploration.relabel import BC_TUPLES, action_chunk_indices, contact_transitions, sample_relabelled
 
 
 def reset_parameters(module: nn.Module, seed: int) -> None:
@@ -45,9 +46,25 @@ def use_action_head(policy, head_type: str, action_chunk: int = 1) -> None:
 
 class BehaviourCloning:
     """Relabelled BC of `policy.action_head` on the buffer's episodes: their code grids (the paper's head) or frames
-    (a pixel head), and actions."""
+    (a pixel head), and actions.
 
-    def __init__(self, policy, lr: float, batch_size: int, relabel: str):
+    `bc_tuples`: "all" draws tuples uniformly over every transition (the paper's); "contact" only over the transitions
+    whose action chunk moved an object more than `contact_threshold` m, or that come at most `contact_window`
+    transitions before one (`relabel.contact_transitions`), and over all transitions while there is none yet.
+    """
+
+    def __init__(
+        self,
+        policy,
+        lr: float,
+        batch_size: int,
+        relabel: str,
+        bc_tuples: str = "all",
+        contact_threshold: float = 0.005,
+        contact_window: int = 0,
+    ):
+        if bc_tuples not in BC_TUPLES:
+            raise ValueError(f"bc_tuples must be one of {', '.join(BC_TUPLES)}, got {bc_tuples!r}")
         self.policy = policy
         self.head = policy.action_head
         self.head.requires_grad_(True)  # a loaded policy trains only its `config.stage`'s part: here the head
@@ -64,6 +81,14 @@ class BehaviourCloning:
         self._flat_states: torch.Tensor | None = None
         self._flat_codes: torch.Tensor | None = None
         self._flat_actions: torch.Tensor | None = None
+        self.bc_tuples, self.contact_threshold, self.contact_window = bc_tuples, contact_threshold, contact_window
+        self._contact: list[torch.Tensor] = []  # per episode (T,) bool, with bc_tuples "contact"
+        self._flat_contact: torch.Tensor | None = None
+
+    @property
+    def contact_tuples(self) -> int:
+        """How many transitions of the buffer are contact tuples (0 unless bc_tuples is "contact")."""
+        return int(sum(int(mask.sum()) for mask in self._contact))
 
     def add(self, episode: EpisodeRecord) -> None:
         """Make an episode's transitions available to the updates."""
@@ -73,7 +98,12 @@ class BehaviourCloning:
             self._codes.append(torch.from_numpy(episode.codes.astype("int64")))
         self._actions.append(torch.from_numpy(episode.actions.astype("float32")))
         self._states.append(torch.from_numpy(episode.states.astype("float32")))
-        self._flat_codes = self._flat_actions = self._flat_states = None
+        if self.bc_tuples == "contact":
+            mask = contact_transitions(
+                episode.object_positions, self.action_chunk, self.contact_threshold, self.contact_window
+            )
+            self._contact.append(torch.from_numpy(mask))
+        self._flat_codes = self._flat_actions = self._flat_states = self._flat_contact = None
 
     def _flat(self):
         if self._flat_codes is None:
@@ -84,6 +114,9 @@ class BehaviourCloning:
             frames = torch.tensor([len(c) for c in self._codes])
             self._frame_offsets = torch.cumsum(frames, 0) - frames
             self._action_offsets = torch.cumsum(self._lengths, 0) - self._lengths
+            if self._contact:  # flat indices of the contact transitions; None (draw from all) while there is none
+                contact = torch.cat(self._contact).nonzero().flatten()
+                self._flat_contact = contact if contact.numel() else None
         return self._flat_codes, self._flat_actions
 
     def relabelled_batch(
@@ -93,7 +126,9 @@ class BehaviourCloning:
         the same episode (k = `action_chunk`, the last repeated past the episode's end) and s_t (B, 4), the state
         recorded with o_t; o_t and o_g are code grids (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
         codes, actions = self._flat()
-        episode, t, goal_t = sample_relabelled(self._lengths, self.batch_size, self.relabel, generator)
+        episode, t, goal_t = sample_relabelled(
+            self._lengths, self.batch_size, self.relabel, generator, transitions=self._flat_contact
+        )
         current_index = self._frame_offsets[episode] + t
         goal = codes[self._frame_offsets[episode] + goal_t]
         chunk = self._action_offsets[episode][:, None] + action_chunk_indices(

@@ -36,6 +36,7 @@ from safetensors.torch import load_file, save_file
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
+from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
 from affordhub.exploration.rollout import GOAL_MODEL_METHODS, ExploreConfig, RolloutContext, SampledGoal
 from affordhub.utils.files import (
     fresh_staging_folder,
@@ -186,8 +187,15 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
         out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
     )
     if action == "resume":
-        # runs from before the head, chunk and noise options: the paper's head, one action per step, step noise
-        before_options = {"head": "mlp", "action_chunk": 1, "noise_mode": "step", "random_waypoint_prob": 0.0}
+        # runs from before the head, chunk, noise and BC-tuple options: the paper's head, one action per step, step
+        # noise, BC on all tuples
+        before_options = {
+            "head": "mlp",
+            "action_chunk": 1,
+            "noise_mode": "step",
+            "random_waypoint_prob": 0.0,
+            **BC_TUPLE_DEFAULTS,
+        }
         try:
             saved = {**before_options, **json.loads(run_file.read_text())}
         except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as error:
@@ -341,7 +349,15 @@ def explore(
             )
         use_action_head(policy, config.head, config.action_chunk)
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
-        bc = BehaviourCloning(policy, config.lr, config.batch_size, config.relabel)
+        bc = BehaviourCloning(
+            policy,
+            config.lr,
+            config.batch_size,
+            config.relabel,
+            bc_tuples=config.bc_tuples,
+            contact_threshold=config.contact_threshold,
+            contact_window=config.contact_window,
+        )
         curiosity = None
         if config.method == "curiosity":
             from affordhub.exploration.curiosity import ICM
@@ -388,6 +404,8 @@ def explore(
                         config.curiosity_updates_per_round, round_generator(config.seed, round_index, 1)
                     )
                 row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, **icm_logs}
+                if config.bc_tuples == "contact":  # how many tuples BC drew from (0: it drew from all of them)
+                    row["bc_contact_tuples"] = bc.contact_tuples
                 history.append(row)
                 _save_state(out, round_index, bc, curiosity, history)
                 bar.set_postfix(bc_loss=f"{loss:.4g}")

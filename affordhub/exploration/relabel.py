@@ -6,8 +6,11 @@
 With action chunking the target of (o_t, o_g) is the chunk a_t .. a_{t+k-1} of the same trajectory
 (`action_chunk_indices`), the last action repeated past the episode's end.
 
-Tuples are drawn uniformly over all transitions of the buffer with a seeded `torch.Generator`, so a batch
-depends only on the buffer and the generator state. The goal frame itself comes from the project's one
+Tuples are drawn uniformly over all transitions of the buffer (`bc_tuples="all"`, the paper's) with a seeded
+`torch.Generator`, so a batch depends only on the buffer and the generator state. `bc_tuples="contact"` (not the
+paper's) draws them uniformly over the contact transitions only: those whose chunk moved an object
+(`contact_transitions`, from the simulator's recorded object positions: privileged hindsight that knows which
+actions caused the change), plus the approach before each. The goal frame itself comes from the project's one
 relabelling rule, `affordhub.data.relabel.hindsight_goal_frames` (also used by `FramePairDataset` and the
 `lerobot-train` action stage).
 """
@@ -19,17 +22,26 @@ import torch
 from affordhub.data.relabel import PairGap, hindsight_goal_frames
 
 RELABEL_STRATEGIES = ("final", "future")
+BC_TUPLES = ("all", "contact")  # every transition (the paper's), or only those around a contact
+# The BC-tuple options of every run made before them (`ExploreConfig`'s defaults: the paper's sampling).
+BC_TUPLE_DEFAULTS = {"bc_tuples": "all", "contact_threshold": 0.005, "contact_window": 0}
 # "future": any later frame, i.e. at least one frame (0 s at 1 frame per step, clipped to one frame) ahead.
 GAPS = {"final": PairGap.last(), "future": PairGap.seconds(0.0, None)}
 
 
 def sample_relabelled(
-    lengths: torch.Tensor, batch_size: int, strategy: str, generator: torch.Generator
+    lengths: torch.Tensor,
+    batch_size: int,
+    strategy: str,
+    generator: torch.Generator,
+    transitions: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Indices of a relabelled batch: (episode, t, goal_t) each (batch_size,) int64.
 
     `lengths[e]` is the number of actions T_e of episode e (its frames are 0 .. T_e, frame T_e the final one);
-    t is in [0, T_e) and goal_t in (t, T_e] (`final`: always T_e).
+    t is in [0, T_e) and goal_t in (t, T_e] (`final`: always T_e). Transitions are drawn uniformly over the whole
+    buffer, or with `transitions` (flat indices into the buffer's transitions, episode by episode) uniformly over
+    those only.
     """
     if strategy not in RELABEL_STRATEGIES:
         raise ValueError(f"unknown relabelling {strategy!r}; choose one of {', '.join(RELABEL_STRATEGIES)}")
@@ -37,7 +49,12 @@ def sample_relabelled(
     if lengths.numel() == 0 or int(lengths.min()) < 1:
         raise ValueError("relabelling needs at least one episode, each with at least one action")
     offsets = torch.cumsum(lengths, 0)
-    flat = torch.randint(int(offsets[-1]), (batch_size,), generator=generator)
+    if transitions is None:
+        flat = torch.randint(int(offsets[-1]), (batch_size,), generator=generator)
+    else:
+        if transitions.numel() == 0:
+            raise ValueError("relabelling was given an empty set of transitions to draw from")
+        flat = transitions[torch.randint(transitions.numel(), (batch_size,), generator=generator)]
     episode = torch.searchsorted(offsets, flat, right=True)
     t = flat - (offsets[episode] - lengths[episode])
     goal_t = hindsight_goal_frames(t, lengths[episode] + 1, GAPS[strategy], fps=1.0, generator=generator)
@@ -51,3 +68,28 @@ def action_chunk_indices(t: torch.Tensor, lengths: torch.Tensor, chunk: int) -> 
         raise ValueError(f"chunk must be >= 1, got {chunk}")
     ahead = t[:, None] + torch.arange(chunk, device=t.device)
     return torch.minimum(ahead, (lengths - 1)[:, None])
+
+
+def contact_transitions(object_positions, chunk: int, threshold: float, window: int = 0):
+    """Which transitions t of an episode are contact tuples: (T,) bool numpy array.
+
+    `object_positions` (T+2, n, 3) are the object centres at reset, after each of the T actions and after the retreat
+    (`buffer.EpisodeRecord`). The chunk a_t .. a_{t+chunk-1} (cut at the episode's end) made contact when some
+    object, during it, got more than `threshold` (m) from where it was before a_t; t is a contact tuple when its own
+    chunk made contact or one that starts at most `window` transitions later does (the approach before a contact).
+    The retreat after the last action is not a policy action and counts for nothing.
+    """
+    import numpy as np
+
+    positions = np.asarray(object_positions, dtype=np.float64)
+    steps = len(positions) - 2
+    if steps < 1 or chunk < 1 or window < 0:
+        raise ValueError(f"contact_transitions needs T >= 1, chunk >= 1, window >= 0; got {steps}, {chunk}, {window}")
+    moved = np.zeros(steps, bool)
+    for t in range(steps):
+        during = positions[t + 1 : min(t + chunk, steps) + 1]  # after each action of the chunk
+        moved[t] = bool((np.linalg.norm(during - positions[t], axis=-1) > threshold).any())
+    contact = moved.copy()
+    for ahead in range(1, window + 1):
+        contact[:-ahead] |= moved[ahead:]
+    return contact

@@ -57,6 +57,9 @@ class ExploreConfig:
     noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
     random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes one random waypoint (`random_waypoint`)
     relabel: str = "final"
+    bc_tuples: str = "all"  # BC draws from every transition (the paper's) or from "contact" ones only (privileged)
+    contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
+    contact_window: int = 0  # transitions before a contact chunk that are also contact tuples (the approach)
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
     action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
     seed: int = 0
@@ -66,7 +69,7 @@ class ExploreConfig:
     image_size: int = 64
 
     def __post_init__(self):
-        from affordhub.exploration.relabel import RELABEL_STRATEGIES
+        from affordhub.exploration.relabel import BC_TUPLES, RELABEL_STRATEGIES
         from affordhub.policies.affordance.configuration_affordance import ACTION_HEAD_TYPES
 
         problems = []
@@ -76,6 +79,12 @@ class ExploreConfig:
             problems.append(f"method {self.method} needs a goal model path")
         if self.relabel not in RELABEL_STRATEGIES:
             problems.append(f"relabel must be one of {', '.join(RELABEL_STRATEGIES)}, got {self.relabel!r}")
+        if self.bc_tuples not in BC_TUPLES:
+            problems.append(f"bc_tuples must be one of {', '.join(BC_TUPLES)}, got {self.bc_tuples!r}")
+        if not math.isfinite(self.contact_threshold) or self.contact_threshold <= 0:
+            problems.append(f"contact_threshold must be a finite number > 0 (m), got {self.contact_threshold}")
+        if self.contact_window < 0:
+            problems.append(f"contact_window must be >= 0, got {self.contact_window}")
         if self.head not in ACTION_HEAD_TYPES:
             problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
         if self.action_chunk != 1 and (self.head != "keypoint_state" or not 1 <= self.action_chunk <= 64):
