@@ -73,19 +73,22 @@ def evaluate_prior(policy, batches) -> dict:
     codes' NLL given the true plan (their sum over a pair, divided by the codes, is the joint NLL).
     """
     total_nats, plan_nats, total_codes, plan_tokens = 0.0, 0.0, 0, 0
+    move = bool(policy.config.prior_move_radius)
     for batch in batches:
         current = policy.encode(batch[OBS_IMAGE]).flatten(1)
         goal = policy.encode(batch[OBS_GOAL_IMAGE]).flatten(1)
         plan = policy.change_plan(batch[OBS_IMAGE], batch[OBS_GOAL_IMAGE])
         goal_loss, plan_loss = policy.prior.losses(current, goal, plan)
-        total_nats += goal_loss.item() * goal.numel()
-        total_codes += goal.numel()
+        goals = len(goal) if move else goal.numel()  # a move goal's loss is one offset per pair
+        total_nats += goal_loss.item() * goals
+        total_codes += goals
         if plan_loss is not None:
-            plan_nats += plan_loss.item() * plan.numel()
-            plan_tokens += plan.numel()
+            plan_slots = plan[:, : policy.config.prior_plan_cells]
+            plan_nats += plan_loss.item() * plan_slots.numel()
+            plan_tokens += plan_slots.numel()
     if not total_codes:
         return {}
     return {
-        "bits_per_code": total_nats / total_codes / math.log(2),
+        ("offset_bits" if move else "bits_per_code"): total_nats / total_codes / math.log(2),
         **({"plan_bits": plan_nats / plan_tokens / math.log(2)} if plan_tokens else {}),
     }

@@ -36,6 +36,7 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "prior_n_embd": (1, 16384),
     "prior_ffn_dim": (1, 65536),
     "prior_plan_cells": (0, 4096),
+    "prior_move_radius": (0, 64),
     "action_code_channels": (1, 4096),
     "action_conv_channels": (1, 1024),
     "action_keypoints": (1, 1024),
@@ -103,6 +104,7 @@ PRESETS: dict[str, dict] = {
         prior_ffn_dim=2048,
         prior_copy_current=False,
         prior_plan_cells=0,
+        prior_move_radius=0,
         vqvae_lr=5e-4,
         prior_lr=2e-4,
         batch_size=32,
@@ -126,6 +128,7 @@ PRESETS: dict[str, dict] = {
         prior_ffn_dim=512,
         prior_copy_current=True,
         prior_plan_cells=0,
+        prior_move_radius=0,
         vqvae_lr=1e-3,
         prior_lr=1e-3,
         batch_size=16,
@@ -161,6 +164,10 @@ class AffordanceConfig(PreTrainedConfig):
             [0, 1]) is at least this.
         prior_plan_keeps_rest: at sampling, every goal cell the sampled plan does not name keeps its current code
             (a sampling-time rule; training is the same either way).
+        prior_move_radius: R > 0 makes the goal a move (see `prior.py`): the plan names one object's cells and the
+            prior then draws by how many whole cells, up to R each way, they move; the goal is the current codes with
+            that object moved. Needs a plan and is meant for cell-local codes; the copy path and
+            `prior_plan_keeps_rest` do not apply. 0 (both presets) off. Not in the paper.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -220,6 +227,7 @@ class AffordanceConfig(PreTrainedConfig):
     prior_plan_cells: int = 0
     prior_plan_threshold: float = 0.08
     prior_plan_keeps_rest: bool = False
+    prior_move_radius: int = 0
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
@@ -273,6 +281,8 @@ class AffordanceConfig(PreTrainedConfig):
             )
         if self.prior_n_embd % self.prior_n_head != 0:
             raise ValueError(f"prior_n_embd {self.prior_n_embd} is not divisible by prior_n_head {self.prior_n_head}")
+        if self.prior_move_radius and not self.prior_plan_cells:
+            raise ValueError("prior_move_radius needs a change plan: set prior_plan_cells > 0")
         if self.prior_plan_cells > self.num_codes:
             raise ValueError(f"prior_plan_cells {self.prior_plan_cells} exceeds the {self.num_codes} codes of an image")
         if self.dataset_fps < 1:

@@ -37,7 +37,7 @@ from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead
-from .prior import AffordancePrior, PriorConfig, change_plan
+from .prior import AffordancePrior, PriorConfig, change_plan, move_plan
 from .vqvae import VQVAE
 
 WEIGHTS_NAME = "model.safetensors"
@@ -177,10 +177,21 @@ class AffordancePolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def change_plan(self, current_images: torch.Tensor, goal_images: torch.Tensor) -> torch.Tensor | None:
-        """The prior's change-plan tokens of (current, goal) image pairs (`prior.change_plan`); None without a plan."""
+        """The prior's change-plan tokens of (current, goal) image pairs (`prior.change_plan`); None without a plan.
+
+        For a move goal (`prior_move_radius` > 0) the move's tokens, the cells then the offset (`prior.move_plan`).
+        """
         if not self.config.prior_plan_cells:
             return None
         side = self.config.latent_size
+        if self.config.prior_move_radius:
+            return move_plan(
+                self._check_images(current_images),
+                self._check_images(goal_images, "goal images"),
+                (side, side),
+                self.config.prior_plan_cells,
+                self.config.prior_move_radius,
+            )
         return change_plan(
             self._check_images(current_images),
             self._check_images(goal_images, "goal images"),
@@ -369,7 +380,8 @@ class AffordancePolicy(PreTrainedPolicy):
             with self._autocast():
                 goal_loss, plan_loss = self.prior.losses(current.flatten(1), goal.flatten(1), plan)
             loss = self.prior.combined_loss(goal_loss, plan_loss)
-            metrics = {"bits_per_code": goal_loss.item() / math.log(2)}
+            goal_metric = "offset_bits" if self.config.prior_move_radius else "bits_per_code"
+            metrics = {goal_metric: goal_loss.item() / math.log(2)}
             if plan_loss is not None:
                 metrics["plan_bits"] = plan_loss.item() / math.log(2)
             return loss, metrics

@@ -20,6 +20,17 @@ current code). Without a plan, each goal cell decides on its own whether its obj
 so a sample often erases an object here without placing it there, or places a copy while keeping the original;
 with one, "which object moves, and where to" is decided once, up front, and every goal cell also sees whether
 the plan names it. The plan head is a pointer over the current cells (`_plan_logits`).
+
+Optional move goal (`move_radius` R > 0, with a plan; not in the paper): the goal is not drawn code by code at all.
+The plan names the cells of one object in the current image, and one more token, predicted at the last plan
+position, says by how many whole cells (dy, dx), each in [-R, R], that object moves (`move_offsets`); the goal
+codes are then the current ones with the object's cells emptied and their codes written at the moved place
+(`apply_move`). The object's cells are the named ones grown to the whole object in code space (`object_cells`),
+so a plan that names only part of an object still moves all of it. With cell-local codes (`vq_local_codes`) an object's codes stay its codes wherever it is, so the
+goal shows the same object, in its colour, elsewhere, and every other cell unchanged. Training targets come from
+the pixels of the pair (`move_plan`): a goal in which one object moved rigidly, as in the simulator's pushes,
+pick-and-places and stacks (not what a hand deforming a towel does). Sampling allows only offsets that keep the
+named cells on the grid.
 """
 
 from __future__ import annotations
@@ -49,6 +60,7 @@ class PriorConfig:
     copy_current: bool = False  # the copy path of the module docstring
     plan_cells: int = 0  # the change plan of the module docstring: P tokens before the goal codes
     plan_keeps_rest: bool = False  # at sampling, cells the plan does not name keep their current code
+    move_radius: int = 0  # the move goal of the module docstring: the plan's cells move by at most R cells
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
@@ -61,9 +73,10 @@ class PriorConfig:
             config.prior_n_embd,
             config.prior_ffn_dim,
             config.prior_dropout,
-            config.prior_copy_current,
+            config.prior_copy_current and not config.prior_move_radius,  # a move has no goal codes to copy
             config.prior_plan_cells,
             config.prior_plan_keeps_rest,
+            config.prior_move_radius,
         )
 
     @property
@@ -73,8 +86,21 @@ class PriorConfig:
 
     @property
     def sequence_length(self) -> int:
-        """[current ; plan ; goal]."""
+        """[current ; plan ; goal], or [current ; plan] for a move (the last plan position predicts the offset)."""
+        if self.move_radius:
+            return self.num_codes + self.plan_cells
         return 2 * self.num_codes + self.plan_cells
+
+    @property
+    def grid(self) -> tuple[int, int]:
+        """The code grid (h, w): square."""
+        side = math.isqrt(self.num_codes)
+        return side, side
+
+    @property
+    def num_offsets(self) -> int:
+        """The moves a move goal can take, (2R+1)^2 (`move_offsets`)."""
+        return (2 * self.move_radius + 1) ** 2
 
 
 class KVCache:
@@ -189,6 +215,8 @@ class AffordancePrior(nn.Module):
             self.plan_query = nn.Linear(config.n_embd, config.n_embd)
             self.plan_key = nn.Linear(config.n_embd, config.n_embd)
             self.plan_none = nn.Linear(config.n_embd, 1)  # the logit of "no further change"
+        if config.move_radius:
+            self.offset_head = nn.Linear(config.n_embd, config.num_offsets)  # where the planned cells move
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -215,7 +243,8 @@ class AffordancePrior(nn.Module):
     def logits_width(self) -> int:
         """Width of `forward`'s logits: the codebook, or the plan's cells + none when that is wider."""
         plan_width = self.config.num_codes + 1 if self.config.plan_cells else 0
-        return max(self.config.vocab_size, plan_width)
+        offset_width = self.config.num_offsets if self.config.move_radius else 0
+        return max(self.config.vocab_size, plan_width, offset_width)
 
     def forward(self, tokens: torch.Tensor, cache: KVCache | None = None, copy_bias: float = 0.0) -> torch.Tensor:
         """Logits (B, T, width) for the next token after each of `tokens` (B, T) of the [current ; plan ; goal] sequence.
@@ -238,8 +267,10 @@ class AffordancePrior(nn.Module):
         positions = torch.arange(start, start + t, device=tokens.device)
         x = self._embed(tokens, positions, sequence)
         # position j predicts token j + 1: a plan slot for n - 1 <= j < n + p - 1, then goal cell j + 1 - n - p
+        # (or, for a move, the offset at j = n + p - 1)
         predicts_plan = (positions >= n - 1) & (positions < n + p - 1)
-        goal_cells = positions[positions >= n + p - 1] + 1 - n - p
+        move = self.config.move_radius > 0
+        goal_cells = positions[positions >= n + p - 1] + 1 - n - p if not move else positions[:0]
         predicts_goal = slice(t - len(goal_cells), t)
         if len(goal_cells):
             hints = 0
@@ -264,6 +295,9 @@ class AffordancePrior(nn.Module):
         if p:
             plan_logits = self._pad(self._plan_logits(other, h, positions, cache))
             other_logits = torch.where(predicts_plan[: predicts_goal.start, None], plan_logits, other_logits)
+        if move:
+            predicts_offset = (positions == n + p - 1)[:, None]
+            other_logits = torch.where(predicts_offset, self._pad(self.offset_head(other).float()), other_logits)
         return torch.cat([other_logits, self._pad(goal_logits)], 1)
 
     def _plan_logits(
@@ -330,9 +364,17 @@ class AffordancePrior(nn.Module):
         """Mean cross-entropy (nats) of the goal codes given the current codes (and plan), and of the plan tokens.
 
         `current_codes`, `goal_codes`: (B, num_codes); `plan` (B, plan_cells), needed with the change plan
-        (`change_plan`). The plan's loss is None without one.
+        (`change_plan`). The plan's loss is None without one. For a move goal, `plan` is (B, plan_cells + 1), the
+        cells then the offset (`move_plan`); the first loss is then the offset's (the goal given the plan), and the
+        goal codes are not needed.
         """
         n, p = self.config.num_codes, self.config.plan_cells
+        if self.config.move_radius:
+            if plan is None or plan.shape != (current_codes.shape[0], p + 1):
+                raise ValueError(f"this prior moves {p} cells: pass move tokens of shape (B, {p + 1})")
+            logits = self(torch.cat([current_codes, plan[:, :p]], dim=1))[:, n - 1 :].float()
+            plan_loss = F.cross_entropy(logits[:, :p].reshape(-1, logits.shape[-1]), plan[:, :p].reshape(-1))
+            return F.cross_entropy(logits[:, p], plan[:, p]), plan_loss
         if p and (plan is None or plan.shape != (current_codes.shape[0], p)):
             raise ValueError(f"this prior plans {p} cells: pass plan tokens of shape (B, {p})")
         parts = [current_codes, plan, goal_codes] if p else [current_codes, goal_codes]
@@ -350,9 +392,12 @@ class AffordancePrior(nn.Module):
         return self.combined_loss(*self.losses(current_codes, goal_codes, plan))
 
     def combined_loss(self, goal_loss: torch.Tensor, plan_loss: torch.Tensor | None) -> torch.Tensor:
-        """NLL of the goal codes plus the plan's NLL spread over the goal codes: the joint NLL per goal code."""
+        """NLL of the goal codes plus the plan's NLL spread over the goal codes: the joint NLL per goal code (for a
+        move goal: the joint NLL of the plan and the offset, per pair)."""
         if plan_loss is None:
             return goal_loss
+        if self.config.move_radius:
+            return goal_loss + plan_loss * self.config.plan_cells
         return goal_loss + plan_loss * self.config.plan_cells / self.config.num_codes
 
     @torch.no_grad()
@@ -372,7 +417,7 @@ class AffordancePrior(nn.Module):
         the change plan, each draws its plan first (distinct cells; "none" ends it), at the same temperature.
         `generator`: one generator for the batch, or B generators, one per row (`affordhub.utils.generators`):
         row i's samples then draw from generator i only. `copy_bias` shifts the copy gate's logit (see `forward`);
-        it needs the copy path.
+        it needs the copy path. With a move goal, the plan then the offset are drawn and the goal is `apply_move`.
         """
         if copy_bias and not self.config.copy_current:
             raise ValueError("copy_bias needs a prior with the copy path (prior_copy_current)")
@@ -384,7 +429,8 @@ class AffordancePrior(nn.Module):
         dtype = next(self.parameters()).dtype
         if torch.is_autocast_enabled(prompt.device.type):
             dtype = torch.get_autocast_dtype(prompt.device.type)
-        cache = KVCache(self.config, prompt.shape[0], self.sequence_length - 1, prompt.device, dtype)
+        fed = self.sequence_length - (0 if self.config.move_radius else 1)  # a move feeds its whole plan
+        cache = KVCache(self.config, prompt.shape[0], fed, prompt.device, dtype)
         logits = self(prompt, cache, copy_bias)[:, -1]
         plan = torch.empty(prompt.shape[0], p, dtype=torch.long, device=prompt.device)
         for slot in range(p):
@@ -392,6 +438,11 @@ class AffordancePrior(nn.Module):
                 self._plan_constraints(logits, plan[:, :slot]), temperature, None, None, generator
             )
             logits = self(plan[:, slot : slot + 1], cache, copy_bias)[:, -1]
+        if self.config.move_radius:
+            moving = object_cells(prompt, plan, self.config.grid)
+            logits = logits.masked_fill(~self._offsets_inside(moving), float("-inf"))
+            offset = sample_from_logits(logits, temperature, None, None, generator)
+            return apply_move(prompt, moving, offset, self.config.grid, self.config.move_radius).view(b, num_samples, n)
         keep = None
         if p and self.config.plan_keeps_rest:  # (B * N, n): cells outside the plan, which keep their current code
             keep = ~(plan[:, :, None] == torch.arange(n, device=plan.device)).any(1)
@@ -403,6 +454,15 @@ class AffordancePrior(nn.Module):
             if i + 1 < n:
                 logits = self(goal[:, i : i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
+
+    def _offsets_inside(self, moving: torch.Tensor) -> torch.Tensor:
+        """(B, logits_width) bool: the offsets that keep every cell of `moving` (B, h * w) bool on the grid."""
+        h, w = self.config.grid
+        cells = torch.arange(h * w, device=moving.device)
+        y, x = (cells // w)[None, :, None], (cells % w)[None, :, None]  # (1, n, 1)
+        dy, dx = move_offsets(self.config.move_radius).to(moving.device).unbind(-1)  # (O,)
+        inside = ((y + dy >= 0) & (y + dy < h) & (x + dx >= 0) & (x + dx < w)) | ~moving[:, :, None]
+        return F.pad(inside.all(1), (0, self.logits_width - self.config.num_offsets), value=False)
 
     def _plan_constraints(self, logits: torch.Tensor, chosen: torch.Tensor) -> torch.Tensor:
         """Plan logits (B, width) with the cells already chosen ruled out, and only "none" left after a "none"."""
@@ -475,3 +535,104 @@ def _multinomial(probs: torch.Tensor, generator: torch.Generator | None) -> torc
     if generator is not None and generator.device != probs.device:
         return torch.multinomial(probs.to(generator.device), 1, generator=generator).squeeze(1).to(probs.device)
     return torch.multinomial(probs, 1, generator=generator).squeeze(1)
+
+
+# ------------------------------------------------------------------ the move goal (`move_radius` R > 0)
+OBJECT_COLOR_DISTANCE = 0.12  # a pixel is part of an object when a channel differs this much from the table
+SAME_OBJECT_COLOR_DISTANCE = 0.2  # a goal pixel shows the moved object when its colour is this close to it
+
+
+def move_offsets(radius: int) -> torch.Tensor:
+    """The (dy, dx) cell offsets a move can take, (2R+1)^2 x 2 int64, row-major: index (dy + R) * (2R+1) + dx + R."""
+    steps = torch.arange(-radius, radius + 1)
+    return torch.cartesian_prod(steps, steps)
+
+
+def move_plan(
+    current_images: torch.Tensor, goal_images: torch.Tensor, grid: tuple[int, int], cells: int, radius: int
+) -> torch.Tensor:
+    """The move targets of (current, goal) image pairs: (B, 3, H, W) x 2 -> (B, cells + 1) int64.
+
+    One object is taken to have moved whole: the one whose pixels in the current image changed most. Its tokens
+    are the cells its pixels cover in the current image, most-covered first, "none" (index h * w) after them,
+    then the index of its displacement in whole cells (`move_offsets`), clipped to `radius`. The table colour
+    is each image's median colour; an object pixel differs from it by `OBJECT_COLOR_DISTANCE` in some channel.
+    The displacement is the one between the object's pixels in the two images (in the goal: the component of
+    its colour that overlaps where the scene changed). A pair with no such object gives no cells and offset 0.
+    """
+    import cv2
+    import numpy as np
+
+    h, w = grid
+    side = 2 * radius + 1
+    none = h * w
+    current = current_images.detach().float().cpu().permute(0, 2, 3, 1).numpy()
+    goal = goal_images.detach().float().cpu().permute(0, 2, 3, 1).numpy()
+    rows = []
+    for c, g in zip(current, goal):
+        cell_h, cell_w = c.shape[0] / h, c.shape[1] / w
+        tokens = [none] * cells + [radius * side + radius]
+        object_c = np.abs(c - np.median(c.reshape(-1, 3), 0)).max(-1) > OBJECT_COLOR_DISTANCE
+        object_g = np.abs(g - np.median(g.reshape(-1, 3), 0)).max(-1) > OBJECT_COLOR_DISTANCE
+        changed = np.abs(g - c).max(-1) > OBJECT_COLOR_DISTANCE
+        left = changed & object_c & ~object_g  # the object was here and is no longer
+        count, labels = cv2.connectedComponents(object_c.astype(np.uint8), connectivity=8)
+        overlap = np.bincount(labels[left], minlength=count)
+        overlap[0] = 0
+        if overlap.max() >= 2:
+            footprint = labels == overlap.argmax()
+            color = c[footprint].mean(0)
+            same = object_g & (np.abs(g - color).max(-1) < SAME_OBJECT_COLOR_DISTANCE)
+            count_g, labels_g = cv2.connectedComponents(same.astype(np.uint8), connectivity=8)
+            arrived = np.bincount(labels_g[same & changed], minlength=count_g)
+            arrived[0] = 0
+            if arrived.max() >= 2:
+                ys, xs = np.nonzero(footprint)
+                yg, xg = np.nonzero(labels_g == arrived.argmax())
+                dy = int(np.clip(np.rint((yg.mean() - ys.mean()) / cell_h), -radius, radius))
+                dx = int(np.clip(np.rint((xg.mean() - xs.mean()) / cell_w), -radius, radius))
+                covered = np.bincount((ys // cell_h).astype(int) * w + (xs // cell_w).astype(int), minlength=h * w)
+                named = [int(i) for i in np.argsort(-covered, kind="stable") if covered[i] > 0][:cells]
+                tokens = named + [none] * (cells - len(named)) + [(dy + radius) * side + dx + radius]
+        rows.append(tokens)
+    return torch.tensor(rows, dtype=torch.long, device=current_images.device)
+
+
+def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+    """The cells (B, h * w) bool of the objects that the plan (B, P) names: each named cell grown to the 8-connected
+    cells whose code is not the table's (the most frequent code of the current image); named cells of bare table
+    are left out, since moving them would only paint table over what lies at the destination.
+
+    With cell-local codes a cell shows table and nothing else exactly when it has the table's code, so this is the
+    whole of every object the plan touches, however many of its cells the plan named.
+    """
+    h, w = grid
+    table = current_codes.mode(dim=1).values
+    objects = (current_codes != table[:, None]).view(-1, 1, h, w).float()
+    named = torch.zeros(len(plan), h * w + 1, device=plan.device).scatter_(1, plan, 1.0)[:, : h * w]
+    cells = named.view(-1, 1, h, w) * objects  # a named cell of bare table seeds nothing
+    for _ in range(h * w):
+        grown = torch.maximum(cells, F.max_pool2d(cells, 3, 1, 1) * objects)
+        if torch.equal(grown, cells):
+            break
+        cells = grown
+    return cells.view(-1, h * w) > 0
+
+
+def apply_move(
+    current_codes: torch.Tensor, moving: torch.Tensor, offset: torch.Tensor, grid: tuple[int, int], radius: int
+) -> torch.Tensor:
+    """The goal codes (B, h * w) of moving the cells `moving` (B, h * w) bool by `offset` (B,) (`move_offsets`).
+
+    The moving cells are first emptied (they get the most frequent code of the current image, its table) and
+    then their current codes are written at the moved positions; cells moved off the grid are dropped.
+    """
+    h, w = grid
+    table = current_codes.mode(dim=1).values
+    goal = torch.where(moving, table[:, None], current_codes)
+    dy, dx = move_offsets(radius).to(goal.device)[offset].unbind(-1)
+    row, cell = torch.nonzero(moving, as_tuple=True)
+    y, x = cell // w + dy[row], cell % w + dx[row]
+    inside = (y >= 0) & (y < h) & (x >= 0) & (x < w)
+    goal[row[inside], (y * w + x)[inside]] = current_codes[row[inside], cell[inside]]
+    return goal
