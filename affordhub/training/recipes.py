@@ -1,10 +1,12 @@
 """Training recipes for the goal model: a preset (model size) plus how much data and how many steps.
 
 - `small`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU.
-- `cpu`: the longer CPU recipe the Table II experiment uses (about 30-40 minutes of training on a quiet 2-core
-  machine, estimated from the demo's measured step rates: see docs/model.md).
+- `cpu`: the longer CPU recipe (docs/model.md, *Session 8: goals that move one object*): 1200 episodes, a VQ-VAE
+  with cell-local codes, and a prior whose goal is a move (`prior_move_radius`): it names one object's cells and
+  how far they move, trained on (first frame, last frame) pairs.
 
-Both use the `small` architecture; the ablation behind them is in docs/model.md (*Goal quality: the recipe*).
+Both use the `small` architecture, changed by the recipe's `vqvae_config` / `prior_config` fields; the ablations
+behind them are in docs/model.md (*Goal quality: the recipe* and the sessions after it).
 `train_recipe` runs both stages; the same runs from the command line are printed by `recipe_commands`.
 """
 
@@ -23,7 +25,9 @@ class GoalRecipe:
 
     `vqvae_pairs` / `prior_pairs` cut each stage's training pairs (the VQ-VAE reconstructs both images of a pair,
     so every frame counts; the prior learns p(goal | current) from the pairs it is given), mirrored left-right half
-    of the time when `hflip`; `temperature` / `top_k` are the sampling settings its figures were measured with.
+    of the time when `hflip`; `vqvae_config` / `prior_config` are `AffordanceConfig` fields set over the preset's
+    for each stage (`--set FIELD=VALUE`); `temperature` / `top_k` are the sampling settings its figures were
+    measured with.
     """
 
     name: str
@@ -36,6 +40,8 @@ class GoalRecipe:
     vqvae_pairs: PairGap = PairGap.last()
     prior_pairs: PairGap = PairGap.last()
     hflip: bool = True
+    vqvae_config: tuple[tuple[str, object], ...] = ()
+    prior_config: tuple[tuple[str, object], ...] = ()
     temperature: float = 1.0
     top_k: int | None = None
 
@@ -51,7 +57,16 @@ RECIPES: dict[str, GoalRecipe] = {
         "small", "small", sim_episodes=400, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600, prior_batch_size=32
     ),
     "cpu": GoalRecipe(
-        "cpu", "small", sim_episodes=1200, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=2400, prior_batch_size=32
+        "cpu",
+        "small",
+        sim_episodes=1200,
+        vqvae_steps=1500,
+        vqvae_batch_size=16,
+        prior_steps=1000,
+        prior_batch_size=32,
+        prior_pairs=PairGap.first_last(),
+        vqvae_config=(("vq_local_codes", True),),
+        prior_config=(("prior_plan_cells", 6), ("prior_move_radius", 4)),
     ),
 }
 
@@ -90,6 +105,7 @@ def train_recipe(
         batch_size=recipe.vqvae_batch_size,
         progress=progress,
         resume=resume and vq_dir.exists(),
+        config_overrides=dict(recipe.vqvae_config),
         dataset_kwargs=recipe.pair_options("vqvae"),
         **options,
     )
@@ -103,6 +119,7 @@ def train_recipe(
         batch_size=recipe.prior_batch_size,
         progress=progress,
         resume=resume and prior_dir.exists(),
+        config_overrides=dict(recipe.prior_config),
         dataset_kwargs=recipe.pair_options("prior"),
         **options,
     )
@@ -115,11 +132,19 @@ def recipe_commands(recipe: GoalRecipe | str, data: str = "data/sim", out: str =
     return [
         f"affordhub simdata {data} --episodes {recipe.sim_episodes} --workers 2 --exclude-eval-objects --image-format png",
         f"affordhub train vqvae --dataset {data} --preset {recipe.preset} --steps {recipe.vqvae_steps} "
-        f"--batch-size {recipe.vqvae_batch_size}{pair_flags(recipe.vqvae_pairs)}{flip} --out {out}/vqvae",
+        f"--batch-size {recipe.vqvae_batch_size}{pair_flags(recipe.vqvae_pairs)}{flip}"
+        f"{set_flags(recipe.vqvae_config)} --out {out}/vqvae",
         f"affordhub train prior --vqvae {out}/vqvae --dataset {data} --preset {recipe.preset} "
-        f"--steps {recipe.prior_steps} --batch-size {recipe.prior_batch_size}{pair_flags(recipe.prior_pairs)}{flip} "
-        f"--out {out}/prior",
+        f"--steps {recipe.prior_steps} --batch-size {recipe.prior_batch_size}{pair_flags(recipe.prior_pairs)}{flip}"
+        f"{set_flags(recipe.prior_config)} --out {out}/prior",
     ]
+
+
+def set_flags(fields: tuple[tuple[str, object], ...]) -> str:
+    """The `--set FIELD=VALUE` options (JSON values) of config `fields`."""
+    import json
+
+    return "".join(f" --set {name}={json.dumps(value)}" for name, value in fields)
 
 
 def pair_flags(gap: PairGap) -> str:

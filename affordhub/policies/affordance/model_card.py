@@ -79,20 +79,22 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         codebook_dim=config.codebook_dim,
         ema_decay=config.ema_decay,
         commitment_beta=config.commitment_beta,
-        sequence_length=2 * config.num_codes + config.prior_plan_cells,
-        plan_note=(
-            f"; it first names the {config.prior_plan_cells} cells where the scene changes most (a change plan, not in"
-            " the paper; see affordhub's docs/model.md)"
+        sequence_length=config.num_codes * (1 if config.prior_move_radius else 2) + config.prior_plan_cells,
+        sequence_layout=(
+            "[current codes ; plan], then a move"
+            if config.prior_move_radius
+            else "[current codes ; plan ; goal codes]"
             if config.prior_plan_cells
-            else ""
+            else "[current codes ; goal codes]"
         ),
+        plan_note=plan_note(config),
         prior_n_layer=config.prior_n_layer,
         prior_n_head=config.prior_n_head,
         prior_n_embd=config.prior_n_embd,
         prior_ffn_dim=config.prior_ffn_dim,
         copy_note=(
             ", with a gated copy of each cell's current code (not in the paper; see affordhub's docs/model.md)"
-            if config.prior_copy_current
+            if config.prior_copy_current and not config.prior_move_radius
             else ""
         ),
         action_head=action_head,
@@ -104,3 +106,19 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         goal_quality=training_metadata.get("goal_quality"),
         exploration=training_metadata.get("exploration"),
     )
+
+
+def plan_note(config) -> str:
+    """The model card's words on the prior's change plan or move goal ("" without either)."""
+    if config.prior_move_radius:
+        return (
+            f"; its goal is a move: it names up to {config.prior_plan_cells} cells of one object and by how many whole"
+            f" cells (up to {config.prior_move_radius} each way) that object moves, and the goal is the current codes"
+            " with the object moved (not in the paper; see affordhub's docs/model.md)"
+        )
+    if config.prior_plan_cells:
+        return (
+            f"; it first names the {config.prior_plan_cells} cells where the scene changes most (a change plan, not in"
+            " the paper; see affordhub's docs/model.md)"
+        )
+    return ""
