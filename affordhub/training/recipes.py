@@ -65,7 +65,7 @@ RECIPES: dict[str, GoalRecipe] = {
         prior_steps=1000,
         prior_batch_size=32,
         prior_pairs=PairGap.first_last(),
-        vqvae_config=(("vq_local_codes", True),),
+        vqvae_config=(("vq_local_codes", True), ("codebook_size", 1024)),
         prior_config=(("prior_plan_cells", 6), ("prior_move_radius", 4)),
     ),
 }
