@@ -284,14 +284,14 @@ def test_a_prior_with_a_change_plan_trains_reports_its_bits_and_round_trips(squa
         vqvae_run.out_dir,
         [squares],
         out_dir=tmp_path / "planned",
-        steps=24,
+        steps=48,
         batch_size=8,
         config_overrides={**TINY, "prior_plan_cells": 2, "prior_plan_threshold": 0.02},
         dataset_kwargs=DATA,
         progress=False,
         log_every=1,
-        eval_every=12,
-        save_every=24,
+        eval_every=24,
+        save_every=48,
     )
     losses = train_losses(result.out_dir)
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])

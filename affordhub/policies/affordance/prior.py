@@ -26,8 +26,9 @@ The plan names the cells of one object in the current image, and one more token,
 position, says by how many whole cells (dy, dx), each in [-R, R], that object moves (`move_offsets`); the goal
 codes are then the current ones with the object's cells emptied and their codes written at the moved place
 (`apply_move`). The object's cells are the named ones grown to the whole object in code space (`object_cells`),
-so a plan that names only part of an object still moves all of it. With cell-local codes (`vq_local_codes`) an object's codes stay its codes wherever it is, so the
-goal shows the same object, in its colour, elsewhere, and every other cell unchanged. Training targets come from
+so a plan that names only part of an object still moves all of it. With cell-local codes (`vq_local_codes`) an
+object's codes stay its codes wherever it is, so the goal shows the same object, in its colour, elsewhere, and
+every other cell unchanged. Training targets come from
 the pixels of the pair (`move_plan`): a goal in which one object moved rigidly, as in the simulator's pushes,
 pick-and-places and stacks (not what a hand deforming a towel does). Sampling allows only offsets that keep the
 named cells on the grid.
