@@ -200,6 +200,7 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
         seed=seed,
         batch_size=sizes.vqvae_batch_size,
         resume=run.exists(),
+        config_overrides=dict(_SMALL.vqvae_config),
         dataset_kwargs=_pair_options("vqvae", weights),
     )
     _print_metrics("VQ-VAE", result.metrics)
@@ -222,6 +223,7 @@ def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
         seed=seed,
         batch_size=sizes.prior_batch_size,
         resume=run.exists(),
+        config_overrides=dict(_SMALL.prior_config),
         dataset_kwargs=_pair_options("prior", None),
     )
     _print_metrics("prior", result.metrics)
@@ -465,7 +467,8 @@ Demo finished in {seconds / 60:.1f} min. Everything is under {out}/
 How to read the figures:
   VQ-VAE PSNR / SSIM   reconstruction quality of held-out frames (higher is better; {_fmt(vq, "psnr")} dB here)
   codebook usage       share of codes the held-out frames use (a collapsed codebook uses few)
-  prior bits/code      held-out negative log-likelihood of goal codes given current codes ({_fmt(prior, "bits_per_code")})
+  prior bits           held-out negative log-likelihood of the move given the current codes: which cells
+                       ({_fmt(prior, "plan_bits")} bits per plan token) and how far ({_fmt(prior, "offset_bits")} bits per move)
   goal quality         metrics/metrics.md: objects kept in colour, objects invented, change rate (an object
                        moved >= 2 cm), diversity; against copying the input and the real interactions' own figures
   exploration          goals from the prior guided {explored["dataset_episodes"]} episodes; an object moved > 2 cm in {100 * explored["statistics"]["moved"]:.0f}% of

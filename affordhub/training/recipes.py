@@ -1,9 +1,11 @@
 """Training recipes for the goal model: a preset (model size) plus how much data and how many steps.
 
-- `small`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU.
-- `cpu`: the longer CPU recipe (docs/model.md, *Session 8: goals that move one object*): 1200 episodes, a VQ-VAE
-  with cell-local codes, and a prior whose goal is a move (`prior_move_radius`): it names one object's cells and
-  how far they move, trained on (first frame, last frame) pairs.
+- `small`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU: 400 episodes.
+- `cpu`: the longer CPU recipe: 1200 episodes and more prior steps.
+
+Both (docs/model.md, *Session 8: goals that move one object*) train a VQ-VAE with cell-local codes and a codebook
+of 1024, then a prior whose goal is a move (`prior_move_radius`): it names one object's cells and how far they
+move, trained on (first frame, last frame) pairs.
 
 Both use the `small` architecture, changed by the recipe's `vqvae_config` / `prior_config` fields; the ablations
 behind them are in docs/model.md (*Goal quality: the recipe* and the sessions after it).
@@ -52,9 +54,23 @@ class GoalRecipe:
         return {"gap": self.vqvae_pairs if stage == "vqvae" else self.prior_pairs, "hflip": self.hflip}
 
 
+# Both recipes: cell-local codes with a codebook of 1024, and a prior whose goal moves one object (docs/model.md,
+# *Session 8*); only data and steps differ.
+MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024))
+MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 4))
+
 RECIPES: dict[str, GoalRecipe] = {
     "small": GoalRecipe(
-        "small", "small", sim_episodes=400, vqvae_steps=1500, vqvae_batch_size=16, prior_steps=600, prior_batch_size=32
+        "small",
+        "small",
+        sim_episodes=400,
+        vqvae_steps=1500,
+        vqvae_batch_size=16,
+        prior_steps=300,
+        prior_batch_size=32,
+        prior_pairs=PairGap.first_last(),
+        vqvae_config=MOVE_VQVAE,
+        prior_config=MOVE_PRIOR,
     ),
     "cpu": GoalRecipe(
         "cpu",
@@ -65,8 +81,8 @@ RECIPES: dict[str, GoalRecipe] = {
         prior_steps=1000,
         prior_batch_size=32,
         prior_pairs=PairGap.first_last(),
-        vqvae_config=(("vq_local_codes", True), ("codebook_size", 1024)),
-        prior_config=(("prior_plan_cells", 6), ("prior_move_radius", 4)),
+        vqvae_config=MOVE_VQVAE,
+        prior_config=MOVE_PRIOR,
     ),
 }
 
