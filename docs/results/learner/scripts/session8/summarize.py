@@ -1,7 +1,8 @@
 """Session 8: gather the offline BC rows (offline_bc.py) and the exploration rows (run_row.py) into
 bc_tuples_session8.json / .md.
 
-    python summarize.py OUT_DIR NAME...        (reads $SCRATCH/NAME/row.json; offline rows are named off_*)
+    python summarize.py OUT_DIR NAME...        (reads $SCRATCH/NAME/row.json, and task_cube.json (task_cube.py) and
+                                                interaction_curve.json (session 7's script) where present)
 """
 
 import json
@@ -24,6 +25,11 @@ def closed_loop_cells(row: dict) -> list[str]:
 
 def main(out_dir: str, names: list[str]) -> None:
     rows = {name: json.loads((SCRATCH / name / "row.json").read_text()) for name in names}
+    for name, row in rows.items():
+        for extra in ("task_cube", "interaction_curve"):
+            path = SCRATCH / name / f"{extra}.json"
+            if path.is_file():
+                row[extra] = json.loads(path.read_text())
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bc_tuples_session8.json").write_text(json.dumps(rows, indent=1))
@@ -71,6 +77,23 @@ def main(out_dir: str, names: list[str]) -> None:
             + " | ".join(closed_loop_cells(r))
             + f" | {r['explore_and_train_s']} ({load}) | {e['eval_s']} |"
         )
+    lines += [
+        "",
+        "## The task's own cube on the test goals (task_cube.py, 5 trials per goal, 10 per task)",
+        "",
+        "| row | push: cube moved / other moved / cube ended 2 cm closer | pick & place | stack |",
+        "|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        if "task_cube" in r:
+            cells = [
+                " / ".join(
+                    pc(r["task_cube"][t][k])
+                    for k in ("task_cube_moved", "other_object_moved", "cube_ended_closer_by_2cm")
+                )
+                for t in ("push", "pick_place", "stack")
+            ]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "Commands:", ""] + [f"- {name}: `{r['command']}`" for name, r in rows.items()]
     (out / "bc_tuples_session8.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
