@@ -1,8 +1,8 @@
 """Session 8: gather the offline BC rows (offline_bc.py) and the exploration rows (run_row.py) into
 bc_tuples_session8.json / .md.
 
-    python summarize.py OUT_DIR NAME...        (reads $SCRATCH/NAME/row.json, and task_cube.json (task_cube.py) and
-                                                interaction_curve.json (session 7's script) where present)
+    python summarize.py OUT_DIR NAME...        (reads $SCRATCH/NAME/row.json, and task_cube.json (task_cube.py),
+                                                interaction_curve.json and goal_sensitivity.json (session 7's scripts) where present)
 """
 
 import json
@@ -26,7 +26,7 @@ def closed_loop_cells(row: dict) -> list[str]:
 def main(out_dir: str, names: list[str]) -> None:
     rows = {name: json.loads((SCRATCH / name / "row.json").read_text()) for name in names}
     for name, row in rows.items():
-        for extra in ("task_cube", "interaction_curve"):
+        for extra in ("task_cube", "interaction_curve", "goal_sensitivity"):
             path = SCRATCH / name / f"{extra}.json"
             if path.is_file():
                 row[extra] = json.loads(path.read_text())
