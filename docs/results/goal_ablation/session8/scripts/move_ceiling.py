@@ -3,10 +3,12 @@
 Rows on the goal ablation's 24 held-out scenes: (1) the real goal's move, read from its pixels by `move_plan` and
 applied to the input's VQ codes (the representation's ceiling), (2) 8 random moves per scene: the cells of a random
 object of the input (a connected set of pixels that differ from the table) by a uniformly random whole-cell offset
-(off-grid cells dropped). Both grow the named cells to whole objects in code space (`object_cells`), as sampling does.    python move_ceiling.py VQ_DIR OUT.json
+(off-grid cells dropped). Both grow the named cells to whole objects in code space (`object_cells`), as sampling does.
+SCENES / SCENE_SEED (environment, default 24 / 1000) pick the scene set.    python move_ceiling.py VQ_DIR OUT.json
 """
 
 import json
+import os
 import sys
 
 import cv2
@@ -41,7 +43,7 @@ def random_moves(image, codes, rng, n=8):
 
 def main(vq_dir, out):
     policy = AffordancePolicy.from_pretrained(vq_dir).eval()
-    scenes = make_scenes(24, seed=1000)
+    scenes = make_scenes(int(os.environ.get("SCENES", 24)), seed=int(os.environ.get("SCENE_SEED", 1000)))
     rng = np.random.default_rng(0)
     oracle, rand, recon = [], [], []
     for s in scenes:
