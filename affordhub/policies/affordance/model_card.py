@@ -80,6 +80,7 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         ema_decay=config.ema_decay,
         commitment_beta=config.commitment_beta,
         sequence_length=config.num_codes * (1 if config.prior_move_radius else 2) + config.prior_plan_cells,
+        decoding_steps=config.prior_plan_cells + (1 if config.prior_move_radius else config.num_codes),
         sequence_layout=(
             "[current codes ; plan], then a move"
             if config.prior_move_radius
