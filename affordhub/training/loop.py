@@ -563,6 +563,7 @@ def train_prior(
     train_set = _pair_dataset(dataset_roots, "train", seed, config.image_size, dataset_kwargs)
     holdout_set = _pair_dataset(dataset_roots, "holdout", seed, config.image_size, dataset_kwargs)
     stats = _describe_datasets(config, train_set)
+    torch.manual_seed(seed)  # the prior's initial weights are a function of the seed, not of what ran before
     policy = AffordancePolicy(config, dataset_stats=stats)
     policy.vqvae.load_state_dict(vq_policy.vqvae.state_dict())
     run_options = TrainOptions(
@@ -576,5 +577,4 @@ def train_prior(
     )
     previous = vq_policy.training_metadata
     datasets = list(dict.fromkeys([*previous.get("datasets", []), *map(str, dataset_roots)]))
-    torch.manual_seed(seed)
     return _run(policy, "prior", train_set, holdout_set, run_options, datasets, previous)
