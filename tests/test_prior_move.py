@@ -144,6 +144,8 @@ def test_a_move_policy_round_trips_through_save_and_load(tmp_path):
     loss, metrics = policy.forward({"observation.image": images, "observation.goal_image": images})
     assert torch.isfinite(loss) and set(metrics) == {"offset_bits", "plan_bits"}
     policy.save_pretrained(tmp_path)
+    card = (tmp_path / "README.md").read_text()
+    assert "[current codes ; plan], then a move" in card and "5 decoding steps per goal" in card  # 4 cells + offset
     loaded = AffordancePolicy.from_pretrained(tmp_path).eval()
     sample = {"generator": torch.Generator().manual_seed(3)}
     torch.testing.assert_close(policy.sample_goals(images, 2, **sample), loaded.sample_goals(

@@ -6,6 +6,7 @@ import re
 
 from huggingface_hub import ModelCard, ModelCardData
 
+from affordhub.policies.affordance.prior import PriorConfig
 from model_cards import read_template
 
 HUB_REPO_ID = re.compile(r"^[\w.-]+/[\w.-]+$")
@@ -67,6 +68,7 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims, config.action_dim]
         action_head = f"codebook vectors of o_t and o_g -> MLP {' -> '.join(str(w) for w in widths)}"
     template = read_template("policy_card.md")
+    prior = PriorConfig.from_affordance_config(config)
     return ModelCard.from_template(
         card_data,
         template_str=template,
@@ -79,8 +81,8 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         codebook_dim=config.codebook_dim,
         ema_decay=config.ema_decay,
         commitment_beta=config.commitment_beta,
-        sequence_length=config.num_codes * (1 if config.prior_move_radius else 2) + config.prior_plan_cells,
-        decoding_steps=config.prior_plan_cells + (1 if config.prior_move_radius else config.num_codes),
+        sequence_length=prior.sequence_length,
+        decoding_steps=prior.decoding_steps,
         sequence_layout=(
             "[current codes ; plan], then a move"
             if config.prior_move_radius

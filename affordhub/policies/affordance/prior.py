@@ -93,6 +93,11 @@ class PriorConfig:
         return 2 * self.num_codes + self.plan_cells
 
     @property
+    def decoding_steps(self) -> int:
+        """Tokens drawn per goal: the plan, then the move's offset or every goal code."""
+        return self.plan_cells + (1 if self.move_radius else self.num_codes)
+
+    @property
     def grid(self) -> tuple[int, int]:
         """The code grid (h, w): square."""
         side = math.isqrt(self.num_codes)
