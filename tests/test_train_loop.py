@@ -292,7 +292,7 @@ def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
         for field, value in recipe.vqvae_config + recipe.prior_config:  # the recipe's fields reach the model
             assert getattr(loaded, field) == value
             assert f"--set {field}={json.dumps(value)}" in " ".join(commands)
-    assert dict(get_recipe("cpu").prior_config)["prior_move_radius"] == 4
+    assert dict(get_recipe("cpu").prior_config)["prior_move_radius"] == 8
     assert pair_flags(PairGap.start(0.5)) == " --start-goal 0.5" and pair_flags(PairGap.last()) == " --last-frame-goal"
     assert pair_flags(PairGap.seconds(1.0, 2.5)) == " --min-gap 1 --max-gap 2.5"
     with pytest.raises(ValueError, match="not 'action'"):

@@ -3,9 +3,10 @@
 - `small`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU: 400 episodes.
 - `cpu`: the longer CPU recipe: 1200 episodes and more prior steps.
 
-Both (docs/model.md, *Session 8: goals that move one object*) train a VQ-VAE with cell-local codes and a codebook
-of 1024, then a prior whose goal is a move (`prior_move_radius`): it names one object's cells and how far they
-move, trained on (first frame, last frame) pairs.
+Both (docs/model.md, *Session 8: goals that move one object* and *Session 9*) train a VQ-VAE with cell-local codes
+on 4-px cells (16x16 codes at 64 px) and a codebook of 1024, then a prior whose goal is a move
+(`prior_move_radius`): it names one object's cells and how far they move, trained on (first frame, last frame)
+pairs.
 
 Both use the `small` architecture, changed by the recipe's `vqvae_config` / `prior_config` fields; the ablations
 behind them are in docs/model.md (*Goal quality: the recipe* and the sessions after it).
@@ -54,10 +55,10 @@ class GoalRecipe:
         return {"gap": self.vqvae_pairs if stage == "vqvae" else self.prior_pairs, "hflip": self.hflip}
 
 
-# Both recipes: cell-local codes with a codebook of 1024, and a prior whose goal moves one object (docs/model.md,
-# *Session 8*); only data and steps differ.
-MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024))
-MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 4))
+# Both recipes: cell-local codes on 4-px cells (16x16 codes) with a codebook of 1024, and a prior whose goal moves
+# one object by up to 8 cells (docs/model.md, *Session 8* and *Session 9*); only data and steps differ.
+MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024), ("vq_num_downsamples", 2))
+MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 8))
 
 RECIPES: dict[str, GoalRecipe] = {
     "small": GoalRecipe(
@@ -66,7 +67,7 @@ RECIPES: dict[str, GoalRecipe] = {
         sim_episodes=400,
         vqvae_steps=1500,
         vqvae_batch_size=16,
-        prior_steps=300,
+        prior_steps=100,
         prior_batch_size=32,
         prior_pairs=PairGap.first_last(),
         vqvae_config=MOVE_VQVAE,
@@ -78,7 +79,7 @@ RECIPES: dict[str, GoalRecipe] = {
         sim_episodes=1200,
         vqvae_steps=1500,
         vqvae_batch_size=16,
-        prior_steps=1000,
+        prior_steps=400,
         prior_batch_size=32,
         prior_pairs=PairGap.first_last(),
         vqvae_config=MOVE_VQVAE,
