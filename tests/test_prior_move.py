@@ -89,6 +89,9 @@ def test_object_cells_grow_the_named_cells_to_whole_objects():
     ]
     # a named cell of bare table, even next to an object, moves nothing
     assert not object_cells(current[:1], torch.tensor([[10, 16, 16]]), (4, 4)).any()
+    # a plan that names cells of both objects moves only the one it names first (bare table before it is skipped)
+    both = torch.tensor([[10, 15, 0], [5, 15, 16]])
+    assert object_cells(current, both, (4, 4)).tolist() == [cells_mask(15)[0].tolist(), cells_mask(0, 1, 5)[0].tolist()]
 
 
 def test_move_losses_train_the_plan_and_the_offset_and_greedy_sampling_applies_the_learned_move():

@@ -25,8 +25,9 @@ Optional move goal (`move_radius` R > 0, with a plan; not in the paper): the goa
 The plan names the cells of one object in the current image, and one more token, predicted at the last plan
 position, says by how many whole cells (dy, dx), each in [-R, R], that object moves (`move_offsets`); the goal
 codes are then the current ones with the object's cells emptied and their codes written at the moved place
-(`apply_move`). The object's cells are the named ones grown to the whole object in code space (`object_cells`),
-so a plan that names only part of an object still moves all of it. With cell-local codes (`vq_local_codes`) an
+(`apply_move`). The object is the one the plan names first, grown to the whole object in code space
+(`object_cells`), so a plan that names only part of an object still moves all of it, and one that strays onto a
+second object does not move that one too. With cell-local codes (`vq_local_codes`) an
 object's codes stay its codes wherever it is, so the goal shows the same object, in its colour, elsewhere, and
 every other cell unchanged. Training targets come from
 the pixels of the pair (`move_plan`): a goal in which one object moved rigidly, as in the simulator's pushes,
@@ -605,18 +606,22 @@ def move_plan(
 
 
 def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
-    """The cells (B, h * w) bool of the objects that the plan (B, P) names: each named cell grown to the 8-connected
-    cells whose code is not the table's (the most frequent code of the current image); named cells of bare table
-    are left out, since moving them would only paint table over what lies at the destination.
+    """The cells (B, h * w) bool of the one object that the plan (B, P) names first: its first named cell that is
+    not bare table, grown to the 8-connected cells whose code is not the table's (the most frequent code of the
+    current image). Named cells of bare table seed nothing, since moving them would only paint table over what lies
+    at the destination; cells the plan names on other objects are left where they are, so a goal moves one object.
 
     With cell-local codes a cell shows table and nothing else exactly when it has the table's code, so this is the
-    whole of every object the plan touches, however many of its cells the plan named.
+    whole of the object, however many of its cells the plan named.
     """
     h, w = grid
     table = current_codes.mode(dim=1).values
-    objects = (current_codes != table[:, None]).view(-1, 1, h, w).float()
-    named = torch.zeros(len(plan), h * w + 1, device=plan.device).scatter_(1, plan, 1.0)[:, : h * w]
-    cells = named.view(-1, 1, h, w) * objects  # a named cell of bare table seeds nothing
+    objects = current_codes != table[:, None]
+    on_object = (plan < h * w) & objects.gather(1, plan.clamp(max=h * w - 1))
+    first = plan.gather(1, on_object.int().argmax(1, keepdim=True))  # (B, 1): the first named object cell
+    seed = torch.zeros(len(plan), h * w, device=plan.device).scatter_(1, first.clamp(max=h * w - 1), 1.0)
+    cells = (seed * on_object.any(1, keepdim=True)).view(-1, 1, h, w)
+    objects = objects.view(-1, 1, h, w).float()
     for _ in range(h * w):
         grown = torch.maximum(cells, F.max_pool2d(cells, 3, 1, 1) * objects)
         if torch.equal(grown, cells):
