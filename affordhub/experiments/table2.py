@@ -3,7 +3,8 @@
 Stages (each recorded in OUT/table2_state.json when it completes; `--resume` reuses them and resumes the
 interrupted one where its tool can):
 1. `data`: simulated passive interactions (scripted pushes, lifts, stacks), the evaluation cubes held out;
-2. `affordance`: the affordance model (VQ-VAE, then prior, `small` preset) on those pairs, or `--model`;
+2. `affordance`: the affordance model on those pairs (the budget's goal recipe, `affordhub.training.RECIPES`,
+   at the budget's data and step counts: 16x16 cell-local codes, a move prior), or `--model`;
 3. `cvae`, `pix2pix`: the baseline goal models on the same pairs, or `--cvae` / `--pix2pix`;
 4. `goals`: a goal grid per generative method for the evaluation scenes (objects never seen in training);
 5. per method and seed, `explore`: exploration + relabelled BC (`affordhub.exploration`), the same encoder,
@@ -22,7 +23,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,7 @@ class Budget:
 
     name: str
     seeds: int
+    goal_recipe: str  # the affordance model's recipe (`RECIPES`); the budget sets its episodes and steps
     sim_episodes: int
     vqvae_steps: int
     prior_steps: int
@@ -62,9 +64,10 @@ BUDGETS = {
     "small": Budget(
         "small",
         seeds=1,
+        goal_recipe="small",
         sim_episodes=120,
         vqvae_steps=500,
-        prior_steps=250,
+        prior_steps=100,
         baseline_steps=200,
         explore_episodes=40,
         episode_steps=15,
@@ -78,6 +81,7 @@ BUDGETS = {
     "toy": Budget(
         "toy",
         seeds=1,
+        goal_recipe="small",
         sim_episodes=4,
         vqvae_steps=4,
         prior_steps=4,
@@ -90,12 +94,14 @@ BUDGETS = {
         curve_points=(2,),
         curve_episodes_per_goal=1,
     ),
+    # The affordance model is exactly the `cpu` recipe; the baselines train on the same 1200 episodes.
     "full": Budget(
         "full",
         seeds=3,
-        sim_episodes=400,
+        goal_recipe="cpu",
+        sim_episodes=1200,
         vqvae_steps=1500,
-        prior_steps=600,
+        prior_steps=400,
         baseline_steps=1500,
         explore_episodes=300,
         episode_steps=15,
@@ -230,8 +236,8 @@ def run_table2(
         run_stage(
             state,
             "affordance",
-            f"affordance model (small preset): VQ-VAE {sizes.vqvae_steps} + prior {sizes.prior_steps} steps",
-            lambda: _stage_affordance(out, state, sizes),
+            f"affordance model ({sizes.goal_recipe} recipe): VQ-VAE {sizes.vqvae_steps} + prior {sizes.prior_steps} steps",
+            lambda: _stage_affordance(out, state, sizes, progress),
         )
         model = state.stages["affordance"]["policy_dir"]
     goal_models = {"ours": model}
@@ -307,37 +313,19 @@ def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
     return {"root": str(root), "episodes": report.episodes_written, "frames": report.frames_written}
 
 
-def _pairs() -> dict:
-    from affordhub.data import PairGap
+def _stage_affordance(out: Path, state, sizes: Budget, progress: bool) -> dict:
+    from affordhub.training import get_recipe, train_recipe
 
-    return {"gap": PairGap.last(), "hflip": True}
-
-
-def _stage_affordance(out: Path, state, sizes: Budget) -> dict:
-    from affordhub.training import train_prior, train_vqvae
-
-    roots = [state.stages["data"]["root"]]
-    vq = train_vqvae(
-        roots,
-        out_dir=out / "runs" / "vqvae",
-        preset="small",
-        steps=sizes.vqvae_steps,
-        seed=0,
-        resume=(out / "runs" / "vqvae").exists(),
-        dataset_kwargs=_pairs(),
+    recipe = replace(
+        get_recipe(sizes.goal_recipe),
+        sim_episodes=sizes.sim_episodes,
+        vqvae_steps=sizes.vqvae_steps,
+        prior_steps=sizes.prior_steps,
     )
-    prior = train_prior(
-        vq.out_dir,
-        roots,
-        out_dir=out / "runs" / "prior",
-        preset="small",
-        steps=sizes.prior_steps,
-        seed=0,
-        batch_size=32,
-        resume=(out / "runs" / "prior").exists(),
-        dataset_kwargs=_pairs(),
-    )
-    return {"policy_dir": str(prior.policy_dir), "vqvae_metrics": vq.metrics, "prior_metrics": prior.metrics}
+    runs = out / "runs"  # runs/vqvae then runs/prior; each stage resumes from its checkpoints
+    prior = train_recipe(recipe, [state.stages["data"]["root"]], runs, seed=0, resume=True, progress=progress)
+    vq = json.loads((runs / "vqvae" / "summary.json").read_text())
+    return {"policy_dir": str(prior.policy_dir), "vqvae_metrics": vq["metrics"], "prior_metrics": prior.metrics}
 
 
 def _stage_baseline(out: Path, state, kind: str, sizes: Budget, progress: bool) -> dict:

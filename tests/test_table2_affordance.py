@@ -1,0 +1,43 @@
+"""`experiment table2` trains its affordance model by the budget's goal recipe (`affordhub.training.RECIPES`)."""
+
+import json
+
+import pytest
+
+from affordhub.experiments.table2 import BUDGETS, run_table2
+from affordhub.policies.affordance import AffordancePolicy
+from affordhub.training import RECIPES
+
+
+def test_the_full_budget_trains_exactly_the_cpu_recipe():
+    full, cpu = BUDGETS["full"], RECIPES["cpu"]
+    assert full.goal_recipe == "cpu"
+    assert (full.sim_episodes, full.vqvae_steps, full.prior_steps) == (
+        cpu.sim_episodes,
+        cpu.vqvae_steps,
+        cpu.prior_steps,
+    )
+    assert all(budget.goal_recipe in RECIPES for budget in BUDGETS.values())
+
+
+def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch):
+    import affordhub.exploration.loop as loop
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_exploration(*args, **kwargs):
+        raise Stop
+
+    monkeypatch.setattr(loop, "explore", stop_at_exploration)
+    out = tmp_path / "t2"
+    with pytest.raises(Stop):
+        run_table2(out, budget="toy", methods=("none",), workers=1, progress=False)
+    stage = json.loads((out / "table2_state.json").read_text())["stages"]["affordance"]
+    policy = AffordancePolicy.from_pretrained(stage["policy_dir"])
+    for field, value in RECIPES["small"].vqvae_config + RECIPES["small"].prior_config:
+        assert getattr(policy.config, field) == value, field
+    toy = BUDGETS["toy"]
+    steps = {run["stage"]: run["steps"] for run in policy.training_metadata["training"]}
+    assert steps == {"vqvae": toy.vqvae_steps, "prior": toy.prior_steps}
+    assert stage["vqvae_metrics"] and stage["prior_metrics"]
