@@ -6,7 +6,8 @@ evaluation (session 6's eval_policy.py, TRIALS per test goal) and session 7's cl
 
 RUN is an `affordhub explore` run folder: its run.json gives the encoder, head, chunk, batch size, lr and seed, its
 episodes/ the buffer. UPDATES (6000) Adam steps from one generator (round_generator(seed, 0, 0)); the head is
-initialised as `explore` initialises it (reset_parameters(head, hash_seed(seed, 7))).
+initialised as `explore` initialises it (reset_parameters(head, hash_seed(seed, 7))). BC_SEED (added in session 9;
+default: the run's seed, as every session 8 row used) sets that seed.
 """
 
 import dataclasses
@@ -37,6 +38,7 @@ def main(run: str, out: str, bc_tuples: str = "all", threshold: str = "0.005", w
     config = dataclasses.replace(
         saved, bc_tuples=bc_tuples, contact_threshold=float(threshold), contact_window=int(window),
         episodes_per_round=saved.episodes, updates_per_round=updates,
+        seed=int(os.environ.get("BC_SEED", saved.seed)),
     )  # fmt: skip
     started, load_before = time.time(), os.getloadavg()
     policy = AffordancePolicy.from_pretrained(config.encoder)
@@ -62,7 +64,7 @@ def main(run: str, out: str, bc_tuples: str = "all", threshold: str = "0.005", w
     closed = subprocess.run([sys.executable, str(HERE.parent / "session7" / "closed_loop.py"), str(out / "policy"),
                              "5"], check=True, capture_output=True, text=True)  # fmt: skip
     row = {
-        "command": " ".join(["python", __file__, *sys.argv[1:]]) + f"  (UPDATES={updates} TRIALS={env['TRIALS']})",
+        "command": " ".join(["python", __file__, *sys.argv[1:]]) + f"  (UPDATES={updates} TRIALS={env['TRIALS']} BC_SEED={config.seed})",
         "buffer": str(run),
         "bc_tuples": bc_tuples,
         "contact_threshold_m": config.contact_threshold,
