@@ -16,7 +16,7 @@ behind them are in docs/model.md (*Goal quality: the recipe* and the sessions af
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from affordhub.data.relabel import PairGap
@@ -60,31 +60,21 @@ class GoalRecipe:
 MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024), ("vq_num_downsamples", 2))
 MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 8))
 
+_SMALL = GoalRecipe(
+    "small",
+    "small",
+    sim_episodes=400,
+    vqvae_steps=1500,
+    vqvae_batch_size=16,
+    prior_steps=100,
+    prior_batch_size=32,
+    prior_pairs=PairGap.first_last(),
+    vqvae_config=MOVE_VQVAE,
+    prior_config=MOVE_PRIOR,
+)
 RECIPES: dict[str, GoalRecipe] = {
-    "small": GoalRecipe(
-        "small",
-        "small",
-        sim_episodes=400,
-        vqvae_steps=1500,
-        vqvae_batch_size=16,
-        prior_steps=100,
-        prior_batch_size=32,
-        prior_pairs=PairGap.first_last(),
-        vqvae_config=MOVE_VQVAE,
-        prior_config=MOVE_PRIOR,
-    ),
-    "cpu": GoalRecipe(
-        "cpu",
-        "small",
-        sim_episodes=1200,
-        vqvae_steps=1500,
-        vqvae_batch_size=16,
-        prior_steps=400,
-        prior_batch_size=32,
-        prior_pairs=PairGap.first_last(),
-        vqvae_config=MOVE_VQVAE,
-        prior_config=MOVE_PRIOR,
-    ),
+    "small": _SMALL,
+    "cpu": replace(_SMALL, name="cpu", sim_episodes=1200, prior_steps=400),
 }
 
 
