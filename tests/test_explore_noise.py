@@ -10,12 +10,10 @@ import pytest
 import torch
 from test_exploration import TOY, models, run_explore  # noqa: F401  (models is a fixture)
 
-from affordhub.exploration.rollout import (
+from affordhub.exploration.rollout import ExploreConfig, RolloutContext, episode_rng
+from affordhub.exploration.waypoints import (
     RANDOM_WAYPOINT_HEIGHT,
     RANDOM_WAYPOINT_MARGIN,
-    ExploreConfig,
-    RolloutContext,
-    episode_rng,
     random_waypoint,
     random_waypoint_chunk,
 )
@@ -24,15 +22,15 @@ from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, position_targ
 CHUNK = 3
 
 
-def explore_episode(models, **options):  # noqa: F811
-    """Episode 0 of a tiny keypoint_state run planning CHUNK actions, and the plan its policy made at each step."""
+def explore_episode(models, method="oracle", index=0, **options):  # noqa: F811
+    """Episode `index` of a tiny keypoint_state run planning CHUNK actions, and the plan its policy made at each step."""
     config = ExploreConfig(
-        method="oracle", encoder=str(models / "ours"), head="keypoint_state", action_chunk=CHUNK, episode_steps=6,
+        method=method, encoder=str(models / "ours"), head="keypoint_state", action_chunk=CHUNK, episode_steps=6,
         image_size=32, **options,
     )  # fmt: skip
     context = RolloutContext(config)
     try:
-        episode = context.run(0)
+        episode = context.run(index)
     finally:
         context.close()
     policy = context.policy

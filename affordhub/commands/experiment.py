@@ -4,6 +4,7 @@
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
+                                [--waypoint-targets uniform|goal]
                                 [--bc-tuples all|contact] [--contact-threshold M] [--contact-window N]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
@@ -95,7 +96,14 @@ def register(subparsers) -> None:
         type=float,
         default=0.0,
         metavar="EPS",
-        help="every method's probability that a planned chunk goes to a random waypoint over the objects (default: 0)",
+        help="every method's probability that a planned chunk becomes a waypoint chunk (default: 0)",
+    )
+    table2.add_argument(
+        "--waypoint-targets",
+        choices=["uniform", "goal"],
+        default=d.waypoint_targets,
+        help="every method's waypoint chunks: a uniform random waypoint over the objects, or a push of the object "
+        f"its goal image shows moved (not the paper's) (default: {d.waypoint_targets})",
     )
     table2.add_argument(
         "--bc-tuples",
@@ -144,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         noise_std=args.noise_std,
         noise_mode=args.noise_mode,
         random_waypoint_prob=args.random_waypoint_prob,
+        waypoint_targets=args.waypoint_targets,
         bc_tuples=args.bc_tuples,
         contact_threshold=args.contact_threshold,
         contact_window=args.contact_window,

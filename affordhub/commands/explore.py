@@ -8,8 +8,8 @@ Every method trains the same policy (the affordance policy's action head on its 
 default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head, `--head
 keypoint_state` for the keypoint head that also reads the hand's state, observation.state; `--action-chunk K` makes
 that head plan K actions at once and execute them open loop) with the same
-relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`); only what
-steers the exploration differs. `--bc-tuples contact` (not the paper's) trains only on the tuples whose action chunk
+relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`,
+`--waypoint-targets`); only what steers the exploration differs. `--bc-tuples contact` (not the paper's) trains only on the tuples whose action chunk
 moved an object (`--contact-threshold` m, from the simulator's object state: privileged hindsight), plus
 `--contact-window` transitions of approach before each; until the buffer holds one, on all tuples.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
@@ -82,8 +82,16 @@ def register(subparsers) -> None:
         type=float,
         default=d.random_waypoint_prob,
         metavar="EPS",
-        help="probability that a planned chunk is replaced by one random waypoint low over the objects, gripper "
-        f"open or closed at random (epsilon-greedy exploration; default: {d.random_waypoint_prob})",
+        help="probability that a planned chunk is replaced by a waypoint chunk (--waypoint-targets; epsilon-greedy "
+        f"exploration; default: {d.random_waypoint_prob})",
+    )
+    parser.add_argument(
+        "--waypoint-targets",
+        choices=["uniform", "goal"],
+        default=d.waypoint_targets,
+        help="where those chunks go: uniform, one random waypoint low over the objects, gripper open or closed at "
+        "random; goal, a push of the object the goal image shows moved toward where it shows it, read from the two "
+        f"images (a uniform waypoint when the goal shows no move; not the paper's) (default: {d.waypoint_targets})",
     )
     parser.add_argument(
         "--relabel",
@@ -182,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         noise_std=args.noise_std,
         noise_mode=args.noise_mode,
         random_waypoint_prob=args.random_waypoint_prob,
+        waypoint_targets=args.waypoint_targets,
         relabel=args.relabel,
         bc_tuples=args.bc_tuples,
         contact_threshold=args.contact_threshold,

@@ -148,6 +148,7 @@ def run_table2(
     noise_std: float = 0.5,
     noise_mode: str = "step",
     random_waypoint_prob: float = 0.0,
+    waypoint_targets: str = "uniform",
     bc_tuples: str = "all",
     contact_threshold: float = 0.005,
     contact_window: int = 0,
@@ -156,7 +157,8 @@ def run_table2(
 ) -> dict[str, Any]:
     """Run the experiment into `out`; returns the table2.json document.
 
-    `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`) and the BC
+    `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`,
+    `waypoint_targets`) and the BC
     tuples (`bc_tuples`, `contact_threshold`, `contact_window`; see `ExploreConfig`) are the same for every method:
     only the goal sampler / explorer differs between rows.
     """
@@ -181,12 +183,12 @@ def run_table2(
         "noise_std": noise_std,
         "noise_mode": noise_mode,
         "random_waypoint_prob": random_waypoint_prob,
+        "waypoint_targets": waypoint_targets,
         "bc_tuples": bc_tuples,
         "contact_threshold": contact_threshold,
         "contact_window": contact_window,
     }
-    from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
-    from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.exploration.rollout import OPTIONS_BEFORE_THEY_EXISTED, ExploreConfig
 
     try:  # the options' own checks, before anything is written
         ExploreConfig(method="none", encoder="", relabel=relabel, **policy_options)
@@ -209,17 +211,10 @@ def run_table2(
         "cvae": cvae,
         "pix2pix": pix2pix,
     }
-    # An experiment started before the head, chunk, noise and BC-tuple options: the paper's head, one action, step
-    # noise, all tuples.
-    before_options = {
-        "head": "mlp",
-        "action_chunk": 1,
-        "noise_std": 0.5,
-        "noise_mode": "step",
-        "random_waypoint_prob": 0.0,
-        **BC_TUPLE_DEFAULTS,
+    saved = {
+        **OPTIONS_BEFORE_THEY_EXISTED,
+        **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"},
     }
-    saved = {**before_options, **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"}}
     if "settings" in state.stages and saved != json.loads(json.dumps(settings)):
         raise ExperimentError(f"{out} was started with other settings ({out / STATE_FILE}); use another --out")
     run_stage(state, "settings", "experiment settings", lambda: json.loads(json.dumps(settings)))
@@ -650,8 +645,14 @@ def _noise_description(policy_options: dict) -> str:
     """The exploration noise of every row, in words."""
     per = "planned chunk" if policy_options["noise_mode"] == "chunk" else "action"
     text = f"N(0, {policy_options['noise_std']}^2) drawn per {per}"
-    if policy_options["random_waypoint_prob"]:
-        text += f", a chunk replaced by a random waypoint over the objects with probability {policy_options['random_waypoint_prob']}"
+    probability = policy_options["random_waypoint_prob"]
+    if probability and policy_options["waypoint_targets"] == "goal":
+        text += (
+            f", a chunk replaced with probability {probability} by a push of the object the goal image shows moved "
+            "(a random waypoint over the objects when it shows none)"
+        )
+    elif probability:
+        text += f", a chunk replaced by a random waypoint over the objects with probability {probability}"
     return text
 
 

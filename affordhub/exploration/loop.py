@@ -36,8 +36,13 @@ from safetensors.torch import load_file, save_file
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.buffer import EpisodeRecord, episode_path
-from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
-from affordhub.exploration.rollout import GOAL_MODEL_METHODS, ExploreConfig, RolloutContext, SampledGoal
+from affordhub.exploration.rollout import (
+    GOAL_MODEL_METHODS,
+    OPTIONS_BEFORE_THEY_EXISTED,
+    ExploreConfig,
+    RolloutContext,
+    SampledGoal,
+)
 from affordhub.utils.files import (
     fresh_staging_folder,
     prepare_output_dir,
@@ -187,17 +192,8 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
         out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
     )
     if action == "resume":
-        # runs from before the head, chunk, noise and BC-tuple options: the paper's head, one action per step, step
-        # noise, BC on all tuples
-        before_options = {
-            "head": "mlp",
-            "action_chunk": 1,
-            "noise_mode": "step",
-            "random_waypoint_prob": 0.0,
-            **BC_TUPLE_DEFAULTS,
-        }
         try:
-            saved = {**before_options, **json.loads(run_file.read_text())}
+            saved = {**OPTIONS_BEFORE_THEY_EXISTED, **json.loads(run_file.read_text())}
         except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as error:
             raise ExploreError(f"{run_file}: not a valid exploration run configuration ({error})") from None
         if saved != config.to_dict():

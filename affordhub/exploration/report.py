@@ -42,6 +42,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "noise_std": config.noise_std,
         "noise_mode": config.noise_mode,
         "random_waypoint_prob": config.random_waypoint_prob,
+        "waypoint_targets": config.waypoint_targets,
         "relabel": config.relabel,
         "bc_tuples": config.bc_tuples,
         "contact_threshold": config.contact_threshold,

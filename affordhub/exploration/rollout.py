@@ -11,7 +11,9 @@ Explorers (the rows of the experiment; everything else is shared):
 Exploration noise, the same for every explorer (`ExploreConfig`): each executed action is the policy's plus
 N(0, noise_std^2), drawn per action (`noise_mode="step"`) or once per planned action chunk and added to all its
 waypoints (`"chunk"`, a displaced motion rather than jitter); and with probability `random_waypoint_prob` a planned
-chunk is replaced by one random waypoint low over the objects (`random_waypoint_chunk`, epsilon-greedy on chunks).
+chunk is replaced by a waypoint chunk (epsilon-greedy on chunks, `waypoints.py`): one random waypoint low over the
+objects (`waypoint_targets="uniform"`), or a push of the object that the goal image shows moved toward where it
+shows it (`"goal"`; a random waypoint when the goal shows no move).
 
 Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
 those at the start of its round, so an episode is the same whichever process runs it. The goal models sample the
@@ -31,13 +33,30 @@ import numpy as np
 import torch
 
 from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
+from affordhub.exploration.waypoints import (
+    WAYPOINT_TARGETS,
+    current_position,
+    goal_push,
+    goal_push_chunk,
+    random_waypoint_chunk,
+)
 from affordhub.utils.images import to_float, to_uint8
 
 GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
 NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or one per planned chunk
-RANDOM_WAYPOINT_MARGIN = 0.03  # m: random waypoints reach this far beyond the area where objects are placed
-RANDOM_WAYPOINT_HEIGHT = (0.012, 0.10)  # m: their heights, from the table to a low ceiling (cube tops: 4 cm)
+# The options added after the first runs, at what a run made before each of them did: a `run.json` (or an
+# experiment's settings) without one of these keys is read with its value here.
+OPTIONS_BEFORE_THEY_EXISTED = {
+    "head": "mlp",
+    "action_chunk": 1,
+    "noise_std": 0.5,
+    "noise_mode": "step",
+    "random_waypoint_prob": 0.0,
+    "waypoint_targets": "uniform",
+    **BC_TUPLE_DEFAULTS,
+}
 
 
 @dataclass(frozen=True)
@@ -55,7 +74,8 @@ class ExploreConfig:
     lr: float = 1e-3
     noise_std: float = 0.5
     noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
-    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes one random waypoint (`random_waypoint`)
+    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
+    waypoint_targets: str = "uniform"  # "uniform": a random waypoint; "goal": a push toward what the goal shows moved
     relabel: str = "final"
     bc_tuples: str = "all"  # BC draws from every transition (the paper's) or from "contact" ones only (privileged)
     contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
@@ -102,6 +122,10 @@ class ExploreConfig:
             problems.append(f"lr must be a finite number > 0, got {self.lr}")
         if self.noise_mode not in NOISE_MODES:
             problems.append(f"noise_mode must be one of {', '.join(NOISE_MODES)}, got {self.noise_mode!r}")
+        if self.waypoint_targets not in WAYPOINT_TARGETS:
+            problems.append(
+                f"waypoint_targets must be one of {', '.join(WAYPOINT_TARGETS)}, got {self.waypoint_targets!r}"
+            )
         if not 0.0 <= self.random_waypoint_prob <= 1.0:
             problems.append(f"random_waypoint_prob must be in [0, 1], got {self.random_waypoint_prob}")
         if problems:
@@ -125,28 +149,6 @@ class ExploreConfig:
 def episode_rng(seed: int, index: int, stream: int) -> np.random.Generator:
     """The random stream `stream` of episode `index` (0 scene, 1 goal, 2 action noise, 3 goal-model sampling)."""
     return np.random.default_rng([seed, index, stream])
-
-
-def random_waypoint(rng: np.random.Generator) -> np.ndarray:
-    """A position-mode action (x, y, z, gripper) to a uniform random target in the box where objects can be: the
-    object area plus `RANDOM_WAYPOINT_MARGIN`, between `RANDOM_WAYPOINT_HEIGHT`; the gripper open or closed at random.
-
-    A box fitted to the objects, with a low ceiling, is what makes random targets touch things
-    (../shared/reference/EXPLORATION.md, "Random target positions").
-    """
-    from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW, position_action
-
-    low = np.array([*(OBJECT_AREA_LOW - RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[0]])
-    high = np.array([*(OBJECT_AREA_HIGH + RANDOM_WAYPOINT_MARGIN), RANDOM_WAYPOINT_HEIGHT[1]])
-    return np.array([*position_action(rng.uniform(low, high)), rng.choice([-1.0, 1.0])])
-
-
-def random_waypoint_chunk(rng: np.random.Generator, length: int) -> list[np.ndarray]:
-    """`length` actions to one `random_waypoint`; the gripper is drawn again for the chunk's second half, so a chunk
-    can grasp (open then closed) or release at its target."""
-    waypoint = random_waypoint(rng)
-    second = np.array([*waypoint[:3], rng.choice([-1.0, 1.0])]) if length > 1 else waypoint
-    return [waypoint if i < length // 2 else second for i in range(length)]
 
 
 def goal_generator(seed: int, index: int) -> torch.Generator:
@@ -272,6 +274,7 @@ class RolloutContext:
             "noise_std": config.noise_std,
             "noise_mode": config.noise_mode,
             "random_waypoint_prob": config.random_waypoint_prob,
+            "waypoint_targets": config.waypoint_targets,
             "objects": [
                 {"name": o.name, "shape": o.shape, "color": o.color, "half_size": o.half_size} for o in scene.objects
             ],
@@ -305,6 +308,9 @@ class RolloutContext:
         if goal_codes is None:
             goal_codes = self.policy.encode(goal_tensor)
         noise = episode_rng(config.seed, index, 2)
+        push = goal_push(first, goal_image) if config.waypoint_targets == "goal" else None
+        pushed_xy = None if push is None else push.start_xy
+        metadata["goal_push"] = None if push is None else push.to_dict()
 
         frames, codes, states, actions = [first], [], [world.state()], []
         positions = [world.object_positions()]
@@ -312,7 +318,7 @@ class RolloutContext:
         unstable = ""
         planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
         chunk_noise = None  # noise_mode "chunk": the current chunk's one draw, (4,)
-        random_chunk, random_chunks = False, 0
+        random_chunk, random_chunks, push_chunks = False, 0, 0
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
@@ -321,9 +327,13 @@ class RolloutContext:
                 state = torch.from_numpy(states[-1][None])
                 chunk = self.policy._action_chunk(current, goal_codes, image_tensor, goal_tensor, state)[0]
                 planned = list(chunk.numpy().astype(np.float64))
-                # Epsilon-greedy on chunks: the whole chunk goes to one random waypoint instead (no noise added).
+                # Epsilon-greedy on chunks: the whole chunk becomes a waypoint chunk instead (no noise added).
                 random_chunk = config.random_waypoint_prob > 0 and noise.random() < config.random_waypoint_prob
-                if random_chunk:
+                if random_chunk and push is not None:
+                    pushed_xy = current_position(image, push, pushed_xy)
+                    planned = goal_push_chunk(noise, push, pushed_xy, len(planned))
+                    push_chunks += 1
+                elif random_chunk:
                     planned = random_waypoint_chunk(noise, len(planned))
                     random_chunks += 1
                 elif config.noise_mode == "chunk":
@@ -356,6 +366,7 @@ class RolloutContext:
         codes.append(self._encode(final)[0])
         metadata["unstable"] = unstable
         metadata["random_waypoint_chunks"] = random_chunks
+        metadata["goal_push_chunks"] = push_chunks
         return EpisodeRecord(
             index=index,
             frames=np.stack(frames),

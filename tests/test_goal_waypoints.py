@@ -1,0 +1,126 @@
+"""Goal-directed waypoint chunks (`--waypoint-targets goal`): the object a goal image shows moved is read back from
+the two images, and a waypoint chunk pushes it toward where the goal shows it; with no move shown, the uniform
+random waypoint of `--waypoint-targets uniform`."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_exploration import models, run_explore  # noqa: F401  (models is a fixture)
+from test_explore_noise import explore_episode
+
+from affordhub.exploration.rollout import ExploreConfig, episode_rng
+from affordhub.exploration.waypoints import PUSH_BEHIND, GoalPush, goal_push, goal_push_chunk, pixel_to_table
+from affordhub.exploration.world import ExplorationWorld, draw_oracle_goal, draw_scene
+from affordhub.sim.experts import PUSH_HEIGHT, SAFE_HEIGHT
+from affordhub.sim.scene import position_target
+
+
+@pytest.fixture(scope="module")
+def world():
+    world = ExplorationWorld(64)
+    yield world
+    world.close()
+
+
+def oracle_pair(world, index: int, behaviour: str | None = None):
+    """Episode `index`'s scene, first frame, oracle goal and goal image (seed 0), as `rollout.py` draws them."""
+    scene = draw_scene(episode_rng(0, index, 0))
+    first = world.reset(scene)
+    oracle = draw_oracle_goal(episode_rng(0, index, 1), scene)
+    return scene, first, oracle, world.render_configuration(oracle.positions, oracle.yaws)
+
+
+def test_pixels_map_onto_the_table_under_the_overhead_camera():
+    np.testing.assert_allclose(pixel_to_table(31.5, 31.5, 64), [0.56, 0.0])
+    up, left = pixel_to_table(0, 31.5, 64), pixel_to_table(31.5, 0, 64)
+    assert up[0] > 0.56 and abs(up[1]) < 1e-9  # image up is +x
+    assert left[1] > 0 and abs(left[0] - 0.56) < 1e-9  # image left is +y
+    np.testing.assert_allclose(pixel_to_table(0, 0, 32), pixel_to_table(0, 0, 64) + 0.5 * (
+        pixel_to_table(1, 1, 64) - pixel_to_table(0, 0, 64)), atol=1e-9)  # fmt: skip
+
+
+def test_the_moved_object_is_read_back_from_the_two_images(world):
+    """On oracle goals (one object pushed, placed or stacked) the push names that object's colour, its start and its
+    goal position within a centimetre of the simulator's."""
+    checked = 0
+    for index in range(12):
+        scene, first, oracle, goal = oracle_pair(world, index)
+        push = goal_push(first, goal)
+        moved = oracle.object_index
+        if sum(o.color == scene.objects[moved].color for o in scene.objects) > 1:
+            continue  # two objects of one colour can pair wrongly (documented)
+        assert push is not None, (index, oracle.behaviour)
+        assert push.color == scene.objects[moved].color
+        assert np.linalg.norm(push.start_xy - scene.positions[moved, :2]) < 0.01
+        assert np.linalg.norm(push.goal_xy - oracle.positions[moved, :2]) < 0.01
+        checked += 1
+    assert checked >= 8
+    assert goal_push(first, first) is None  # a goal that shows nothing moved gives no push
+    table = np.broadcast_to(first[0, 0], first.shape).copy()
+    assert goal_push(first, table) is None  # nor one that shows no objects
+
+
+def test_a_push_chunk_goes_behind_the_object_down_and_along_the_line():
+    push = GoalPush("red", np.array([0.5, 0.0]), np.array([0.5, 0.12]))
+    rng = np.random.default_rng(0)
+    for length in (1, 4, 6):
+        chunk = np.stack(goal_push_chunk(rng, push, push.start_xy, length))
+        assert len(chunk) == max(length, 4) and (chunk[:, 3] == 1.0).all()  # gripper closed
+        targets = position_target(chunk[:, :3])
+        assert targets[0, 2] == pytest.approx(SAFE_HEIGHT) and np.allclose(targets[1:, 2], PUSH_HEIGHT)
+        np.testing.assert_allclose(targets[0, :2], targets[1, :2])
+        assert targets[1, 1] == pytest.approx(-PUSH_BEHIND, abs=0.04)  # behind: the far side from the goal
+        assert (np.diff(targets[1:, 1]) > 0).all() and abs(targets[-1, 0] - 0.5) < 0.04  # along the line
+        assert 0.03 < targets[-1, 1] < 0.12
+
+
+def test_goal_chunks_push_the_object_the_oracle_goal_moved(models):  # noqa: F811
+    """Every chunk a waypoint chunk: with goal targets the oracle's object ends nearer its goal position than with
+    uniform ones, and the episode records the push; with no goal the two are the same episode."""
+    nearer = {}
+    for targets in ("uniform", "goal"):
+        distances = []
+        for index in range(6):
+            _, episode, _ = explore_episode(
+                models, noise_std=0.5, random_waypoint_prob=1.0, waypoint_targets=targets, index=index
+            )
+            goal = np.asarray(episode.metadata["oracle_goal_positions"])
+            moved = int(np.argmax(np.linalg.norm(goal[:, :2] - episode.object_positions[0, :, :2], axis=1)))
+            start, end = episode.object_positions[0, moved, :2], episode.object_positions[-1, moved, :2]
+            distances.append(np.linalg.norm(end - goal[moved, :2]) / np.linalg.norm(start - goal[moved, :2]))
+            assert episode.metadata["waypoint_targets"] == targets
+            pushes = episode.metadata["goal_push_chunks"]
+            assert (pushes > 0) == (targets == "goal" and episode.metadata["goal_push"] is not None)
+        nearer[targets] = np.array(distances)
+    assert np.mean(nearer["goal"]) < np.mean(nearer["uniform"]) - 0.2
+    assert (nearer["goal"] < 0.9).sum() >= 3
+
+    _, uniform, _ = explore_episode(models, method="none", random_waypoint_prob=1.0, waypoint_targets="uniform")
+    _, goal, _ = explore_episode(models, method="none", random_waypoint_prob=1.0, waypoint_targets="goal")
+    np.testing.assert_array_equal(uniform.actions, goal.actions)
+    assert goal.metadata["goal_push"] is None and goal.metadata["random_waypoint_chunks"] > 0
+
+
+def test_waypoint_targets_are_checked_recorded_and_a_resume_must_match(models, tmp_path, capsys):  # noqa: F811
+    with pytest.raises(ValueError, match="waypoint_targets must be one of uniform, goal"):
+        ExploreConfig(method="none", encoder="x", waypoint_targets="anywhere")
+    options = ["--no-dataset", "--head", "keypoint_state", "--action-chunk", "2", "--random-waypoint-prob", "0.5"]
+    run = tmp_path / "run"
+    assert run_explore(run, "oracle", models, *options, "--waypoint-targets", "goal") == 0
+    assert json.loads((run / "run.json").read_text())["waypoint_targets"] == "goal"
+    assert "a push\n  of the object the goal image shows moved" in (run / "policy" / "README.md").read_text()
+    metadata = json.loads((run / "policy" / "training_metadata.json").read_text())["exploration"]
+    assert metadata["waypoint_targets"] == "goal"
+    assert run_explore(run, "oracle", models, *options, "--resume") == 2
+    assert "different waypoint_targets" in capsys.readouterr().err
+
+    old = tmp_path / "old"  # a run from before the option had uniform waypoints
+    assert run_explore(old, "none", models, *options) == 0
+    run_json = old / "run.json"
+    run_json.write_text(
+        json.dumps({k: v for k, v in json.loads(run_json.read_text()).items() if k != "waypoint_targets"})
+    )
+    assert run_explore(old, "none", models, *options, "--resume") == 0
