@@ -121,7 +121,7 @@ def current_position(image: np.ndarray, push: GoalPush, last_xy: np.ndarray) -> 
     from affordhub.metrics.segmentation import find_objects, rendered_palette
 
     size = image.shape[0]
-    blobs = [b for b in find_objects(image, rendered_palette(size), max(1, round(4 * (size / 64) ** 2)))]
+    blobs = find_objects(image, rendered_palette(size), max(1, round(4 * (size / 64) ** 2)))
     places = [pixel_to_table(*b.centroid, size) for b in blobs if b.color == push.color]
     if not places:
         return last_xy
