@@ -87,14 +87,9 @@ def goal_push(first: np.ndarray, goal: np.ndarray) -> GoalPush | None:
     (where the goal shows something new), and the pair with the longest move wins. Objects that share a colour can
     be paired wrongly; a goal that hides or invents objects gives None when nothing pairs.
     """
-    from affordhub.metrics.segmentation import find_objects, rendered_palette
-
     size = first.shape[0]
-    palette = rendered_palette(size)
-    min_pixels = max(1, round(4 * (size / 64) ** 2))
     still = MIN_GOAL_MOVE_PX * size / 64
-    first_blobs = find_objects(first, palette, min_pixels)
-    goal_blobs = find_objects(goal, palette, min_pixels)
+    first_blobs, goal_blobs = _objects(first), _objects(goal)
     best: tuple[float, GoalPush] | None = None
     for blob in first_blobs:
         same_color = [b for b in goal_blobs if b.color == blob.color]
@@ -111,6 +106,14 @@ def goal_push(first: np.ndarray, goal: np.ndarray) -> GoalPush | None:
     return None if best is None else best[1]
 
 
+def _objects(image: np.ndarray) -> list:
+    """The object blobs of an overhead image (`find_objects`, at least 4 px per 64x64 image's worth of area)."""
+    from affordhub.metrics.segmentation import find_objects, rendered_palette
+
+    size = image.shape[0]
+    return find_objects(image, rendered_palette(size), max(1, round(4 * (size / 64) ** 2)))
+
+
 def _pixels_apart(a, b) -> float:
     return math.hypot(a.centroid[0] - b.centroid[0], a.centroid[1] - b.centroid[1])
 
@@ -118,11 +121,8 @@ def _pixels_apart(a, b) -> float:
 def current_position(image: np.ndarray, push: GoalPush, last_xy: np.ndarray) -> np.ndarray:
     """Where the pushed object is in `image`: its colour's blob nearest `last_xy`, or `last_xy` when the arm hides
     it."""
-    from affordhub.metrics.segmentation import find_objects, rendered_palette
-
     size = image.shape[0]
-    blobs = find_objects(image, rendered_palette(size), max(1, round(4 * (size / 64) ** 2)))
-    places = [pixel_to_table(*b.centroid, size) for b in blobs if b.color == push.color]
+    places = [pixel_to_table(*b.centroid, size) for b in _objects(image) if b.color == push.color]
     if not places:
         return last_xy
     return min(places, key=lambda xy: float(np.linalg.norm(xy - last_xy)))
