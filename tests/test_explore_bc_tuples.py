@@ -1,5 +1,6 @@
-"""BC tuples: all transitions (the paper's) or only the contact ones (an action chunk that moved an object, from the
-simulator's recorded object positions), recorded and checked on resume, the same for every row of `table2`."""
+"""BC tuples: all transitions (the paper's), only the contact ones (an action chunk that moved an object, from the
+simulator's recorded object positions) or only the starts of the waypoint chunks, recorded and checked on resume,
+the same for every row of `table2`."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import pytest
 import torch
 from test_exploration import TINY, models, run_explore, synthetic_episode  # noqa: F401  (models is a fixture)
 
+from affordhub.exploration.buffer import EpisodeRecord
 from affordhub.exploration.learner import BehaviourCloning
-from affordhub.exploration.relabel import contact_transitions, sample_relabelled
+from affordhub.exploration.relabel import contact_transitions, sample_relabelled, waypoint_chunk_transitions
 from affordhub.exploration.rollout import ExploreConfig
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
@@ -68,7 +70,7 @@ def contact_learner(bc_tuples: str, moves: list[dict[int, float]]) -> BehaviourC
 
 def test_contact_tuples_are_the_only_ones_drawn_and_all_are_drawn_until_one_exists():
     bc = contact_learner("contact", [{}, {2: 0.01}, {}, {6: 0.02}])
-    assert bc.contact_tuples == 4  # chunk 1: t = 2 and the approach t = 1; episode 3: t = 6, 5
+    assert bc.selected_tuples == 4  # chunk 1: t = 2 and the approach t = 1; episode 3: t = 6, 5
     current, goal, target, _ = bc.relabelled_batch(torch.Generator().manual_seed(0))
     drawn = {(int(e), int(t)) for e, t in current[:, 0].tolist()}  # synthetic code grids say (episode, frame)
     assert drawn == {(1, 1), (1, 2), (3, 5), (3, 6)}
@@ -77,7 +79,7 @@ def test_contact_tuples_are_the_only_ones_drawn_and_all_are_drawn_until_one_exis
 
     untouched = contact_learner("contact", [{}, {}])  # no contact yet: the paper's sampling over all tuples
     everything = contact_learner("all", [{}, {}])
-    assert untouched.contact_tuples == 0
+    assert untouched.selected_tuples == 0
     for a, b in zip(
         untouched.relabelled_batch(torch.Generator().manual_seed(1)),
         everything.relabelled_batch(torch.Generator().manual_seed(1)),
@@ -86,8 +88,30 @@ def test_contact_tuples_are_the_only_ones_drawn_and_all_are_drawn_until_one_exis
         assert torch.equal(a, b)
 
 
+def test_waypoint_tuples_are_the_starts_of_the_waypoint_chunks_only():
+    starts = [[0, "policy"], [2, "waypoint"], [4, "goal_push"], [6, "policy"]]
+    assert waypoint_chunk_transitions(starts, STEPS).nonzero()[0].tolist() == [2, 4]
+    for bad in (None, [[9, "waypoint"]], [["2", "waypoint"]], [[2]]):
+        with pytest.raises(ValueError, match="chunk_starts"):
+            waypoint_chunk_transitions(bad, STEPS)
+
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    bc = BehaviourCloning(policy, lr=1e-3, batch_size=256, relabel="final", bc_tuples="waypoint")
+    rng = np.random.default_rng(0)
+    for index, chunk_starts in enumerate([[[0, "policy"], [4, "policy"]], starts, [[0, "goal_push"]]]):
+        episode = synthetic_episode(index, STEPS, rng)
+        episode.metadata["chunk_starts"] = chunk_starts
+        bc.add(episode)
+    assert bc.selected_tuples == 3
+    current, goal, _, _ = bc.relabelled_batch(torch.Generator().manual_seed(0))
+    assert {(int(e), int(t)) for e, t in current[:, 0].tolist()} == {(1, 2), (1, 4), (2, 0)}
+    assert (goal[:, 0, 1] == STEPS).all() and torch.equal(goal[:, 0, 0], current[:, 0, 0])
+    with pytest.raises(ValueError, match="exploration episode 3: the episode records no chunk_starts"):
+        bc.add(synthetic_episode(3, STEPS, rng))
+
+
 def test_bc_tuple_options_are_checked():
-    with pytest.raises(ValueError, match="bc_tuples must be one of all, contact"):
+    with pytest.raises(ValueError, match="bc_tuples must be one of all, contact, waypoint"):
         ExploreConfig(method="none", encoder="x", bc_tuples="touching")
     for value in (0.0, float("nan")):
         with pytest.raises(ValueError, match="contact_threshold must be a finite number > 0"):
@@ -122,6 +146,17 @@ def test_bc_tuples_are_recorded_and_a_resume_must_match(models, tmp_path, capsys
     assert "contact tuples" not in (old / "policy" / "README.md").read_text()
     assert "bc_contact_tuples" not in (old / "metrics.jsonl").read_text()
     assert run_explore(old, "none", models, "--no-dataset", "--bc-tuples", "contact", "--resume") == 2
+
+
+def test_waypoint_tuples_through_the_cli(models, tmp_path):  # noqa: F811
+    run = tmp_path / "run"
+    options = ["--no-dataset", "--head", "keypoint_state", "--action-chunk", "2", "--random-waypoint-prob", "0.5"]
+    assert run_explore(run, "none", models, *options, "--bc-tuples", "waypoint") == 0
+    history = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    episodes = [EpisodeRecord.load(path) for path in sorted((run / "episodes").glob("*.npz"))]
+    waypoint_chunks = sum(source == "waypoint" for e in episodes for _, source in e.metadata["chunk_starts"])
+    assert waypoint_chunks > 0 and history[-1]["bc_waypoint_tuples"] == waypoint_chunks
+    assert "only on the starts of\n  the waypoint chunks" in (run / "policy" / "README.md").read_text()
 
 
 def test_table2_gives_every_method_the_same_bc_tuples(models, tmp_path, monkeypatch):  # noqa: F811

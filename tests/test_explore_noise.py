@@ -71,6 +71,7 @@ def test_step_noise_is_todays_draw_per_action(models):  # noqa: F811
     expected = np.clip(plans + np.stack([noise.normal(0.0, 0.3, 4) for _ in plans]), -1, 1)
     np.testing.assert_allclose(episode.actions, expected, atol=1e-5)
     assert episode.metadata["noise_mode"] == "step" and episode.metadata["random_waypoint_chunks"] == 0
+    assert episode.metadata["chunk_starts"] == [[t, "policy"] for t in range(0, len(episode.actions), CHUNK)]
 
 
 def test_chunk_noise_displaces_a_whole_chunk_by_one_draw(models):  # noqa: F811
@@ -98,6 +99,7 @@ def test_every_chunk_can_become_one_random_waypoint(models):  # noqa: F811
     targets = position_target(chunks[:, 0, :3])
     assert (targets[:, 2] <= RANDOM_WAYPOINT_HEIGHT[1] + 1e-6).all() and set(chunks[:, 0, 3]) <= {-1.0, 1.0}
     assert episode.metadata["random_waypoint_chunks"] == len(chunks)
+    assert episode.metadata["chunk_starts"] == [[t, "waypoint"] for t in range(0, len(episode.actions), CHUNK)]
     assert episode.metadata["random_waypoint_prob"] == 1.0
 
 

@@ -93,6 +93,8 @@ def test_goal_chunks_push_the_object_the_oracle_goal_moved(models):  # noqa: F81
             distances.append(np.linalg.norm(end - goal[moved, :2]) / np.linalg.norm(start - goal[moved, :2]))
             assert episode.metadata["waypoint_targets"] == targets
             pushes = episode.metadata["goal_push_chunks"]
+            sources = [source for _, source in episode.metadata["chunk_starts"]]
+            assert sources.count("goal_push") == pushes and sources.count("waypoint") == len(sources) - pushes
             assert (pushes > 0) == (targets == "goal" and episode.metadata["goal_push"] is not None)
         nearer[targets] = np.array(distances)
     assert np.mean(nearer["goal"]) < np.mean(nearer["uniform"]) - 0.2

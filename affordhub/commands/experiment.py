@@ -5,7 +5,7 @@
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
                                 [--waypoint-targets uniform|goal]
-                                [--bc-tuples all|contact] [--contact-threshold M] [--contact-window N]
+                                [--bc-tuples all|contact|waypoint] [--contact-threshold M] [--contact-window N]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
@@ -109,8 +109,9 @@ def register(subparsers) -> None:
         "--bc-tuples",
         choices=list(BC_TUPLES),
         default=d.bc_tuples,
-        help="every method's BC tuples: all transitions (the paper's) or contact, those whose chunk moved an object "
-        f"in the simulator (privileged hindsight) (default: {d.bc_tuples})",
+        help="every method's BC tuples: all transitions (the paper's); contact, those whose chunk moved an object "
+        "in the simulator (privileged hindsight); or waypoint, the starts of the waypoint chunks of "
+        f"--random-waypoint-prob (default: {d.bc_tuples})",
     )
     table2.add_argument(
         "--contact-threshold",

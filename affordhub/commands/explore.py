@@ -11,7 +11,9 @@ that head plan K actions at once and execute them open loop) with the same
 relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`,
 `--waypoint-targets`); only what steers the exploration differs. `--bc-tuples contact` (not the paper's) trains only on the tuples whose action chunk
 moved an object (`--contact-threshold` m, from the simulator's object state: privileged hindsight), plus
-`--contact-window` transitions of approach before each; until the buffer holds one, on all tuples.
+`--contact-window` transitions of approach before each; `--bc-tuples waypoint` (not the paper's) only on the
+starts of the waypoint chunks that `--random-waypoint-prob` put in (the exploration rule's moves, not the policy's
+noisy chunks); until the buffer holds such a tuple, on all tuples.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -103,9 +105,9 @@ def register(subparsers) -> None:
         "--bc-tuples",
         choices=list(BC_TUPLES),
         default=d.bc_tuples,
-        help="the tuples BC draws from: all transitions (the paper's) or contact, those whose action chunk moved an "
-        "object in the simulator (privileged hindsight; all of them until the first contact) "
-        f"(default: {d.bc_tuples})",
+        help="the tuples BC draws from: all transitions (the paper's); contact, those whose action chunk moved an "
+        "object in the simulator (privileged hindsight; all of them until the first contact); or waypoint, the starts "
+        f"of the waypoint chunks of --random-waypoint-prob (default: {d.bc_tuples})",
     )
     parser.add_argument(
         "--contact-threshold",

@@ -635,6 +635,8 @@ def _bc_tuples_description(policy_options: dict) -> str:
     """How BC drew its tuples, in words ("" for all tuples, the paper's)."""
     if policy_options["bc_tuples"] == "all":
         return ""
+    if policy_options["bc_tuples"] == "waypoint":
+        return " on the starts of the waypoint chunks only (the exploration rule's moves, not the policy's own chunks)"
     return (
         f" on contact tuples only (an object moved > {1000 * policy_options['contact_threshold']:g} mm during the "
         f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"

@@ -8,7 +8,8 @@ executed action (actions are position-mode targets in [-1, 1]; a state head with
 own winner-take-all loss; with `action_chunk` k > 1 it regresses the next k executed actions of the trajectory).
 Batches come from `sample_relabelled` with a generator seeded per round, so
 training is a pure function of the buffer and the seed. `bc_tuples="contact"` draws them only from the contact
-transitions (`relabel.contact_transitions`); until the buffer holds one, from all transitions.
+transitions (`relabel.contact_transitions`), `bc_tuples="waypoint"` only from the starts of the waypoint chunks
+(`relabel.waypoint_chunk_transitions`); until the buffer holds one, from all transitions.
 """
 
 from __future__ import annotations
@@ -20,7 +21,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.exploration.buffer import EpisodeRecord
-from affordhub.exploration.relabel import BC_TUPLES, action_chunk_indices, contact_transitions, sample_relabelled
+from affordhub.exploration.relabel import (
+    BC_TUPLES,
+    action_chunk_indices,
+    contact_transitions,
+    sample_relabelled,
+    waypoint_chunk_transitions,
+)
 
 
 def reset_parameters(module: nn.Module, seed: int) -> None:
@@ -50,7 +57,9 @@ class BehaviourCloning:
 
     `bc_tuples`: "all" draws tuples uniformly over every transition (the paper's); "contact" only over the transitions
     whose action chunk moved an object more than `contact_threshold` m, or that come at most `contact_window`
-    transitions before one (`relabel.contact_transitions`), and over all transitions while there is none yet.
+    transitions before one (`relabel.contact_transitions`); "waypoint" only over the starts of the waypoint chunks
+    that the exploration rule executed (`relabel.waypoint_chunk_transitions`); over all transitions while there is
+    none yet.
     """
 
     def __init__(
@@ -82,13 +91,14 @@ class BehaviourCloning:
         self._flat_codes: torch.Tensor | None = None
         self._flat_actions: torch.Tensor | None = None
         self.bc_tuples, self.contact_threshold, self.contact_window = bc_tuples, contact_threshold, contact_window
-        self._contact: list[torch.Tensor] = []  # per episode (T,) bool, with bc_tuples "contact"
-        self._flat_contact: torch.Tensor | None = None
+        self._selected: list[torch.Tensor] = []  # per episode (T,) bool: the tuples BC draws from, unless "all"
+        self._flat_selected: torch.Tensor | None = None
 
     @property
-    def contact_tuples(self) -> int:
-        """How many transitions of the buffer are contact tuples (0 unless bc_tuples is "contact")."""
-        return int(sum(int(mask.sum()) for mask in self._contact))
+    def selected_tuples(self) -> int:
+        """How many transitions of the buffer BC may draw from under `bc_tuples` "contact" or "waypoint" (0 with
+        "all", and while none qualifies: then it draws from all)."""
+        return int(sum(int(mask.sum()) for mask in self._selected))
 
     def add(self, episode: EpisodeRecord) -> None:
         """Make an episode's transitions available to the updates."""
@@ -102,8 +112,14 @@ class BehaviourCloning:
             mask = contact_transitions(
                 episode.object_positions, self.action_chunk, self.contact_threshold, self.contact_window
             )
-            self._contact.append(torch.from_numpy(mask))
-        self._flat_codes = self._flat_actions = self._flat_states = self._flat_contact = None
+            self._selected.append(torch.from_numpy(mask))
+        elif self.bc_tuples == "waypoint":
+            try:
+                mask = waypoint_chunk_transitions(episode.metadata.get("chunk_starts"), episode.num_actions)
+            except ValueError as error:
+                raise ValueError(f"exploration episode {episode.index}: {error}") from None
+            self._selected.append(torch.from_numpy(mask))
+        self._flat_codes = self._flat_actions = self._flat_states = self._flat_selected = None
 
     def _flat(self):
         if self._flat_codes is None:
@@ -114,9 +130,9 @@ class BehaviourCloning:
             frames = torch.tensor([len(c) for c in self._codes])
             self._frame_offsets = torch.cumsum(frames, 0) - frames
             self._action_offsets = torch.cumsum(self._lengths, 0) - self._lengths
-            if self._contact:  # flat indices of the contact transitions; None (draw from all) while there is none
-                contact = torch.cat(self._contact).nonzero().flatten()
-                self._flat_contact = contact if contact.numel() else None
+            if self._selected:  # flat indices of the selected transitions; None (draw from all) while there is none
+                selected = torch.cat(self._selected).nonzero().flatten()
+                self._flat_selected = selected if selected.numel() else None
         return self._flat_codes, self._flat_actions
 
     def relabelled_batch(
@@ -127,7 +143,7 @@ class BehaviourCloning:
         recorded with o_t; o_t and o_g are code grids (B, h, w), or uint8 frames (B, 3, S, S) for a pixel head."""
         codes, actions = self._flat()
         episode, t, goal_t = sample_relabelled(
-            self._lengths, self.batch_size, self.relabel, generator, transitions=self._flat_contact
+            self._lengths, self.batch_size, self.relabel, generator, transitions=self._flat_selected
         )
         current_index = self._frame_offsets[episode] + t
         goal = codes[self._frame_offsets[episode] + goal_t]

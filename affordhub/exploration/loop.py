@@ -400,8 +400,8 @@ def explore(
                         config.curiosity_updates_per_round, round_generator(config.seed, round_index, 1)
                     )
                 row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, **icm_logs}
-                if config.bc_tuples == "contact":  # how many tuples BC drew from (0: it drew from all of them)
-                    row["bc_contact_tuples"] = bc.contact_tuples
+                if config.bc_tuples != "all":  # how many tuples BC drew from (0: it drew from all of them)
+                    row[f"bc_{config.bc_tuples}_tuples"] = bc.selected_tuples
                 history.append(row)
                 _save_state(out, round_index, bc, curiosity, history)
                 bar.set_postfix(bc_loss=f"{loss:.4g}")

@@ -10,7 +10,10 @@ Tuples are drawn uniformly over all transitions of the buffer (`bc_tuples="all"`
 `torch.Generator`, so a batch depends only on the buffer and the generator state. `bc_tuples="contact"` (not the
 paper's) draws them uniformly over the contact transitions only: those whose chunk moved an object
 (`contact_transitions`, from the simulator's recorded object positions: privileged hindsight that knows which
-actions caused the change), plus the approach before each. The goal frame itself comes from the project's one
+actions caused the change), plus the approach before each. `bc_tuples="waypoint"` (not the paper's) draws them
+only at the starts of the waypoint chunks (`waypoint_chunk_transitions`: the chunks that `--random-waypoint-prob`
+replaced, uniform or goal-directed, executed without noise), so BC clones the shared exploration rule's moves and
+not the policy's own noisy chunks. The goal frame itself comes from the project's one
 relabelling rule, `affordhub.data.relabel.hindsight_goal_frames` (also used by `FramePairDataset` and the
 `lerobot-train` action stage).
 """
@@ -22,7 +25,9 @@ import torch
 from affordhub.data.relabel import PairGap, hindsight_goal_frames
 
 RELABEL_STRATEGIES = ("final", "future")
-BC_TUPLES = ("all", "contact")  # every transition (the paper's), or only those around a contact
+# Every transition (the paper's), only those around a contact, or only the starts of the waypoint chunks.
+BC_TUPLES = ("all", "contact", "waypoint")
+WAYPOINT_CHUNK_SOURCES = ("waypoint", "goal_push")  # `chunk_starts` sources of a waypoint chunk (rollout.py)
 # The BC-tuple options of every run made before them (`ExploreConfig`'s defaults: the paper's sampling).
 BC_TUPLE_DEFAULTS = {"bc_tuples": "all", "contact_threshold": 0.005, "contact_window": 0}
 # "future": any later frame, i.e. at least one frame (0 s at 1 frame per step, clipped to one frame) ahead.
@@ -93,3 +98,22 @@ def contact_transitions(object_positions, chunk: int, threshold: float, window: 
     for ahead in range(1, window + 1):
         contact[:-ahead] |= moved[ahead:]
     return contact
+
+
+def waypoint_chunk_transitions(chunk_starts, steps: int):
+    """Which transitions t of an episode of `steps` actions start a waypoint chunk: (T,) bool numpy array.
+
+    `chunk_starts` is the episode's recorded `[t, source]` per planned chunk (`rollout.py`); a chunk whose source is
+    "waypoint" or "goal_push" was replaced by the exploration rule and executed without noise. ValueError when the
+    list is not such a record (an episode explored before it was recorded has none).
+    """
+    import numpy as np
+
+    if not isinstance(chunk_starts, list):
+        raise ValueError("the episode records no chunk_starts (explored before they were recorded)")
+    starts = np.zeros(steps, bool)
+    for entry in chunk_starts:
+        if not (isinstance(entry, list) and len(entry) == 2 and isinstance(entry[0], int) and 0 <= entry[0] < steps):
+            raise ValueError(f"chunk_starts holds {str(entry)[:80]!r}, not [t, source] with 0 <= t < {steps}")
+        starts[entry[0]] |= entry[1] in WAYPOINT_CHUNK_SOURCES
+    return starts

@@ -77,7 +77,7 @@ class ExploreConfig:
     random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
     waypoint_targets: str = "uniform"  # "uniform": a random waypoint; "goal": a push toward what the goal shows moved
     relabel: str = "final"
-    bc_tuples: str = "all"  # BC draws from every transition (the paper's) or from "contact" ones only (privileged)
+    bc_tuples: str = "all"  # BC draws from every transition (the paper's), "contact" ones (privileged) or "waypoint" starts
     contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
     contact_window: int = 0  # transitions before a contact chunk that are also contact tuples (the approach)
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
@@ -319,6 +319,7 @@ class RolloutContext:
         planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
         chunk_noise = None  # noise_mode "chunk": the current chunk's one draw, (4,)
         random_chunk, random_chunks, push_chunks = False, 0, 0
+        chunk_starts: list[list] = []  # [t, "policy" | "waypoint" | "goal_push"] for each planned chunk
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
@@ -329,15 +330,19 @@ class RolloutContext:
                 planned = list(chunk.numpy().astype(np.float64))
                 # Epsilon-greedy on chunks: the whole chunk becomes a waypoint chunk instead (no noise added).
                 random_chunk = config.random_waypoint_prob > 0 and noise.random() < config.random_waypoint_prob
+                source = "policy"
                 if random_chunk and push is not None:
                     pushed_xy = current_position(image, push, pushed_xy)
                     planned = goal_push_chunk(noise, push, pushed_xy, len(planned))
                     push_chunks += 1
+                    source = "goal_push"
                 elif random_chunk:
                     planned = random_waypoint_chunk(noise, len(planned))
                     random_chunks += 1
+                    source = "waypoint"
                 elif config.noise_mode == "chunk":
                     chunk_noise = self._noisy_action(image, planned[0], noise) - planned[0]
+                chunk_starts.append([len(actions), source])
             mean = planned.pop(0)
             if random_chunk:
                 action = mean
@@ -367,6 +372,7 @@ class RolloutContext:
         metadata["unstable"] = unstable
         metadata["random_waypoint_chunks"] = random_chunks
         metadata["goal_push_chunks"] = push_chunks
+        metadata["chunk_starts"] = chunk_starts
         return EpisodeRecord(
             index=index,
             frames=np.stack(frames),
