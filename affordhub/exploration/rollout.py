@@ -77,7 +77,7 @@ class ExploreConfig:
     random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
     waypoint_targets: str = "uniform"  # "uniform": a random waypoint; "goal": a push toward what the goal shows moved
     relabel: str = "final"
-    bc_tuples: str = "all"  # BC draws from every transition (the paper's), "contact" ones (privileged) or "waypoint" starts
+    bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts
     contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
     contact_window: int = 0  # transitions before a contact chunk that are also contact tuples (the approach)
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
