@@ -25,8 +25,8 @@ CHUNK = 3
 def explore_episode(models, method="oracle", index=0, **options):  # noqa: F811
     """Episode `index` of a tiny keypoint_state run planning CHUNK actions, and the plan its policy made at each step."""
     config = ExploreConfig(
-        method=method, encoder=str(models / "ours"), head="keypoint_state", action_chunk=CHUNK, episode_steps=6,
-        image_size=32, **options,
+        method=method, encoder=str(models / "ours"), head="keypoint_state", action_chunk=CHUNK,
+        **{"episode_steps": 6, "image_size": 32, **options},
     )  # fmt: skip
     context = RolloutContext(config)
     try:

@@ -1,6 +1,7 @@
 """Goal-directed waypoint chunks (`--waypoint-targets goal`): the object a goal image shows moved is read back from
 the two images, and a waypoint chunk pushes it toward where the goal shows it; with no move shown, the uniform
-random waypoint of `--waypoint-targets uniform`."""
+random waypoint of `--waypoint-targets uniform`. With `goal_pick` a goal that shows the object on another one gives
+a pick-and-place onto it."""
 
 from __future__ import annotations
 
@@ -9,10 +10,18 @@ import json
 import numpy as np
 import pytest
 from test_exploration import models, run_explore  # noqa: F401  (models is a fixture)
-from test_explore_noise import explore_episode
+from test_explore_noise import CHUNK, explore_episode
 
 from affordhub.exploration.rollout import ExploreConfig, episode_rng
-from affordhub.exploration.waypoints import PUSH_BEHIND, GoalPush, goal_push, goal_push_chunk, pixel_to_table
+from affordhub.exploration.waypoints import (
+    PUSH_BEHIND,
+    GoalPush,
+    goal_place_chunk,
+    goal_push,
+    goal_push_chunk,
+    pixel_to_table,
+    stack_base,
+)
 from affordhub.exploration.world import ExplorationWorld, draw_oracle_goal, draw_scene
 from affordhub.sim.experts import PUSH_HEIGHT, SAFE_HEIGHT
 from affordhub.sim.scene import position_target
@@ -75,6 +84,44 @@ def test_a_push_chunk_goes_behind_the_object_down_and_along_the_line():
         assert targets[1, 1] == pytest.approx(-PUSH_BEHIND, abs=0.04)  # behind: the far side from the goal
         assert (np.diff(targets[1:, 1]) > 0).all() and abs(targets[-1, 0] - 0.5) < 0.04  # along the line
         assert 0.03 < targets[-1, 1] < 0.12
+
+
+def test_a_stacking_goal_is_read_and_its_chunk_picks_the_object_and_puts_it_on_the_other(world, models):  # noqa: F811
+    stacks = []
+    for index in range(16):
+        scene, first, oracle, goal = oracle_pair(world, index)
+        push = goal_push(first, goal)
+        if push is None or len({o.color for o in scene.objects}) < len(scene.objects):
+            continue
+        base = stack_base(first, push)
+        if oracle.behaviour == "stack":
+            assert base is not None and np.linalg.norm(base - scene.positions[oracle.other_index, :2]) < 0.015
+            stacks.append(index)
+        else:
+            assert base is None, (index, oracle.behaviour)  # a goal on the table is pushed, as with `goal`
+    assert len(stacks) >= 3
+
+    chunk = np.stack(goal_place_chunk(np.array([0.5, 0.0]), np.array([0.6, 0.1])))
+    assert chunk[:, 3].tolist() == [-1, -1, 1, 1, 1, 1, -1, -1]  # open, grasp, carry, release
+    targets = position_target(chunk[:, :3])
+    np.testing.assert_allclose(targets[:4, :2], [[0.5, 0.0]] * 4, atol=1e-9)
+    np.testing.assert_allclose(targets[4:, :2], [[0.6, 0.1]] * 4, atol=1e-9)
+    assert targets[1, 2] < 0.03 and targets[5, 2] > targets[1, 2] + 0.035  # grasps low, puts down a cube higher
+
+    stacked = 0
+    for index in stacks[:3]:
+        _, episode, _ = explore_episode(
+            models, index=index, random_waypoint_prob=1.0, waypoint_targets="goal_pick", episode_steps=8
+        )
+        assert episode.metadata["goal_place_chunks"] == 1 and episode.metadata["goal_stack_base"] is not None
+        assert episode.metadata["chunk_starts"] == [
+            [0, "goal_place"],
+            [CHUNK, "goal_place"],
+        ]  # 8 actions: two whole chunks of 3
+        goal = np.asarray(episode.metadata["oracle_goal_positions"])
+        moved = int(np.argmax(np.linalg.norm(goal - episode.object_positions[0], axis=1)))
+        stacked += bool(np.linalg.norm(episode.object_positions[-1, moved] - goal[moved]) < 0.02)
+    assert stacked >= 2
 
 
 def test_goal_chunks_push_the_object_the_oracle_goal_moved(models):  # noqa: F811

@@ -4,7 +4,7 @@
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
-                                [--waypoint-targets uniform|goal]
+                                [--waypoint-targets uniform|goal|goal_pick]
                                 [--bc-tuples all|contact|waypoint] [--contact-threshold M] [--contact-window N]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
@@ -26,6 +26,7 @@ def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
     from affordhub.exploration.relabel import BC_TUPLES
     from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.exploration.waypoints import WAYPOINT_TARGETS
 
     d = ExploreConfig(method="none", encoder="")
     parser = subparsers.add_parser(
@@ -100,10 +101,11 @@ def register(subparsers) -> None:
     )
     table2.add_argument(
         "--waypoint-targets",
-        choices=["uniform", "goal"],
+        choices=list(WAYPOINT_TARGETS),
         default=d.waypoint_targets,
-        help="every method's waypoint chunks: a uniform random waypoint over the objects, or a push of the object "
-        f"its goal image shows moved (not the paper's) (default: {d.waypoint_targets})",
+        help="every method's waypoint chunks: a uniform random waypoint over the objects, a push of the object its "
+        "goal image shows moved (goal), or that push and a pick-and-place onto the other object for goals that show "
+        f"a stack (goal_pick) (not the paper's) (default: {d.waypoint_targets})",
     )
     table2.add_argument(
         "--bc-tuples",

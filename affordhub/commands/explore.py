@@ -28,6 +28,7 @@ def register(subparsers) -> None:
     """Add `affordhub explore`."""
     from affordhub.exploration.relabel import BC_TUPLES
     from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.exploration.waypoints import WAYPOINT_TARGETS
 
     d = ExploreConfig(method="none", encoder="")
     parser = subparsers.add_parser(
@@ -89,11 +90,13 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--waypoint-targets",
-        choices=["uniform", "goal"],
+        choices=list(WAYPOINT_TARGETS),
         default=d.waypoint_targets,
         help="where those chunks go: uniform, one random waypoint low over the objects, gripper open or closed at "
         "random; goal, a push of the object the goal image shows moved toward where it shows it, read from the two "
-        f"images (a uniform waypoint when the goal shows no move; not the paper's) (default: {d.waypoint_targets})",
+        "images (a uniform waypoint when the goal shows no move; not the paper's); goal_pick, the same but a "
+        "pick-and-place onto the other object when the goal shows it stacked there "
+        f"(default: {d.waypoint_targets})",
     )
     parser.add_argument(
         "--relabel",

@@ -648,10 +648,15 @@ def _noise_description(policy_options: dict) -> str:
     per = "planned chunk" if policy_options["noise_mode"] == "chunk" else "action"
     text = f"N(0, {policy_options['noise_std']}^2) drawn per {per}"
     probability = policy_options["random_waypoint_prob"]
-    if probability and policy_options["waypoint_targets"] == "goal":
+    if probability and policy_options["waypoint_targets"] in ("goal", "goal_pick"):
         text += (
             f", a chunk replaced with probability {probability} by a push of the object the goal image shows moved "
-            "(a random waypoint over the objects when it shows none)"
+            + (
+                "(a pick-and-place onto the other object when it shows it stacked there; "
+                if policy_options["waypoint_targets"] == "goal_pick"
+                else "("
+            )
+            + "a random waypoint over the objects when it shows none)"
         )
     elif probability:
         text += f", a chunk replaced by a random waypoint over the objects with probability {probability}"

@@ -27,7 +27,7 @@ from affordhub.data.relabel import PairGap, hindsight_goal_frames
 RELABEL_STRATEGIES = ("final", "future")
 # Every transition (the paper's), only those around a contact, or only the starts of the waypoint chunks.
 BC_TUPLES = ("all", "contact", "waypoint")
-WAYPOINT_CHUNK_SOURCES = ("waypoint", "goal_push")  # `chunk_starts` sources of a waypoint chunk (rollout.py)
+WAYPOINT_CHUNK_SOURCES = ("waypoint", "goal_push", "goal_place")  # `chunk_starts` sources of a waypoint chunk
 # The BC-tuple options of every run made before them (`ExploreConfig`'s defaults: the paper's sampling).
 BC_TUPLE_DEFAULTS = {"bc_tuples": "all", "contact_threshold": 0.005, "contact_window": 0}
 # "future": any later frame, i.e. at least one frame (0 s at 1 frame per step, clipped to one frame) ahead.
@@ -104,7 +104,7 @@ def waypoint_chunk_transitions(chunk_starts, steps: int):
     """Which transitions t of an episode of `steps` actions start a waypoint chunk: (T,) bool numpy array.
 
     `chunk_starts` is the episode's recorded `[t, source]` per planned chunk (`rollout.py`); a chunk whose source is
-    "waypoint" or "goal_push" was replaced by the exploration rule and executed without noise. ValueError when the
+    "waypoint", "goal_push" or "goal_place" was replaced by the exploration rule and executed without noise. ValueError when the
     list is not such a record (an episode explored before it was recorded has none).
     """
     import numpy as np

@@ -13,7 +13,8 @@ N(0, noise_std^2), drawn per action (`noise_mode="step"`) or once per planned ac
 waypoints (`"chunk"`, a displaced motion rather than jitter); and with probability `random_waypoint_prob` a planned
 chunk is replaced by a waypoint chunk (epsilon-greedy on chunks, `waypoints.py`): one random waypoint low over the
 objects (`waypoint_targets="uniform"`), or a push of the object that the goal image shows moved toward where it
-shows it (`"goal"`; a random waypoint when the goal shows no move).
+shows it (`"goal"`; a random waypoint when the goal shows no move), and with `"goal_pick"` a pick-and-place onto
+the other object when the goal shows it stacked there.
 
 Every episode draws its scene, goal and noise from `(seed, episode index)` alone, and the policy weights are
 those at the start of its round, so an episode is the same whichever process runs it. The goal models sample the
@@ -37,9 +38,11 @@ from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
 from affordhub.exploration.waypoints import (
     WAYPOINT_TARGETS,
     current_position,
+    goal_place_chunk,
     goal_push,
     goal_push_chunk,
     random_waypoint_chunk,
+    stack_base,
 )
 from affordhub.utils.images import to_float, to_uint8
 
@@ -75,7 +78,7 @@ class ExploreConfig:
     noise_std: float = 0.5
     noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
     random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
-    waypoint_targets: str = "uniform"  # "uniform": a random waypoint; "goal": a push toward what the goal shows moved
+    waypoint_targets: str = "uniform"  # "uniform": random; "goal": push toward the goal; "goal_pick": or stack there
     relabel: str = "final"
     bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts
     contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
@@ -308,9 +311,11 @@ class RolloutContext:
         if goal_codes is None:
             goal_codes = self.policy.encode(goal_tensor)
         noise = episode_rng(config.seed, index, 2)
-        push = goal_push(first, goal_image) if config.waypoint_targets == "goal" else None
+        push = goal_push(first, goal_image) if config.waypoint_targets != "uniform" else None
         pushed_xy = None if push is None else push.start_xy
+        base = stack_base(first, push) if push is not None and config.waypoint_targets == "goal_pick" else None
         metadata["goal_push"] = None if push is None else push.to_dict()
+        metadata["goal_stack_base"] = None if base is None else base.tolist()
 
         frames, codes, states, actions = [first], [], [world.state()], []
         positions = [world.object_positions()]
@@ -318,8 +323,9 @@ class RolloutContext:
         unstable = ""
         planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
         chunk_noise = None  # noise_mode "chunk": the current chunk's one draw, (4,)
-        random_chunk, random_chunks, push_chunks = False, 0, 0
-        chunk_starts: list[list] = []  # [t, "policy" | "waypoint" | "goal_push"] for each planned chunk
+        random_chunk, random_chunks, push_chunks, place_chunks = False, 0, 0, 0
+        # [t, "policy" | "waypoint" | "goal_push" | "goal_place"] wherever the policy would plan a chunk
+        chunk_starts: list[list] = []
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
             current = self.policy.encode(image_tensor)
@@ -330,8 +336,13 @@ class RolloutContext:
                 planned = list(chunk.numpy().astype(np.float64))
                 # Epsilon-greedy on chunks: the whole chunk becomes a waypoint chunk instead (no noise added).
                 random_chunk = config.random_waypoint_prob > 0 and noise.random() < config.random_waypoint_prob
-                source = "policy"
-                if random_chunk and push is not None:
+                source, length = "policy", len(planned)
+                if random_chunk and base is not None:
+                    pushed_xy = current_position(image, push, pushed_xy)
+                    planned = goal_place_chunk(pushed_xy, base)
+                    place_chunks += 1
+                    source = "goal_place"
+                elif random_chunk and push is not None:
                     pushed_xy = current_position(image, push, pushed_xy)
                     planned = goal_push_chunk(noise, push, pushed_xy, len(planned))
                     push_chunks += 1
@@ -342,7 +353,9 @@ class RolloutContext:
                     source = "waypoint"
                 elif config.noise_mode == "chunk":
                     chunk_noise = self._noisy_action(image, planned[0], noise) - planned[0]
-                chunk_starts.append([len(actions), source])
+                # A waypoint chunk longer than the policy's: it would have planned again every `length` steps (a
+                # start only where those `length` steps all lie within this chunk).
+                chunk_starts += [[len(actions) + k, source] for k in range(0, len(planned) - length + 1, length)]
             mean = planned.pop(0)
             if random_chunk:
                 action = mean
@@ -372,7 +385,8 @@ class RolloutContext:
         metadata["unstable"] = unstable
         metadata["random_waypoint_chunks"] = random_chunks
         metadata["goal_push_chunks"] = push_chunks
-        metadata["chunk_starts"] = chunk_starts
+        metadata["goal_place_chunks"] = place_chunks
+        metadata["chunk_starts"] = [start for start in chunk_starts if start[0] < len(actions)]
         return EpisodeRecord(
             index=index,
             frames=np.stack(frames),

@@ -6,7 +6,10 @@ With probability `random_waypoint_prob` a planned action chunk is replaced by on
 - `goal` (`goal_push_chunk`): when the episode's goal image shows an object somewhere else than the first frame
   does (`goal_push`: the objects read back from both images by colour), a push of that object from behind along
   the line to where the goal shows it, with random reach and aim; a uniform waypoint when the goal shows no move
-  (no goals, curiosity, or a goal model's image that moves nothing recognisable).
+  (no goals, curiosity, or a goal model's image that moves nothing recognisable);
+- `goal_pick`: the same, except that when the goal shows the object put where another object of the first frame
+  stands (`stack_base`: a stacking goal, which no push reaches), the chunk picks it up and puts it down on that
+  object instead (`goal_place_chunk`).
 
 `goal` is not the paper's. It is the same rule for every row of Table II; only the goal images differ, so it is how
 a goal sampler's goals steer exploration before the policy has learnt to use them: from the two images alone (the
@@ -20,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-WAYPOINT_TARGETS = ("uniform", "goal")
+WAYPOINT_TARGETS = ("uniform", "goal", "goal_pick")
 RANDOM_WAYPOINT_MARGIN = 0.03  # m: random waypoints reach this far beyond the area where objects are placed
 RANDOM_WAYPOINT_HEIGHT = (0.012, 0.10)  # m: their heights, from the table to a low ceiling (cube tops: 4 cm)
 MIN_GOAL_MOVE_PX = 2.0  # at 64 px (scaled with the image): a smaller centroid shift is rendering, not a move
@@ -29,6 +32,11 @@ PUSH_REACH = (0.6, 1.1)  # a push covers this fraction of the distance to the go
 PUSH_AIM_STD = 0.01  # m: lateral offset of the push line, drawn per chunk
 PUSH_LEAD = 0.025  # m the object's centre stays ahead of the hand while pushed (a cube's half size plus 5 mm)
 OBJECT_TOP = 0.04  # m: the height at which the overhead image shows an object's centroid (a typical cube's top)
+STACK_RADIUS = 0.025  # m: a goal position this close to another object's first-frame position puts it on that one
+OBJECT_HALF_SIZE = 0.02  # m: the half height assumed for both objects of a stack (a 4 cm cube; images show no height)
+GRASP_ABOVE_CENTRE = 0.005  # m: the hand's height above the object's centre when it grasps and when it puts down
+STACK_CLEARANCE = 0.004  # m left between the two objects when the top one is put down (as `StackExpert`)
+CARRY_ABOVE_PLACE = 0.06  # m above the put-down height at which the object is carried
 
 
 def random_waypoint(rng: np.random.Generator) -> np.ndarray:
@@ -104,6 +112,40 @@ def goal_push(first: np.ndarray, goal: np.ndarray) -> GoalPush | None:
             push = GoalPush(blob.color, pixel_to_table(*blob.centroid, size), pixel_to_table(*target.centroid, size))
             best = (move, push)
     return None if best is None else best[1]
+
+
+def stack_base(first: np.ndarray, push: GoalPush) -> np.ndarray | None:
+    """Where (table-plane metres) the first frame shows the object onto which the goal puts `push`'s object: the
+    other-coloured blob nearest the goal position, when it lies within `STACK_RADIUS`; None for a goal on the table."""
+    size = first.shape[0]
+    others = [pixel_to_table(*b.centroid, size) for b in _objects(first) if b.color != push.color]
+    nearest = min(others, key=lambda xy: float(np.linalg.norm(xy - push.goal_xy)), default=None)
+    if nearest is None or np.linalg.norm(nearest - push.goal_xy) > STACK_RADIUS:
+        return None
+    return nearest
+
+
+def goal_place_chunk(object_xy: np.ndarray, base_xy: np.ndarray) -> list[np.ndarray]:
+    """Eight position actions that pick up the object at `object_xy` and put it down on the object at `base_xy`:
+    above it with the gripper open, down, close, lift, carry, lower onto the base, open, back up."""
+    from affordhub.sim.experts import SAFE_HEIGHT
+    from affordhub.sim.scene import position_action
+
+    grasp = OBJECT_HALF_SIZE + GRASP_ABOVE_CENTRE
+    place = 3 * OBJECT_HALF_SIZE + STACK_CLEARANCE + GRASP_ABOVE_CENTRE
+    carry = place + CARRY_ABOVE_PLACE
+    open_, closed = -1.0, 1.0
+    targets = [
+        ([*object_xy, SAFE_HEIGHT], open_),
+        ([*object_xy, grasp], open_),
+        ([*object_xy, grasp], closed),
+        ([*object_xy, carry], closed),
+        ([*base_xy, carry], closed),
+        ([*base_xy, place], closed),
+        ([*base_xy, place], open_),
+        ([*base_xy, carry], open_),
+    ]
+    return [np.array([*position_action(np.array(target)), gripper]) for target, gripper in targets]
 
 
 def _objects(image: np.ndarray) -> list:
