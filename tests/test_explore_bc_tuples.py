@@ -148,7 +148,7 @@ def test_bc_tuples_are_recorded_and_a_resume_must_match(models, tmp_path, capsys
     assert run_explore(old, "none", models, "--no-dataset", "--bc-tuples", "contact", "--resume") == 2
 
 
-def test_waypoint_tuples_through_the_cli(models, tmp_path):  # noqa: F811
+def test_waypoint_tuples_through_the_cli(models, tmp_path, capsys):  # noqa: F811
     run = tmp_path / "run"
     options = ["--no-dataset", "--head", "keypoint_state", "--action-chunk", "2", "--random-waypoint-prob", "0.5"]
     assert run_explore(run, "none", models, *options, "--bc-tuples", "waypoint") == 0
@@ -157,6 +157,13 @@ def test_waypoint_tuples_through_the_cli(models, tmp_path):  # noqa: F811
     waypoint_chunks = sum(source == "waypoint" for e in episodes for _, source in e.metadata["chunk_starts"])
     assert waypoint_chunks > 0 and history[-1]["bc_waypoint_tuples"] == waypoint_chunks
     assert "only on the starts of\n  the waypoint chunks" in (run / "policy" / "README.md").read_text()
+
+    broken = episodes[1]  # a replay-buffer file whose chunk record was tampered with: a clear error, nothing lost
+    broken.metadata["chunk_starts"] = [["later", "waypoint"]]
+    broken.save(run / "episodes" / "episode_000001.npz")
+    assert run_explore(run, "none", models, *options, "--bc-tuples", "waypoint", "--resume") == 2
+    assert "exploration episode 1: chunk_starts holds \"['later', 'waypoint']\"" in capsys.readouterr().err
+    assert len(list((run / "episodes").glob("*.npz"))) == len(episodes)
 
 
 def test_table2_gives_every_method_the_same_bc_tuples(models, tmp_path, monkeypatch):  # noqa: F811
