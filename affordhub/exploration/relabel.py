@@ -104,8 +104,8 @@ def waypoint_chunk_transitions(chunk_starts, steps: int):
     """Which transitions t of an episode of `steps` actions start a waypoint chunk: (T,) bool numpy array.
 
     `chunk_starts` is the episode's recorded `[t, source]` per planned chunk (`rollout.py`); a chunk whose source is
-    "waypoint", "goal_push" or "goal_place" was replaced by the exploration rule and executed without noise. ValueError when the
-    list is not such a record (an episode explored before it was recorded has none).
+    "waypoint", "goal_push" or "goal_place" was replaced by the exploration rule and executed without noise.
+    ValueError when the list is not such a record (an episode explored before it was recorded has none).
     """
     import numpy as np
 
