@@ -1,6 +1,6 @@
 #!/bin/bash
 # NAME GOALS: one session 11 row (explore + BC on the waypoint-chunk starts, then Table II's evaluation) from the
-# pinned snapshot ${CODE:-/work/gq/code11}. EPISODES / PER_ROUND / UPDATES / TUPLES env vars (defaults below).
+# pinned snapshot ${CODE:-/work/gq/code11}. EPISODES / PER_ROUND / UPDATES / TUPLES / SEED env vars (defaults below).
 set -e
 cd ${CODE:-/work/gq/code11}
 export OMP_NUM_THREADS=1 PYTHONPATH=${CODE:-/work/gq/code11} PATH=/work/main/.venv/bin:$PATH
@@ -10,7 +10,7 @@ start=$(date +%s)
 affordhub explore --goals "$GOALS" --encoder /work/s10/encoder_untrained --head keypoint_state --action-chunk 4 \
   --episodes $EPISODES --episodes-per-round $PER_ROUND --updates-per-round $UPDATES --batch-size 128 \
   --noise-std 0.5 --noise-mode step --random-waypoint-prob 0.5 --waypoint-targets ${TARGETS:-goal} --bc-tuples $TUPLES \
-  --relabel final --seed 0 --workers 1 --no-dataset --no-progress --out $OUT
+  --relabel final --seed ${SEED:-0} --workers 1 --no-dataset --no-progress --out $OUT
 mid=$(date +%s)
 TRIALS=25 python /work/main/docs/results/learner/scripts/session6/eval_policy.py $OUT/policy $OUT
 end=$(date +%s)
