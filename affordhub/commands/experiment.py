@@ -129,6 +129,14 @@ def register(subparsers) -> None:
         metavar="N",
         help=f"with --bc-tuples contact: transitions of approach kept before a contact (default: {d.contact_window})",
     )
+    table2.add_argument(
+        "--bc-shift",
+        type=int,
+        default=d.bc_shift,
+        metavar="PX",
+        help="every method's shift augmentation (pixel heads): BC tuples translated on the table by up to PX pixels, "
+        f"images, targets and state together (not the paper's) (default: {d.bc_shift})",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -159,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         bc_tuples=args.bc_tuples,
         contact_threshold=args.contact_threshold,
         contact_window=args.contact_window,
+        bc_shift=args.bc_shift,
         progress=not args.no_progress,
         command=command,
     )

@@ -13,7 +13,8 @@ relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--r
 moved an object (`--contact-threshold` m, from the simulator's object state: privileged hindsight), plus
 `--contact-window` transitions of approach before each; `--bc-tuples waypoint` (not the paper's) only on the
 starts of the waypoint chunks that `--random-waypoint-prob` put in (the exploration rule's moves, not the policy's
-noisy chunks); until the buffer holds such a tuple, on all tuples.
+noisy chunks); until the buffer holds such a tuple, on all tuples. `--bc-shift PX` (pixel heads, not the paper's)
+trains on batches translated on the table: o_t and o_g shifted by up to PX pixels, the targets and state with them.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -129,6 +130,14 @@ def register(subparsers) -> None:
         f"(default: {d.contact_window})",
     )
     parser.add_argument(
+        "--bc-shift",
+        type=int,
+        default=d.bc_shift,
+        metavar="PX",
+        help="shift augmentation for pixel heads: each BC tuple's o_t and o_g shifted together by up to PX pixels "
+        f"and its action targets and state by the table distance that covers (not the paper's) (default: {d.bc_shift})",
+    )
+    parser.add_argument(
         "--head",
         choices=["mlp", "keypoint", "keypoint_state"],
         default=d.head,
@@ -200,6 +209,7 @@ def run(args: argparse.Namespace) -> int:
         bc_tuples=args.bc_tuples,
         contact_threshold=args.contact_threshold,
         contact_window=args.contact_window,
+        bc_shift=args.bc_shift,
         head=args.head,
         action_chunk=args.action_chunk,
         seed=args.seed,

@@ -152,6 +152,7 @@ def run_table2(
     bc_tuples: str = "all",
     contact_threshold: float = 0.005,
     contact_window: int = 0,
+    bc_shift: int = 0,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
@@ -159,7 +160,8 @@ def run_table2(
 
     `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`,
     `waypoint_targets`) and the BC
-    tuples (`bc_tuples`, `contact_threshold`, `contact_window`; see `ExploreConfig`) are the same for every method:
+    tuples (`bc_tuples`, `contact_threshold`, `contact_window`) and their augmentation (`bc_shift`; see
+    `ExploreConfig`) are the same for every method:
     only the goal sampler / explorer differs between rows.
     """
     from affordhub.demo import DemoState, run_stage
@@ -187,6 +189,7 @@ def run_table2(
         "bc_tuples": bc_tuples,
         "contact_threshold": contact_threshold,
         "contact_window": contact_window,
+        "bc_shift": bc_shift,
     }
     from affordhub.exploration.rollout import OPTIONS_BEFORE_THEY_EXISTED, ExploreConfig
 
@@ -632,14 +635,20 @@ def _report(
 
 
 def _bc_tuples_description(policy_options: dict) -> str:
-    """How BC drew its tuples, in words ("" for all tuples, the paper's)."""
+    """How BC drew its tuples and augmented them, in words ("" for all tuples unaugmented, the paper's)."""
+    shift = policy_options.get("bc_shift", 0)
+    augmented = f", shifted on the table by up to {shift} px (images, targets and state together)" if shift else ""
     if policy_options["bc_tuples"] == "all":
-        return ""
+        return augmented
     if policy_options["bc_tuples"] == "waypoint":
-        return " on the starts of the waypoint chunks only (the exploration rule's moves, not the policy's own chunks)"
+        return (
+            " on the starts of the waypoint chunks only (the exploration rule's moves, not the policy's own chunks)"
+            + augmented
+        )
     return (
         f" on contact tuples only (an object moved > {1000 * policy_options['contact_threshold']:g} mm during the "
         f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"
+        + augmented
     )
 
 

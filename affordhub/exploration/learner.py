@@ -9,7 +9,8 @@ own winner-take-all loss; with `action_chunk` k > 1 it regresses the next k exec
 Batches come from `sample_relabelled` with a generator seeded per round, so
 training is a pure function of the buffer and the seed. `bc_tuples="contact"` draws them only from the contact
 transitions (`relabel.contact_transitions`), `bc_tuples="waypoint"` only from the starts of the waypoint chunks
-(`relabel.waypoint_chunk_transitions`); until the buffer holds one, from all transitions.
+(`relabel.waypoint_chunk_transitions`); until the buffer holds one, from all transitions. A pixel head can train
+on batches shifted on the table (`shift_px`, `augment.shift_scene`: images, state and targets moved together).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from affordhub.exploration.augment import shift_scene
 from affordhub.exploration.buffer import EpisodeRecord
 from affordhub.exploration.relabel import (
     BC_TUPLES,
@@ -60,6 +62,9 @@ class BehaviourCloning:
     transitions before one (`relabel.contact_transitions`); "waypoint" only over the starts of the waypoint chunks
     that the exploration rule executed (`relabel.waypoint_chunk_transitions`); over all transitions while there is
     none yet.
+
+    `shift_px` > 0 (pixel heads only) trains on every batch translated on the table by up to that many pixels
+    (`augment.shift_scene`), a fresh shift per tuple and update.
     """
 
     def __init__(
@@ -71,9 +76,12 @@ class BehaviourCloning:
         bc_tuples: str = "all",
         contact_threshold: float = 0.005,
         contact_window: int = 0,
+        shift_px: int = 0,
     ):
         if bc_tuples not in BC_TUPLES:
             raise ValueError(f"bc_tuples must be one of {', '.join(BC_TUPLES)}, got {bc_tuples!r}")
+        if shift_px and not policy.action_head.takes_pixels:
+            raise ValueError("shift augmentation needs a pixel head (keypoint or keypoint_state), not code grids")
         self.policy = policy
         self.head = policy.action_head
         self.head.requires_grad_(True)  # a loaded policy trains only its `config.stage`'s part: here the head
@@ -81,6 +89,7 @@ class BehaviourCloning:
         self.relabel = relabel
         self.optimizer = torch.optim.Adam(self.head.parameters(), lr=lr)
         self.takes_pixels = bool(self.head.takes_pixels)
+        self.shift_px = int(shift_px)
         # Per episode: (T+1, h, w) int64 code grids, or (T+1, 3, S, S) uint8 frames for a pixel head.
         self._codes: list[torch.Tensor] = []
         self._actions: list[torch.Tensor] = []  # per episode (T, 4)
@@ -155,6 +164,8 @@ class BehaviourCloning:
     def batch_loss(self, generator: torch.Generator) -> torch.Tensor:
         """The MSE of one relabelled batch."""
         current, goal, target, state = self.relabelled_batch(generator)
+        if self.shift_px:
+            current, goal, state, target = shift_scene(current, goal, state, target, self.shift_px, generator)
         if self.takes_pixels:
             images = (current.float() / 255.0, goal.float() / 255.0)
             if self.takes_state:  # the head's own loss (action chunks; several hypotheses train winner-take-all)

@@ -353,6 +353,7 @@ def explore(
             bc_tuples=config.bc_tuples,
             contact_threshold=config.contact_threshold,
             contact_window=config.contact_window,
+            shift_px=config.bc_shift,
         )
         curiosity = None
         if config.method == "curiosity":

@@ -47,6 +47,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "bc_tuples": config.bc_tuples,
         "contact_threshold": config.contact_threshold,
         "contact_window": config.contact_window,
+        "bc_shift": config.bc_shift,
         "head": config.head,
         "action_chunk": config.action_chunk,
         "seed": config.seed,

@@ -59,6 +59,7 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     "random_waypoint_prob": 0.0,
     "waypoint_targets": "uniform",
     **BC_TUPLE_DEFAULTS,
+    "bc_shift": 0,
 }
 
 
@@ -83,6 +84,7 @@ class ExploreConfig:
     bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts
     contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
     contact_window: int = 0  # transitions before a contact chunk that are also contact tuples (the approach)
+    bc_shift: int = 0  # px: BC batches translated on the table by up to this (`augment.py`; pixel heads only)
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
     action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
     seed: int = 0
@@ -108,6 +110,10 @@ class ExploreConfig:
             problems.append(f"contact_threshold must be a finite number > 0 (m), got {self.contact_threshold}")
         if self.contact_window < 0:
             problems.append(f"contact_window must be >= 0, got {self.contact_window}")
+        if not 0 <= self.bc_shift <= self.image_size // 4:
+            problems.append(f"bc_shift must be in 0 .. {self.image_size // 4} px, got {self.bc_shift}")
+        elif self.bc_shift and self.head == "mlp":
+            problems.append("bc_shift needs a pixel head (keypoint or keypoint_state), not the mlp head's code grids")
         if self.head not in ACTION_HEAD_TYPES:
             problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
         if self.action_chunk != 1 and (self.head != "keypoint_state" or not 1 <= self.action_chunk <= 64):
