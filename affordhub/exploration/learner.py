@@ -175,6 +175,21 @@ class BehaviourCloning:
         predicted = self.head(vectors(current).detach(), vectors(goal).detach())
         return F.mse_loss(predicted, target[:, 0])
 
+    def heldout_loss(self, episodes: list[EpisodeRecord], generator: torch.Generator, batches: int = 4) -> float:
+        """The current head's BC loss on `batches` relabelled batches from `episodes` it has not trained on (the
+        same tuple selection, no shift, no update): on a round's fresh episodes, how the policy generalises.
+        nan when none of them is usable."""
+        probe = BehaviourCloning(
+            self.policy, 1.0, self.batch_size, self.relabel, self.bc_tuples, self.contact_threshold, self.contact_window
+        )
+        for episode in episodes:
+            if not episode.metadata.get("unstable"):
+                probe.add(episode)
+        if not probe._codes:
+            return float("nan")
+        with torch.no_grad():
+            return sum(probe.batch_loss(generator).item() for _ in range(batches)) / batches
+
     def update(self, steps: int, generator: torch.Generator) -> float:
         """`steps` Adam steps on relabelled batches; the mean loss (nan when there is nothing to learn from)."""
         if not self._codes or steps < 1:

@@ -389,10 +389,11 @@ def explore(
                         episode.save(episode_path(out, episode.index))
                         fresh[episode.index] = episode
                         bar.update(1)
-                for index in indices:
-                    episode = fresh.get(index) or EpisodeRecord.load(episode_path(out, index))
-                    if index not in fresh:
-                        bar.update(1)
+                round_episodes = [fresh.get(i) or EpisodeRecord.load(episode_path(out, i)) for i in indices]
+                bar.update(len(indices) - len(fresh))
+                # Before BC sees them: the loss on episodes it never trained on (memorising vs generalising).
+                heldout = bc.heldout_loss(round_episodes, round_generator(config.seed, round_index, 2))
+                for episode in round_episodes:
                     _add_episode(episode, bc, curiosity)
                 loss = bc.update(config.updates_per_round, round_generator(config.seed, round_index, 0))
                 icm_logs = {}
@@ -400,7 +401,8 @@ def explore(
                     icm_logs = curiosity.update(
                         config.curiosity_updates_per_round, round_generator(config.seed, round_index, 1)
                     )
-                row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, **icm_logs}
+                row = {"round": round_index, "episodes": indices[-1] + 1, "bc_loss": loss, "bc_heldout_loss": heldout}
+                row.update(icm_logs)
                 if config.bc_tuples != "all":  # how many tuples BC drew from (0: it drew from all of them)
                     row[f"bc_{config.bc_tuples}_tuples"] = bc.selected_tuples
                 history.append(row)
