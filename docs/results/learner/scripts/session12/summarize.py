@@ -18,6 +18,7 @@ def row(name):
     return {"name": name, "config": config,
             "exploration": {k: v for k, v in stats.items() if not isinstance(v, (list, dict))},
             "bc_loss_per_round": [round(r["bc_loss"], 4) for r in history],
+            "bc_heldout_loss_per_round": [round(r["bc_heldout_loss"], 4) for r in history if "bc_heldout_loss" in r],
             "bc_waypoint_tuples": history[-1].get("bc_waypoint_tuples"),
             "evaluation": result, "timing": timing}
 
