@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_exploration import TINY, models, run_explore, state_episode  # noqa: F401  (models is a fixture)
+from test_exploration import TINY, models, run_explore, state_episode, table2_explore_config  # noqa: F401
 
 from affordhub.exploration.augment import shift_images, shift_scene, table_shift
 from affordhub.exploration.learner import BehaviourCloning
@@ -123,26 +123,11 @@ def test_bc_shift_is_checked_recorded_and_a_resume_must_match(models, tmp_path, 
 
 
 def test_table2_gives_every_method_the_same_shift(models, tmp_path, monkeypatch):  # noqa: F811
-    import affordhub.exploration.loop as loop
-    from affordhub.cli import main as cli_main
     from affordhub.experiments.table2 import ExperimentError, run_table2
 
-    configs = []
-
-    class Stop(Exception):
-        pass
-
-    def fake_explore(config, *args, **kwargs):
-        configs.append(config)
-        raise Stop
-
-    monkeypatch.setattr(loop, "explore", fake_explore)
     out = tmp_path / "t2"
-    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
-    args += ["--methods", "none", "--head", "keypoint", "--bc-shift", "3", "--workers", "1", "--no-progress"]
-    with pytest.raises(Stop):
-        cli_main(args)
-    assert configs[0].bc_shift == 3
+    config = table2_explore_config(out, models, monkeypatch, "--head", "keypoint", "--bc-shift", "3")
+    assert config.bc_shift == 3
     assert json.loads((out / "table2_state.json").read_text())["stages"]["settings"]["bc_shift"] == 3
     with pytest.raises(ExperimentError, match="bc_shift needs a pixel head"):
         run_table2(tmp_path / "bad", budget="toy", bc_shift=2)

@@ -236,6 +236,28 @@ def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
     return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
 
 
+def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str):
+    """The ExploreConfig that `affordhub experiment table2 --budget toy --methods none EXTRA` hands to its one
+    method's exploration (stopped there, so nothing explores)."""
+    import affordhub.exploration.loop as loop
+
+    configs = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_explore(config, *args, **kwargs):
+        configs.append(config)
+        raise Stop
+
+    monkeypatch.setattr(loop, "explore", fake_explore)
+    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
+    with pytest.raises(Stop):
+        cli_main([*args, "--methods", "none", "--workers", "1", "--no-progress", *extra])
+    (config,) = configs
+    return config
+
+
 @pytest.mark.parametrize("method", ["ours", "cvae", "pix2pix", "oracle", "none", "curiosity"])
 def test_every_method_explores_and_trains_through_the_cli(method, models, tmp_path, capsys):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_exploration import TINY, models, run_explore, synthetic_episode  # noqa: F401  (models is a fixture)
+from test_exploration import TINY, models, run_explore, synthetic_episode, table2_explore_config  # noqa: F401
 
 from affordhub.exploration.buffer import EpisodeRecord
 from affordhub.exploration.learner import BehaviourCloning
@@ -167,26 +167,12 @@ def test_waypoint_tuples_through_the_cli(models, tmp_path, capsys):  # noqa: F81
 
 
 def test_table2_gives_every_method_the_same_bc_tuples(models, tmp_path, monkeypatch):  # noqa: F811
-    import affordhub.exploration.loop as loop
-    from affordhub.cli import main as cli_main
     from affordhub.experiments.table2 import ExperimentError, run_table2
 
-    configs = []
-
-    class Stop(Exception):
-        pass
-
-    def fake_explore(config, *args, **kwargs):
-        configs.append(config)
-        raise Stop
-
-    monkeypatch.setattr(loop, "explore", fake_explore)
     out = tmp_path / "t2"
-    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
-    args += ["--methods", "none", "--bc-tuples", "contact", "--contact-threshold", "0.01", "--contact-window", "4"]
-    with pytest.raises(Stop):
-        cli_main([*args, "--workers", "1", "--no-progress"])
-    (config,) = configs
+    config = table2_explore_config(
+        out, models, monkeypatch, "--bc-tuples", "contact", "--contact-threshold", "0.01", "--contact-window", "4"
+    )
     assert (config.bc_tuples, config.contact_threshold, config.contact_window) == ("contact", 0.01, 4)
     settings = json.loads((out / "table2_state.json").read_text())["stages"]["settings"]
     assert (settings["bc_tuples"], settings["contact_threshold"], settings["contact_window"]) == ("contact", 0.01, 4)

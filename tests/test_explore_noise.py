@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_exploration import TOY, models, run_explore  # noqa: F401  (models is a fixture)
+from test_exploration import TOY, models, run_explore, table2_explore_config  # noqa: F401  (models: a fixture)
 
 from affordhub.exploration.rollout import ExploreConfig, RolloutContext, episode_rng
 from affordhub.exploration.waypoints import (
@@ -145,26 +145,9 @@ def test_noise_options_are_recorded_and_a_resume_must_match(models, tmp_path, ca
 
 def test_table2_gives_every_method_the_same_head_chunk_and_noise(models, tmp_path, monkeypatch):  # noqa: F811
     """`experiment table2 --action-chunk / --noise-*` reach each method's ExploreConfig and the recorded settings."""
-    import affordhub.exploration.loop as loop
-    from affordhub.cli import main as cli_main
-
-    configs = []
-
-    class Stop(Exception):
-        pass
-
-    def fake_explore(config, *args, **kwargs):
-        configs.append(config)
-        raise Stop
-
-    monkeypatch.setattr(loop, "explore", fake_explore)
     out = tmp_path / "t2"
-    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
-    args += ["--methods", "none", "--head", "keypoint_state", "--action-chunk", "4", "--noise-std", "0.3"]
-    args += ["--noise-mode", "chunk", "--random-waypoint-prob", "0.5", "--workers", "1", "--no-progress"]
-    with pytest.raises(Stop):
-        cli_main(args)
-    (config,) = configs
+    options = ["--head", "keypoint_state", "--action-chunk", "4", "--noise-std", "0.3", "--noise-mode", "chunk"]
+    config = table2_explore_config(out, models, monkeypatch, *options, "--random-waypoint-prob", "0.5")
     assert (config.method, config.head, config.action_chunk) == ("none", "keypoint_state", 4)
     assert (config.noise_std, config.noise_mode, config.random_waypoint_prob) == (0.3, "chunk", 0.5)
     settings = json.loads((out / "table2_state.json").read_text())["stages"]["settings"]

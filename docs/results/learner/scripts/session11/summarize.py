@@ -1,4 +1,5 @@
-"""Session 11: gather the rows under $SCRATCH (default /work/s11) into OUT/summary.json and a markdown table.
+"""Sessions 11-12: gather the rows under $SCRATCH (default /work/s11; session 12 ran it with SCRATCH=/work/s12) into
+OUT/summary.json and print one line per row. Rows from before session 12 have no bc_heldout_loss (an empty list).
 
     python summarize.py OUT_DIR ROW...     (from a code snapshot, PYTHONPATH set to it)
 """
@@ -18,6 +19,7 @@ def row(name):
     return {"name": name, "config": config,
             "exploration": {k: v for k, v in stats.items() if not isinstance(v, (list, dict))},
             "bc_loss_per_round": [round(r["bc_loss"], 4) for r in history],
+            "bc_heldout_loss_per_round": [round(r["bc_heldout_loss"], 4) for r in history if "bc_heldout_loss" in r],
             "bc_waypoint_tuples": history[-1].get("bc_waypoint_tuples"),
             "evaluation": result, "timing": timing}
 
