@@ -639,17 +639,17 @@ def _bc_tuples_description(policy_options: dict) -> str:
     shift = policy_options.get("bc_shift", 0)
     augmented = f", shifted on the table by up to {shift} px (images, targets and state together)" if shift else ""
     if policy_options["bc_tuples"] == "all":
-        return augmented
-    if policy_options["bc_tuples"] == "waypoint":
-        return (
+        tuples = ""
+    elif policy_options["bc_tuples"] == "waypoint":
+        tuples = (
             " on the starts of the waypoint chunks only (the exploration rule's moves, not the policy's own chunks)"
-            + augmented
         )
-    return (
-        f" on contact tuples only (an object moved > {1000 * policy_options['contact_threshold']:g} mm during the "
-        f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"
-        + augmented
-    )
+    else:
+        tuples = (
+            f" on contact tuples only (an object moved > {1000 * policy_options['contact_threshold']:g} mm during the "
+            f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"
+        )
+    return tuples + augmented
 
 
 def _noise_description(policy_options: dict) -> str:
