@@ -495,6 +495,92 @@ def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
     assert not (tmp_path / "t2").exists()
 
 
+def test_table2_resizes_every_methods_exploration_and_records_it(models, tmp_path, monkeypatch, capsys):
+    from affordhub.experiments.table2 import BUDGETS
+
+    toy = BUDGETS["toy"]
+    default = table2_explore_config(tmp_path / "default", models, monkeypatch)
+    assert (default.episodes, default.episodes_per_round, default.updates_per_round) == (
+        toy.explore_episodes,
+        toy.episodes_per_round,
+        toy.updates_per_round,
+    )
+    resized = ("--episodes", "6", "--episodes-per-round", "3", "--updates-per-round", "5")
+    config = table2_explore_config(tmp_path / "t2", models, monkeypatch, *resized)
+    assert (config.episodes, config.episodes_per_round, config.updates_per_round) == (6, 3, 5)
+    settings = json.loads((tmp_path / "t2" / "table2_state.json").read_text())["stages"]["settings"]
+    assert settings["budget"]["name"] == "toy, exploration resized"
+    assert settings["budget"]["explore_episodes"] == 6
+    # a resume with other sizes is refused, not mixed into the same table
+    code = cli_main(
+        [
+            "experiment",
+            "table2",
+            "--out",
+            str(tmp_path / "t2"),
+            "--budget",
+            "toy",
+            "--model",
+            str(models / "ours"),
+            "--methods",
+            "none",
+            "--resume",
+            "--episodes",
+            "8",
+            "--no-progress",
+        ]
+    )
+    assert code != 0 and "was started with other settings" in capsys.readouterr().err
+
+
+def test_resized_exploration_keeps_the_learning_curve_shares_on_round_boundaries():
+    from affordhub.experiments.table2 import BUDGETS, ExperimentError, resize_exploration
+
+    full = resize_exploration(BUDGETS["full"], episodes=2400, episodes_per_round=300, updates_per_round=300)
+    assert (full.explore_episodes, full.episodes_per_round, full.updates_per_round) == (2400, 300, 300)
+    assert full.curve_points == (600, 1200, 1800) and full.seeds == 3 and full.eval_episodes_per_goal == 25
+    assert resize_exploration(BUDGETS["small"], episodes=100, episodes_per_round=30).curve_points == (60,)
+    assert resize_exploration(BUDGETS["small"], updates_per_round=7).curve_points == (20,)
+    assert resize_exploration(BUDGETS["full"]) is BUDGETS["full"]
+    with pytest.raises(ExperimentError, match="--episodes-per-round"):
+        resize_exploration(BUDGETS["full"], episodes_per_round=0)
+
+
+def evaluation_summary(push: int, pick_place: int, stack: int, per_task: int = 50) -> dict:
+    """A per-seed evaluation summary in `evaluate_position_mode`'s form."""
+
+    def entry(successes, trials):
+        return {"successes": successes, "episodes": trials, "pc_success": 100 * successes / trials}
+
+    tasks = {"push": push, "pick_place": pick_place, "stack": stack}
+    return {
+        "tasks": {task: entry(n, per_task) for task, n in tasks.items()},
+        "overall": entry(sum(tasks.values()), 3 * per_task),
+    }
+
+
+def test_table2_rows_are_the_mean_over_seeds_with_a_t_interval_and_wilson_for_one_seed():
+    from affordhub.experiments.table2 import success_table, summarize_over_seeds
+
+    three = summarize_over_seeds(
+        [evaluation_summary(10, 0, 1), evaluation_summary(15, 0, 2), evaluation_summary(20, 0, 3)]
+    )
+    assert three["push"]["per_seed"] == [20.0, 30.0, 40.0] and three["push"]["pc_success"] == pytest.approx(30.0)
+    half = 4.303 * 10.0 / 3**0.5  # t(0.975, 2 dof) * sd / sqrt(3)
+    assert three["push"]["ci95"] == pytest.approx([30.0 - half, 30.0 + half])
+    assert three["pick_place"]["ci95"] == [0.0, 0.0]  # no spread over seeds, no interval
+    assert (three["overall"]["successes"], three["overall"]["episodes"]) == (51, 450)
+    one = summarize_over_seeds([evaluation_summary(0, 0, 0)])
+    assert one["push"]["ci95"][0] == 0.0 and one["push"]["ci95"][1] == pytest.approx(7.13, abs=0.01)  # Wilson 0/50
+    lines = success_table({"ours": three, "random": one}, ["ours", "random"])
+    assert lines[0] == "| Method | Pushing | Pick and Place | Stacking | Overall |"
+    assert (
+        lines[2]
+        == "| ours (affordance model) | 30% [5, 55] (45/150) | 0% [0, 0] (0/150) | 4% [0, 9] (6/150) | 11% [1, 21] (51/450) |"
+    )
+    assert lines[3].startswith("| random actions (reference) | 0% [0, 7] (0/50) |")
+
+
 @pytest.mark.parametrize("text", ['{"method": "none", "encoder"', "[1, 2]"])
 def test_a_damaged_run_file_is_refused_by_name(tmp_path, text):
     from affordhub.exploration.loop import ExploreError, _prepare_run_dir

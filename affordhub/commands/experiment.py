@@ -1,6 +1,7 @@
 """`affordhub experiment table2`: the paper's Table II in the simulator, end to end.
 
     affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--resume]
+                                [--episodes N] [--episodes-per-round K] [--updates-per-round M]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
@@ -24,6 +25,7 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
+    from affordhub.experiments.table2 import BUDGETS
     from affordhub.exploration.relabel import BC_TUPLES
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.exploration.waypoints import WAYPOINT_TARGETS
@@ -60,6 +62,19 @@ def register(subparsers) -> None:
         default="ours,cvae,pix2pix,curiosity,oracle,none",
         help="comma-separated rows to run (default: all six)",
     )
+    for option, field, meaning in (
+        ("--episodes", "explore_episodes", "exploration episodes per method and seed"),
+        ("--episodes-per-round", "episodes_per_round", "episodes explored between two rounds of BC updates"),
+        ("--updates-per-round", "updates_per_round", "BC updates after every round"),
+    ):
+        table2.add_argument(
+            option,
+            type=int,
+            metavar="N",
+            help=f"{meaning} (default: the budget's: "
+            + ", ".join(f"{name} {getattr(BUDGETS[name], field)}" for name in ("small", "full"))
+            + ")",
+        )
     table2.add_argument(
         "--relabel",
         choices=["final", "future"],
@@ -157,6 +172,9 @@ def run(args: argparse.Namespace) -> int:
         cvae=args.cvae,
         pix2pix=args.pix2pix,
         methods=methods,
+        episodes=args.episodes,
+        episodes_per_round=args.episodes_per_round,
+        updates_per_round=args.updates_per_round,
         relabel=args.relabel,
         head=args.head,
         action_chunk=args.action_chunk,

@@ -114,6 +114,36 @@ BUDGETS = {
 }
 
 
+def resize_exploration(
+    sizes: Budget,
+    episodes: int | None = None,
+    episodes_per_round: int | None = None,
+    updates_per_round: int | None = None,
+) -> Budget:
+    """`sizes` with its exploration resized (`--episodes`, `--episodes-per-round`, `--updates-per-round`; None keeps
+    the budget's). The learning-curve points keep their share of the run, on round boundaries, and the name says
+    the budget was resized (it goes into table2.md and the model cards)."""
+    if episodes is None and episodes_per_round is None and updates_per_round is None:
+        return sizes
+    total = sizes.explore_episodes if episodes is None else episodes
+    per_round = sizes.episodes_per_round if episodes_per_round is None else episodes_per_round
+    updates = sizes.updates_per_round if updates_per_round is None else updates_per_round
+    if total < 1 or per_round < 1 or updates < 0:
+        raise ExperimentError(
+            f"--episodes ({total}) and --episodes-per-round ({per_round}) must be >= 1, --updates-per-round "
+            f"({updates}) >= 0"
+        )
+    points = {per_round * round(point / sizes.explore_episodes * total / per_round) for point in sizes.curve_points}
+    return replace(
+        sizes,
+        name=f"{sizes.name}, exploration resized",
+        explore_episodes=total,
+        episodes_per_round=per_round,
+        updates_per_round=updates,
+        curve_points=tuple(sorted(p for p in points if 0 < p < total)),
+    )
+
+
 def _t_quantile_975(dof: int) -> float:
     table = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
     return table.get(dof, 1.96 if dof > 30 else 2.2)
@@ -142,6 +172,9 @@ def run_table2(
     cvae: str | None = None,
     pix2pix: str | None = None,
     methods: tuple[str, ...] = METHOD_ORDER,
+    episodes: int | None = None,
+    episodes_per_round: int | None = None,
+    updates_per_round: int | None = None,
     relabel: str = "final",
     head: str = "mlp",
     action_chunk: int = 1,
@@ -158,6 +191,7 @@ def run_table2(
 ) -> dict[str, Any]:
     """Run the experiment into `out`; returns the table2.json document.
 
+    `episodes`, `episodes_per_round` and `updates_per_round` resize the budget's exploration (`resize_exploration`).
     `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`,
     `waypoint_targets`) and the BC
     tuples (`bc_tuples`, `contact_threshold`, `contact_window`) and their augmentation (`bc_shift`; see
@@ -168,7 +202,7 @@ def run_table2(
 
     if budget not in BUDGETS:
         raise ExperimentError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
-    sizes = BUDGETS[budget]
+    sizes = resize_exploration(BUDGETS[budget], episodes, episodes_per_round, updates_per_round)
     seeds = sizes.seeds if seeds is None else seeds
     unknown = [m for m in methods if m not in METHOD_ORDER]
     if unknown or not methods:
@@ -493,8 +527,9 @@ def _stage_videos(out: Path, methods) -> dict:
 
 
 # -- report ------------------------------------------------------------------------------------------------
-def _summarize(evals: list[dict]) -> dict:
-    """Per task and overall: mean over seeds with the 95 % interval, from per-seed evaluation summaries."""
+def summarize_over_seeds(evals: list[dict]) -> dict:
+    """Per task and overall: mean over seeds with the 95 % interval, from per-seed evaluation summaries
+    (`evaluate_position_mode`'s: "tasks" and "overall" entries with successes, episodes and pc_success)."""
     from affordhub.sim import TASK_NAMES
 
     row = {}
@@ -513,8 +548,56 @@ def _summarize(evals: list[dict]) -> dict:
     return row
 
 
-def _cell(entry: dict) -> str:
-    return f"{entry['pc_success']:.0f}% [{entry['ci95'][0]:.0f}, {entry['ci95'][1]:.0f}] ({entry['successes']}/{entry['episodes']})"
+ROW_TITLES = {"scripted": "scripted expert (reference)", "random": "random actions (reference)"}
+
+
+def success_table(rows: dict[str, dict], names) -> list[str]:
+    """Table II's markdown lines: one row per name in `names` (a method or reference; `rows[name]` is
+    `summarize_over_seeds`'s), success per task and overall as "mean% [95% interval] (successes/trials)"."""
+    from affordhub.exploration.report import METHOD_TITLES
+    from affordhub.sim import TASK_NAMES
+
+    titles = {**METHOD_TITLES, **ROW_TITLES}
+    task_titles = {"push": "Pushing", "pick_place": "Pick and Place", "stack": "Stacking"}
+    lines = [
+        "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
+        "|---|" + "---|" * (len(TASK_NAMES) + 1),
+    ]
+    for name in names:
+        cells = [rows[name][t] for t in [*TASK_NAMES, "overall"]]
+        lines.append(
+            f"| {titles[name]} | "
+            + " | ".join(
+                f"{c['pc_success']:.0f}% [{c['ci95'][0]:.0f}, {c['ci95'][1]:.0f}] ({c['successes']}/{c['episodes']})"
+                for c in cells
+            )
+            + " |"
+        )
+    return lines
+
+
+def exploration_table(stats: dict[str, dict], methods) -> list[str]:
+    """The exploration statistics' markdown lines: one row per method (`stats[method]`: `exploration_statistics`,
+    averaged over seeds)."""
+    from affordhub.exploration.report import METHOD_TITLES
+
+    lines = [
+        "| Method | moved > 2 cm | lifted > 3 cm | resting on another | final displacement spread | goal closeness | oracle goal reached |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method in methods:
+        s = stats[method]
+        closeness = f"{s['goal_closeness']:.2f}" if "goal_closeness" in s else "-"
+        reached = (
+            f"{100 * s['oracle_goal_reached']:.0f}% ({s['oracle_goal_distance_cm']:.1f} cm)"
+            if "oracle_goal_reached" in s
+            else "-"
+        )
+        lines.append(
+            f"| {METHOD_TITLES[method]} | {100 * s['moved']:.0f}% | {100 * s['lifted']:.0f}% | {100 * s['stacked']:.0f}% "
+            f"| {s['final_displacement_spread_cm']:.1f} cm | {closeness} | {reached} |"
+        )
+    return lines
 
 
 def _report(
@@ -530,15 +613,13 @@ def _report(
     relabel: str,
     policy_options: dict,
 ) -> dict:
-    from affordhub.exploration.report import METHOD_TITLES
-    from affordhub.sim import TASK_NAMES
 
     stages = state.stages
     head = policy_options["head"]
     rows, stats, curves = {}, {}, {}
     for method in methods:
         evals = [stages[f"eval_{method}_seed{s}"]["final"] for s in range(seeds)]
-        rows[method] = _summarize(evals)
+        rows[method] = summarize_over_seeds(evals)
         per_seed_stats = [stages[f"explore_{method}_seed{s}"]["statistics"] for s in range(seeds)]
         stats[method] = {
             key: sum(s[key] for s in per_seed_stats if key in s) / max(1, sum(key in s for s in per_seed_stats))
@@ -553,7 +634,7 @@ def _report(
             )
         curves[method] = {count: sum(v) / len(v) for count, v in sorted(points.items())}
     for reference in REFERENCES:
-        rows[reference] = _summarize([stages["references"][reference][f"seed{s}"] for s in range(seeds)])
+        rows[reference] = summarize_over_seeds([stages["references"][reference][f"seed{s}"] for s in range(seeds)])
     curve_png = _plot_curves(curves, out / "learning_curves.png", sizes)
     total_s = sum(v.get("seconds", 0.0) for v in stages.values() if isinstance(v, dict))
     document = {
@@ -573,8 +654,6 @@ def _report(
         "total_stage_seconds": round(total_s, 1),
     }
     (out / "table2.json").write_text(json.dumps(document, indent=2))
-    titles = {**METHOD_TITLES, "scripted": "scripted expert (reference)", "random": "random actions (reference)"}
-    task_titles = {"push": "Pushing", "pick_place": "Pick and Place", "stack": "Stacking"}
     lines = [
         "# Table II in simulation",
         "",
@@ -590,31 +669,11 @@ def _report(
         f"{_noise_description(policy_options)}. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",
-        "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
-        "|---|" + "---|" * (len(TASK_NAMES) + 1),
-    ]
-    for name in [*methods, *REFERENCES]:
-        lines.append(f"| {titles[name]} | " + " | ".join(_cell(rows[name][t]) for t in [*TASK_NAMES, "overall"]) + " |")
-    lines += [
+        *success_table(rows, [*methods, *REFERENCES]),
         "",
         "## Exploration statistics (true simulator state, all exploration episodes)",
         "",
-        "| Method | moved > 2 cm | lifted > 3 cm | resting on another | final displacement spread | goal closeness | oracle goal reached |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for method in methods:
-        s = stats[method]
-        closeness = f"{s['goal_closeness']:.2f}" if "goal_closeness" in s else "-"
-        reached = (
-            f"{100 * s['oracle_goal_reached']:.0f}% ({s['oracle_goal_distance_cm']:.1f} cm)"
-            if "oracle_goal_reached" in s
-            else "-"
-        )
-        lines.append(
-            f"| {titles[method]} | {100 * s['moved']:.0f}% | {100 * s['lifted']:.0f}% | {100 * s['stacked']:.0f}% "
-            f"| {s['final_displacement_spread_cm']:.1f} cm | {closeness} | {reached} |"
-        )
-    lines += [
+        *exploration_table(stats, methods),
         "",
         "Goal closeness: mean over episodes of d(final frame, goal) / d(first frame, goal) in the encoder's code-vector "
         "space (< 1: the episode ended closer to its goal than it started). Oracle goal reached: the moved object "
