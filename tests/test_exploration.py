@@ -533,6 +533,34 @@ def test_table2_resizes_every_methods_exploration_and_records_it(models, tmp_pat
     assert code != 0 and "was started with other settings" in capsys.readouterr().err
 
 
+def test_table2_at_toy_size_writes_the_table_its_json_curves_and_each_policys_row(tmp_path):
+    out, encoder = tmp_path / "t2", tmp_path / "encoder"  # the simulator renders 64 px: a tiny 64-px encoder
+    torch.manual_seed(0)
+    config = AffordanceConfig.from_preset("small", device="cpu", stage="prior", **{**TINY, "image_size": 64})
+    AffordancePolicy(config).save_pretrained(encoder)
+    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(encoder)]
+    resized = ["--episodes", "4", "--episodes-per-round", "2"]
+    assert cli_main([*args, "--methods", "oracle,none", "--workers", "1", *resized, "--no-progress"]) == 0
+    document = json.loads((out / "table2.json").read_text())
+    assert list(document["rows"]) == ["oracle", "none", "scripted", "random"]
+    scripted = document["rows"]["scripted"]["overall"]
+    assert (scripted["successes"], scripted["episodes"], scripted["pc_success"]) == (6, 6, 100.0)
+    assert document["budget"]["curve_points"] == [2] and list(document["learning_curves"]["oracle"]) == ["2", "4"]
+    table = (out / "table2.md").read_text()
+    assert "Budget `toy, exploration resized`: 4 exploration episodes x 3 position-mode actions" in table
+    rows = [line.split(" | ")[0] for line in table.splitlines() if line.startswith("| ") and "%" in line]
+    assert rows[:4] == ["| oracle goals", "| no goals", "| scripted expert (reference)", "| random actions (reference)"]
+    assert "| scripted expert (reference) | 100% [34, 100] (2/2) |" in table
+    assert (out / "learning_curves.png").stat().st_size > 0
+    for method in ("oracle", "none"):
+        metadata = json.loads(
+            (out / "runs" / f"explore_{method}_seed0" / "policy" / "training_metadata.json").read_text()
+        )
+        assert metadata["exploration"]["budget"] == "toy, exploration resized"
+        row = document["rows"][method]["overall"]
+        assert metadata["exploration"]["table2_row"]["overall"] == f"{row['pc_success']:.0f}%"
+
+
 def test_resized_exploration_keeps_the_learning_curve_shares_on_round_boundaries():
     from affordhub.experiments.table2 import BUDGETS, ExperimentError, resize_exploration
 
