@@ -7,6 +7,7 @@ tables -> OUT/table2.md and OUT/table2.json.
 import json, os, sys
 from pathlib import Path
 from affordhub.experiments.table2 import METHOD_ORDER, REFERENCES, exploration_table, success_table, summarize_over_seeds
+from affordhub.exploration.report import METHOD_TITLES
 
 SCRATCH = Path(os.environ.get("SCRATCH", "/work/s12"))
 SEED_SUFFIX = {0: "", 1: "_s1", 2: "_s2"}
@@ -34,6 +35,13 @@ def main(out, *summaries):
         stats[method] = {k: sum(r["exploration"][k] for r in chosen) / len(chosen) for k in keys}
         per_seed[method] = {n: rows[n]["evaluation"]["overall"] for n in names}
         seconds[method] = [r["timing"]["explore_train_s"] + r["timing"]["eval_s"] for r in chosen]
+    goals = list(rows[f"{METHOD_ORDER[0]}_x3"]["evaluation"]["per_goal"])
+    per_goal = {}
+    for method in METHOD_ORDER:
+        cells = [[int(x) for x in rows[n]["evaluation"]["per_goal"][g].split("/")] for n in per_seed[method] for g in goals]
+        per_goal[method] = {
+            g: f"{sum(c[0] for c in cells[i::len(goals)])}/{sum(c[1] for c in cells[i::len(goals)])}" for i, g in enumerate(goals)
+        }
     for reference in REFERENCES:
         result = json.loads((SCRATCH / f"{reference}_ref" / "result.json").read_text())
         table[reference] = summarize_over_seeds([evaluation(result)])
@@ -56,6 +64,12 @@ def main(out, *summaries):
         "Seeds per row: " + ", ".join(f"{m} {seeds[m]}" for m in METHOD_ORDER) + ".",
         "Per seed (overall, of 150): " + "; ".join(f"{m} " + ", ".join(per_seed[m].values()) for m in METHOD_ORDER) + ".",
         "",
+        "## Per test goal (successes over all seeds; 25 trials per goal and seed)",
+        "",
+        "| Method | " + " | ".join(goals) + " |",
+        "|---|" + "---|" * len(goals),
+        *[f"| {METHOD_TITLES[m]} | " + " | ".join(per_goal[m][g] for g in goals) + " |" for m in METHOD_ORDER],
+        "",
         "## Exploration statistics (true simulator state, all exploration episodes, mean over seeds)",
         "",
         *exploration_table(stats, METHOD_ORDER),
@@ -73,7 +87,7 @@ def main(out, *summaries):
     ]
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     document = {"recipe_command": COMMAND, "rows": table, "exploration_statistics": stats, "per_seed_overall": per_seed,
-                "row_seconds": seconds}
+                "per_goal": per_goal, "row_seconds": seconds}
     (out / "table2.json").write_text(json.dumps(document, indent=2))
     print("\n".join(lines))
 
