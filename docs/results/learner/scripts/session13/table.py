@@ -2,7 +2,7 @@
 session 11's summarize.py) and the references (references.sh), with `experiment table2`'s own row and exploration
 tables -> OUT/table2.md and OUT/table2.json.
 
-    python table.py OUT SUMMARY_JSON... (from a code snapshot, PYTHONPATH set to it; SCRATCH: where the rows are)
+    python table.py OUT SUMMARY_JSON... (PYTHONPATH at a checkout with those helpers; SCRATCH: where the rows are)
 """
 import json, os, sys
 from pathlib import Path
