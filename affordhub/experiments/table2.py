@@ -548,7 +548,7 @@ def summarize_over_seeds(evals: list[dict]) -> dict:
     return row
 
 
-ROW_TITLES = {"scripted": "scripted expert (reference)", "random": "random actions (reference)"}
+REFERENCE_TITLES = {"scripted": "scripted expert (reference)", "random": "random actions (reference)"}
 
 
 def success_table(rows: dict[str, dict], names) -> list[str]:
@@ -557,7 +557,7 @@ def success_table(rows: dict[str, dict], names) -> list[str]:
     from affordhub.exploration.report import METHOD_TITLES
     from affordhub.sim import TASK_NAMES
 
-    titles = {**METHOD_TITLES, **ROW_TITLES}
+    titles = {**METHOD_TITLES, **REFERENCE_TITLES}
     task_titles = {"push": "Pushing", "pick_place": "Pick and Place", "stack": "Stacking"}
     lines = [
         "| Method | " + " | ".join(task_titles[t] for t in TASK_NAMES) + " | Overall |",
