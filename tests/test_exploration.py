@@ -512,24 +512,8 @@ def test_table2_resizes_every_methods_exploration_and_records_it(models, tmp_pat
     assert settings["budget"]["name"] == "toy, exploration resized"
     assert settings["budget"]["explore_episodes"] == 6
     # a resume with other sizes is refused, not mixed into the same table
-    code = cli_main(
-        [
-            "experiment",
-            "table2",
-            "--out",
-            str(tmp_path / "t2"),
-            "--budget",
-            "toy",
-            "--model",
-            str(models / "ours"),
-            "--methods",
-            "none",
-            "--resume",
-            "--episodes",
-            "8",
-            "--no-progress",
-        ]
-    )
+    args = ["experiment", "table2", "--out", str(tmp_path / "t2"), "--budget", "toy", "--model", str(models / "ours")]
+    code = cli_main([*args, "--methods", "none", "--resume", "--episodes", "8", "--no-progress"])
     assert code != 0 and "was started with other settings" in capsys.readouterr().err
 
 

@@ -548,6 +548,13 @@ def summarize_over_seeds(evals: list[dict]) -> dict:
     return row
 
 
+def mean_statistics(per_seed: list[dict]) -> dict:
+    """`exploration_statistics` averaged over seeds, key by key (a key missing from a seed is left out of its mean)."""
+    return {
+        key: sum(s[key] for s in per_seed if key in s) / max(1, sum(key in s for s in per_seed)) for key in per_seed[0]
+    }
+
+
 REFERENCE_TITLES = {"scripted": "scripted expert (reference)", "random": "random actions (reference)"}
 
 
@@ -621,10 +628,7 @@ def _report(
         evals = [stages[f"eval_{method}_seed{s}"]["final"] for s in range(seeds)]
         rows[method] = summarize_over_seeds(evals)
         per_seed_stats = [stages[f"explore_{method}_seed{s}"]["statistics"] for s in range(seeds)]
-        stats[method] = {
-            key: sum(s[key] for s in per_seed_stats if key in s) / max(1, sum(key in s for s in per_seed_stats))
-            for key in per_seed_stats[0]
-        }
+        stats[method] = mean_statistics(per_seed_stats)
         points = {}
         for s in range(seeds):
             for count, entry in stages[f"eval_{method}_seed{s}"]["curve"].items():

@@ -6,7 +6,8 @@ tables -> OUT/table2.md and OUT/table2.json.
 """
 import json, os, sys
 from pathlib import Path
-from affordhub.experiments.table2 import METHOD_ORDER, REFERENCES, exploration_table, success_table, summarize_over_seeds
+from affordhub.experiments.table2 import (METHOD_ORDER, REFERENCES, exploration_table, mean_statistics, success_table,
+                                         summarize_over_seeds)
 from affordhub.exploration.report import METHOD_TITLES
 
 SCRATCH = Path(os.environ.get("SCRATCH", "/work/s12"))
@@ -31,8 +32,7 @@ def main(out, *summaries):
         chosen = [rows[n] for n in names]
         assert all(r["config"]["seed"] == s for r, s in zip(chosen, SEED_SUFFIX)), f"{method}: seeds out of order"
         table[method] = summarize_over_seeds([evaluation(r["evaluation"]) for r in chosen])
-        keys = chosen[0]["exploration"]
-        stats[method] = {k: sum(r["exploration"][k] for r in chosen) / len(chosen) for k in keys}
+        stats[method] = mean_statistics([r["exploration"] for r in chosen])
         per_seed[method] = {n: rows[n]["evaluation"]["overall"] for n in names}
         seconds[method] = [r["timing"]["explore_train_s"] + r["timing"]["eval_s"] for r in chosen]
     goals = list(rows[f"{METHOD_ORDER[0]}_x3"]["evaluation"]["per_goal"])
