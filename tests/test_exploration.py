@@ -231,6 +231,34 @@ def test_state_keypoint_head_learns_from_the_state_and_the_images():
         policy._action(codes[:1], codes[1:], images[:1], images[1:])
 
 
+def test_head_ensemble_acts_on_the_mean_of_independent_members():
+    """`action_ensemble` E: E differently initialized keypoint_state heads; the chunk is their mean chunk, the BC
+    loss their mean loss (each member's gradient is the one it gets alone); other heads and several modes refuse."""
+    from affordhub.exploration.learner import reset_parameters, use_action_head
+    from affordhub.policies.affordance.keypoint_head import StateKeypointEnsemble
+
+    policy = AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="action", **TINY))
+    use_action_head(policy, "keypoint_state", action_chunk=2, action_ensemble=3)
+    head = policy.action_head
+    assert isinstance(head, StateKeypointEnsemble) and len(head.members) == 3
+    reset_parameters(head, 7)
+    first, second = (dict(m.named_parameters())["mlp.0.weight"] for m in head.members[:2])
+    assert not torch.equal(first, second)
+    images, goals = torch.rand(5, 3, 32, 32), torch.rand(5, 3, 32, 32)
+    state = torch.rand(5, 4) * torch.tensor([0.6, 0.3, 0.2, 0.08])
+    with torch.no_grad():
+        members = torch.stack([m.chunk(images, goals, state) for m in head.members])
+        assert torch.allclose(head.chunk(images, goals, state), members.mean(0))
+        assert torch.allclose(head(images, goals, state), members.mean(0)[:, 0])
+        target = torch.rand(5, 2, 4)
+        losses = torch.stack([m.loss(images, goals, state, target) for m in head.members])
+        assert torch.allclose(head.loss(images, goals, state, target), losses.mean())
+    with pytest.raises(ValueError, match="action_ensemble 2 needs action_head_type 'keypoint_state'"):
+        AffordanceConfig.from_preset("small", action_ensemble=2)
+    with pytest.raises(ValueError, match="with action_modes 1"):
+        AffordanceConfig.from_preset("small", action_head_type="keypoint_state", action_modes=2, action_ensemble=2)
+
+
 def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
     encoder = ["--encoder", str(models / "ours")] if not goals.startswith("ours") else []
     return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
@@ -309,6 +337,28 @@ def test_bad_explore_requests_are_one_line_errors(models, tmp_path, capsys):
     run_json = tmp_path / "b" / "run.json"  # a run from before the head option trained the paper's head
     run_json.write_text(json.dumps({k: v for k, v in json.loads(run_json.read_text()).items() if k != "head"}))
     assert run_explore(tmp_path / "b", "none", models, "--no-dataset", "--resume") == 0
+
+
+def test_an_explored_ensemble_policy_folder_loads_as_the_ensemble(models, tmp_path, monkeypatch, capsys):
+    """`explore --ensemble 2` trains and saves both members (the folder loads as the same ensemble, its card and
+    run.json say so); table2 hands the option to every method; an ensemble of another head is a one-line error."""
+    from safetensors.torch import load_file
+
+    from affordhub.policies.affordance.keypoint_head import StateKeypointEnsemble
+
+    head = ["--head", "keypoint_state", "--action-chunk", "2"]
+    assert run_explore(tmp_path / "run", "oracle", models, "--no-dataset", *head, "--ensemble", "2") == 0
+    policy = AffordancePolicy.from_pretrained(tmp_path / "run" / "policy")
+    assert isinstance(policy.action_head, StateKeypointEnsemble) and policy.config.action_ensemble == 2
+    trained = load_file(tmp_path / "run" / "state" / "action_head.safetensors")
+    assert {k.split(".")[1] for k in trained} == {"0", "1"}
+    assert all(torch.equal(policy.action_head.state_dict()[k], v) for k, v in trained.items())
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["action_ensemble"] == 2
+    assert "an ensemble of 2 such heads" in (tmp_path / "run" / "policy" / "README.md").read_text()
+    assert run_explore(tmp_path / "bad", "oracle", models, "--no-dataset", "--ensemble", "2") == 2
+    assert "action_ensemble must be 1, or 2 .. 64 with head keypoint_state; got 2" in capsys.readouterr().err
+    config = table2_explore_config(tmp_path / "t2", models, monkeypatch, *head, "--ensemble", "3")
+    assert config.action_ensemble == 3
 
 
 def run_files(run: Path) -> dict[str, bytes]:

@@ -4,6 +4,7 @@
                                 [--episodes N] [--episodes-per-round K] [--updates-per-round M]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
+                                [--ensemble E]
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
                                 [--waypoint-targets uniform|goal|goal_pick]
                                 [--bc-tuples all|contact|waypoint] [--contact-threshold M] [--contact-window N]
@@ -12,7 +13,7 @@ Trains the goal models on simulated passive data (or takes the given ones), expl
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
 DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png and DIR/videos/. `--budget small` is sized for about
 15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk,
-the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`).
+the ensemble, the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`).
 """
 
 from __future__ import annotations
@@ -94,6 +95,14 @@ def register(subparsers) -> None:
         default=d.action_chunk,
         help="actions the keypoint_state head plans at once and executes open loop (every method; "
         f"default: {d.action_chunk})",
+    )
+    table2.add_argument(
+        "--ensemble",
+        type=int,
+        default=d.action_ensemble,
+        metavar="E",
+        help="keypoint_state heads trained together, acting on the mean of their chunks (every method; "
+        f"default: {d.action_ensemble})",
     )
     table2.add_argument(
         "--noise-std",
@@ -178,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
         relabel=args.relabel,
         head=args.head,
         action_chunk=args.action_chunk,
+        action_ensemble=args.ensemble,
         noise_std=args.noise_std,
         noise_mode=args.noise_mode,
         random_waypoint_prob=args.random_waypoint_prob,

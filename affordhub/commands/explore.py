@@ -7,7 +7,8 @@
 Every method trains the same policy (the affordance policy's action head on its frozen VQ-VAE, `--encoder`,
 default the `ours:` model; `--head keypoint` swaps the paper's head for a pixel keypoint head, `--head
 keypoint_state` for the keypoint head that also reads the hand's state, observation.state; `--action-chunk K` makes
-that head plan K actions at once and execute them open loop) with the same
+that head plan K actions at once and execute them open loop, `--ensemble E` makes it E such heads acting on the mean
+of their chunks) with the same
 relabelled BC, budget and exploration noise (`--noise-std`, `--noise-mode`, `--random-waypoint-prob`,
 `--waypoint-targets`); only what steers the exploration differs. `--bc-tuples contact` (not the paper's) trains only on the tuples whose action chunk
 moved an object (`--contact-threshold` m, from the simulator's object state: privileged hindsight), plus
@@ -153,6 +154,14 @@ def register(subparsers) -> None:
         help="actions the keypoint_state head plans at once and executes open loop before planning again, "
         f"trained on the next K actions of each episode (action chunking; default: {d.action_chunk})",
     )
+    parser.add_argument(
+        "--ensemble",
+        type=int,
+        default=d.action_ensemble,
+        metavar="E",
+        help="keypoint_state heads initialized independently, trained on the same batches, acting on the mean of "
+        f"their chunks (a deep ensemble; not the paper's; default: {d.action_ensemble})",
+    )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
     parser.add_argument(
         "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
@@ -212,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
         bc_shift=args.bc_shift,
         head=args.head,
         action_chunk=args.action_chunk,
+        action_ensemble=args.ensemble,
         seed=args.seed,
         temperature=args.temperature,
         image_size=image_size,

@@ -178,6 +178,7 @@ def run_table2(
     relabel: str = "final",
     head: str = "mlp",
     action_chunk: int = 1,
+    action_ensemble: int = 1,
     noise_std: float = 0.5,
     noise_mode: str = "step",
     random_waypoint_prob: float = 0.0,
@@ -192,7 +193,7 @@ def run_table2(
     """Run the experiment into `out`; returns the table2.json document.
 
     `episodes`, `episodes_per_round` and `updates_per_round` resize the budget's exploration (`resize_exploration`).
-    `head`, `action_chunk`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`,
+    `head`, `action_chunk`, `action_ensemble`, the exploration noise (`noise_std`, `noise_mode`, `random_waypoint_prob`,
     `waypoint_targets`) and the BC
     tuples (`bc_tuples`, `contact_threshold`, `contact_window`) and their augmentation (`bc_shift`; see
     `ExploreConfig`) are the same for every method:
@@ -216,6 +217,7 @@ def run_table2(
     policy_options = {
         "head": head,
         "action_chunk": action_chunk,
+        "action_ensemble": action_ensemble,
         "noise_std": noise_std,
         "noise_mode": noise_mode,
         "random_waypoint_prob": random_waypoint_prob,
@@ -669,6 +671,7 @@ def _report(
             head, " (pixel keypoints and the hand's state, not the paper's)"
         )
         + (f" planning {chunk} actions at once" if (chunk := policy_options["action_chunk"]) > 1 else "")
+        + (f", an ensemble of {size} heads" if (size := policy_options["action_ensemble"]) > 1 else "")
         + f", hindsight relabelling `{relabel}`{_bc_tuples_description(policy_options)}; exploration noise "
         f"{_noise_description(policy_options)}. "
         "Success: mean over seeds [95% interval] (successes/trials).",

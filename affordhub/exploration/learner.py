@@ -41,15 +41,16 @@ def reset_parameters(module: nn.Module, seed: int) -> None:
                 layer.reset_parameters()
 
 
-def use_action_head(policy, head_type: str, action_chunk: int = 1) -> None:
+def use_action_head(policy, head_type: str, action_chunk: int = 1, action_ensemble: int = 1) -> None:
     """Give `policy` an action head of type `head_type` ("mlp", "keypoint" or "keypoint_state") predicting chunks of
-    `action_chunk` actions, in its config too (an encoder folder may have been saved with another); a head of the
-    right type and chunk already there is kept."""
+    `action_chunk` actions (an ensemble of `action_ensemble` such heads), in its config too (an encoder folder may
+    have been saved with another); a head of the right type, chunk and ensemble already there is kept."""
     from affordhub.policies.affordance.modeling_affordance import make_action_head
 
-    if policy.config.action_head_type == head_type and policy.config.action_chunk == action_chunk:
+    wanted = {"action_head_type": head_type, "action_chunk": action_chunk, "action_ensemble": action_ensemble}
+    if all(getattr(policy.config, name) == value for name, value in wanted.items()):
         return
-    policy.config = dataclasses.replace(policy.config, action_head_type=head_type, action_chunk=action_chunk)
+    policy.config = dataclasses.replace(policy.config, **wanted)
     policy.action_head = make_action_head(policy.config).to(policy.device).eval()
 
 

@@ -343,7 +343,7 @@ def explore(
                 f"{config.encoder}: the encoder takes {policy.config.image_size}px images, "
                 f"the run was configured for {config.image_size}px"
             )
-        use_action_head(policy, config.head, config.action_chunk)
+        use_action_head(policy, config.head, config.action_chunk, config.action_ensemble)
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
         bc = BehaviourCloning(
             policy,

@@ -50,6 +50,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "bc_shift": config.bc_shift,
         "head": config.head,
         "action_chunk": config.action_chunk,
+        "action_ensemble": config.action_ensemble,
         "seed": config.seed,
         **extra,
     }

@@ -54,6 +54,7 @@ NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or
 OPTIONS_BEFORE_THEY_EXISTED = {
     "head": "mlp",
     "action_chunk": 1,
+    "action_ensemble": 1,
     "noise_std": 0.5,
     "noise_mode": "step",
     "random_waypoint_prob": 0.0,
@@ -87,6 +88,7 @@ class ExploreConfig:
     bc_shift: int = 0  # px: BC batches translated on the table by up to this (`augment.py`; pixel heads only)
     head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
     action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
+    action_ensemble: int = 1  # keypoint_state heads trained together, acting on their mean chunk (a deep ensemble)
     seed: int = 0
     temperature: float = 1.0
     curiosity_candidates: int = 16
@@ -118,6 +120,10 @@ class ExploreConfig:
             problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
         if self.action_chunk != 1 and (self.head != "keypoint_state" or not 1 <= self.action_chunk <= 64):
             problems.append(f"action_chunk must be 1, or 2 .. 64 with head keypoint_state; got {self.action_chunk}")
+        if self.action_ensemble != 1 and (self.head != "keypoint_state" or not 1 <= self.action_ensemble <= 64):
+            problems.append(
+                f"action_ensemble must be 1, or 2 .. 64 with head keypoint_state; got {self.action_ensemble}"
+            )
         for name in ("episodes", "episode_steps", "episodes_per_round", "batch_size", "curiosity_candidates"):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -184,7 +190,7 @@ class RolloutContext:
 
         self.config = config
         self.policy = AffordancePolicy.from_pretrained(config.encoder)
-        use_action_head(self.policy, config.head, config.action_chunk)
+        use_action_head(self.policy, config.head, config.action_chunk, config.action_ensemble)
         self.world = ExplorationWorld(config.image_size)
         self.sampler = None
         if config.method in GOAL_MODEL_METHODS:

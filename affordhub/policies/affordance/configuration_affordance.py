@@ -41,6 +41,7 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "action_conv_channels": (1, 1024),
     "action_keypoints": (1, 1024),
     "action_modes": (1, 64),
+    "action_ensemble": (1, 64),
     "action_chunk": (1, 64),
     "action_dim": (1, 1024),
     "batch_size": (1, 65536),
@@ -179,6 +180,9 @@ class AffordanceConfig(PreTrainedConfig):
         action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count.
         action_modes: action hypotheses of the keypoint_state head (1: one action, trained by MSE; K > 1: K actions
             and a classifier over them, trained winner-take-all, for goals several behaviours reach).
+        action_ensemble: keypoint_state heads (of one action mode) initialized independently, trained on the same
+            batches and acting on the mean of their chunks (`keypoint_head.StateKeypointEnsemble`, a deep
+            ensemble); 1, one head. Not in the paper.
         action_chunk: actions the keypoint_state head predicts at once (action chunking, as in ACT): 1, one action
             per observation; k > 1, the next k actions, trained on the next k executed actions of the same episode
             (the last repeated past its end) and executed open loop, k steps, before `select_action` plans again.
@@ -235,6 +239,7 @@ class AffordanceConfig(PreTrainedConfig):
     action_conv_channels: int = 16
     action_keypoints: int = 16
     action_modes: int = 1
+    action_ensemble: int = 1
     action_chunk: int = 1
     action_dim: int = 4
     action_mode: str = "delta"
@@ -272,6 +277,11 @@ class AffordanceConfig(PreTrainedConfig):
         if self.action_chunk > 1 and self.action_head_type != "keypoint_state":
             raise ValueError(
                 f"action_chunk {self.action_chunk} needs action_head_type 'keypoint_state', got {self.action_head_type!r}"
+            )
+        if self.action_ensemble > 1 and (self.action_head_type != "keypoint_state" or self.action_modes != 1):
+            raise ValueError(
+                f"action_ensemble {self.action_ensemble} needs action_head_type 'keypoint_state' with action_modes 1, "
+                f"got {self.action_head_type!r} with {self.action_modes}"
             )
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")

@@ -188,3 +188,31 @@ class StateKeypointActionHead(KeypointActionHead):
         weights = torch.full_like(errors, self.relaxation / (self.modes - 1))
         weights[torch.arange(len(winner), device=winner.device), winner] = 1.0 - self.relaxation
         return (weights * errors).sum(1).mean() + F.cross_entropy(scores, winner)
+
+
+class StateKeypointEnsemble(nn.Module):
+    """`action_ensemble` keypoint_state heads of one action mode: the mean of their chunks is the ensemble's chunk;
+    its BC loss is the mean of the members' losses, so each member trains as it would alone (same batches)."""
+
+    takes_pixels = True
+    takes_state = True
+
+    def __init__(self, config):
+        super().__init__()
+        if int(config.action_modes) != 1:
+            raise ValueError(f"an action ensemble averages single-mode heads; got action_modes {config.action_modes}")
+        self.members = nn.ModuleList(StateKeypointActionHead(config) for _ in range(int(config.action_ensemble)))
+
+    def chunk(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The mean of the members' chunks of the next actions (B, action_chunk, action_dim)."""
+        return torch.stack([member.chunk(current_images, goal_images, state) for member in self.members]).mean(0)
+
+    def forward(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The first action of the mean chunk (B, action_dim)."""
+        return self.chunk(current_images, goal_images, state)[:, 0]
+
+    def loss(
+        self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor, target: torch.Tensor
+    ) -> torch.Tensor:
+        """The mean of the members' MSE against the executed actions `target` (B, action_chunk, action_dim)."""
+        return torch.stack([member.loss(current_images, goal_images, state, target) for member in self.members]).mean()

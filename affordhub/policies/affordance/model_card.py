@@ -63,6 +63,11 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
             + (f"{modes} action hypotheses and their scores (winner-take-all BC), " if modes > 1 else "")
             + (f"chunks of the next {chunk} actions, executed open loop, " if chunk > 1 else "")
             + "the target an offset from the hand's position (the `keypoint_state` head, not the paper's)"
+            + (
+                f"; an ensemble of {config.action_ensemble} such heads acting on the mean of their chunks"
+                if config.action_ensemble > 1
+                else ""
+            )
         )
     else:
         widths = [2 * config.num_codes * config.action_code_channels, *config.action_hidden_dims, config.action_dim]

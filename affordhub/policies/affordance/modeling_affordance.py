@@ -36,7 +36,7 @@ from affordhub.errors import AffordhubError
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
-from .keypoint_head import KeypointActionHead, StateKeypointActionHead
+from .keypoint_head import KeypointActionHead, StateKeypointActionHead, StateKeypointEnsemble
 from .prior import AffordancePrior, PriorConfig, change_plan, move_plan
 from .vqvae import VQVAE
 
@@ -88,7 +88,9 @@ class ActionHead(nn.Module):
 
 def make_action_head(config: AffordanceConfig) -> nn.Module:
     """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead` or
-    `StateKeypointActionHead` ("keypoint_state")."""
+    `StateKeypointActionHead` ("keypoint_state"; `StateKeypointEnsemble` for `action_ensemble` > 1)."""
+    if config.action_ensemble > 1:
+        return StateKeypointEnsemble(config)
     heads = {"mlp": ActionHead, "keypoint": KeypointActionHead, "keypoint_state": StateKeypointActionHead}
     return heads[config.action_head_type](config)
 
