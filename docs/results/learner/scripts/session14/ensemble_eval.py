@@ -2,7 +2,8 @@
 several keypoint_state policy folders alone and for their ensemble (the mean of their planned chunks), on the same
 trials (env seeds 0 .. TRIALS-1 per test goal).
 
-    python ensemble_eval.py OUT.json POLICY_DIR...      (env: TRIALS=25)
+    python ensemble_eval.py OUT.json POLICY_DIR...      (env: TRIALS=25; CANDIDATES="3;0,1,2,3": only head 3 alone
+                                                         and the ensemble of heads 0-3, default every head and all)
 """
 import json, os, sys, time
 
@@ -44,6 +45,11 @@ def main(out, *policy_dirs):
     trials = int(os.environ.get("TRIALS", "25"))
     heads = [AffordancePolicy.from_pretrained(d).eval().action_head for d in policy_dirs]
     candidates = {f"head{i}": [h] for i, h in enumerate(heads)} | {"ensemble": heads}
+    if os.environ.get("CANDIDATES"):
+        groups = [[int(i) for i in group.split(",")] for group in os.environ["CANDIDATES"].split(";")]
+        candidates = {
+            f"head{g[0]}" if len(g) == 1 else "ensemble" + "".join(map(str, g)): [heads[i] for i in g] for g in groups
+        }
     started, result = time.time(), {"policies": list(policy_dirs), "trials": trials}
     for name, members in candidates.items():
         per_goal = {}
