@@ -198,9 +198,7 @@ class StateKeypointEnsemble(nn.Module):
     takes_state = True
 
     def __init__(self, config):
-        super().__init__()
-        if int(config.action_modes) != 1:
-            raise ValueError(f"an action ensemble averages single-mode heads; got action_modes {config.action_modes}")
+        super().__init__()  # AffordanceConfig refuses an ensemble of several-mode heads
         self.members = nn.ModuleList(StateKeypointActionHead(config) for _ in range(int(config.action_ensemble)))
 
     def chunk(self, current_images: torch.Tensor, goal_images: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
