@@ -103,6 +103,13 @@ def test_stacked_state_counts_the_covered_object(scenes, palette):
     assert stacks > 0
 
 
+def test_stack_rate_counts_goals_that_stack(scenes, palette):
+    stacked = [score_scene(s, _moved_configuration(s, stacked=True)[0][None], palette) for s in scenes]
+    on_table = [score_scene(s, _moved_configuration(s, stacked=False)[0][None], palette) for s in scenes]
+    assert summarize(stacked)["stack_rate"] == 1.0 and summarize(on_table)["stack_rate"] == 0.0
+    assert summarize(stacked[:1] + on_table)["stack_rate"] == pytest.approx(1 / (1 + len(on_table)))
+
+
 def test_real_interaction_is_a_change(scenes, palette):
     readbacks = [score_goals(s.image, s.colors, s.real_goal[None], palette)[0] for s in scenes]
     assert all(r.changed for r in readbacks)
@@ -133,6 +140,7 @@ def test_noise_keeps_nothing(scenes, palette):
 def test_summary_of_copies_real_goals_and_noise(scenes, palette):
     copies = summarize([score_scene(s, np.repeat(s.image[None], 3, 0), palette) for s in scenes])
     assert copies["objects_present"] == 1.0 and copies["change_rate"] == 0.0 and copies["goals_inventing"] == 0.0
+    assert copies["stack_rate"] == 0.0
     assert copies["diversity_rmse"] == 0.0 and copies["plausibility_ratio"] == pytest.approx(1.0)
     real = summarize([score_scene(s, s.real_goal[None], palette) for s in scenes])
     assert real["change_rate"] == 1.0 and real["diversity_rmse"] is None

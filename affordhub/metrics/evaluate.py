@@ -150,6 +150,7 @@ COLUMNS = (
     ("goals_inventing", "goals inventing an object", "pct"),
     ("change_rate", "change rate", "pct"),
     ("valid_change_rate", "valid change (changed, all kept, none invented)", "pct"),
+    ("stack_rate", "goals stacking an object", "pct"),
     ("mean_move_cm", "mean move (cm)", "num"),
     ("diversity_rmse", "diversity (pairwise RMSE)", "num"),
     ("goal_to_reachable_rmse", "to nearest reachable (RMSE)", "num"),

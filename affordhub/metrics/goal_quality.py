@@ -8,7 +8,8 @@ for it, read the objects back by colour (`affordhub.metrics.segmentation`) and m
   is **invented** (a blob of an object colour the input does not have, or a second blob of an input colour, of
   at least `INVENTED_MIN_SHARE` of the input's median object area);
 - **change**: some present object moved at least `MOVED_METRES` (2 cm) in the table plane, or was stacked;
-  a covered object counts as stacked on. From overhead a lift shows only as a small growth in apparent size
+  a covered object counts as stacked on. The share of goals that stack an object is reported on its own
+  (`stack_rate`): a goal model that only imagines moves on the table never shows an exploring robot a stack. From overhead a lift shows only as a small growth in apparent size
   (7 % for a 4 cm stack), which the VQ-VAE's own size error swamps, so lifting is read only as stacking;
 - **diversity**: mean pairwise RMSE (images in [0, 1]) between the goals of one input;
 - **plausibility**: RMSE from each goal to the nearest configuration of the scene's reachable bank (the
@@ -172,6 +173,7 @@ def summarize(scores: list[SceneScores]) -> dict:
         "goals_inventing": float(np.mean([r.invented > 0 for r in readbacks])),
         "change_rate": float(np.mean([r.changed for r in readbacks])),
         "valid_change_rate": float(np.mean([r.valid_change for r in readbacks])),
+        "stack_rate": float(np.mean([r.stacked > 0 for r in readbacks])),
         "mean_move_cm": 100 * float(np.mean(moved)) if moved else None,
         "diversity_rmse": float(np.mean(diversities)) if diversities else None,
         "goal_to_reachable_rmse": goal_distance,
