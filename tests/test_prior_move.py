@@ -158,3 +158,82 @@ def test_a_move_policy_round_trips_through_save_and_load(tmp_path):
 def test_a_move_needs_a_plan():
     with pytest.raises(ValueError, match="needs a change plan"):
         AffordanceConfig(prior_move_radius=2)
+
+
+POINTER = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128, plan_cells=3,
+                      move_radius=2, move_pointer=True)  # fmt: skip
+
+
+def stack_pairs(batch, generator):
+    """Current codes of a 4 x 4 grid (table code 0) with a one-cell object A (codes 1-5) and B (codes 6-10) at most
+    2 cells apart each way; move tokens [A's cell, none, none, the offset that puts A on B] (a stack)."""
+    current = torch.zeros(batch, 16, dtype=torch.long)
+    plan = torch.full((batch, 4), 16, dtype=torch.long)
+    for row in range(batch):
+        while True:
+            a, b = torch.randint(0, 16, (2,), generator=generator).tolist()
+            dy, dx = b // 4 - a // 4, b % 4 - a % 4
+            if a != b and abs(dy) <= 2 and abs(dx) <= 2:
+                break
+        current[row, a] = 1 + int(torch.randint(0, 5, (1,), generator=generator))
+        current[row, b] = 6 + int(torch.randint(0, 5, (1,), generator=generator))
+        plan[row, 0], plan[row, 3] = a, offset_index(dy, dx, 2)
+    return current, plan
+
+
+def offset_loss_after_training(config, steps=150):
+    torch.manual_seed(0)
+    prior = AffordancePrior(config)
+    optimizer = torch.optim.Adam(prior.parameters(), lr=3e-3)
+    data = torch.Generator().manual_seed(0)
+    for _ in range(steps):
+        current, plan = stack_pairs(32, data)
+        loss = prior.combined_loss(*prior.losses(current, current, plan))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    current, plan = stack_pairs(256, torch.Generator().manual_seed(1))  # unseen pairs
+    with torch.no_grad():
+        return prior.eval().losses(current, current, plan)[0].item()
+
+
+def test_the_destination_pointer_learns_to_stack_where_the_offset_head_does_not():
+    # "put A on B" asks for B's position relative to A's: the pointer reads it at B's cell
+    with_pointer, plain = offset_loss_after_training(POINTER), offset_loss_after_training(MOVE)
+    assert with_pointer < 0.5 and plain > 2 * with_pointer, (with_pointer, plain)
+
+
+def test_the_destination_pointer_gives_the_same_offset_logits_through_the_kv_cache():
+    from affordhub.policies.affordance.prior import KVCache
+
+    torch.manual_seed(2)
+    prior = AffordancePrior(POINTER).eval()
+    current, plan = stack_pairs(3, torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        full = prior(torch.cat([current, plan[:, :3]], 1))[:, -1]
+        cache = KVCache(POINTER, 3, POINTER.sequence_length, current.device, torch.float32)
+        prior(current, cache)
+        for slot in range(3):
+            cached = prior(plan[:, slot : slot + 1], cache)[:, -1]
+    torch.testing.assert_close(cached, full)
+    assert torch.isfinite(full[:, : POINTER.num_offsets]).all()
+
+
+def test_a_pointer_move_policy_round_trips_and_says_so_in_its_card(tmp_path):
+    config = AffordanceConfig(
+        stage="prior", vq_local_codes=True, prior_plan_cells=4, prior_move_radius=3, prior_move_pointer=True
+    )
+    policy = AffordancePolicy(config).eval()
+    assert policy.prior.config.move_pointer
+    policy.save_pretrained(tmp_path)
+    assert "a pointer at the cell it lands on" in (tmp_path / "README.md").read_text()
+    loaded = AffordancePolicy.from_pretrained(tmp_path).eval()
+    images = torch.rand(2, 3, 64, 64)
+    torch.testing.assert_close(
+        policy.sample_goals(images, 2, generator=torch.Generator().manual_seed(3)),
+        loaded.sample_goals(images, 2, generator=torch.Generator().manual_seed(3)),
+    )
+    with pytest.raises(ValueError, match="prior_move_pointer needs a move goal"):
+        AffordanceConfig(prior_move_pointer=True)
+    with pytest.raises(ValueError, match="prior_move_pointer must be true or false"):
+        AffordanceConfig(vq_local_codes=True, prior_plan_cells=4, prior_move_radius=3, prior_move_pointer="yes")

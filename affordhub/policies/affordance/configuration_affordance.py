@@ -72,7 +72,7 @@ def check_field_values(config) -> None:
         value = getattr(config, name)
         if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
             raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
-    for name in ("prior_copy_current", "prior_plan_keeps_rest", "vq_local_codes"):
+    for name in ("prior_copy_current", "prior_plan_keeps_rest", "prior_move_pointer", "vq_local_codes"):
         if type(getattr(config, name)) is not bool:
             raise ValueError(f"{name} must be true or false, got {getattr(config, name)!r}")
     hidden = config.action_hidden_dims
@@ -169,6 +169,9 @@ class AffordanceConfig(PreTrainedConfig):
             prior then draws by how many whole cells, up to R each way, they move; the goal is the current codes with
             that object moved. Needs a plan and is meant for cell-local codes; the copy path and
             `prior_plan_keeps_rest` do not apply. 0 (both presets) off. Not in the paper.
+        prior_move_pointer: with a move goal, the offset's logits also point at the current cell the move would
+            put the object on (`prior.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
+            Off in both presets. Not in the paper.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -232,6 +235,7 @@ class AffordanceConfig(PreTrainedConfig):
     prior_plan_threshold: float = 0.08
     prior_plan_keeps_rest: bool = False
     prior_move_radius: int = 0
+    prior_move_pointer: bool = False
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
@@ -293,6 +297,8 @@ class AffordanceConfig(PreTrainedConfig):
             raise ValueError(f"prior_n_embd {self.prior_n_embd} is not divisible by prior_n_head {self.prior_n_head}")
         if self.prior_move_radius and not self.prior_plan_cells:
             raise ValueError("prior_move_radius needs a change plan: set prior_plan_cells > 0")
+        if self.prior_move_pointer and not self.prior_move_radius:
+            raise ValueError("prior_move_pointer needs a move goal: set prior_move_radius > 0")
         if self.prior_plan_cells > self.num_codes:
             raise ValueError(f"prior_plan_cells {self.prior_plan_cells} exceeds the {self.num_codes} codes of an image")
         if self.dataset_fps < 1:

@@ -121,8 +121,10 @@ def plan_note(config) -> str:
     if config.prior_move_radius:
         return (
             f"; its goal is a move: it names up to {config.prior_plan_cells} cells of one object and by how many whole"
-            f" cells (up to {config.prior_move_radius} each way) that object moves, and the goal is the current codes"
-            " with the object moved (not in the paper; see affordhub's docs/model.md)"
+            f" cells (up to {config.prior_move_radius} each way) that object moves"
+            + (", read partly as a pointer at the cell it lands on" if config.prior_move_pointer else "")
+            + ", and the goal is the current codes with the object moved (not in the paper; see affordhub's"
+            " docs/model.md)"
         )
     if config.prior_plan_cells:
         return (

@@ -33,6 +33,13 @@ every other cell unchanged. Training targets come from
 the pixels of the pair (`move_plan`): a goal in which one object moved rigidly, as in the simulator's pushes,
 pick-and-places and stacks (not what a hand deforming a towel does). Sampling allows only offsets that keep the
 named cells on the grid.
+
+Optional destination pointer (`move_pointer`, with a move goal; not in the paper): the offset's logits also get a
+pointer term, the scaled dot product of a query at the last plan position with a key of the current cell where the
+offset would put the object's first named cell (`first_object_cell`). A plain offset head has to compute "the other
+object is 3 cells down and 5 left" from one vector, and a small prior barely learns it (its held-out offset bits stay
+near a uniform draw's); a pointer reads "put it on that object" where that object is, as the plan's pointer does for
+"move this one", so stacks become goals the prior can draw.
 """
 
 from __future__ import annotations
@@ -63,6 +70,7 @@ class PriorConfig:
     plan_cells: int = 0  # the change plan of the module docstring: P tokens before the goal codes
     plan_keeps_rest: bool = False  # at sampling, cells the plan does not name keep their current code
     move_radius: int = 0  # the move goal of the module docstring: the plan's cells move by at most R cells
+    move_pointer: bool = False  # the destination pointer of the module docstring
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
@@ -79,6 +87,7 @@ class PriorConfig:
             config.prior_plan_cells,
             config.prior_plan_keeps_rest,
             config.prior_move_radius,
+            bool(config.prior_move_radius) and config.prior_move_pointer,
         )
 
     @property
@@ -128,11 +137,18 @@ class KVCache:
             if config.plan_cells
             else None
         )
+        # with the destination pointer: its keys of the current cells (`AffordancePrior._destination_logits`)
+        self.destination_keys = (
+            torch.empty(batch_size, config.num_codes, config.n_embd, device=device, dtype=dtype)
+            if config.move_pointer
+            else None
+        )
         self.length = 0  # number of positions filled so far
 
     def nbytes(self) -> int:
         """Memory held by the cache."""
-        tensors = [self.data, self.tokens] + ([self.cell_keys] if self.cell_keys is not None else [])
+        tensors = [self.data, self.tokens, self.cell_keys, self.destination_keys]
+        tensors = [t for t in tensors if t is not None]
         return sum(t.numel() * t.element_size() for t in tensors)
 
 
@@ -224,6 +240,9 @@ class AffordancePrior(nn.Module):
             self.plan_none = nn.Linear(config.n_embd, 1)  # the logit of "no further change"
         if config.move_radius:
             self.offset_head = nn.Linear(config.n_embd, config.num_offsets)  # where the planned cells move
+        if config.move_pointer:  # query (the position predicting the offset) . key (the destination cell)
+            self.destination_query = nn.Linear(config.n_embd, config.n_embd)
+            self.destination_key = nn.Linear(config.n_embd, config.n_embd)
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -304,7 +323,10 @@ class AffordancePrior(nn.Module):
             other_logits = torch.where(predicts_plan[: predicts_goal.start, None], plan_logits, other_logits)
         if move:
             predicts_offset = (positions == n + p - 1)[:, None]
-            other_logits = torch.where(predicts_offset, self._pad(self.offset_head(other).float()), other_logits)
+            offset_logits = self.offset_head(other).float()
+            if self.config.move_pointer:
+                offset_logits = offset_logits + self._destination_logits(other, h, positions, sequence, cache)
+            other_logits = torch.where(predicts_offset, self._pad(offset_logits), other_logits)
         return torch.cat([other_logits, self._pad(goal_logits)], 1)
 
     def _plan_logits(
@@ -326,6 +348,41 @@ class AffordancePrior(nn.Module):
             keys = self.plan_key(h[:, :n])
         cells = self.plan_query(queries).float() @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])
         return torch.cat([cells, self.plan_none(queries).float()], -1)
+
+    def _destination_logits(
+        self,
+        queries: torch.Tensor,
+        h: torch.Tensor,
+        positions: torch.Tensor,
+        sequence: torch.Tensor,
+        cache: KVCache | None,
+    ) -> torch.Tensor:
+        """The destination pointer's share of the offset logits (B, T, num_offsets) at `queries`.
+
+        For each offset, the scaled dot product of the query with the destination key of the cell where that offset
+        puts the plan's first object cell (0 for an offset that leaves the grid, which sampling rules out anyway).
+        Only the position that predicts the offset uses it; there the whole plan is in `sequence`. Keys of the current
+        cells in `h` (at `positions`) are kept in the cache.
+        """
+        n, p = self.config.num_codes, self.config.plan_cells
+        is_cell = positions < n
+        if cache is not None:
+            if is_cell.any():
+                keys = self.destination_key(h[:, is_cell]).to(cache.destination_keys.dtype)
+                cache.destination_keys[:, positions[is_cell]] = keys
+            keys = cache.destination_keys
+        else:  # without a cache, every current cell is in this call
+            keys = self.destination_key(h[:, :n])
+        cells = self.destination_query(queries).float() @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])
+        if sequence.shape[1] < n + p:  # the plan is not complete yet: no position here predicts the offset
+            return cells.new_zeros(*cells.shape[:2], self.config.num_offsets)
+        h_grid, w_grid = self.config.grid
+        anchor = first_object_cell(sequence[:, :n], sequence[:, n : n + p], self.config.grid)  # (B,)
+        dy, dx = move_offsets(self.config.move_radius).to(anchor.device).unbind(-1)  # (O,)
+        y, x = (anchor // w_grid)[:, None] + dy, (anchor % w_grid)[:, None] + dx  # (B, O)
+        inside = (y >= 0) & (y < h_grid) & (x >= 0) & (x < w_grid)
+        destination = (y.clamp(0, h_grid - 1) * w_grid + x.clamp(0, w_grid - 1))[:, None].expand(-1, cells.shape[1], -1)
+        return cells.gather(2, destination).masked_fill(~inside[:, None], 0.0)
 
     def _embed(self, tokens: torch.Tensor, positions: torch.Tensor, sequence: torch.Tensor) -> torch.Tensor:
         """Input vectors of `tokens` at `positions`: token + cell position + segment, or, for a plan token, the cell
@@ -605,6 +662,25 @@ def move_plan(
     return torch.tensor(rows, dtype=torch.long, device=current_images.device)
 
 
+def _named_object_cells(
+    current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(objects (B, h * w): cells whose code is not the table's (the most frequent code), first (B,): the plan's
+    first named cell that is not bare table (its first cell when every named cell is), any (B,): whether there is one)."""
+    h, w = grid
+    table = current_codes.mode(dim=1).values
+    objects = current_codes != table[:, None]
+    on_object = (plan < h * w) & objects.gather(1, plan.clamp(max=h * w - 1))
+    first = plan.gather(1, on_object.int().argmax(1, keepdim=True)).squeeze(1).clamp(max=h * w - 1)
+    return objects, first, on_object.any(1)
+
+
+def first_object_cell(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+    """The cell (B,) int64 that a move's plan (B, P) names first on an object (`object_cells` grows it to the
+    object); its first cell (clamped to the grid) when it names none."""
+    return _named_object_cells(current_codes, plan, grid)[1]
+
+
 def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
     """The cells (B, h * w) bool of the one object that the plan (B, P) names first: its first named cell that is
     not bare table, grown to the 8-connected cells whose code is not the table's (the most frequent code of the
@@ -615,12 +691,9 @@ def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[in
     whole of the object, however many of its cells the plan named.
     """
     h, w = grid
-    table = current_codes.mode(dim=1).values
-    objects = current_codes != table[:, None]
-    on_object = (plan < h * w) & objects.gather(1, plan.clamp(max=h * w - 1))
-    first = plan.gather(1, on_object.int().argmax(1, keepdim=True))  # (B, 1): the first named object cell
-    seed = torch.zeros(len(plan), h * w, device=plan.device).scatter_(1, first.clamp(max=h * w - 1), 1.0)
-    cells = (seed * on_object.any(1, keepdim=True)).view(-1, 1, h, w)
+    objects, first, any_object = _named_object_cells(current_codes, plan, grid)
+    seed = torch.zeros(len(plan), h * w, device=plan.device).scatter_(1, first[:, None], 1.0)
+    cells = (seed * any_object[:, None]).view(-1, 1, h, w)
     objects = objects.view(-1, 1, h, w).float()
     for _ in range(h * w):
         grown = torch.maximum(cells, F.max_pool2d(cells, 3, 1, 1) * objects)
