@@ -9,6 +9,7 @@ generators are the explore loop's own for `--seed SEED`, episodes 0..N-1.
 import json
 import sys
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -48,4 +49,4 @@ for first, goal in zip(firsts, goals):
 result = {"source": source, "episodes": n, "seed": seed, "kinds": dict(kinds), "oracle_behaviours": dict(oracle_kinds)}
 print(json.dumps(result))
 if len(sys.argv) > 4:
-    open(sys.argv[4], "w").write(json.dumps(result, indent=1) + "\n")
+    Path(sys.argv[4]).write_text(json.dumps(result, indent=1) + "\n")
