@@ -87,7 +87,7 @@ class PriorConfig:
             config.prior_plan_cells,
             config.prior_plan_keeps_rest,
             config.prior_move_radius,
-            bool(config.prior_move_radius) and config.prior_move_pointer,
+            config.prior_move_pointer,  # AffordanceConfig refuses it without a move goal
         )
 
     @property
