@@ -361,8 +361,8 @@ class AffordancePrior(nn.Module):
 
         For each offset, the scaled dot product of the query with the destination key of the cell where that offset
         puts the plan's first object cell (0 for an offset that leaves the grid, which sampling rules out anyway).
-        Only the position that predicts the offset uses it; there the whole plan is in `sequence`. Keys of the current
-        cells in `h` (at `positions`) are kept in the cache.
+        Computed only at the position that predicts the offset (zeros at the others), where the whole plan is in
+        `sequence`. Keys of the current cells in `h` (at `positions`) are kept in the cache.
         """
         n, p = self.config.num_codes, self.config.plan_cells
         is_cell = positions < n
@@ -373,16 +373,20 @@ class AffordancePrior(nn.Module):
             keys = cache.destination_keys
         else:  # without a cache, every current cell is in this call
             keys = self.destination_key(h[:, :n])
-        cells = self.destination_query(queries).float() @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])
-        if sequence.shape[1] < n + p:  # the plan is not complete yet: no position here predicts the offset
-            return cells.new_zeros(*cells.shape[:2], self.config.num_offsets)
+        logits = queries.new_zeros(*queries.shape[:2], self.config.num_offsets, dtype=torch.float32)
+        row = (positions[: queries.shape[1]] == n + p - 1).nonzero().flatten()  # the offset's position, if here
+        if not len(row):
+            return logits
+        query = self.destination_query(queries[:, row]).float()  # (B, 1, E)
+        cells = query @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])  # (B, 1, num_codes)
         h_grid, w_grid = self.config.grid
         anchor = first_object_cell(sequence[:, :n], sequence[:, n : n + p], self.config.grid)  # (B,)
         dy, dx = move_offsets(self.config.move_radius).to(anchor.device).unbind(-1)  # (O,)
         y, x = (anchor // w_grid)[:, None] + dy, (anchor % w_grid)[:, None] + dx  # (B, O)
         inside = (y >= 0) & (y < h_grid) & (x >= 0) & (x < w_grid)
-        destination = (y.clamp(0, h_grid - 1) * w_grid + x.clamp(0, w_grid - 1))[:, None].expand(-1, cells.shape[1], -1)
-        return cells.gather(2, destination).masked_fill(~inside[:, None], 0.0)
+        destination = (y.clamp(0, h_grid - 1) * w_grid + x.clamp(0, w_grid - 1))[:, None]  # (B, 1, O)
+        logits[:, row] = cells.gather(2, destination).masked_fill(~inside[:, None], 0.0)
+        return logits
 
     def _embed(self, tokens: torch.Tensor, positions: torch.Tensor, sequence: torch.Tensor) -> torch.Tensor:
         """Input vectors of `tokens` at `positions`: token + cell position + segment, or, for a plan token, the cell
