@@ -13,7 +13,9 @@ the machine is doing. Ratio = loop steps/s / bare steps/s with the same number o
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 
-Without `--model` a randomly initialised `small`-preset policy is used (same cost as a trained one).
+Without `--model` a randomly initialised `small`-preset policy is used (same cost as a trained one). The loop's
+policy is the paper's head by default; `--head keypoint_state --action-chunk 4 --random-waypoint-prob 0.5
+--waypoint-targets goal` measures the learner of the measured Table II (README) instead.
 """
 
 from __future__ import annotations
@@ -125,12 +127,14 @@ class LoopRunner:
     def __init__(self, config, workers: int):
         import torch
 
+        from affordhub.exploration.learner import use_action_head
         from affordhub.exploration.loop import _Explorers
         from affordhub.policies.affordance import AffordancePolicy
 
         self.explorers = _Explorers(config, workers)
-        head = AffordancePolicy.from_pretrained(config.encoder).action_head
-        self.head = {k: v.clone() for k, v in torch.nn.Module.state_dict(head).items()}
+        policy = AffordancePolicy.from_pretrained(config.encoder)
+        use_action_head(policy, config.head, config.action_chunk, config.action_ensemble)
+        self.head = {k: v.clone() for k, v in torch.nn.Module.state_dict(policy.action_head).items()}
 
     @property
     def pool(self):
@@ -189,6 +193,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=12, help="episodes per chunk (one exploration round)")
     parser.add_argument("--steps", type=int, default=15)
     parser.add_argument("--repeats", type=int, default=3, help="alternating bare / loop chunks of --episodes each")
+    parser.add_argument("--head", default="mlp", help="the loop policy's action head (as affordhub explore --head)")
+    parser.add_argument("--action-chunk", type=int, default=1, help="as affordhub explore --action-chunk")
+    parser.add_argument("--random-waypoint-prob", type=float, default=0.0, help="as affordhub explore")
+    parser.add_argument("--waypoint-targets", default="uniform", help="as affordhub explore")
     args = parser.parse_args()
 
     import torch
@@ -209,8 +217,16 @@ def main() -> None:
         episodes=(args.repeats + 2) * args.episodes,
         episodes_per_round=args.episodes,
         episode_steps=args.steps,
+        head=args.head,
+        action_chunk=args.action_chunk,
+        random_waypoint_prob=args.random_waypoint_prob,
+        waypoint_targets=args.waypoint_targets,
     )
     load_before = os.getloadavg()[0]
+    print(
+        f"loop policy: head {config.head}, action chunk {config.action_chunk}, random-waypoint probability "
+        f"{config.random_waypoint_prob}, waypoint targets {config.waypoint_targets}"
+    )
     rates = {workers: compare(config, workers, args.episodes, args.repeats) for workers in (1, 2)}
     print(f"load average before / after: {load_before:.1f} / {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
     print(f"{'':24s}{'bare env':>12s}{'exploration':>14s}{'ratio':>8s}")
