@@ -188,19 +188,23 @@ def compare(config, workers: int, episodes: int, repeats: int) -> dict[str, tupl
 
 
 def main() -> None:
+    from affordhub.exploration.waypoints import WAYPOINT_TARGETS
+    from affordhub.policies.affordance.configuration_affordance import ACTION_HEAD_TYPES
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", help="affordance policy folder (default: a random small-preset one)")
     parser.add_argument("--episodes", type=int, default=12, help="episodes per chunk (one exploration round)")
     parser.add_argument("--steps", type=int, default=15)
     parser.add_argument("--repeats", type=int, default=3, help="alternating bare / loop chunks of --episodes each")
-    parser.add_argument("--head", default="mlp", help="the loop policy's action head (as affordhub explore --head)")
+    parser.add_argument("--head", default="mlp", choices=ACTION_HEAD_TYPES, help="the loop policy's action head")
     parser.add_argument("--action-chunk", type=int, default=1, help="as affordhub explore --action-chunk")
     parser.add_argument("--random-waypoint-prob", type=float, default=0.0, help="as affordhub explore")
-    parser.add_argument("--waypoint-targets", default="uniform", help="as affordhub explore")
+    parser.add_argument("--waypoint-targets", default="uniform", choices=WAYPOINT_TARGETS, help="as affordhub explore")
     args = parser.parse_args()
 
     import torch
 
+    from affordhub.errors import AffordhubError
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
@@ -210,18 +214,22 @@ def main() -> None:
         model = str(Path(tempfile.mkdtemp()) / "policy")
         torch.manual_seed(0)
         AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior")).save_pretrained(model)
-    config = ExploreConfig(  # the warm-up round, one round per chunk, and one whose goals the last chunk queues
-        method="ours",
-        encoder=model,
-        goal_model=model,
-        episodes=(args.repeats + 2) * args.episodes,
-        episodes_per_round=args.episodes,
-        episode_steps=args.steps,
-        head=args.head,
-        action_chunk=args.action_chunk,
-        random_waypoint_prob=args.random_waypoint_prob,
-        waypoint_targets=args.waypoint_targets,
-    )
+    try:
+        config = ExploreConfig(  # the warm-up round, one round per chunk, and one whose goals the last chunk queues
+            method="ours",
+            encoder=model,
+            goal_model=model,
+            episodes=(args.repeats + 2) * args.episodes,
+            episodes_per_round=args.episodes,
+            episode_steps=args.steps,
+            head=args.head,
+            action_chunk=args.action_chunk,
+            random_waypoint_prob=args.random_waypoint_prob,
+            waypoint_targets=args.waypoint_targets,
+        )
+        AffordancePolicy.from_pretrained(model)  # a bad --model fails here, in one line, not inside a worker
+    except (ValueError, AffordhubError) as error:  # each names the bad option or folder
+        parser.error(str(error))
     load_before = os.getloadavg()[0]
     print(
         f"loop policy: head {config.head}, action chunk {config.action_chunk}, random-waypoint probability "
