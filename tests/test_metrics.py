@@ -10,7 +10,13 @@ from affordhub.cli import main as cli_main
 from affordhub.metrics import make_scenes, score_goals, summarize
 from affordhub.metrics.evaluate import COPY_ROW, PAIRS_ROW, SamplingOptions, sample_scene_goals
 from affordhub.metrics.goal_quality import MOVED_METRES, score_scene
-from affordhub.metrics.segmentation import find_objects, metres_per_pixel, rendered_palette, segment
+from affordhub.metrics.segmentation import (
+    COLOR_TOLERANCE,
+    find_objects,
+    metres_per_pixel,
+    rendered_palette,
+    segment,
+)
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
 TINY = dict(
@@ -154,6 +160,22 @@ def test_palette_reads_back_a_render(scenes, palette):
     assert sorted(b.color for b in blobs) == sorted(scenes[0].colors)
     assert metres_per_pixel(64) == pytest.approx(0.0072, abs=0.0002)
     assert MOVED_METRES / metres_per_pixel(64) > 2  # a 2 cm move is several pixels
+
+
+def test_segment_labels_each_pixel_by_its_nearest_palette_colour(scenes, palette):
+    entries = np.vstack([palette.colors, palette.background])
+    noise = np.random.default_rng(0).integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    for image in (scenes[0].image, noise):
+        expected = np.full(image.shape[:2], -1)
+        for row, col in np.ndindex(*image.shape[:2]):
+            distances = np.linalg.norm(entries - image[row, col].astype(float), axis=1)
+            nearest = int(distances.argmin())
+            if nearest < len(palette.names) and distances[nearest] <= COLOR_TOLERANCE:
+                expected[row, col] = nearest
+        np.testing.assert_array_equal(segment(image, palette), expected)
+    assert (segment(scenes[0].image, palette) >= 0).any()
+    with pytest.raises(ValueError, match="uint8"):
+        segment(scenes[0].image.astype(float), palette)
 
 
 @pytest.fixture(scope="module")

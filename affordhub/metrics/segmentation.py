@@ -98,12 +98,18 @@ def segment(image: np.ndarray, palette: Palette, tolerance: float = COLOR_TOLERA
     A pixel takes an object colour when that colour is the nearest of all palette entries (background
     included) and within `tolerance` of it.
     """
-    pixels = np.asarray(image, float).reshape(-1, 3)
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[-1] != 3:
+        raise ValueError(f"segment takes an (H, W, 3) uint8 image, got {image.dtype} {image.shape}")
+    # A rendered frame has a few hundred distinct colours among its 4,096 pixels: label each colour once.
+    packed = image.reshape(-1, 3).astype(np.int64) @ np.array([1 << 16, 1 << 8, 1])
+    colours, pixel_colour = np.unique(packed, return_inverse=True)
+    channels = np.stack([colours >> 16, (colours >> 8) & 255, colours & 255], axis=1).astype(float)
     entries = np.vstack([palette.colors, palette.background])
-    distances = np.linalg.norm(pixels[:, None, :] - entries[None], axis=-1)
+    distances = np.linalg.norm(channels[:, None, :] - entries[None], axis=-1)
     nearest = distances.argmin(1)
     labels = np.where((nearest < len(palette.names)) & (distances.min(1) <= tolerance), nearest, -1)
-    return labels.reshape(image.shape[:2])
+    return labels[pixel_colour].reshape(image.shape[:2])
 
 
 def find_objects(image: np.ndarray, palette: Palette, min_pixels: int = 4) -> list[Blob]:
