@@ -1,15 +1,19 @@
 """Exploration throughput: env steps/s of the full exploration loop against the bare environment.
 
 The bare baseline steps the same exploration scene (`affordhub.exploration.world`: red and blue cubes plus an
-extra object, position-mode actions, the retreat at the end of each episode) with uniform random actions and
-nothing else. The loop is `RolloutContext.run`, which adds per round the goals of its episodes from the affordance
-model's prior (one batched call, `RolloutContext.round_goals`) and per step the VQ encoding of the frame and the
-policy head. With 1 worker both run in this process; with 2 workers both run in a spawned pool of 2 and return
-their frames to this process (the loop through `explore`'s own pool: a worker samples the round's goals, then the
-episodes are handed out, the round's weights file and episode pickling included; the next round's goals, which `explore`
-queues behind the episodes, are waited for inside the chunk). Worker start-up and simulator builds are excluded by
-a warm-up; then bare and loop chunks of one round each alternate `--repeats` times, so both share whatever else
-the machine is doing. Ratio = loop steps/s / bare steps/s with the same number of processes. Target: >= 0.7.
+extra object, position-mode actions, the retreat at the end of each episode) and nothing else, twice over: with
+uniform random actions in other scenes, and replaying the loop's own episodes (same scenes, the actions the loop
+executed). Random actions rarely touch an object; the loop's pushes and grasps do, and contacts make the physics
+dearer, so the second baseline is the bare cost of the same simulation and the ratio to it is what the loop's
+goal sampling, encoding and policy add. The loop is `RolloutContext.run`, which adds per round the goals of its
+episodes from the affordance model's prior (one batched call, `RolloutContext.round_goals`) and per step the VQ
+encoding of the frame and the policy head. With 1 worker all three run in this process; with 2 workers in a
+spawned pool of 2 that returns their frames to this process (the loop through `explore`'s own pool: a worker
+samples the round's goals, then the episodes are handed out, the round's weights file and episode pickling
+included; the next round's goals, which `explore` queues behind the episodes, are waited for inside the chunk).
+Worker start-up and simulator builds are excluded by a warm-up; then random, loop and replay chunks of one round
+each alternate `--repeats` times, so all share whatever else the machine is doing. Ratio = loop steps/s / bare
+steps/s with the same number of processes. Target: >= 0.7.
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 
@@ -48,17 +52,25 @@ def _init_bare_worker() -> None:
     _world = _bare_world()
 
 
-def bare_episode(index: int, steps: int, world=None) -> np.ndarray:
-    """One exploration-scene episode of uniform random position actions and the retreat; its frames (what the
-    loop's workers send back too)."""
+RANDOM_SCENES_SEED = 100  # the random-action baseline's scenes (the replay uses the loop's own)
+
+
+def bare_episode(index: int, steps: int, world=None, replay: tuple[int, np.ndarray] | None = None) -> np.ndarray:
+    """One exploration-scene episode and the retreat; its frames (what the loop's workers send back too).
+
+    Uniform random position actions for `steps` steps in scene `index` of `RANDOM_SCENES_SEED`, or with
+    `replay=(seed, actions)` the loop's episode `index` of run seed `seed`: its scene and executed actions."""
     from affordhub.exploration.rollout import episode_rng
     from affordhub.exploration.world import draw_scene
 
     world = world or _world
-    rng = np.random.default_rng(index)
-    frames = [world.reset(draw_scene(episode_rng(100, index, 0)))]
-    for _ in range(steps):
-        frames.append(world.step(rng.uniform(-1, 1, 4)))
+    if replay is None:
+        seed, actions = RANDOM_SCENES_SEED, np.random.default_rng(index).uniform(-1, 1, (steps, 4))
+    else:
+        seed, actions = replay
+    frames = [world.reset(draw_scene(episode_rng(seed, index, 0)))]
+    for action in actions:
+        frames.append(world.step(action))
     frames.append(world.finish())
     return np.stack(frames)
 
@@ -106,13 +118,15 @@ class BareRunner:
     def pids(self) -> list[int]:
         return pool_pids(self.pool)
 
-    def run(self, indices: list[int]) -> None:
+    def run(self, indices: list[int], replays: dict[int, tuple[int, np.ndarray]] | None = None) -> int:
+        """Run episodes `indices` (random actions, or the `replays` of `bare_episode`); the steps taken."""
+        replays = replays or {}
         if self.pool is None:
-            for index in indices:
-                bare_episode(index, self.steps, self.world)
+            frames = [bare_episode(index, self.steps, self.world, replays.get(index)) for index in indices]
         else:
-            for future in [self.pool.submit(bare_episode, index, self.steps) for index in indices]:
-                future.result()
+            futures = [self.pool.submit(bare_episode, i, self.steps, None, replays.get(i)) for i in indices]
+            frames = [future.result() for future in futures]
+        return sum(len(episode) - 2 for episode in frames)  # first and final frame are no step
 
     def close(self) -> None:
         if self.pool is not None:
@@ -144,47 +158,59 @@ class LoopRunner:
     def pids(self) -> list[int]:
         return pool_pids(self.explorers.pool)
 
-    def run(self, indices: list[int]) -> None:
-        list(self.explorers.run(indices, self.head, None))
+    def run(self, indices: list[int]) -> dict[int, tuple[int, np.ndarray]]:
+        """Explore episodes `indices`; what `BareRunner.run` needs to replay them."""
+        episodes = list(self.explorers.run(indices, self.head, None))
         for queued in list(self.explorers.goal_futures.values()):  # the next round's goals count as this chunk's
             queued.result()
+        return {episode.index: (self.explorers.config.seed, episode.actions) for episode in episodes}
 
     def close(self) -> None:
         self.explorers.close()
 
 
-def compare(config, workers: int, episodes: int, repeats: int) -> dict[str, tuple[float, float]]:
-    """Steps/s and CPU seconds per step of the bare scene and of the loop with `workers` processes, timed in
-    alternating chunks: {"bare": (steps/s, CPU s/step), "loop": (...)}.
+def compare(config, workers: int, repeats: int) -> dict[str, tuple[float, float]]:
+    """Steps/s and CPU seconds per step of the bare scene (random actions; the loop's episodes replayed) and of the
+    loop with `workers` processes, timed in alternating chunks: {"random": (steps/s, CPU s/step), "replay": (...),
+    "loop": (...)}.
 
-    Both runners are built and warmed up first on round 0, until every worker has started (start-up and
-    simulator builds excluded); then for rounds 1..`repeats`: a chunk of the round's `episodes` bare, then the same
-    episodes through the loop, which samples their goals in one batch (with workers: the round's goals were queued
-    behind the previous round's episodes, and this chunk waits for the next round's, so each chunk holds one
-    round's goal sampling, as in `explore`'s steady state). Alternating makes the two share whatever
-    else the machine is doing, so the ratio stays meaningful on a loaded machine. The CPU time (this process and
-    the runner's workers) does not depend on the load much at all: its ratio says what the loop adds per step.
+    The runners are built and warmed up first on round 0, until every worker has started (start-up and simulator
+    builds excluded); then for rounds 1..`repeats`: a chunk of the round's episodes with random actions, then the
+    same episodes through the loop, which samples their goals in one batch (with workers: the round's goals were
+    queued behind the previous round's episodes, and this chunk waits for the next round's, so each chunk holds one
+    round's goal sampling, as in `explore`'s steady state), then the loop's episodes replayed in the bare scene.
+    Alternating makes the three share whatever else the machine is doing, so the ratios stay meaningful on a loaded
+    machine. The CPU time (this process and the runner's workers) does not depend on the load much at all: its
+    ratio says what the loop adds per step.
     """
     bare, loop = BareRunner(workers, config.episode_steps), LoopRunner(config, workers)
     try:
+        warm_up = list(config.round_episodes(0))
+        bare.run(warm_up)
+        bare.run(warm_up, loop.run(warm_up))
         for runner in (bare, loop):
-            runner.run(list(config.round_episodes(0)))
             if runner.pool is not None:
                 wait_until_started(runner.pool, workers)
-        elapsed = {"bare": 0.0, "loop": 0.0}
-        cpu = {"bare": 0.0, "loop": 0.0}
+        elapsed = dict.fromkeys(("random", "replay", "loop"), 0.0)
+        cpu, steps = dict(elapsed), dict.fromkeys(elapsed, 0)
+
+        def timed(name: str, runner, *args):
+            started, cpu_started = time.perf_counter(), cpu_seconds(runner.pids)
+            result = runner.run(*args)
+            elapsed[name] += time.perf_counter() - started
+            cpu[name] += cpu_seconds(runner.pids) - cpu_started
+            return result
+
         for round_index in range(1, repeats + 1):
             indices = list(config.round_episodes(round_index))
-            for name, runner in (("bare", bare), ("loop", loop)):
-                started, cpu_started = time.perf_counter(), cpu_seconds(runner.pids)
-                runner.run(indices)
-                elapsed[name] += time.perf_counter() - started
-                cpu[name] += cpu_seconds(runner.pids) - cpu_started
+            steps["random"] += timed("random", bare, indices)
+            replays = timed("loop", loop, indices)
+            steps["loop"] += sum(len(actions) for _, actions in replays.values())
+            steps["replay"] += timed("replay", bare, indices, replays)
     finally:
         bare.close()
         loop.close()
-    steps = repeats * episodes * config.episode_steps
-    return {name: (steps / elapsed[name], cpu[name] / steps) for name in elapsed}
+    return {name: (steps[name] / elapsed[name], cpu[name] / steps[name]) for name in elapsed}
 
 
 def main() -> None:
@@ -235,14 +261,32 @@ def main() -> None:
         f"loop policy: head {config.head}, action chunk {config.action_chunk}, random-waypoint probability "
         f"{config.random_waypoint_prob}, waypoint targets {config.waypoint_targets}"
     )
-    rates = {workers: compare(config, workers, args.episodes, args.repeats) for workers in (1, 2)}
+    rates = {workers: compare(config, workers, args.repeats) for workers in (1, 2)}
     print(f"load average before / after: {load_before:.1f} / {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
-    print(f"{'':24s}{'bare env':>12s}{'exploration':>14s}{'ratio':>8s}")
+    print("bare env: random actions in other scenes, and the loop's episodes replayed (its scenes and actions)")
+    header = ("bare, random", "bare, replay", "exploration", "ratio to random", "ratio to replay")
+    print(f"{'':24s}" + "".join(f"{column:>16s}" for column in header))
     for workers, measured in rates.items():
-        (bare, bare_cpu), (loop, loop_cpu) = measured["bare"], measured["loop"]
         name = f"{workers} worker{'s' if workers > 1 else ' '}"
-        print(f"{name + ' (steps/s)':24s}{bare:12.1f}{loop:14.1f}{loop / bare:8.2f}")
-        print(f"{name + ' (CPU ms/step)':24s}{bare_cpu * 1e3:12.1f}{loop_cpu * 1e3:14.1f}{bare_cpu / loop_cpu:8.2f}")
+        (random, random_cpu), (replay, replay_cpu), (loop, loop_cpu) = (
+            measured[k] for k in ("random", "replay", "loop")
+        )
+        rows = {
+            "steps/s": (random, replay, loop, loop / random, loop / replay),
+            "CPU ms/step": (
+                random_cpu * 1e3,
+                replay_cpu * 1e3,
+                loop_cpu * 1e3,
+                random_cpu / loop_cpu,
+                replay_cpu / loop_cpu,
+            ),
+        }
+        for unit, values in rows.items():
+            print(
+                f"{f'{name} ({unit})':24s}"
+                + "".join(f"{v:16.1f}" for v in values[:3])
+                + "".join(f"{v:16.2f}" for v in values[3:])
+            )
     print("target: ratio (of steps/s) >= 0.7")
 
 
