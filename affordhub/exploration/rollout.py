@@ -48,6 +48,7 @@ from affordhub.utils.images import to_float, to_uint8
 
 GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
+ENCODE_BATCH = 4  # frames per encoder call after an episode (`RolloutContext._encode_frames`)
 NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or one per planned chunk
 # The options added after the first runs, at what a run made before each of them did: a `run.json` (or an
 # experiment's settings) without one of these keys is read with its value here.
@@ -220,8 +221,11 @@ class RolloutContext:
         """Release the simulators."""
         self.world.close()
 
-    def _encode(self, image: np.ndarray) -> torch.Tensor:
-        return self.policy.encode(to_float(image[None]))
+    def _encode_frames(self, frames: list[np.ndarray]) -> torch.Tensor:
+        """The encoder's codes of `frames` (N, h, w), `ENCODE_BATCH` frames per call: the fastest batch on one core
+        (a larger one spills the quantizer's distances out of the cache), and codes equal to one frame's at a time."""
+        batches = [np.stack(frames[i : i + ENCODE_BATCH]) for i in range(0, len(frames), ENCODE_BATCH)]
+        return torch.cat([self.policy.encode(to_float(batch)) for batch in batches])
 
     @torch.no_grad()
     def round_goals(self, round_index: int) -> dict[int, SampledGoal]:
@@ -330,6 +334,9 @@ class RolloutContext:
         metadata["goal_stack_base"] = None if base is None else base.tolist()
 
         frames, codes, states, actions = [first], [], [world.state()], []
+        # The paper's head acts on the codes of o_t, so they are encoded step by step; a pixel head acts on the image
+        # and its episode's frames are encoded after it, a few per call (`_encode_frames`).
+        encode_each_step = not self.policy.action_head.takes_pixels
         positions = [world.object_positions()]
         image = first
         unstable = ""
@@ -340,8 +347,9 @@ class RolloutContext:
         chunk_starts: list[list] = []
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
-            current = self.policy.encode(image_tensor)
-            codes.append(current[0])
+            current = self.policy.encode(image_tensor) if encode_each_step else None
+            if encode_each_step:
+                codes.append(current[0])
             if not planned:
                 state = torch.from_numpy(states[-1][None])
                 chunk = self.policy._action_chunk(current, goal_codes, image_tensor, goal_tensor, state)[0]
@@ -384,7 +392,8 @@ class RolloutContext:
             if len(actions) < config.episode_steps:
                 frames.append(image)
                 states.append(world.state())
-        # Frames, codes and states now hold o_1 .. o_T (fewer if the simulation went unstable); then the final frame.
+        # Frames, states (and codes, step by step) now hold o_1 .. o_T (fewer if the simulation went unstable); then
+        # the final frame.
         if not unstable:
             final = world.finish()
             unstable = world.unstable()
@@ -393,7 +402,9 @@ class RolloutContext:
         positions.append(world.object_positions())
         frames.append(final)
         states.append(world.state())
-        codes.append(self._encode(final)[0])
+        codes = (
+            torch.stack([*codes, *self._encode_frames([final])]) if encode_each_step else self._encode_frames(frames)
+        )
         metadata["unstable"] = unstable
         metadata["random_waypoint_chunks"] = random_chunks
         metadata["goal_push_chunks"] = push_chunks
@@ -402,7 +413,7 @@ class RolloutContext:
         return EpisodeRecord(
             index=index,
             frames=np.stack(frames),
-            codes=torch.stack(codes).numpy().astype(np.int16),
+            codes=codes.numpy().astype(np.int16),
             states=np.stack(states).astype(np.float32),
             actions=np.stack(actions),
             goal_image=goal_image,
