@@ -347,8 +347,9 @@ class RolloutContext:
         chunk_starts: list[list] = []
         for _ in range(config.episode_steps):
             image_tensor = to_float(image[None])
-            current = self.policy.encode(image_tensor) if encode_each_step else None
+            current = None
             if encode_each_step:
+                current = self.policy.encode(image_tensor)
                 codes.append(current[0])
             if not planned:
                 state = torch.from_numpy(states[-1][None])
