@@ -1,0 +1,60 @@
+"""Session 19: how an exploration buffer's episodes actually moved the cubes, from the true object positions stored
+with each episode (`RUN/episodes/episode_*.npz`, `object_positions`).
+
+Per run: the share of episodes in which the red cube moved more than 10 and 15 cm (start to end, table plane), and,
+for each of the four on-table Table II test goals (push 0/1, pick and place 0/1: the red cube from a start to a goal),
+the episodes in which a cube started within R of the test start and ended within R of the test goal (red cube / any
+cube).
+
+    python buffer_moves.py R RUN... [--first N]   (--first: only each run's first N episodes)
+"""
+
+import argparse
+import glob
+import json
+
+import numpy as np
+
+from affordhub.sim.tasks import PickPlaceTask, PushTask
+
+TESTS = {
+    f"{task.name}/{i}": (np.array(starts[0]), np.array(goal[:2]))
+    for task in (PushTask, PickPlaceTask)
+    for i, (starts, goal) in enumerate(zip(task.test_starts, task.test_goals))
+}
+
+parser = argparse.ArgumentParser()
+parser.add_argument("radius", type=float)
+parser.add_argument("runs", nargs="+")
+parser.add_argument("--first", type=int, default=None)
+args = parser.parse_args()
+for run in args.runs:
+    counts = {name: [0, 0] for name in TESTS}
+    red_moves = []
+    files = sorted(glob.glob(f"{run}/episodes/episode_*.npz"))[: args.first]
+    if not files:
+        raise SystemExit(f"{run}: no episodes/episode_*.npz (a run of `affordhub explore`?)")
+    for path in files:
+        episode = np.load(path, allow_pickle=False)
+        objects = json.loads(str(episode["metadata"]))["objects"]
+        positions = episode["object_positions"]
+        for i, obj in enumerate(objects):
+            if obj["shape"] != "cube":
+                continue
+            start, end = positions[0, i, :2], positions[-1, i, :2]
+            if obj["name"] == "red_cube":
+                red_moves.append(float(np.linalg.norm(end - start)))
+            for name, (test_start, test_goal) in TESTS.items():
+                if np.linalg.norm(start - test_start) < args.radius and np.linalg.norm(end - test_goal) < args.radius:
+                    counts[name][0] += obj["name"] == "red_cube"
+                    counts[name][1] += 1
+    red_moves = np.array(red_moves)
+    result = {
+        "run": run,
+        "episodes": len(files),
+        "red_cube_moved_over_10cm": round(float((red_moves > 0.10).mean()), 3),
+        "red_cube_moved_over_15cm": round(float((red_moves > 0.15).mean()), 3),
+        "test_like_red_any": counts,
+        "test_like_any_total": sum(c[1] for c in counts.values()),
+    }
+    print(json.dumps(result))
