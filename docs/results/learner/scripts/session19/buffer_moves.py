@@ -1,7 +1,8 @@
 """Session 19: how an exploration buffer's episodes actually moved the cubes, from the true object positions stored
 with each episode (`RUN/episodes/episode_*.npz`, `object_positions`).
 
-Per run: the share of episodes in which the red cube moved more than 10 and 15 cm (start to end, table plane), and,
+Per run: the share of episodes in which the red cube moved more than 10 and 15 cm (start to end, table plane), the
+share in which no object, one, or two or more moved more than 2 cm, and,
 for each of the four on-table Table II test goals (push 0/1, pick and place 0/1: the red cube from a start to a goal),
 the episodes in which a cube started within R of the test start and ended within R of the test goal (red cube / any
 cube).
@@ -30,7 +31,7 @@ parser.add_argument("--first", type=int, default=None)
 args = parser.parse_args()
 for run in args.runs:
     counts = {name: [0, 0] for name in TESTS}
-    red_moves = []
+    red_moves, objects_moved = [], []
     files = sorted(glob.glob(f"{run}/episodes/episode_*.npz"))[: args.first]
     if not files:
         raise SystemExit(f"{run}: no episodes/episode_*.npz (a run of `affordhub explore`?)")
@@ -38,6 +39,7 @@ for run in args.runs:
         episode = np.load(path, allow_pickle=False)
         objects = json.loads(str(episode["metadata"]))["objects"]
         positions = episode["object_positions"]
+        objects_moved.append(int((np.linalg.norm(positions[-1, :, :2] - positions[0, :, :2], axis=1) > 0.02).sum()))
         for i, obj in enumerate(objects):
             if obj["shape"] != "cube":
                 continue
@@ -54,6 +56,11 @@ for run in args.runs:
         "episodes": len(files),
         "red_cube_moved_over_10cm": round(float((red_moves > 0.10).mean()), 3),
         "red_cube_moved_over_15cm": round(float((red_moves > 0.15).mean()), 3),
+        "objects_moved_over_2cm_share_0_1_2plus": [
+            round(float(np.mean([m == 0 for m in objects_moved])), 3),
+            round(float(np.mean([m == 1 for m in objects_moved])), 3),
+            round(float(np.mean([m >= 2 for m in objects_moved])), 3),
+        ],
         "test_like_red_any": counts,
         "test_like_any_total": sum(c[1] for c in counts.values()),
     }

@@ -3,8 +3,9 @@
 # destination-pointer prior on 1,200 simulated episodes (400 steps, /work/s16/priors/pointer1200: session 16's
 # pointer_prior_1200.sh), seeds 0-2, from session 15's pinned snapshot: session 12's row.sh, as the ensemble rows of
 # sessions 14, 15 and 18 with the demo's prior (ours_e3_s*) and with oracle goals (oracle_e3_s*).
-# Run as three jobs (seed 0 first, seeds 1-2 about 13 minutes later), the three at once on the 2 cores.
-# PRIOR / TAG / EXTRA choose another prior or head count (EXTRA="" for the one-head rows, TAG=ptr1200 with it).
+# Run as three jobs (seed 0 first, seeds 1-2 about 13 minutes later, SEEDS=0 and SEEDS="1 2"), the three at once on
+# the 2 cores. The one-head rows: `SEEDS=S TAG=ptr1200 EXTRA="" rows_e3.sh`, each seed started when the ensemble row
+# of that seed had finished (so three rows ran at a time throughout).
 set -e
 ROW=/work/main/docs/results/learner/scripts/session12/row.sh
 PRIOR=${PRIOR:-/work/s16/priors/pointer1200/policy}
