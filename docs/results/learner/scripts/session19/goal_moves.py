@@ -1,7 +1,7 @@
 """Session 19: the moves a goal sampler's goals ask for on the exploration scenes, read back from the images as the
 exploration's waypoint rule reads them (`goal_push`): how long, where to, and how often one matches the move of a
 Table II test goal. No exploration is run: the scenes, first frames and per-episode goal generators are the explore
-loop's own for `--seed SEED`, episodes 0..N-1 (as session 15's goal_kinds.py).
+loop's own for `--seed SEED`, episodes 0..N-1 (session 15's goal_kinds.py draws them).
 
 A move "matches" a test goal when its displacement vector (goal minus start, table plane) lies within 5 cm of that
 test goal's (the four on-table goals of push and pick and place move the red cube 19-21 cm).
@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from affordhub.exploration.rollout import episode_rng, goal_generator
 from affordhub.exploration.waypoints import goal_push
-from affordhub.exploration.world import ExplorationWorld, draw_oracle_goal, draw_scene
 from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW
 from affordhub.sim.tasks import PickPlaceTask, PushTask
-from affordhub.utils.images import to_float, to_uint8
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "session15"))
+from goal_kinds import first_frames_and_goals  # noqa: E402
 
 MATCH_RADIUS = 0.05
 TEST_MOVES = np.array(
@@ -33,27 +33,7 @@ TEST_MOVES = np.array(
 
 source, n = sys.argv[1], int(sys.argv[2])
 seed = int(sys.argv[3]) if len(sys.argv) > 3 else 0
-world = ExplorationWorld(64)
-firsts, goals = [], []
-for i in range(n):
-    scene = draw_scene(episode_rng(seed, i, 0))
-    firsts.append(world.reset(scene))
-    if source == "oracle":
-        goal = draw_oracle_goal(episode_rng(seed, i, 1), scene)
-        goals.append(world.render_configuration(goal.positions, goal.yaws))
-world.close()
-firsts = np.stack(firsts)
-if source != "oracle":
-    import torch
-
-    from affordhub.goals import load_goal_sampler
-
-    sampler = load_goal_sampler(source)
-    with torch.no_grad():
-        sampled = sampler.sample_goals(
-            to_float(firsts), num_samples=1, generator=[goal_generator(seed, i) for i in range(n)]
-        )
-    goals = list(to_uint8(sampled[:, 0]))
+firsts, goals, _ = first_frames_and_goals(source, n, seed)
 moves = [m for m in (goal_push(f, g) for f, g in zip(firsts, goals)) if m is not None]
 vectors = np.array([m.goal_xy - m.start_xy for m in moves])
 lengths = np.linalg.norm(vectors, axis=1)
