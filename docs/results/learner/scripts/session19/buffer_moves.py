@@ -11,12 +11,16 @@ cube).
 """
 
 import argparse
-import glob
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from affordhub.sim.tasks import PickPlaceTask, PushTask
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from buffer_episodes import read_episodes  # noqa: E402
 
 TESTS = {
     f"{task.name}/{i}": (np.array(starts[0]), np.array(goal[:2]))
@@ -32,13 +36,10 @@ args = parser.parse_args()
 for run in args.runs:
     counts = {name: [0, 0] for name in TESTS}
     red_moves, objects_moved = [], []
-    files = sorted(glob.glob(f"{run}/episodes/episode_*.npz"))[: args.first]
-    if not files:
-        raise SystemExit(f"{run}: no episodes/episode_*.npz (a run of `affordhub explore`?)")
-    for path in files:
-        episode = np.load(path, allow_pickle=False)
-        objects = json.loads(str(episode["metadata"]))["objects"]
-        positions = episode["object_positions"]
+    episodes = 0
+    for metadata, positions in read_episodes(run, args.first):
+        episodes += 1
+        objects = metadata["objects"]
         objects_moved.append(int((np.linalg.norm(positions[-1, :, :2] - positions[0, :, :2], axis=1) > 0.02).sum()))
         for i, obj in enumerate(objects):
             if obj["shape"] != "cube":
@@ -53,7 +54,7 @@ for run in args.runs:
     red_moves = np.array(red_moves)
     result = {
         "run": run,
-        "episodes": len(files),
+        "episodes": episodes,
         "red_cube_moved_over_10cm": round(float((red_moves > 0.10).mean()), 3),
         "red_cube_moved_over_15cm": round(float((red_moves > 0.15).mean()), 3),
         "objects_moved_over_2cm_share_0_1_2plus": [

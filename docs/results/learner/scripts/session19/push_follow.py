@@ -8,21 +8,23 @@ median ratio of its final displacement to its displacement after the chunk; and 
     python push_follow.py N RUN...
 """
 
-import glob
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from buffer_episodes import read_episodes  # noqa: E402
 
 PUSH_CHUNK_FRAMES = 5  # object_positions rows: the start, then one after each action; 4 actions in the chunk
 
 n = int(sys.argv[1])
 for run in sys.argv[2:]:
-    cosines, ratios, random_chunks, policy_chunks = [], [], 0, 0
-    for path in sorted(glob.glob(f"{run}/episodes/episode_*.npz"))[:n]:
-        episode = np.load(path, allow_pickle=False)
-        metadata = json.loads(str(episode["metadata"]))
-        positions = episode["object_positions"][:, :, :2]
+    cosines, ratios, random_chunks, policy_chunks, episodes = [], [], 0, 0, 0
+    for metadata, positions in read_episodes(run, n):
+        episodes += 1
+        positions = positions[:, :, :2]
         random_chunks += metadata["random_waypoint_chunks"]
         policy_chunks += sum(1 for _, kind in metadata["chunk_starts"] if kind == "policy")
         push = metadata.get("goal_push")
@@ -44,7 +46,7 @@ for run in sys.argv[2:]:
     further = cosines[~np.isnan(cosines)]
     result = {
         "run": run,
-        "episodes": n,
+        "episodes": episodes,
         "pushes_that_moved_it": len(cosines),
         "moved_further_after_the_chunk": round(float((~np.isnan(cosines)).mean()), 3),
         "of_those_along_the_goal_direction": round(float((further > 0.7).mean()), 3),
