@@ -5,17 +5,23 @@ a pick-and-place onto it."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
+import torch
 from test_exploration import models, run_explore  # noqa: F401  (models is a fixture)
 from test_explore_noise import CHUNK, explore_episode
 
-from affordhub.exploration.rollout import ExploreConfig, episode_rng
+from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.exploration.rollout import GOAL_REDRAWS, ExploreConfig, episode_rng
 from affordhub.exploration.waypoints import (
     PUSH_BEHIND,
+    STACK_RADIUS,
     GoalPush,
+    crowds_another_object,
+    destination_clearance,
     goal_place_chunk,
     goal_push,
     goal_push_chunk,
@@ -173,3 +179,86 @@ def test_waypoint_targets_are_checked_recorded_and_a_resume_must_match(models, t
         json.dumps({k: v for k, v in json.loads(run_json.read_text()).items() if k != "waypoint_targets"})
     )
     assert run_explore(old, "none", models, *options, "--resume") == 0
+
+
+def test_a_goal_that_puts_its_object_beside_another_crowds_it_one_on_it_or_clear_of_it_does_not(world):
+    scene = draw_scene(episode_rng(0, 0, 0))
+    first = world.reset(scene)
+    colors = [o.color for o in scene.objects]
+    red, blue, extra = colors.index("red"), colors.index("blue"), 2  # the two evaluation cubes, then the extra
+    away = scene.positions[blue, :2] - scene.positions[extra, :2]
+    away /= np.linalg.norm(away)  # beside the blue cube on the side away from the extra object
+
+    def red_at(xy, lift=0.0):
+        positions = scene.positions.copy()
+        positions[red, :2] = xy
+        positions[red, 2] += lift
+        return world.render_configuration(positions, scene.yaws)
+
+    beside = red_at(scene.positions[blue, :2] + 0.05 * away)
+    on_top = red_at(scene.positions[blue, :2], lift=0.04)
+    clear = red_at(scene.positions[blue, :2] + 0.12 * away)
+    assert abs(destination_clearance(first, goal_push(first, beside)) - 0.05) < 0.01
+    assert destination_clearance(first, goal_push(first, on_top)) < STACK_RADIUS
+    assert crowds_another_object(first, beside, 0.07)
+    assert not crowds_another_object(first, beside, 0.04)  # 5 cm is clear of a 4 cm clearance
+    assert not crowds_another_object(first, on_top, 0.07)  # a stacking goal
+    assert not crowds_another_object(first, clear, 0.07)
+    assert not crowds_another_object(first, first, 0.07)  # no readable move
+
+
+class FlatGoals:
+    """A goal sampler whose every goal is a flat grey image of one random byte drawn from its row's generator."""
+
+    image_size = 32
+
+    def sample_goals(self, images, num_samples=1, temperature=1.0, generator=None):
+        values = torch.stack([torch.randint(0, 256, (), generator=g) for g in generator]).float() / 255
+        return values[:, None, None, None, None].expand(len(values), 1, 3, *images.shape[-2:])
+
+
+def test_crowding_goals_are_drawn_again_from_their_episodes_streams(models, monkeypatch):  # noqa: F811
+    """With `goal_clearance` a round's goals that crowd another object are drawn again, each from its episode's own
+    generator, until one does not or `GOAL_REDRAWS` further draws are spent (the last is kept); the others keep
+    their first draw, which is the goal the run without the option samples."""
+    from affordhub.exploration import rollout
+
+    monkeypatch.setattr(rollout, "crowds_another_object", lambda first, goal, clearance: goal[0, 0, 0] < 128)
+    ours = str(models / "ours")
+    config = ExploreConfig(
+        method="ours", encoder=ours, goal_model=ours, episodes=12, episodes_per_round=12, image_size=32
+    )
+    goals = {}
+    for clearance in (0.0, 0.07):
+        context = rollout.RolloutContext(dataclasses.replace(config, goal_clearance=clearance))
+        context.sampler = FlatGoals()
+        goals[clearance] = context.round_goals(0)
+        context.close()
+    redrawn = 0
+    for i in range(12):
+        generator = rollout.goal_generator(0, i)
+        values = [int(torch.randint(0, 256, (), generator=generator)) for _ in range(1 + rollout.GOAL_REDRAWS)]
+        draws = next((k + 1 for k, v in enumerate(values) if v >= 128), len(values))
+        assert goals[0.0][i].draws == 1 and goals[0.0][i].image[0, 0, 0] == values[0]
+        assert goals[0.07][i].draws == draws and goals[0.07][i].image[0, 0, 0] == values[draws - 1]
+        redrawn += draws > 1
+    assert 0 < redrawn < 12
+
+
+def test_goal_clearance_is_checked_recorded_and_a_resume_must_match(models, tmp_path, capsys):  # noqa: F811
+    for method, clearance, message in [
+        ("ours", 0.02, "goal_clearance must be 0 .off. or a finite number > 0.025"),
+        ("ours", float("nan"), "goal_clearance must be 0"),
+        ("oracle", 0.07, "method oracle samples none"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            ExploreConfig(method=method, encoder="x", goal_model="x", goal_clearance=clearance)
+    run = tmp_path / "run"
+    assert run_explore(run, f"ours:{models / 'ours'}", models, "--no-dataset", "--goal-clearance", "0.07") == 0
+    assert json.loads((run / "run.json").read_text())["goal_clearance"] == 0.07
+    assert "less than 0.07 m beside another object is drawn again" in (run / "policy" / "README.md").read_text()
+    for path in sorted((run / "episodes").glob("*.npz")):
+        sampler = EpisodeRecord.load(path).metadata["goal_sampler"]
+        assert sampler["goal_clearance"] == 0.07 and 1 <= sampler["draws"] <= 1 + GOAL_REDRAWS
+    assert run_explore(run, f"ours:{models / 'ours'}", models, "--no-dataset", "--resume") == 2
+    assert "different goal_clearance" in capsys.readouterr().err

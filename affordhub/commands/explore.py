@@ -16,6 +16,7 @@ moved an object (`--contact-threshold` m, from the simulator's object state: pri
 starts of the waypoint chunks that `--random-waypoint-prob` put in (the exploration rule's moves, not the policy's
 noisy chunks); until the buffer holds such a tuple, on all tuples. `--bc-shift PX` (pixel heads, not the paper's)
 trains on batches translated on the table: o_t and o_g shifted by up to PX pixels, the targets and state with them.
+`--goal-clearance M` (goal models, not the paper's) draws a goal again while it puts its object beside another.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -29,7 +30,7 @@ import argparse
 def register(subparsers) -> None:
     """Add `affordhub explore`."""
     from affordhub.exploration.relabel import BC_TUPLES
-    from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.exploration.rollout import GOAL_REDRAWS, ExploreConfig
     from affordhub.exploration.waypoints import WAYPOINT_TARGETS
 
     d = ExploreConfig(method="none", encoder="")
@@ -164,6 +165,15 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
     parser.add_argument(
+        "--goal-clearance",
+        type=float,
+        default=d.goal_clearance,
+        metavar="M",
+        help=f"ours / cvae / pix2pix: draw a goal again (up to {GOAL_REDRAWS} times) while it puts the object it "
+        "moves less than M metres from another object of the first frame but not on it, where a push runs into "
+        "that object's side (not the paper's; 0: off, the default)",
+    )
+    parser.add_argument(
         "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
     )
     parser.add_argument("--no-dataset", action="store_true", help="do not write RUN/dataset")
@@ -224,6 +234,7 @@ def run(args: argparse.Namespace) -> int:
         action_ensemble=args.ensemble,
         seed=args.seed,
         temperature=args.temperature,
+        goal_clearance=args.goal_clearance,
         image_size=image_size,
     )
     result = explore(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from affordhub.exploration.rollout import GOAL_MODEL_METHODS
+from affordhub.exploration.rollout import GOAL_MODEL_METHODS, GOAL_REDRAWS
 
 METHOD_TITLES = {
     "ours": "ours (affordance model)",
@@ -17,7 +17,13 @@ METHOD_TITLES = {
 def goal_sampler_description(config) -> str:
     """One line naming what guided the exploration."""
     if config.method in GOAL_MODEL_METHODS:
-        return f"{METHOD_TITLES[config.method]} goals from `{config.goal_model}` (temperature {config.temperature})"
+        line = f"{METHOD_TITLES[config.method]} goals from `{config.goal_model}` (temperature {config.temperature})"
+        if config.goal_clearance:
+            line += (
+                f"; a goal that puts its object less than {config.goal_clearance} m beside another object is drawn "
+                f"again, up to {GOAL_REDRAWS} times (not the paper's)"
+            )
+        return line
     return {
         "oracle": "oracle goals: reachable configurations of the same scene rendered by the simulator",
         "none": "no goals: exploration noise around the policy's action (goal input = first frame)",
@@ -48,6 +54,7 @@ def exploration_card_metadata(config, episodes: int, extra: dict) -> dict:
         "contact_threshold": config.contact_threshold,
         "contact_window": config.contact_window,
         "bc_shift": config.bc_shift,
+        "goal_clearance": config.goal_clearance,
         "head": config.head,
         "action_chunk": config.action_chunk,
         "action_ensemble": config.action_ensemble,

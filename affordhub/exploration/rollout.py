@@ -36,7 +36,9 @@ import torch
 from affordhub.exploration.buffer import EpisodeRecord
 from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
 from affordhub.exploration.waypoints import (
+    STACK_RADIUS,
     WAYPOINT_TARGETS,
+    crowds_another_object,
     current_position,
     goal_place_chunk,
     goal_push,
@@ -50,6 +52,7 @@ GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
 ENCODE_BATCH = 4  # frames per encoder call after an episode (`RolloutContext._encode_frames`)
 NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or one per planned chunk
+GOAL_REDRAWS = 4  # further draws for a goal that crowds another object (`ExploreConfig.goal_clearance`)
 # The options added after the first runs, at what a run made before each of them did: a `run.json` (or an
 # experiment's settings) without one of these keys is read with its value here.
 OPTIONS_BEFORE_THEY_EXISTED = {
@@ -62,6 +65,7 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     "waypoint_targets": "uniform",
     **BC_TUPLE_DEFAULTS,
     "bc_shift": 0,
+    "goal_clearance": 0.0,
 }
 
 
@@ -92,6 +96,7 @@ class ExploreConfig:
     action_ensemble: int = 1  # keypoint_state heads trained together, acting on their mean chunk (a deep ensemble)
     seed: int = 0
     temperature: float = 1.0
+    goal_clearance: float = 0.0  # m: redraw goal-model goals that put an object this close beside another (0: off)
     curiosity_candidates: int = 16
     curiosity_updates_per_round: int = 50
     image_size: int = 64
@@ -142,6 +147,12 @@ class ExploreConfig:
             problems.append(
                 f"waypoint_targets must be one of {', '.join(WAYPOINT_TARGETS)}, got {self.waypoint_targets!r}"
             )
+        if self.goal_clearance and not (math.isfinite(self.goal_clearance) and self.goal_clearance > STACK_RADIUS):
+            problems.append(
+                f"goal_clearance must be 0 (off) or a finite number > {STACK_RADIUS} m, got {self.goal_clearance}"
+            )
+        elif self.goal_clearance and self.method not in GOAL_MODEL_METHODS:
+            problems.append(f"goal_clearance redraws a goal model's goals; method {self.method} samples none")
         if not 0.0 <= self.random_waypoint_prob <= 1.0:
             problems.append(f"random_waypoint_prob must be in [0, 1], got {self.random_waypoint_prob}")
         if problems:
@@ -179,6 +190,7 @@ class SampledGoal:
     first_frame: np.ndarray  # uint8 (S, S, 3), o_1
     image: np.ndarray  # uint8 (S, S, 3)
     codes: np.ndarray  # int64 (h, w), the encoder's codes of `image`
+    draws: int = 1  # how many goals were sampled for the episode (more than one: `ExploreConfig.goal_clearance`)
 
 
 class RolloutContext:
@@ -234,7 +246,9 @@ class RolloutContext:
         Each episode's first frame is rendered (the scene reset its episode will start from) and its row draws from
         its own generator (`goal_generator`), so each goal is what sampling that episode alone would give, up to
         the float rounding of the batched network; the batch is always the whole round, so it is exactly the same
-        goal whoever asks and whenever.
+        goal whoever asks and whenever. With `goal_clearance`, the goals that crowd another object
+        (`waypoints.crowds_another_object`) are drawn again from their episodes' streams, all of them in one call,
+        up to `GOAL_REDRAWS` times; the last draw is kept.
         """
         from affordhub.exploration.world import draw_scene
 
@@ -245,15 +259,28 @@ class RolloutContext:
         if not indices:
             raise ValueError(f"round {round_index} is not in a run of {config.num_rounds} rounds")
         firsts = np.stack([self.world.reset(draw_scene(episode_rng(config.seed, i, 0))) for i in indices])
-        goals = self.sampler.sample_goals(
-            to_float(firsts),
-            num_samples=1,
-            temperature=config.temperature,
-            generator=[goal_generator(config.seed, i) for i in indices],
-        )
-        images = to_uint8(goals[:, 0])
+        generators = [goal_generator(config.seed, i) for i in indices]
+        images = self._sample_goals(firsts, generators)
+        draws = np.ones(len(indices), dtype=int)
+        crowded = list(range(len(indices))) if config.goal_clearance else []
+        for _ in range(GOAL_REDRAWS):
+            crowded = [j for j in crowded if crowds_another_object(firsts[j], images[j], config.goal_clearance)]
+            if not crowded:
+                break
+            images[crowded] = self._sample_goals(firsts[crowded], [generators[j] for j in crowded])
+            draws[crowded] += 1
         codes = self.policy.encode(to_float(images)).numpy()
-        return {i: SampledGoal(first, image, code) for i, first, image, code in zip(indices, firsts, images, codes)}
+        return {
+            i: SampledGoal(first, image, code, int(n))
+            for i, first, image, code, n in zip(indices, firsts, images, codes, draws)
+        }
+
+    def _sample_goals(self, firsts: np.ndarray, generators: list[torch.Generator]) -> np.ndarray:
+        """One goal image per first frame (uint8 (B, S, S, 3)), row j drawn from `generators[j]`."""
+        goals = self.sampler.sample_goals(
+            to_float(firsts), num_samples=1, temperature=self.config.temperature, generator=generators
+        )
+        return to_uint8(goals[:, 0])
 
     def goal_for(self, index: int) -> SampledGoal:
         """Episode `index`'s goal-model goal (its round's goals are sampled on the first request and kept)."""
@@ -308,6 +335,8 @@ class RolloutContext:
                 "type": config.method,
                 "source": config.goal_model,
                 "temperature": config.temperature,
+                "goal_clearance": config.goal_clearance,
+                "draws": goal.draws,
             }
         elif config.method == "oracle":
             oracle = draw_oracle_goal(episode_rng(config.seed, index, 1), scene)

@@ -125,6 +125,23 @@ def stack_base(first: np.ndarray, push: GoalPush) -> np.ndarray | None:
     return nearest
 
 
+def destination_clearance(first: np.ndarray, push: GoalPush) -> float:
+    """How far (m) `push`'s goal position lies from the nearest other object of the first frame (any colour; the
+    pushed object is the blob within 1 cm of `push.start_xy`); inf when the first frame shows no other object."""
+    size = first.shape[0]
+    centres = [pixel_to_table(*b.centroid, size) for b in _objects(first)]
+    others = [xy for xy in centres if np.linalg.norm(xy - push.start_xy) > 0.01]
+    return min((float(np.linalg.norm(xy - push.goal_xy)) for xy in others), default=math.inf)
+
+
+def crowds_another_object(first: np.ndarray, goal: np.ndarray, clearance: float) -> bool:
+    """Whether the goal image puts its moved object (`goal_push`) beside another object of the first frame: closer
+    than `clearance` (m) to it but not on it (`STACK_RADIUS`, a stacking goal). Pushed there, the object runs into
+    that one's side. False for a goal that shows no readable move."""
+    push = goal_push(first, goal)
+    return push is not None and STACK_RADIUS <= destination_clearance(first, push) < clearance
+
+
 def goal_place_chunk(object_xy: np.ndarray, base_xy: np.ndarray) -> list[np.ndarray]:
     """Eight position actions that pick up the object at `object_xy` and put it down on the object at `base_xy`:
     above it with the gripper open, down, close, lift, carry, lower onto the base, open, back up."""

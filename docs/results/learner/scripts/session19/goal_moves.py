@@ -16,8 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from affordhub.exploration.waypoints import STACK_RADIUS, goal_push, pixel_to_table
-from affordhub.metrics.segmentation import find_objects, rendered_palette
+from affordhub.exploration.waypoints import STACK_RADIUS, destination_clearance, goal_push
 from affordhub.sim.scene import OBJECT_AREA_HIGH, OBJECT_AREA_LOW
 from affordhub.sim.tasks import PickPlaceTask, PushTask
 
@@ -34,42 +33,36 @@ TEST_MOVES = np.array(
     ]
 )
 
-source, n = sys.argv[1], int(sys.argv[2])
-seed = int(sys.argv[3]) if len(sys.argv) > 3 else 0
-firsts, goals, _ = first_frames_and_goals(source, n, seed)
-pairs = [(f, m) for f, m in ((f, goal_push(f, g)) for f, g in zip(firsts, goals)) if m is not None]
-moves = [m for _, m in pairs]
+
+def move_statistics(firsts, goals) -> dict:
+    """The moves that `goals` (one image per first frame) ask for, read back as the waypoint rule reads them."""
+    pairs = [(f, m) for f, m in ((f, goal_push(f, g)) for f, g in zip(firsts, goals)) if m is not None]
+    moves = [m for _, m in pairs]
+    clearance = np.array([destination_clearance(f, m) for f, m in pairs])
+    vectors = np.array([m.goal_xy - m.start_xy for m in moves])
+    lengths = np.linalg.norm(vectors, axis=1)
+    destinations = np.array([m.goal_xy for m in moves])
+    in_area = ((destinations >= OBJECT_AREA_LOW - 0.02) & (destinations <= OBJECT_AREA_HIGH + 0.02)).all(axis=1)
+    to_test = np.linalg.norm(vectors[:, None] - TEST_MOVES[None], axis=2)  # (moves, 4)
+    return {
+        "readable_moves": len(moves),
+        "move_cm_percentiles_10_25_50_75_90": np.round(100 * np.percentile(lengths, [10, 25, 50, 75, 90]), 1).tolist(),
+        "share_moves_15cm_or_more": round(float((lengths >= 0.15).mean()), 3),
+        "share_destination_in_object_area": round(float(in_area.mean()), 3),
+        "share_destination_on_another_object": round(float((clearance < STACK_RADIUS).mean()), 3),
+        "share_destination_next_to_another_object": round(
+            float(((clearance >= STACK_RADIUS) & (clearance < CLEAR_OF_OTHERS)).mean()), 3
+        ),
+        "share_matching_a_test_move": round(float((to_test.min(axis=1) < MATCH_RADIUS).mean()), 3),
+        "matching_each_test_move": (to_test < MATCH_RADIUS).sum(axis=0).tolist(),
+    }
 
 
-def nearest_other(first: np.ndarray, move) -> float:
-    """Distance (m) from the move's destination to the nearest other object of the first frame."""
-    blobs = find_objects(first, rendered_palette(first.shape[0]), 4)
-    centres = [pixel_to_table(*b.centroid, first.shape[0]) for b in blobs]
-    others = [c for c in centres if np.linalg.norm(c - move.start_xy) > 0.01]
-    return min((float(np.linalg.norm(c - move.goal_xy)) for c in others), default=np.inf)
-
-
-clearance = np.array([nearest_other(f, m) for f, m in pairs])
-vectors = np.array([m.goal_xy - m.start_xy for m in moves])
-lengths = np.linalg.norm(vectors, axis=1)
-destinations = np.array([m.goal_xy for m in moves])
-in_area = ((destinations >= OBJECT_AREA_LOW - 0.02) & (destinations <= OBJECT_AREA_HIGH + 0.02)).all(axis=1)
-to_test = np.linalg.norm(vectors[:, None] - TEST_MOVES[None], axis=2)  # (moves, 4)
-result = {
-    "source": source,
-    "episodes": n,
-    "seed": seed,
-    "readable_moves": len(moves),
-    "move_cm_percentiles_10_25_50_75_90": np.round(100 * np.percentile(lengths, [10, 25, 50, 75, 90]), 1).tolist(),
-    "share_moves_15cm_or_more": round(float((lengths >= 0.15).mean()), 3),
-    "share_destination_in_object_area": round(float(in_area.mean()), 3),
-    "share_destination_on_another_object": round(float((clearance < STACK_RADIUS).mean()), 3),
-    "share_destination_next_to_another_object": round(
-        float(((clearance >= STACK_RADIUS) & (clearance < CLEAR_OF_OTHERS)).mean()), 3
-    ),
-    "share_matching_a_test_move": round(float((to_test.min(axis=1) < MATCH_RADIUS).mean()), 3),
-    "matching_each_test_move": (to_test < MATCH_RADIUS).sum(axis=0).tolist(),
-}
-print(json.dumps(result))
-if len(sys.argv) > 4:
-    Path(sys.argv[4]).write_text(json.dumps(result, indent=1) + "\n")
+if __name__ == "__main__":
+    source, n = sys.argv[1], int(sys.argv[2])
+    seed = int(sys.argv[3]) if len(sys.argv) > 3 else 0
+    firsts, goals, _ = first_frames_and_goals(source, n, seed)
+    result = {"source": source, "episodes": n, "seed": seed, **move_statistics(firsts, goals)}
+    print(json.dumps(result))
+    if len(sys.argv) > 4:
+        Path(sys.argv[4]).write_text(json.dumps(result, indent=1) + "\n")
