@@ -10,8 +10,6 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
-
 from affordhub.exploration.rollout import ExploreConfig, RolloutContext
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "session19"))
