@@ -21,7 +21,7 @@ PUSH_CHUNK_FRAMES = 5  # object_positions rows: the start, then one after each a
 
 n = int(sys.argv[1])
 for run in sys.argv[2:]:
-    cosines, ratios, random_chunks, policy_chunks, episodes = [], [], 0, 0, 0
+    cosines, ratios, random_chunks, policy_chunks, episodes, cut_short = [], [], 0, 0, 0, 0
     for metadata, positions in read_episodes(run, n):
         episodes += 1
         positions = positions[:, :, :2]
@@ -29,6 +29,9 @@ for run in sys.argv[2:]:
         policy_chunks += sum(1 for _, kind in metadata["chunk_starts"] if kind == "policy")
         push = metadata.get("goal_push")
         if not push:
+            continue
+        if len(positions) <= PUSH_CHUNK_FRAMES:  # the simulation went unstable during the push chunk (session 20)
+            cut_short += 1
             continue
         start, goal = np.array(push["start_xy"]), np.array(push["goal_xy"])
         k = int(np.argmin(np.linalg.norm(positions[0] - start, axis=1)))
@@ -48,6 +51,7 @@ for run in sys.argv[2:]:
         "run": run,
         "episodes": episodes,
         "pushes_that_moved_it": len(cosines),
+        "pushes_cut_short": cut_short,
         "moved_further_after_the_chunk": round(float((~np.isnan(cosines)).mean()), 3),
         "of_those_along_the_goal_direction": round(float((further > 0.7).mean()), 3),
         "of_those_against_it": round(float((further < -0.3).mean()), 3),
