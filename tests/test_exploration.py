@@ -537,6 +537,14 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
     assert info["per_group"]["push"]["n_episodes"] == 2
 
 
+def test_table2_resumes_with_the_settings_it_was_started_with(models, tmp_path, monkeypatch):
+    """A resume with the same options passes the settings check, whatever options `explore` gained since (their
+    defaults fill in only the options table2 records)."""
+    first = table2_explore_config(tmp_path / "t2", models, monkeypatch, "--noise-std", "0.3")
+    again = table2_explore_config(tmp_path / "t2", models, monkeypatch, "--noise-std", "0.3", "--resume")
+    assert again == first
+
+
 def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
     from affordhub.experiments.table2 import ExperimentError, run_table2
 

@@ -250,8 +250,8 @@ def run_table2(
         "cvae": cvae,
         "pix2pix": pix2pix,
     }
-    saved = {
-        **OPTIONS_BEFORE_THEY_EXISTED,
+    saved = {  # a run from before one of the options it records ran with that option's old value
+        **{k: v for k, v in OPTIONS_BEFORE_THEY_EXISTED.items() if k in settings},
         **{k: v for k, v in state.stages.get("settings", {}).items() if k != "seconds"},
     }
     if "settings" in state.stages and saved != json.loads(json.dumps(settings)):
