@@ -264,8 +264,8 @@ def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
     return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
 
 
-def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str):
-    """The ExploreConfig that `affordhub experiment table2 --budget toy --methods none EXTRA` hands to its one
+def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str, methods: str = "none"):
+    """The ExploreConfig that `affordhub experiment table2 --budget toy --methods METHODS EXTRA` hands to its first
     method's exploration (stopped there, so nothing explores)."""
     import affordhub.exploration.loop as loop
 
@@ -281,7 +281,7 @@ def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str):
     monkeypatch.setattr(loop, "explore", fake_explore)
     args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
     with pytest.raises(Stop):
-        cli_main([*args, "--methods", "none", "--workers", "1", "--no-progress", *extra])
+        cli_main([*args, "--methods", methods, "--workers", "1", "--no-progress", *extra])
     (config,) = configs
     return config
 

@@ -11,11 +11,11 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_exploration import models, run_explore  # noqa: F401  (models is a fixture)
+from test_exploration import models, run_explore, table2_explore_config  # noqa: F401  (models is a fixture)
 from test_explore_noise import CHUNK, explore_episode
 
 from affordhub.exploration.buffer import EpisodeRecord
-from affordhub.exploration.rollout import GOAL_REDRAWS, ExploreConfig, episode_rng
+from affordhub.exploration.rollout import GOAL_MODEL_METHODS, GOAL_REDRAWS, METHODS, ExploreConfig, episode_rng
 from affordhub.exploration.waypoints import (
     PUSH_BEHIND,
     STACK_RADIUS,
@@ -262,3 +262,49 @@ def test_goal_clearance_is_checked_recorded_and_a_resume_must_match(models, tmp_
         assert sampler["goal_clearance"] == 0.07 and 1 <= sampler["draws"] <= 1 + GOAL_REDRAWS
     assert run_explore(run, f"ours:{models / 'ours'}", models, "--no-dataset", "--resume") == 2
     assert "different goal_clearance" in capsys.readouterr().err
+
+
+def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp_path, monkeypatch):  # noqa: F811
+    """`experiment table2 --goal-clearance` reaches ours, the CVAE and Pix2Pix alike and no method that samples no
+    goals; it is recorded, a resume must match it (a run from before the option ran without it), and a value
+    explore refuses, or a table with no goal-model row, is refused before anything is written."""
+    from affordhub.experiments.table2 import (
+        BUDGETS,
+        ExperimentError,
+        _goal_clearance_description,
+        explore_config,
+        run_table2,
+    )
+
+    import affordhub.experiments.table2 as table2
+
+    # the toy models take 32x32 images, not the evaluation scenes' 64x64 of the goal grids (not under test here)
+    monkeypatch.setattr(table2, "_stage_goal_grids", lambda *args: {"grids": {}, "methods_in_all": []})
+    out = tmp_path / "t2"
+    config = table2_explore_config(out, models, monkeypatch, "--goal-clearance", "0.07", methods="ours")
+    assert (config.method, config.goal_clearance) == ("ours", 0.07)
+    state_file = out / "table2_state.json"
+    assert json.loads(state_file.read_text())["stages"]["settings"]["goal_clearance"] == 0.07
+    goal_models = {"ours": "a", "cvae": "b", "pix2pix": "c"}
+    for method in METHODS:
+        clearance = explore_config(method, 1, "enc", goal_models, BUDGETS["toy"], "final", {}, 0.07).goal_clearance
+        assert clearance == (0.07 if method in GOAL_MODEL_METHODS else 0.0), method
+    assert "less than 0.07 m beside another object are drawn again" in _goal_clearance_description(0.07)
+    assert _goal_clearance_description(0.0) == ""
+
+    older = tmp_path / "older"
+    table2_explore_config(older, models, monkeypatch, methods="ours")
+    state = json.loads((older / "table2_state.json").read_text())
+    del state["stages"]["settings"]["goal_clearance"]
+    (older / "table2_state.json").write_text(json.dumps(state))
+    assert table2_explore_config(older, models, monkeypatch, "--resume", methods="ours").goal_clearance == 0.0
+    with pytest.raises(ExperimentError, match="was started with other settings"):
+        run_table2(older, budget="toy", model=str(models / "ours"), methods=("ours",), resume=True, goal_clearance=0.07)
+
+    for methods, clearance, message in [
+        (("ours",), 0.02, "goal_clearance must be 0 .off. or a finite number > 0.025"),
+        (("oracle", "none"), 0.07, "none of the methods oracle, none samples any"),
+    ]:
+        with pytest.raises(ExperimentError, match=message):
+            run_table2(tmp_path / "bad", budget="toy", methods=methods, goal_clearance=clearance)
+        assert not (tmp_path / "bad").exists()

@@ -8,12 +8,14 @@
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
                                 [--waypoint-targets uniform|goal|goal_pick]
                                 [--bc-tuples all|contact|waypoint] [--contact-threshold M] [--contact-window N]
+                                [--bc-shift PX] [--goal-clearance M]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
 DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png and DIR/videos/. `--budget small` is sized for about
 15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk,
-the ensemble, the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`).
+the ensemble, the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`);
+`--goal-clearance` to every method that samples goals from a goal model (ours, CVAE, Pix2Pix).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def register(subparsers) -> None:
     """Add `affordhub experiment table2`."""
     from affordhub.experiments.table2 import BUDGETS
     from affordhub.exploration.relabel import BC_TUPLES
-    from affordhub.exploration.rollout import ExploreConfig
+    from affordhub.exploration.rollout import GOAL_REDRAWS, ExploreConfig
     from affordhub.exploration.waypoints import WAYPOINT_TARGETS
 
     d = ExploreConfig(method="none", encoder="")
@@ -161,6 +163,15 @@ def register(subparsers) -> None:
         help="every method's shift augmentation (pixel heads): BC tuples translated on the table by up to PX pixels, "
         f"images, targets and state together (not the paper's) (default: {d.bc_shift})",
     )
+    table2.add_argument(
+        "--goal-clearance",
+        type=float,
+        default=d.goal_clearance,
+        metavar="M",
+        help=f"ours, cvae and pix2pix alike: draw a goal again (up to {GOAL_REDRAWS} times) while it puts the object "
+        "it moves less than M metres from another object of the first frame but not on it (not the paper's; 0: off, "
+        "the default)",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -196,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         contact_threshold=args.contact_threshold,
         contact_window=args.contact_window,
         bc_shift=args.bc_shift,
+        goal_clearance=args.goal_clearance,
         progress=not args.no_progress,
         command=command,
     )

@@ -187,6 +187,7 @@ def run_table2(
     contact_threshold: float = 0.005,
     contact_window: int = 0,
     bc_shift: int = 0,
+    goal_clearance: float = 0.0,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
@@ -197,7 +198,8 @@ def run_table2(
     `waypoint_targets`) and the BC
     tuples (`bc_tuples`, `contact_threshold`, `contact_window`) and their augmentation (`bc_shift`; see
     `ExploreConfig`) are the same for every method:
-    only the goal sampler / explorer differs between rows.
+    only the goal sampler / explorer differs between rows. `goal_clearance` (`ExploreConfig.goal_clearance`, not the
+    paper's) redraws the goals of every goal-model method (ours, CVAE, Pix2Pix) alike; the other methods sample none.
     """
     from affordhub.demo import DemoState, run_stage
 
@@ -227,12 +229,24 @@ def run_table2(
         "contact_window": contact_window,
         "bc_shift": bc_shift,
     }
-    from affordhub.exploration.rollout import OPTIONS_BEFORE_THEY_EXISTED, ExploreConfig
+    from affordhub.exploration.rollout import GOAL_MODEL_METHODS, OPTIONS_BEFORE_THEY_EXISTED, ExploreConfig
 
-    try:  # the options' own checks, before anything is written
-        ExploreConfig(method="none", encoder="", relabel=relabel, **policy_options)
+    try:  # the options' own checks, before anything is written (a goal model's, for goal_clearance)
+        ExploreConfig(
+            method="ours",
+            encoder="",
+            goal_model="ours",
+            relabel=relabel,
+            goal_clearance=goal_clearance,
+            **policy_options,
+        )
     except ValueError as error:
         raise ExperimentError(str(error)) from None
+    if goal_clearance and not set(methods) & set(GOAL_MODEL_METHODS):
+        raise ExperimentError(
+            f"--goal-clearance redraws goal-model goals ({', '.join(GOAL_MODEL_METHODS)}); "
+            f"none of the methods {', '.join(methods)} samples any"
+        )
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not resume:
         raise ExperimentError(f"{out} exists; pass --resume to continue that run or choose another --out")
@@ -246,6 +260,7 @@ def run_table2(
         "methods": list(methods),
         "relabel": relabel,
         **policy_options,
+        "goal_clearance": goal_clearance,
         "model": model,
         "cvae": cvae,
         "pix2pix": pix2pix,
@@ -299,7 +314,11 @@ def run_table2(
                 f"explore_{key}",
                 f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
                 lambda m=method, s=seed: _stage_explore(
-                    out, m, s, model, goal_models, sizes, workers, relabel, policy_options, progress
+                    out,
+                    explore_config(m, s, model, goal_models, sizes, relabel, policy_options, goal_clearance),
+                    sizes,
+                    workers,
+                    progress,
                 ),
             )
             run_stage(
@@ -327,6 +346,7 @@ def run_table2(
         time.perf_counter() - started,
         relabel,
         policy_options,
+        goal_clearance,
     )
 
 
@@ -410,26 +430,21 @@ def _enlarge(rows):
     )
 
 
-def _stage_explore(
-    out: Path,
+def explore_config(
     method: str,
     seed: int,
     encoder: str,
     goal_models: dict,
     sizes: Budget,
-    workers: int,
     relabel: str,
     policy_options: dict,
-    progress: bool,
-) -> dict:
-    from affordhub.exploration.dataset import export_dataset
-    from affordhub.exploration.loop import explore
-    from affordhub.exploration.report import exploration_statistics
-    from affordhub.exploration.rollout import ExploreConfig
-    from affordhub.policies.affordance import AffordancePolicy
+    goal_clearance: float,
+):
+    """The `ExploreConfig` of one row and seed: the budget and options every method shares, its own goal sampler,
+    and `goal_clearance` for the methods that sample goals from a goal model (0 for the others)."""
+    from affordhub.exploration.rollout import GOAL_MODEL_METHODS, ExploreConfig
 
-    run = out / "runs" / f"explore_{method}_seed{seed}"
-    config = ExploreConfig(
+    return ExploreConfig(
         method=method,
         encoder=encoder,
         goal_model=goal_models.get(method, ""),
@@ -439,13 +454,23 @@ def _stage_explore(
         updates_per_round=sizes.updates_per_round,
         relabel=relabel,
         seed=seed,
+        goal_clearance=goal_clearance if method in GOAL_MODEL_METHODS else 0.0,
         **policy_options,
     )
+
+
+def _stage_explore(out: Path, config, sizes: Budget, workers: int, progress: bool) -> dict:
+    from affordhub.exploration.dataset import export_dataset
+    from affordhub.exploration.loop import explore
+    from affordhub.exploration.report import exploration_statistics
+    from affordhub.policies.affordance import AffordancePolicy
+
+    run = out / "runs" / f"explore_{config.method}_seed{config.seed}"
     result = explore(
         config, run, workers=workers, resume=run.exists(), progress=progress, snapshot_episodes=sizes.curve_points
     )
     report = export_dataset(run, workers=1, progress=False)
-    vectors = AffordancePolicy.from_pretrained(encoder).vqvae.code_vectors
+    vectors = AffordancePolicy.from_pretrained(config.encoder).vqvae.code_vectors
     return {
         "run": str(run),
         "policy_dir": str(result.policy_dir),
@@ -621,8 +646,8 @@ def _report(
     wall_s: float,
     relabel: str,
     policy_options: dict,
+    goal_clearance: float,
 ) -> dict:
-
     stages = state.stages
     head = policy_options["head"]
     rows, stats, curves = {}, {}, {}
@@ -649,6 +674,7 @@ def _report(
         "seeds": seeds,
         "relabel": relabel,
         **policy_options,
+        "goal_clearance": goal_clearance,
         "goal_models": goal_models,
         "encoder": model,
         "rows": rows,
@@ -673,7 +699,7 @@ def _report(
         + (f" planning {chunk} actions at once" if (chunk := policy_options["action_chunk"]) > 1 else "")
         + (f", an ensemble of {size} heads" if (size := policy_options["action_ensemble"]) > 1 else "")
         + f", hindsight relabelling `{relabel}`{_bc_tuples_description(policy_options)}; exploration noise "
-        f"{_noise_description(policy_options)}. "
+        f"{_noise_description(policy_options)}{_goal_clearance_description(goal_clearance)}. "
         "Success: mean over seeds [95% interval] (successes/trials).",
         "",
         *success_table(rows, [*methods, *REFERENCES]),
@@ -716,6 +742,18 @@ def _bc_tuples_description(policy_options: dict) -> str:
             f"chunk, plus {policy_options['contact_window']} transitions of approach; privileged simulator state)"
         )
     return tuples + augmented
+
+
+def _goal_clearance_description(goal_clearance: float) -> str:
+    """How the goal-model rows redrew their goals, in words ("" without `goal_clearance`, the paper's)."""
+    if not goal_clearance:
+        return ""
+    from affordhub.exploration.rollout import GOAL_REDRAWS
+
+    return (
+        f"; the goal models' goals (ours, CVAE, Pix2Pix) that put their object less than {goal_clearance} m beside "
+        f"another object are drawn again, up to {GOAL_REDRAWS} times (not the paper's)"
+    )
 
 
 def _noise_description(policy_options: dict) -> str:
