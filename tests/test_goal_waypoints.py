@@ -268,15 +268,8 @@ def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp
     """`experiment table2 --goal-clearance` reaches ours, the CVAE and Pix2Pix alike and no method that samples no
     goals; it is recorded, a resume must match it (a run from before the option ran without it), and a value
     explore refuses, or a table with no goal-model row, is refused before anything is written."""
-    from affordhub.experiments.table2 import (
-        BUDGETS,
-        ExperimentError,
-        _goal_clearance_description,
-        explore_config,
-        run_table2,
-    )
-
     import affordhub.experiments.table2 as table2
+    from affordhub.experiments.table2 import BUDGETS, ExperimentError, explore_config, run_table2
 
     # the toy models take 32x32 images, not the evaluation scenes' 64x64 of the goal grids (not under test here)
     monkeypatch.setattr(table2, "_stage_goal_grids", lambda *args: {"grids": {}, "methods_in_all": []})
@@ -289,8 +282,8 @@ def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp
     for method in METHODS:
         clearance = explore_config(method, 1, "enc", goal_models, BUDGETS["toy"], "final", {}, 0.07).goal_clearance
         assert clearance == (0.07 if method in GOAL_MODEL_METHODS else 0.0), method
-    assert "less than 0.07 m beside another object are drawn again" in _goal_clearance_description(0.07)
-    assert _goal_clearance_description(0.0) == ""
+    assert "less than 0.07 m beside another object are drawn again" in table2._goal_clearance_description(0.07)
+    assert table2._goal_clearance_description(0.0) == ""
 
     older = tmp_path / "older"
     table2_explore_config(older, models, monkeypatch, methods="ours")
