@@ -20,7 +20,7 @@ def test_the_full_budget_trains_exactly_the_cpu_recipe():
     assert all(budget.goal_recipe in RECIPES for budget in BUDGETS.values())
 
 
-def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch):
+def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch, capfd):
     import affordhub.exploration.loop as loop
 
     class Stop(Exception):
@@ -33,6 +33,7 @@ def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch):
     out = tmp_path / "t2"
     with pytest.raises(Stop):
         run_table2(out, budget="toy", methods=("none",), workers=1, progress=False)
+    assert "%|" not in capfd.readouterr().err  # progress=False silences every stage's bar, the data's too
     stage = json.loads((out / "table2_state.json").read_text())["stages"]["affordance"]
     policy = AffordancePolicy.from_pretrained(stage["policy_dir"])
     for field, value in RECIPES["small"].vqvae_config + RECIPES["small"].prior_config:

@@ -279,7 +279,7 @@ def run_table2(
             state,
             "data",
             f"simulated passive data: {sizes.sim_episodes} episodes, evaluation cubes held out",
-            lambda: _stage_data(out, sizes, workers),
+            lambda: _stage_data(out, sizes, workers, progress),
         )
     if model is None:
         run_stage(
@@ -351,7 +351,7 @@ def run_table2(
 
 
 # -- stages ------------------------------------------------------------------------------------------------
-def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
+def _stage_data(out: Path, sizes: Budget, workers: int, progress: bool) -> dict:
     from dataset_builders.sim import generate
 
     root = out / "data" / "sim"
@@ -361,6 +361,7 @@ def _stage_data(out: Path, sizes: Budget, workers: int) -> dict:
         seed=0,
         exclude_eval_objects=True,
         workers=workers,
+        progress=progress,
         resume=root.exists(),
         image_format="png",
     )
