@@ -8,7 +8,7 @@ OUT=${OUT:-/work/s22/table2_full}
 CLONE=${CLONE:-/work/s22/clone}
 git clone -q /work/main "$CLONE" && cd "$CLONE"
 start=$(date +%s)
-make install > "$OUT.install.log" 2>&1
+make install > "$(dirname "$OUT")/install.log" 2>&1
 mid=$(date +%s)
 set +e
 .venv/bin/affordhub experiment table2 --out "$OUT" --budget full --workers 2 --no-progress > "$OUT.log" 2>&1
