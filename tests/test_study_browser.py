@@ -38,6 +38,13 @@ if not (CHROMIUM and CHROMEDRIVER) and os.environ.get("AFFORDHUB_REQUIRE_BROWSER
 
 SCREENSHOTS = Path(os.environ.get("AFFORDHUB_SCREENSHOTS_DIR") or tempfile.mkdtemp(prefix="affordhub-screenshots-"))
 TIMEOUT = 60
+# What the page shows while the goals are on screen, read in one go; null in any other phase.
+DISPLAY_PHASE = """
+if (document.body.dataset.state !== "display") return null;
+const image = document.getElementById("left-image");
+return {left_image_shown: !image.hidden && image.getClientRects().length > 0,
+        choice_enabled: !document.getElementById("choice-left").disabled};
+"""
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +99,7 @@ def study_dir(tmp_path_factory):
                 "--initial-seconds",
                 "0.1",
                 "--display-seconds",
-                "0.4",
+                "1.0",
                 "--out",
                 str(out),
             ]
@@ -155,10 +162,10 @@ def test_worker_answers_through_a_sigkill_and_the_report_counts_each_answer_once
     assert "plausible manipulation" in browser.find_element(By.ID, "instructions").text
     browser.find_element(By.ID, "start").click()
 
-    # the protocol: the scene alone, then the two goals (screenshot), then the choice with the goals hidden
-    wait_for(browser, lambda d: state(d) == "display", "the goals on screen")
-    assert browser.find_element(By.ID, "left-image").is_displayed()
-    assert not browser.find_element(By.ID, "choice-left").is_enabled()
+    # the protocol: the scene alone, then the two goals (screenshot), then the choice with the goals hidden.
+    # The display phase is short: one script reads the phase and the page together, or a slow poll reads the choice.
+    on_screen = wait_for(browser, lambda d: d.execute_script(DISPLAY_PHASE), "the goals on screen")
+    assert on_screen == {"left_image_shown": True, "choice_enabled": False}
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(SCREENSHOTS / "study_page.png"))
     wait_for(browser, lambda d: state(d) == "choice", "the choice")
