@@ -1,6 +1,7 @@
 """`affordhub experiment table2`: the paper's Table II in the simulator, end to end.
 
-    affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--resume]
+    affordhub experiment table2 --out DIR [--budget small|full] [--seeds 3] [--workers 2] [--rows-at-once K]
+                                [--resume]
                                 [--episodes N] [--episodes-per-round K] [--updates-per-round M]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
                                 [--relabel final|future] [--head mlp|keypoint|keypoint_state] [--action-chunk K]
@@ -56,6 +57,13 @@ def register(subparsers) -> None:
     )
     table2.add_argument("--seeds", type=int, help="seeds per method (default: the budget's: small 1, full 3)")
     table2.add_argument("--workers", type=int, default=2, help="processes for exploration, evaluation and data")
+    table2.add_argument(
+        "--rows-at-once",
+        type=int,
+        metavar="K",
+        help="rows (method and seed) explored and evaluated side by side, each with WORKERS // K processes; the "
+        "results do not depend on it (default: --workers; 1: one row at a time with all the workers)",
+    )
     table2.add_argument("--resume", action="store_true", help="continue an interrupted experiment in --out")
     table2.add_argument("--model", help="use this affordance policy (goals + encoder) instead of training one")
     table2.add_argument("--cvae", help="use this CVAE goal model instead of training one")
@@ -208,6 +216,7 @@ def run(args: argparse.Namespace) -> int:
         contact_window=args.contact_window,
         bc_shift=args.bc_shift,
         goal_clearance=args.goal_clearance,
+        rows_at_once=args.rows_at_once,
         progress=not args.no_progress,
         command=command,
     )

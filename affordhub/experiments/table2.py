@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -188,6 +189,7 @@ def run_table2(
     contact_window: int = 0,
     bc_shift: int = 0,
     goal_clearance: float = 0.0,
+    rows_at_once: int | None = None,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
@@ -200,6 +202,8 @@ def run_table2(
     `ExploreConfig`) are the same for every method:
     only the goal sampler / explorer differs between rows. `goal_clearance` (`ExploreConfig.goal_clearance`, not the
     paper's) redraws the goals of every goal-model method (ours, CVAE, Pix2Pix) alike; the other methods sample none.
+    `rows_at_once` (default: `workers`) rows explore and evaluate at the same time, each with `workers //
+    rows_at_once` processes (`_run_rows`); the results do not depend on it.
     """
     from affordhub.demo import DemoState, run_stage
 
@@ -207,6 +211,7 @@ def run_table2(
         raise ExperimentError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
     sizes = resize_exploration(BUDGETS[budget], episodes, episodes_per_round, updates_per_round)
     seeds = sizes.seeds if seeds is None else seeds
+    rows_at_once = workers if rows_at_once is None else rows_at_once
     unknown = [m for m in methods if m not in METHOD_ORDER]
     if unknown or not methods:
         raise ExperimentError(f"unknown methods {unknown}; choose from {', '.join(METHOD_ORDER)}")
@@ -214,8 +219,10 @@ def run_table2(
 
     if head not in ACTION_HEAD_TYPES:
         raise ExperimentError(f"unknown head {head!r}; choose one of {', '.join(ACTION_HEAD_TYPES)}")
-    if seeds < 1 or workers < 1:
-        raise ExperimentError(f"--seeds ({seeds}) and --workers ({workers}) must be >= 1")
+    if seeds < 1 or workers < 1 or rows_at_once < 1:
+        raise ExperimentError(
+            f"--seeds ({seeds}), --workers ({workers}) and --rows-at-once ({rows_at_once}) must be >= 1"
+        )
     policy_options = {
         "head": head,
         "action_chunk": action_chunk,
@@ -306,27 +313,12 @@ def run_table2(
         state, "goals", "goal grids for the evaluation scenes", lambda: _stage_goal_grids(out, goal_models, methods)
     )
 
-    for seed in range(seeds):
-        for method in methods:
-            key = f"{method}_seed{seed}"
-            run_stage(
-                state,
-                f"explore_{key}",
-                f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes",
-                lambda m=method, s=seed: _stage_explore(
-                    out,
-                    explore_config(m, s, model, goal_models, sizes, relabel, policy_options, goal_clearance),
-                    sizes,
-                    workers,
-                    progress,
-                ),
-            )
-            run_stage(
-                state,
-                f"eval_{key}",
-                f"evaluate {method} (seed {seed})",
-                lambda m=method, s=seed: _stage_eval(out, state, m, s, sizes, workers, progress),
-            )
+    rows = [(method, seed) for seed in range(seeds) for method in methods]
+    configs = {
+        (m, s): explore_config(m, s, model, goal_models, sizes, relabel, policy_options, goal_clearance)
+        for m, s in rows
+    }
+    _run_rows(out, state, configs, sizes, rows_at_once, workers, progress)
     run_stage(
         state,
         "references",
@@ -431,6 +423,117 @@ def _enlarge(rows):
     )
 
 
+def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int, workers: int, progress: bool) -> None:
+    """Explore and evaluate every row (`configs`: (method, seed) -> its `ExploreConfig`) that an earlier run has not.
+
+    One row at a time, each with `workers` processes; or `rows_at_once` rows at a time in as many spawned
+    processes, each row with `workers // rows_at_once` (at least 1; fewer rows at a time when fewer are left). Each exploration's rounds alternate between
+    stepping the simulator and BC updates in one thread, so with one row at a time a core idles during the updates;
+    side by side, rows keep every core busy. Exploration and evaluation give the same results with any number of
+    processes, so both ways give the same table. Rows run in parallel show one bar over their stages; the stages'
+    own bars are off.
+    """
+    from affordhub.demo import run_stage
+
+    stages = {}  # stage name -> (title, function, arguments), in the order the sequential run takes them
+    for (method, seed), config in configs.items():
+        key = f"{method}_seed{seed}"
+        stages[f"explore_{key}"] = (f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes", config)
+        stages[f"eval_{key}"] = (f"evaluate {method} (seed {seed})", (method, seed))
+    todo = [name for name in stages if name not in state.stages]
+    rows_left = len({name.split("_", 1)[1] for name in todo})
+    if rows_at_once == 1 or rows_left <= 1:
+        for (method, seed), config in configs.items():
+            key = f"{method}_seed{seed}"
+            run_stage(
+                state,
+                f"explore_{key}",
+                stages[f"explore_{key}"][0],
+                lambda c=config: _stage_explore(out, c, sizes, workers, progress),
+            )
+            run_stage(
+                state,
+                f"eval_{key}",
+                stages[f"eval_{key}"][0],
+                lambda m=method, s=seed: _stage_eval(
+                    out, state.stages[f"explore_{m}_seed{s}"], m, s, sizes, workers, progress
+                ),
+            )
+        return
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from tqdm import tqdm
+
+    from affordhub.utils.pool import spawn_pool
+
+    for name in stages:
+        if name in state.stages:
+            print(f"[{name}] {stages[name][0]}: done in an earlier run, reused")
+    slots = min(rows_at_once, rows_left)
+    row_workers = max(1, workers // slots)
+    print(f"\n{slots} rows at a time, {row_workers} process(es) each")
+
+    def next_task():
+        """The next stage to start: an evaluation whose exploration is done first, then the next exploration."""
+        ready = [n for n in todo if n.startswith("eval_") and "explore_" + n[len("eval_") :] in state.stages]
+        name = (ready or [n for n in todo if n.startswith("explore_")] or [None])[0]
+        if name is None:
+            return None
+        todo.remove(name)
+        title, payload = stages[name]
+        if name.startswith("explore_"):
+            return name, title, _stage_explore, (out, payload, sizes, row_workers, False)
+        method, seed = payload
+        explored = state.stages[f"explore_{method}_seed{seed}"]
+        return name, title, _stage_eval, (out, explored, method, seed, sizes, row_workers, False)
+
+    pool = spawn_pool(slots, initializer=_init_row_worker, initargs=(os.getpid(),))
+    bar = tqdm(total=len(todo), desc="table2 rows", unit="stage", disable=not progress, dynamic_ncols=True)
+    running, failure = {}, None
+    try:
+        while True:
+            while failure is None and len(running) < slots and (task := next_task()) is not None:
+                name, title, function, arguments = task
+                print(f"[{name}] {title}: started")
+                running[pool.submit(_timed_stage, function, *arguments)] = name
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                name = running.pop(future)
+                try:
+                    result = future.result()
+                except Exception as error:  # the stages in flight still finish and are kept; then it is raised
+                    failure = failure or error
+                    print(f"[{name}] failed: {error}")
+                    continue
+                state.record(name, result)
+                bar.update(1)
+                print(f"[{name}] finished in {result['seconds']:.0f} s")
+    finally:
+        bar.close()
+        pool.shutdown(cancel_futures=True)
+    if failure is not None:
+        raise failure
+
+
+def _init_row_worker(parent_pid: int) -> None:
+    import torch
+
+    from affordhub.utils.pool import exit_with_parent
+
+    torch.set_num_threads(1)  # one core per row, as a pool worker of one exploration or evaluation has
+    exit_with_parent(parent_pid)  # a row writes its own run folder: never beside the run that resumes it
+
+
+def _timed_stage(function, *arguments) -> dict:
+    """`function(*arguments)`, with its wall time as "seconds" (as `run_stage` records it)."""
+    start = time.perf_counter()
+    result = function(*arguments)
+    result["seconds"] = round(time.perf_counter() - start, 1)
+    return result
+
+
 def explore_config(
     method: str,
     seed: int,
@@ -483,8 +586,8 @@ def _stage_explore(out: Path, config, sizes: Budget, workers: int, progress: boo
     }
 
 
-def _stage_eval(out: Path, state, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
-    explored = state.stages[f"explore_{method}_seed{seed}"]
+def _stage_eval(out: Path, explored: dict, method: str, seed: int, sizes: Budget, workers: int, progress: bool) -> dict:
+    """Evaluate the policy of one row's exploration (`explored`: its `_stage_explore` result) and its snapshots."""
     base = out / "eval" / f"{method}_seed{seed}"
     final = evaluate_position_mode(
         explored["policy_dir"],
@@ -720,7 +823,8 @@ def _report(
         + ".",
         "",
         f"Command: `{command}`" if command else "",
-        f"Wall time: {total_s / 60:.1f} min summed over the stages ({wall_s / 60:.1f} min in the last invocation).",
+        f"Stage time: {total_s / 60:.1f} min summed over the stages (rows that ran side by side count each); wall time "
+        f"of the last invocation: {wall_s / 60:.1f} min.",
     ]
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     _update_model_cards(stages, methods, seeds, rows, sizes)

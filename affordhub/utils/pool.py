@@ -1,7 +1,8 @@
-"""The process pool of every parallel stage (dataset writing, evaluation): `spawn`ed workers.
+"""The process pool of every parallel stage (dataset writing, evaluation, Table II's rows): `spawn`ed workers.
 
 `spawn`, not `fork`: the parent has torch / lerobot threads and possibly a MuJoCo EGL context, which a forked
-child does not inherit safely. `workers_ignore_ctrl_c` lets a stage keep Ctrl-C to the parent process.
+child does not inherit safely. `workers_ignore_ctrl_c` lets a stage keep Ctrl-C to the parent process;
+`exit_with_parent` makes a worker that writes files itself stop when its parent is killed.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -39,6 +41,21 @@ def start_all_workers(pool: ProcessPoolExecutor, workers: int) -> None:
     """
     for _ in range(workers):
         pool.submit(os.getpid)
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """In a worker process: exit at once when the process `parent_pid` is gone (a daemon thread polls for it).
+
+    A pool worker otherwise finishes its current task after its parent was killed; one that writes into a run
+    folder would then race the run that resumes it.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 @contextmanager
