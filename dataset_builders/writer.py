@@ -85,7 +85,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
             report.fingerprint = state["fingerprint"]
             specs = part_specs(state, work, repo_id, options)
             summaries = run_parts(source, specs, options.workers, options.progress)
-            assemble_parts(work, summaries, report, started)
+            assemble_parts(work, summaries, report, started, options.progress)
         publish(work, out)
     report = ConversionReport.from_dict(json.loads((out / "meta" / REPORT_FILE).read_text()))
     if options.push_to_hub and report.episodes_written:

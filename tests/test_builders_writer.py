@@ -197,6 +197,18 @@ def test_two_workers_give_the_same_dataset(reference, tmp_path):
     assert dataset_content(out) == reference[2]
 
 
+def test_without_progress_nothing_draws_a_bar_not_even_lerobots_join(tmp_path, capfd):
+    report = convert(toy(), tmp_path / "toy", ConvertOptions(**OPTIONS))
+    assert report.parts == 3  # joined by lerobot's aggregate_datasets, which draws bars of its own
+    assert "%|" not in capfd.readouterr().err
+    import importlib
+
+    import lerobot.datasets.aggregate as aggregate
+
+    datasets_bars = importlib.import_module("datasets.utils.tqdm")
+    assert aggregate.tqdm.__name__ == "tqdm" and not datasets_bars.are_progress_bars_disabled()  # both restored
+
+
 def test_shards_merged_equal_the_unsharded_conversion(reference, tmp_path):
     shards = []
     for index in range(2):
