@@ -9,7 +9,7 @@ interrupted one where its tool can):
 4. `goals`: a goal grid per generative method for the evaluation scenes (objects never seen in training);
 5. per method and seed, `explore`: exploration + relabelled BC (`affordhub.exploration`), the same encoder,
    head, BC recipe, exploration noise and budget for every method; then `eval`: the final policy on every task's
-   test goals, and its snapshots (learning curves) on fewer trials;
+   test goals, and its snapshots (learning curves) on fewer trials; `--rows-at-once` rows side by side;
 6. `references`: the scripted expert and random actions on the same trials;
 7. the report: table2.md, table2.json, learning_curves.png, exploration videos.
 
@@ -426,16 +426,16 @@ def _enlarge(rows):
 def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int, workers: int, progress: bool) -> None:
     """Explore and evaluate every row (`configs`: (method, seed) -> its `ExploreConfig`) that an earlier run has not.
 
-    One row at a time, each with `workers` processes; or `rows_at_once` rows at a time in as many spawned
-    processes, each row with `workers // rows_at_once` (at least 1; fewer rows at a time when fewer are left). Each exploration's rounds alternate between
-    stepping the simulator and BC updates in one thread, so with one row at a time a core idles during the updates;
-    side by side, rows keep every core busy. Exploration and evaluation give the same results with any number of
+    One row at a time, each with `workers` processes; or K = `rows_at_once` rows at a time in as many spawned
+    processes, each row with `workers // K` (at least 1; K shrinks to the rows left). An exploration's rounds
+    alternate between stepping the simulator and BC updates in one thread, so with one row at a time a core idles
+    during the updates; side by side, rows keep every core busy. Exploration and evaluation give the same results with any number of
     processes, so both ways give the same table. Rows run in parallel show one bar over their stages; the stages'
     own bars are off.
     """
     from affordhub.demo import run_stage
 
-    stages = {}  # stage name -> (title, function, arguments), in the order the sequential run takes them
+    stages = {}  # stage name -> (title, its ExploreConfig or (method, seed)), in the order of one row at a time
     for (method, seed), config in configs.items():
         key = f"{method}_seed{seed}"
         stages[f"explore_{key}"] = (f"explore {method} (seed {seed}), {sizes.explore_episodes} episodes", config)
@@ -494,7 +494,7 @@ def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int,
         while True:
             while failure is None and len(running) < slots and (task := next_task()) is not None:
                 name, title, function, arguments = task
-                print(f"[{name}] {title}: started")
+                tqdm.write(f"[{name}] {title}: started")
                 running[pool.submit(_timed_stage, function, *arguments)] = name
             if not running:
                 break
@@ -505,11 +505,11 @@ def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int,
                     result = future.result()
                 except Exception as error:  # the stages in flight still finish and are kept; then it is raised
                     failure = failure or error
-                    print(f"[{name}] failed: {error}")
+                    tqdm.write(f"[{name}] failed: {error}")
                     continue
                 state.record(name, result)
                 bar.update(1)
-                print(f"[{name}] finished in {result['seconds']:.0f} s")
+                tqdm.write(f"[{name}] finished in {result['seconds']:.0f} s")
     finally:
         bar.close()
         pool.shutdown(cancel_futures=True)
