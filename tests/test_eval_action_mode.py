@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
 import pytest
 
 from affordhub.evaluation import PolicyLoadError, evaluate, parse_policy_spec
@@ -82,3 +83,29 @@ def test_eval_in_position_mode_reports_interaction_statistics(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "interaction: moved 100%" in out
     assert "position actions" in (tmp_path / "eval" / "results.md").read_text()
+
+
+def test_position_mode_episodes_have_table2s_length_in_every_front_end():
+    """`affordhub eval`, `experiment table2` and `lerobot-eval` build the same envs: an explored (position-mode) policy
+    gets Table II's 25 steps everywhere, so its `affordhub eval` score is its Table II row; delta mode keeps the task's
+    length."""
+    from affordhub.evaluation.envs import POSITION_EPISODE_STEPS, PandaSuite
+    from affordhub.evaluation.lerobot_env import make_task_env
+    from affordhub.exploration.evaluation import EVAL_EPISODE_STEPS
+    from affordhub.sim.registry import task_info
+
+    assert POSITION_EPISODE_STEPS == EVAL_EPISODE_STEPS == 25
+    for task in ("push", "stack"):
+        position = PandaSuite().make_env(task, 0, 32, action_mode="position")
+        assert position.spec.max_episode_steps == 25
+        position.reset(seed=0)
+        steps, done = 0, False
+        while not done:  # the hand parked over the middle of the table reaches no test goal: the time limit ends it
+            _, _, terminated, truncated, _ = position.step(np.zeros(position.action_space.shape, np.float32))
+            steps, done = steps + 1, terminated or truncated
+        assert steps == 25 and truncated
+        position.close()
+        assert make_task_env(task, 0, 32, "position").spec.max_episode_steps == 25
+        delta = PandaSuite().make_env(task, 0, 32)
+        assert delta.spec.max_episode_steps == task_info(task).max_episode_steps > 25
+        delta.close()

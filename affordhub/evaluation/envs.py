@@ -30,9 +30,17 @@ class EnvSuite(Protocol):
         """A scripted expert on privileged state for `env`: `expert.reset()`, `expert.act() -> action`."""
 
 
+# Table II's episode length in position mode (absolute end-effector targets, the explored policies' mode; the
+# scripted expert needs 5-16 such steps). Every front end builds its envs here (`affordhub eval`, `experiment table2`,
+# the demo, `lerobot-eval`), so all of them score an explored policy on the same episodes. Delta mode keeps each
+# task's own length (push 75, pick_place 100, stack 150).
+POSITION_EPISODE_STEPS = 25
+
+
 @dataclass(frozen=True)
 class PandaSuite:
-    """The MuJoCo Franka Panda tasks registered by `affordhub.sim` (`affordhub/Panda*-v0`)."""
+    """The MuJoCo Franka Panda tasks registered by `affordhub.sim` (`affordhub/Panda*-v0`); position-mode episodes
+    last `POSITION_EPISODE_STEPS` steps."""
 
     def task_names(self) -> tuple[str, ...]:
         return TASK_NAMES
@@ -48,6 +56,7 @@ class PandaSuite:
             image_size=image_size,
             render_mode="rgb_array",
             action_mode=action_mode,
+            max_episode_steps=POSITION_EPISODE_STEPS if action_mode == "position" else None,
         )
 
     def make_expert(self, env):

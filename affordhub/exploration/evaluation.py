@@ -12,45 +12,11 @@ evaluator (`affordhub.evaluation.evaluate`): eval_info.json in lerobot-eval's sh
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
-EVAL_EPISODE_STEPS = 25  # position-mode steps per evaluation episode (the scripted expert needs 5-16)
+from affordhub.evaluation.envs import POSITION_EPISODE_STEPS
 
-
-@dataclass(frozen=True)
-class PositionPandaSuite:
-    """The Panda tasks in position action mode (the exploration's), `EVAL_EPISODE_STEPS` steps per episode."""
-
-    max_episode_steps: int = EVAL_EPISODE_STEPS
-
-    def task_names(self) -> tuple[str, ...]:
-        from affordhub.sim import TASK_NAMES
-
-        return tuple(TASK_NAMES)
-
-    def make_env(self, task: str, goal_index: int | None, image_size: int, action_mode: str = "position"):
-        import gymnasium as gym
-
-        import affordhub.sim.registration  # noqa: F401  (registers the gymnasium ids)
-        from affordhub.evaluation import EvalError
-        from affordhub.sim import env_id
-
-        if action_mode != "position":
-            raise EvalError(f"explored policies act in position mode, not {action_mode!r}")
-        return gym.make(
-            env_id(task),
-            goal_index=goal_index,
-            image_size=image_size,
-            render_mode="rgb_array",
-            action_mode="position",
-            max_episode_steps=self.max_episode_steps,
-        )
-
-    def make_expert(self, env):
-        from affordhub.sim.experts import make_expert
-
-        return make_expert(env)
+EVAL_EPISODE_STEPS = POSITION_EPISODE_STEPS  # position-mode steps per evaluation episode
 
 
 def evaluate_position_mode(
@@ -72,7 +38,6 @@ def evaluate_position_mode(
         progress=progress,
         overwrite=True,
         label=label,
-        suite=PositionPandaSuite(),
         action_mode="position",
     )
     return {
