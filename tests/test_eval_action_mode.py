@@ -105,7 +105,9 @@ def test_position_mode_episodes_have_table2s_length_in_every_front_end():
             steps, done = steps + 1, terminated or truncated
         assert steps == 25 and truncated
         position.close()
-        assert make_task_env(task, 0, 32, "position").spec.max_episode_steps == 25
+        lerobot_env = make_task_env(task, 0, 32, "position")
+        assert lerobot_env.spec.max_episode_steps == 25
+        lerobot_env.close()
         delta = PandaSuite().make_env(task, 0, 32)
         assert delta.spec.max_episode_steps == task_info(task).max_episode_steps > 25
         delta.close()
