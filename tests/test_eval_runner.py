@@ -9,6 +9,7 @@ import av
 import cv2
 import numpy as np
 import pytest
+import torch
 from test_eval_fakes import FakeSuite
 
 from affordhub.evaluation import (
@@ -19,7 +20,7 @@ from affordhub.evaluation import (
     wilson_interval,
     write_results_md,
 )
-from affordhub.evaluation.runner import plan_episodes
+from affordhub.evaluation.runner import plan_episodes, run_episodes
 from affordhub.evaluation.stats import Z_95
 
 TASKS = ["push", "pick_place"]
@@ -76,6 +77,23 @@ def test_plan_covers_every_goal_and_records_trial_zero_of_each_goal():
 def _run(tmp_path, policy="scripted", workers=1, suite=FakeSuite(), **kw):
     kw = {"episodes": 2, "seed": 0, "videos": 1, **kw}
     return evaluate(policy, TASKS, workers=workers, out=tmp_path, progress=False, suite=suite, **kw)
+
+
+def test_episodes_in_the_main_process_run_on_one_math_thread_as_a_worker_does():
+    """With one worker the episodes run in this process; torch must not spread them over the cores (two such
+    evaluations side by side then oversubscribe them), and the caller's thread count comes back afterwards."""
+
+    class ThreadCountRunner:
+        def run(self, spec):
+            return torch.get_num_threads()
+
+    torch.set_num_threads(2)  # tests/conftest.py restores the count
+    assert list(run_episodes(["a", "b"], ThreadCountRunner(), workers=1)) == [1, 1]
+    assert torch.get_num_threads() == 2
+    episodes = run_episodes(["a", "b"], ThreadCountRunner(), workers=1)
+    next(episodes)
+    episodes.close()  # an evaluation stopped early (Ctrl-C) restores it too
+    assert torch.get_num_threads() == 2
 
 
 def test_scripted_succeeds_random_fails_and_eval_info_has_lerobot_shape(tmp_path):

@@ -25,7 +25,7 @@ from affordhub.evaluation.report import eval_info, summarize, write_eval_info, w
 from affordhub.evaluation.results import EpisodeResult, EvalResult
 from affordhub.evaluation.stats import episode_seed
 from affordhub.utils.files import prepare_output_dir
-from affordhub.utils.pool import spawn_pool, workers_ignore_ctrl_c
+from affordhub.utils.pool import one_math_thread, spawn_pool, workers_ignore_ctrl_c
 
 
 class EvalError(AffordhubError, ValueError):
@@ -215,8 +215,9 @@ def run_episodes(plan: list[EpisodeSpec], runner: EpisodeRunner, workers: int) -
     rebuild their own runner from its policy spec and suite. A dead worker fails only its episodes.
     """
     if workers <= 1:
-        for spec in plan:
-            yield runner.run(spec)
+        with one_math_thread():  # as a worker has; beside another stage, torch's threads would fight for the cores
+            for spec in plan:
+                yield runner.run(spec)
         return
     pool = spawn_pool(min(workers, len(plan)), _init_worker, (runner.policy_spec, runner.suite, runner.video_dir))
     try:

@@ -51,7 +51,7 @@ from affordhub.utils.files import (
     write_json_atomic,
     write_text_atomic,
 )
-from affordhub.utils.pool import spawn_pool, start_all_workers
+from affordhub.utils.pool import one_math_thread, spawn_pool, start_all_workers
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
@@ -334,9 +334,7 @@ def explore(
     started = time.perf_counter()
     out = Path(out)
     resumed = _prepare_run_dir(out, config, resume)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with one_math_thread():
         policy = AffordancePolicy.from_pretrained(config.encoder)
         if policy.config.image_size != config.image_size:
             raise ExploreError(
@@ -420,8 +418,6 @@ def explore(
             if not (directory / "config.json").is_file() and count == config.episodes:
                 save_policy_folder(policy, directory, config, history, count)
         policy_dir = save_policy_folder(policy, out / "policy", config, history, config.episodes)
-    finally:
-        torch.set_num_threads(threads)
     return ExploreResult(out, policy_dir, config, history, snapshots, time.perf_counter() - started)
 
 

@@ -2,7 +2,8 @@
 
 `spawn`, not `fork`: the parent has torch / lerobot threads and possibly a MuJoCo EGL context, which a forked
 child does not inherit safely. `workers_ignore_ctrl_c` lets a stage keep Ctrl-C to the parent process;
-`exit_with_parent` makes a worker that writes files itself stop when its parent is killed.
+`exit_with_parent` makes a worker that writes files itself stop when its parent is killed; `one_math_thread` gives
+work that runs in the main process what a pool worker has.
 """
 
 from __future__ import annotations
@@ -73,3 +74,21 @@ def workers_ignore_ctrl_c() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def one_math_thread() -> Iterator[None]:
+    """Run the block with torch on one intra-op thread, as every pool worker runs, and restore the count after.
+
+    A stage that runs in the main process (one worker, or BC beside the exploration workers) gains little from
+    torch's threads on its small batches, and beside another stage on the same cores they oversubscribe them
+    (`docs/eval.md`, *Workers and threads*). One thread also gives the float reduction order of the workers.
+    """
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
