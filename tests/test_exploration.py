@@ -487,6 +487,24 @@ def test_a_run_killed_mid_round_resumes_to_the_same_goals(vivid_ours, tmp_path, 
     assert run_files(tmp_path / "killed") == run_files(tmp_path / "whole")
 
 
+def test_a_run_killed_right_after_a_round_keeps_that_rounds_snapshot(models, tmp_path, monkeypatch):
+    """Killed once round 0's state is saved, the resumed run skips round 0: its snapshot must already be there."""
+    import affordhub.exploration.loop as loop
+
+    save_state = loop._save_state
+
+    def save_state_then_die(out, round_index, *rest):
+        save_state(out, round_index, *rest)
+        raise Killed
+
+    monkeypatch.setattr(loop, "_save_state", save_state_then_die)
+    with pytest.raises(Killed):
+        run_explore(tmp_path / "killed", "none", models, "--snapshots", "2")
+    monkeypatch.setattr(loop, "_save_state", save_state)
+    assert run_explore(tmp_path / "killed", "none", models, "--snapshots", "2", "--resume") == 0
+    assert (tmp_path / "killed" / "snapshots" / "episodes_000002" / "config.json").is_file()
+
+
 @pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state"])
 def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path, head):
     from lerobot.configs.default import EvalConfig

@@ -404,19 +404,18 @@ def explore(
                 if config.bc_tuples != "all":  # how many tuples BC drew from (0: it drew from all of them)
                     row[f"bc_{config.bc_tuples}_tuples"] = bc.selected_tuples
                 history.append(row)
-                _save_state(out, round_index, bc, curiosity, history)
-                bar.set_postfix(bc_loss=f"{loss:.4g}")
+                # The round's snapshots before its state: a run killed between the two redoes the round on resume,
+                # where one killed after the state would skip it and never write them.
                 for count, directory in snapshots.items():
                     if indices[0] < count <= indices[-1] + 1 and not (directory / "config.json").is_file():
                         save_policy_folder(policy, directory, config, history, count)
+                _save_state(out, round_index, bc, curiosity, history)
+                bar.set_postfix(bc_loss=f"{loss:.4g}")
         finally:
             bar.close()
             if explorers is not None:
                 explorers.close()
         write_text_atomic(out / "metrics.jsonl", "".join(json.dumps(row) + "\n" for row in history))
-        for count, directory in snapshots.items():  # a resume after the last round: make any missing one now
-            if not (directory / "config.json").is_file() and count == config.episodes:
-                save_policy_folder(policy, directory, config, history, count)
         policy_dir = save_policy_folder(policy, out / "policy", config, history, config.episodes)
     return ExploreResult(out, policy_dir, config, history, snapshots, time.perf_counter() - started)
 
