@@ -593,14 +593,14 @@ def test_table2_resizes_every_methods_exploration_and_records_it(models, tmp_pat
     assert code != 0 and "was started with other settings" in capsys.readouterr().err
 
 
-def test_table2_at_toy_size_writes_the_table_its_json_curves_and_each_policys_row(tmp_path):
+def test_table2_at_toy_size_writes_the_table_its_json_curves_each_policys_row_and_datasets(tmp_path):
     out, encoder = tmp_path / "t2", tmp_path / "encoder"  # the simulator renders 64 px: a tiny 64-px encoder
     torch.manual_seed(0)
     config = AffordanceConfig.from_preset("small", device="cpu", stage="prior", **{**TINY, "image_size": 64})
     AffordancePolicy(config).save_pretrained(encoder)
-    args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(encoder)]
-    resized = ["--episodes", "4", "--episodes-per-round", "2"]
-    assert cli_main([*args, "--methods", "oracle,none", "--workers", "1", *resized, "--no-progress"]) == 0
+    options = ["--methods", "oracle,none", "--workers", "1", "--episodes", "4", "--episodes-per-round", "2"]
+    args = ["experiment", "table2", "--budget", "toy", "--model", str(encoder), *options, "--no-progress"]
+    assert cli_main([*args, "--out", str(out)]) == 0
     document = json.loads((out / "table2.json").read_text())
     assert list(document["rows"]) == ["oracle", "none", "scripted", "random"]
     scripted = document["rows"]["scripted"]["overall"]
@@ -619,6 +619,21 @@ def test_table2_at_toy_size_writes_the_table_its_json_curves_and_each_policys_ro
         assert metadata["exploration"]["budget"] == "toy, exploration resized"
         row = document["rows"][method]["overall"]
         assert metadata["exploration"]["table2_row"]["overall"] == f"{row['pc_success']:.0f}%"
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset("local/oracle", root=out / "runs" / "explore_oracle_seed0" / "dataset")
+    assert dataset.num_episodes == 4 and document["datasets"]["oracle_seed0"] == str(dataset.root)
+    assert "Exploration datasets (LeRobot v3): `runs/explore_<method>_seed<seed>/dataset`." in table
+
+    # --no-datasets leaves out the exports and nothing else
+    bare = tmp_path / "no_datasets"
+    assert cli_main([*args, "--out", str(bare), "--no-datasets"]) == 0
+    without = json.loads((bare / "table2.json").read_text())
+    assert without["rows"] == document["rows"]
+    assert without["exploration_statistics"] == document["exploration_statistics"]
+    assert without["datasets"] == {"oracle_seed0": None, "none_seed0": None}
+    assert not any((bare / "runs").glob("explore_*/dataset"))
+    assert "Exploration datasets: not written (`--no-datasets`)" in (bare / "table2.md").read_text()
 
 
 def test_resized_exploration_keeps_the_learning_curve_shares_on_round_boundaries():

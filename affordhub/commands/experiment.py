@@ -9,11 +9,12 @@
                                 [--noise-std S] [--noise-mode step|chunk] [--random-waypoint-prob EPS]
                                 [--waypoint-targets uniform|goal|goal_pick]
                                 [--bc-tuples all|contact|waypoint] [--contact-threshold M] [--contact-window N]
-                                [--bc-shift PX] [--goal-clearance M]
+                                [--bc-shift PX] [--goal-clearance M] [--no-datasets]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
 method and seed, evaluates each on the test goals of push / pick_place / stack, and writes DIR/table2.md,
-DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png and DIR/videos/. `--budget small` is sized for about
+DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png, DIR/videos/ and each row's exploration as a LeRobot dataset
+(DIR/runs/explore_<method>_seed<seed>/dataset; not with --no-datasets). `--budget small` is sized for about
 15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The head, the action chunk,
 the ensemble, the exploration noise and the BC tuples apply identically to every method (see `affordhub explore --help`);
 `--goal-clearance` to every method that samples goals from a goal model (ours, CVAE, Pix2Pix).
@@ -180,6 +181,12 @@ def register(subparsers) -> None:
         "it moves less than M metres from another object of the first frame but not on it (not the paper's; 0: off, "
         "the default)",
     )
+    table2.add_argument(
+        "--no-datasets",
+        action="store_true",
+        help="do not export each row's exploration as a LeRobot dataset (RUN/dataset), about a quarter of a row's "
+        "exploration time; the table does not depend on it",
+    )
     table2.add_argument("--no-progress", action="store_true", help="no progress bars")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 
@@ -217,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
         bc_shift=args.bc_shift,
         goal_clearance=args.goal_clearance,
         rows_at_once=args.rows_at_once,
+        datasets=not args.no_datasets,
         progress=not args.no_progress,
         command=command,
     )

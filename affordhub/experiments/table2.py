@@ -190,6 +190,7 @@ def run_table2(
     bc_shift: int = 0,
     goal_clearance: float = 0.0,
     rows_at_once: int | None = None,
+    datasets: bool = True,
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
@@ -203,7 +204,9 @@ def run_table2(
     only the goal sampler / explorer differs between rows. `goal_clearance` (`ExploreConfig.goal_clearance`, not the
     paper's) redraws the goals of every goal-model method (ours, CVAE, Pix2Pix) alike; the other methods sample none.
     `rows_at_once` (default: `workers`) rows explore and evaluate at the same time, each with `workers //
-    rows_at_once` processes (`_run_rows`); the results do not depend on it.
+    rows_at_once` processes (`_run_rows`); the results do not depend on it. `datasets=False` leaves out each row's
+    LeRobot dataset export (`RUN/dataset`), about a quarter of a row's exploration time; the table does not depend
+    on it.
     """
     from affordhub.demo import DemoState, run_stage
 
@@ -318,7 +321,7 @@ def run_table2(
         (m, s): explore_config(m, s, model, goal_models, sizes, relabel, policy_options, goal_clearance)
         for m, s in rows
     }
-    _run_rows(out, state, configs, sizes, rows_at_once, workers, progress)
+    _run_rows(out, state, configs, sizes, rows_at_once, workers, datasets, progress)
     run_stage(
         state,
         "references",
@@ -423,7 +426,9 @@ def _enlarge(rows):
     )
 
 
-def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int, workers: int, progress: bool) -> None:
+def _run_rows(
+    out: Path, state, configs: dict, sizes: Budget, rows_at_once: int, workers: int, datasets: bool, progress: bool
+) -> None:
     """Explore and evaluate every row (`configs`: (method, seed) -> its `ExploreConfig`) that an earlier run has not.
 
     One row at a time, each with `workers` processes; or K = `rows_at_once` rows at a time in as many spawned
@@ -449,7 +454,7 @@ def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int,
                 state,
                 f"explore_{key}",
                 stages[f"explore_{key}"][0],
-                lambda c=config: _stage_explore(out, c, sizes, workers, progress),
+                lambda c=config: _stage_explore(out, c, sizes, workers, datasets, progress),
             )
             run_stage(
                 state,
@@ -482,7 +487,7 @@ def _run_rows(out: Path, state, configs: dict, sizes: Budget, rows_at_once: int,
         todo.remove(name)
         title, payload = stages[name]
         if name.startswith("explore_"):
-            return name, title, _stage_explore, (out, payload, sizes, row_workers, False)
+            return name, title, _stage_explore, (out, payload, sizes, row_workers, datasets, False)
         method, seed = payload
         explored = state.stages[f"explore_{method}_seed{seed}"]
         return name, title, _stage_eval, (out, explored, method, seed, sizes, row_workers, False)
@@ -563,7 +568,8 @@ def explore_config(
     )
 
 
-def _stage_explore(out: Path, config, sizes: Budget, workers: int, progress: bool) -> dict:
+def _stage_explore(out: Path, config, sizes: Budget, workers: int, datasets: bool, progress: bool) -> dict:
+    """Explore one row (`config`), then export its episodes as a LeRobot dataset unless `datasets` is False."""
     from affordhub.exploration.dataset import export_dataset
     from affordhub.exploration.loop import explore
     from affordhub.exploration.report import exploration_statistics
@@ -573,13 +579,13 @@ def _stage_explore(out: Path, config, sizes: Budget, workers: int, progress: boo
     result = explore(
         config, run, workers=workers, resume=run.exists(), progress=progress, snapshot_episodes=sizes.curve_points
     )
-    report = export_dataset(run, workers=1, progress=False)
+    report = export_dataset(run, workers=1, progress=False) if datasets else None
     vectors = AffordancePolicy.from_pretrained(config.encoder).vqvae.code_vectors
     return {
         "run": str(run),
         "policy_dir": str(result.policy_dir),
-        "dataset": str(run / "dataset"),
-        "dataset_episodes": report.episodes_written,
+        "dataset": str(run / "dataset") if report else None,
+        "dataset_episodes": report.episodes_written if report else 0,
         "history": result.history,
         "snapshots": {str(k): str(v) for k, v in result.snapshots.items()},
         "statistics": exploration_statistics(run, vectors),
@@ -771,6 +777,7 @@ def _report(
     for reference in REFERENCES:
         rows[reference] = summarize_over_seeds([stages["references"][reference][f"seed{s}"] for s in range(seeds)])
     curve_png = _plot_curves(curves, out / "learning_curves.png", sizes)
+    datasets = {f"{m}_seed{s}": stages[f"explore_{m}_seed{s}"].get("dataset") for m in methods for s in range(seeds)}
     total_s = sum(v.get("seconds", 0.0) for v in stages.values() if isinstance(v, dict))
     document = {
         "command": command,
@@ -786,6 +793,7 @@ def _report(
         "learning_curves": {m: {str(k): v for k, v in c.items()} for m, c in curves.items()},
         "goal_grids": stages["goals"]["grids"],
         "videos": stages["videos"]["videos"],
+        "datasets": datasets,
         "stage_seconds": {k: v.get("seconds") for k, v in stages.items() if isinstance(v, dict)},
         "total_stage_seconds": round(total_s, 1),
     }
@@ -820,7 +828,8 @@ def _report(
         + ", ".join(f"`goals/{Path(p).name}`" for p in stages["goals"]["grids"].values())
         + ". Exploration videos: "
         + ", ".join(f"`videos/{Path(p).name}`" for p in stages["videos"]["videos"].values())
-        + ".",
+        + ". "
+        + _datasets_description(datasets),
         "",
         f"Command: `{command}`" if command else "",
         f"Stage time: {total_s / 60:.1f} min summed over the stages (rows that ran side by side count each); wall time "
@@ -829,6 +838,16 @@ def _report(
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     _update_model_cards(stages, methods, seeds, rows, sizes)
     return document
+
+
+def _datasets_description(datasets: dict[str, str | None]) -> str:
+    """Where the rows' exploration datasets are, in words (`datasets`: row -> its dataset folder or None)."""
+    written = [row for row, folder in datasets.items() if folder]
+    if len(written) == len(datasets):
+        return "Exploration datasets (LeRobot v3): `runs/explore_<method>_seed<seed>/dataset`."
+    if not written:
+        return "Exploration datasets: not written (`--no-datasets`); the episodes are in `runs/explore_*/episodes`."
+    return f"Exploration datasets (LeRobot v3): written for {', '.join(written)} only (`runs/explore_<row>/dataset`)."
 
 
 def _bc_tuples_description(policy_options: dict) -> str:
