@@ -14,7 +14,7 @@ included; the next round's goals, which `explore` queues behind the episodes, ar
 Worker start-up and simulator builds are excluded by a warm-up; then random, loop and replay chunks of one round
 each alternate `--repeats` times, so all share whatever else the machine is doing. Ratio = loop steps/s / bare
 steps/s with the same number of processes. Target: >= 0.7 of the bare environment (both ratios are printed; the
-one to random actions is the one every session before 18 reported).
+one to replayed actions compares the same contacts).
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 

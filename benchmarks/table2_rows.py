@@ -2,12 +2,11 @@
 
 Both runs are `run_table2` on the same rows (default: oracle goals and no goals, 2 seeds: 4 rows, no goal model to
 train), the same budget (default `full`, its exploration resized by `--episodes`) and `--workers`, into fresh
-folders: one row at a time, each exploration and evaluation with all the workers (what every `experiment table2`
-ran before session 23), then `--rows-at-once` rows at a time, each with `workers // rows_at_once` processes. The
-encoder is a randomly initialised `small`-preset policy (the cost of a trained one). Timed: the rows' stages only
-(the report, the references and the videos are the same work in both runs and are left out). Printed: the wall
-time of each run, the ratio (one at a time / side by side; > 1 is faster), and whether the two tables are
-identical (they must be).
+folders: one row at a time, each exploration and evaluation with all the workers (`--rows-at-once 1`), then
+`--rows-at-once` rows at a time, each with `workers // rows_at_once` processes. The encoder is a randomly
+initialised `small`-preset policy (the cost of a trained one). Timed: the rows' stages only (the report, the
+references and the videos are the same work in both runs and are left out). Printed: the wall time of each run, the
+ratio (one at a time / side by side; > 1 is faster), and whether the two tables are identical (they must be).
 
     MUJOCO_GL=egl python benchmarks/table2_rows.py [--episodes 40] [--workers 2] [--rows-at-once 2] [--learner paper]
 

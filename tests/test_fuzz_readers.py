@@ -1,4 +1,4 @@
-"""Issue 10: seeded mutation fuzzing of every reader keeps the builders' promise (named skip, never a crash or hang)."""
+"""Seeded mutation fuzzing of every reader keeps the builders' promise (named skip, never a crash or hang)."""
 
 import os
 import subprocess

@@ -1,4 +1,4 @@
-"""Issue 10 (4, 11): a checkpoint's config.json is validated before any module is built; weights must be finite."""
+"""A checkpoint's config.json is validated before any module is built; weights must be finite."""
 
 import json
 import resource

@@ -1,4 +1,4 @@
-"""Issue 10 (7, 8, 9): careless command lines are one-line errors with exit 2 and leave OUT as it was."""
+"""Careless command lines are one-line errors with exit 2 and leave OUT as it was."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""Issue 10 (1): the restricted unpickler is memory-safe: forged numpy state is refused, the conversion goes on."""
+"""The restricted unpickler is memory-safe: forged numpy state is refused, the conversion goes on."""
 
 import json
 import os

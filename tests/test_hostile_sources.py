@@ -1,4 +1,4 @@
-"""Issue 10 (2, 3, 5, 6, 10): hostile and malformed SSv2 / CoStar input is skipped with its reason or is a one-line error."""
+"""Hostile and malformed SSv2 / CoStar input is skipped with its reason or is a one-line error."""
 
 import json
 from pathlib import Path

@@ -1,8 +1,8 @@
-"""The same command on the same input and seed writes the same files (issue 11: outputs stay unchanged).
+"""The same command on the same input and seed writes the same files.
 
 Each file is compared by its canonical content (`output_digest.py`: parquet values, decoded video frames,
-tensors, JSON without wall-clock times), file for file, between two runs into different folders. These digests
-were also compared between the code before and after the issue-11 restructuring (see docs/ARCHITECTURE.md).
+tensors, JSON without wall-clock times), file for file, between two runs into different folders;
+`tests/compare_outputs.py` compares the same digests between two checkouts.
 """
 
 import random

@@ -1,4 +1,4 @@
-"""The shared helpers of `affordhub.utils`."""
+"""The shared utilities of `affordhub.utils`."""
 
 import argparse
 from dataclasses import dataclass

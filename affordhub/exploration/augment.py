@@ -6,7 +6,7 @@ pixel covers. Position-mode actions are absolute end-effector targets, so the de
 shifted images is the executed one translated by the same amount, and so is the hand's recorded position. A
 batch's o_t and o_g move together by one random shift per tuple: the policy sees each push with its objects, hand
 and goal elsewhere on the table, which is the generalisation that BC on a few thousand exploration images lacks
-(docs/exploration.md, session 11). Not the paper's (its head is trained without augmentation).
+(docs/exploration.md). Not the paper's (its head is trained without augmentation).
 
 The robot's base moves with the image too, and the metres per pixel are taken at an object's top (`OBJECT_TOP`):
 for shifts of a few pixels both are small approximations (a hand 14 cm higher is 3 % nearer the camera). The

@@ -212,7 +212,7 @@ class PandaEnv(gym.Env):
             self.sim.close()
             self.sim = None
 
-    # -- helpers -------------------------------------------------------------------------------------------
+    # -- internals -------------------------------------------------------------------------------------------
     def _max_render_size(self) -> tuple[int, int]:
         return max(self.render_size[0], self.image_size), max(self.render_size[1], self.image_size)
 

@@ -1,4 +1,4 @@
-"""Small helpers shared by every layer above (the lowest layer: nothing here imports another affordhub package).
+"""Small utilities shared by every layer above (the lowest layer: nothing here imports another affordhub package).
 
 - `affordhub.utils.options`: dataclass options <-> argparse arguments (the CLI of a typed options class);
 - `affordhub.utils.files`: atomic file writes and the refuse / `--resume` / `--overwrite` output-folder policy;
