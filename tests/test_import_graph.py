@@ -4,6 +4,8 @@ finds no cycle, and the layers of docs/ARCHITECTURE.md hold."""
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,6 +88,28 @@ def test_the_package_has_no_import_cycle():
     assert "affordhub.evaluation.runner" in graph and "dataset_builders.writer" in graph  # the walk found the code
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_every_package_says_what_it_offers():
+    folders = sorted({path.parent for package in PACKAGES for path in (ROOT / package).rglob("*.py")})
+    assert ROOT / "affordhub" / "exploration" in folders
+    silent = [
+        str(folder.relative_to(ROOT))
+        for folder in folders
+        if not (folder / "__init__.py").exists()
+        or not ast.get_docstring(ast.parse((folder / "__init__.py").read_text()))
+    ]
+    assert not silent, f"packages without an __init__.py docstring: {silent}"
+
+
+def test_the_exploration_package_exports_load_on_first_use():
+    code = (
+        "import sys, affordhub.exploration as exploration, affordhub.exploration.evaluation\n"
+        "assert 'torch' not in sys.modules and 'mujoco' not in sys.modules, 'a light import'\n"
+        "assert all(getattr(exploration, name) for name in exploration.__all__)\n"
+        "assert exploration.explore.__module__ == 'affordhub.exploration.loop'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
 def test_the_cycle_finder_finds_cycles():
