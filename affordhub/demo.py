@@ -3,8 +3,8 @@
 Stages (each writes under OUT and records itself in OUT/demo_state.json when it completes):
 1. simdata   — scripted MuJoCo interactions with randomized objects, the evaluation scenes' objects held out.
 2. convert   — tiny sample clips in each real source format (SSv2 webm, VAL .npy, CoStar .h5f), converted.
-3. vqvae     — the `small` preset VQ-VAE on the simulated frames (+ the converted samples).
-4. prior     — the `small` preset Transformer prior on the simulated pairs; ends with the complete policy folder.
+3. vqvae     — the `demo` preset's VQ-VAE on the simulated frames (+ the converted samples).
+4. prior     — the `demo` preset's Transformer prior on the simulated pairs; ends with the complete policy folder.
 5. goals     — reload the policy with `from_pretrained`, imagine 8 goals for evaluation scenes with unseen objects.
 6. explore   — affordance-guided exploration (`affordhub explore --goals ours:POLICY`): goals from the prior just
                trained, position-mode actions, hindsight-relabelled BC of the action head; a policy folder.
@@ -48,14 +48,14 @@ class DemoSizes:
     videos: int
 
 
-_SMALL = RECIPES["small"]  # the demo trains the `small` recipe
+_RECIPE = RECIPES["demo"]  # the demo trains the `demo` preset by its recipe
 FULL = DemoSizes(
-    sim_episodes=_SMALL.sim_episodes,
+    sim_episodes=_RECIPE.sim_episodes,
     sample_clips=4,
-    vqvae_steps=_SMALL.vqvae_steps,
-    vqvae_batch_size=_SMALL.vqvae_batch_size,
-    prior_steps=_SMALL.prior_steps,
-    prior_batch_size=_SMALL.prior_batch_size,
+    vqvae_steps=_RECIPE.vqvae_steps,
+    vqvae_batch_size=_RECIPE.vqvae_batch_size,
+    prior_steps=_RECIPE.prior_steps,
+    prior_batch_size=_RECIPE.prior_batch_size,
     num_goals=8,
     metric_scenes=24,
     # one method's exploration at the small Table II budget (tests/test_demo.py checks they agree)
@@ -183,8 +183,8 @@ def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
 
 
 def _pair_options(stage: str, weights: list[float] | None) -> dict[str, Any]:
-    """The `small` recipe's training pairs of `stage` (`GoalRecipe.pair_options`), with the datasets' `weights`."""
-    return {"weights": weights, **_SMALL.pair_options(stage)}
+    """The `demo` recipe's training pairs of `stage` (`GoalRecipe.pair_options`), with the datasets' `weights`."""
+    return {"weights": weights, **_RECIPE.pair_options(stage)}
 
 
 def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
@@ -195,12 +195,11 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     result = train_vqvae(
         roots,
         out_dir=run,
-        preset="small",
+        preset=_RECIPE.name,
         steps=sizes.vqvae_steps,
         seed=seed,
         batch_size=sizes.vqvae_batch_size,
         resume=run.exists(),
-        config_overrides=dict(_SMALL.vqvae_config),
         dataset_kwargs=_pair_options("vqvae", weights),
     )
     _print_metrics("VQ-VAE", result.metrics)
@@ -218,12 +217,11 @@ def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
         state.stages["vqvae"]["run"],
         roots,
         out_dir=run,
-        preset="small",
+        preset=_RECIPE.name,
         steps=sizes.prior_steps,
         seed=seed,
         batch_size=sizes.prior_batch_size,
         resume=run.exists(),
-        config_overrides=dict(_SMALL.prior_config),
         dataset_kwargs=_pair_options("prior", None),
     )
     _print_metrics("prior", result.metrics)

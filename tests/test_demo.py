@@ -44,6 +44,7 @@ def test_quick_demo_produces_every_artefact(quick_demo):
     assert quality["rows"]["copy the input"]["change_rate"] == 0.0
     card = (Path(stages["prior"]["policy_dir"]) / "README.md").read_text()
     assert "## Goal quality (held-out simulator scenes)" in card and "| copy the input |" in card
+    assert policy.config.matching_preset() == "demo" and "# Affordance model (demo preset)" in card
 
     # The exploration stage: goals from the demo's own prior, a trained action head, a normal policy folder.
     explored = AffordancePolicy.from_pretrained(stages["explore"]["policy_dir"])
@@ -80,6 +81,7 @@ def test_quick_demo_produces_every_artefact(quick_demo):
     explored_card = (Path(stages["explore"]["policy_dir"]) / "README.md").read_text()
     assert f"**Table II row** (success on the test goals, {QUICK.eval_episodes} trials per goal)" in explored_card
     assert f"overall {overall}." in explored_card and "ours (affordance model) goals from" in explored_card
+    assert "# Affordance model (demo preset)" in explored_card
     assert set(stages["eval"]["rows"]) == {"affordance", "scripted", "random"}
     assert stages["eval"]["rows"]["scripted"]["videos"], "the scripted rollouts come with a video"
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 from test_train_loop import make_squares_dataset
 
-from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+from affordhub.policies.affordance import PRESETS, AffordanceConfig, AffordancePolicy
 
 BIN = Path(sys.executable).parent
 # 64x64 frames in the dataset, 32x32 for the model (the pre-processor resizes): 4x4 codes, a 2-layer prior.
@@ -108,6 +108,9 @@ def test_default_config_is_the_small_preset():
     assert AffordanceConfig() == AffordanceConfig.from_preset("small")
     assert AffordanceConfig().matching_preset() == "small"
     assert AffordanceConfig.from_preset("paper").matching_preset() == "paper"
+    # `demo` and `cpu` are one model trained by two recipes: a config says the preset it started from
+    assert AffordanceConfig.from_preset("cpu").matching_preset() == "cpu"
+    assert AffordanceConfig(**PRESETS["cpu"], preset="demo").matching_preset() == "demo"
     assert AffordanceConfig(image_size=32).matching_preset() is None
 
 

@@ -34,11 +34,10 @@ def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch, ca
     with pytest.raises(Stop):
         run_table2(out, budget="toy", methods=("none",), workers=1, progress=False)
     assert "%|" not in capfd.readouterr().err  # progress=False silences every stage's bar, the data's too
+    toy = BUDGETS["toy"]
     stage = json.loads((out / "table2_state.json").read_text())["stages"]["affordance"]
     policy = AffordancePolicy.from_pretrained(stage["policy_dir"])
-    for field, value in RECIPES["small"].vqvae_config + RECIPES["small"].prior_config:
-        assert getattr(policy.config, field) == value, field
-    toy = BUDGETS["toy"]
+    assert policy.config.matching_preset() == toy.goal_recipe == "demo"  # the preset its recipe trains
     steps = {run["stage"]: run["steps"] for run in policy.training_metadata["training"]}
     assert steps == {"vqvae": toy.vqvae_steps, "prior": toy.prior_steps}
     assert stage["vqvae_metrics"] and stage["prior_metrics"]

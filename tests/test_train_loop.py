@@ -262,41 +262,43 @@ def test_cli_config_overrides_and_first_last_pairs(squares, tmp_path, capsys):
     bad = ["train", "vqvae", "--dataset", str(squares), "--steps", "2", "--out", str(tmp_path / "bad")]
     assert cli_main([*bad, "--set", "no_such_field=1"]) == 2
     assert "AffordanceConfig field" in capsys.readouterr().err
+    assert cli_main([*bad, "--preset", "huge"]) == 2
+    assert "unknown preset 'huge'; choose one of ['cpu', 'demo', 'paper', 'small']" in capsys.readouterr().err
     assert cli_main([*bad, "--last-frame-goal", "--first-last-goal"]) == 2
     assert "exclude each other" in capsys.readouterr().err
     assert cli_main([*bad, "--last-frame-goal", "--start-goal", "0.5"]) == 2
     assert "exclude each other" in capsys.readouterr().err
 
 
-def test_recipes_load_and_train_a_few_steps(squares, tmp_path):
+def test_each_recipe_trains_its_preset_in_a_few_steps(squares, tmp_path):
     import dataclasses
 
     from affordhub.data import PairGap
-    from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
+    from affordhub.policies.affordance import PRESETS, AffordancePolicy
     from affordhub.training import RECIPES, get_recipe, train_recipe
     from affordhub.training.recipes import pair_flags, recipe_commands
 
-    assert set(RECIPES) == {"small", "cpu"} and get_recipe("cpu").prior_steps > get_recipe("small").prior_steps
+    assert set(RECIPES) == {"demo", "cpu"} <= set(PRESETS)  # a recipe is how the preset of its name is trained
+    assert get_recipe("cpu").prior_steps > get_recipe("demo").prior_steps and PRESETS["cpu"] == PRESETS["demo"]
     with pytest.raises(ValueError, match="unknown recipe"):
         get_recipe("huge")
     for name, recipe in RECIPES.items():
-        AffordanceConfig.from_preset(recipe.preset)
         few = dataclasses.replace(recipe, vqvae_steps=2, vqvae_batch_size=2, prior_steps=2, prior_batch_size=2)
         result = train_recipe(few, [squares], tmp_path / name, progress=False)
-        assert result.steps == 2 and AffordancePolicy.from_pretrained(result.policy_dir).config.stage == "prior"
+        loaded = AffordancePolicy.from_pretrained(result.policy_dir)
+        assert result.steps == 2 and loaded.config.stage == "prior"
+        card = (result.policy_dir / "README.md").read_text()
+        assert loaded.config.matching_preset() == name and f"# Affordance model ({name} preset)" in card
         commands = recipe_commands(recipe)
         assert f"--episodes {recipe.sim_episodes}" in commands[0] and f"--steps {recipe.prior_steps}" in commands[2]
         for command, stage in zip(commands[1:], ("vqvae", "prior")):
+            assert f"--preset {name} " in command and "--set" not in command
             assert pair_flags(recipe.pair_options(stage)["gap"]) in command
-        loaded = AffordancePolicy.from_pretrained(result.policy_dir).config
-        for field, value in recipe.vqvae_config + recipe.prior_config:  # the recipe's fields reach the model
-            assert getattr(loaded, field) == value
-            assert f"--set {field}={json.dumps(value)}" in " ".join(commands)
-    assert dict(get_recipe("cpu").prior_config)["prior_move_radius"] == 8
+    assert PRESETS["cpu"]["prior_move_radius"] == 8
     assert pair_flags(PairGap.start(0.5)) == " --start-goal 0.5" and pair_flags(PairGap.last()) == " --last-frame-goal"
     assert pair_flags(PairGap.seconds(1.0, 2.5)) == " --min-gap 1 --max-gap 2.5"
     with pytest.raises(ValueError, match="not 'action'"):
-        get_recipe("small").pair_options("action")
+        get_recipe("demo").pair_options("action")
 
 
 def test_a_prior_with_a_change_plan_trains_reports_its_bits_and_round_trips(squares, vqvae_run, tmp_path):

@@ -4,7 +4,9 @@
     affordhub train prior --vqvae RUN --dataset SOURCE [SOURCE...] --preset small --steps 600 --out RUN2
     affordhub train cvae|pix2pix --dataset DIR [DIR...] --steps 1500 --out RUN3
 
-A SOURCE is a LeRobot dataset folder or a Hub repo id (`--camera-key` picks its camera).
+A SOURCE is a LeRobot dataset folder or a Hub repo id (`--camera-key` picks its camera). `--preset` names the
+model; `affordhub.training.recipes.recipe_commands("demo")` prints the runs that train the `demo` preset by its
+recipe (its data, steps and pairs).
 
 The prior run ends with the complete policy folder in RUN2/policy (AffordancePolicy.from_pretrained); a baseline
 run ends with its goal model in RUN3/model (affordhub.goals.load_goal_sampler, affordhub sample --model).
@@ -35,7 +37,13 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--revision", help="Hub revision of Hub datasets (default: v3.0, lerobot's format tag)")
     parser.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
-    parser.add_argument("--preset", choices=["small", "paper"], default="small", help="model size (default: small)")
+    parser.add_argument(
+        "--preset",
+        default="small",
+        help="the model: a preset of affordhub.policies.affordance.PRESETS, paper, small, demo or cpu (default: "
+        "small); demo and cpu are the goal model of `affordhub demo` and Table II, whose recipes "
+        "(affordhub.training.RECIPES) give their data and steps",
+    )
     parser.add_argument("--steps", type=int, required=True, help="total optimisation steps")
     parser.add_argument("--out", required=True, help="run folder (checkpoints, metrics, policy/)")
     parser.add_argument("--batch-size", type=int, help="pairs per step (default: the preset's)")

@@ -65,7 +65,7 @@ BUDGETS = {
     "small": Budget(
         "small",
         seeds=1,
-        goal_recipe="small",
+        goal_recipe="demo",
         sim_episodes=120,
         vqvae_steps=500,
         prior_steps=100,
@@ -82,7 +82,7 @@ BUDGETS = {
     "toy": Budget(
         "toy",
         seeds=1,
-        goal_recipe="small",
+        goal_recipe="demo",
         sim_episodes=4,
         vqvae_steps=4,
         prior_steps=4,

@@ -5,8 +5,10 @@
     prior = train_prior(vq.out_dir, ["data/sim"], out_dir="runs/prior", preset="small", steps=600)
     prior.policy_dir   # runs/prior/policy: AffordancePolicy.from_pretrained(prior.policy_dir)
 
-Recipes (`RECIPES`: `small` for the demo, `cpu` for the Table II experiment) fix the data and steps as well:
-`train_recipe("cpu", ["data/sim"], out_dir="runs/cpu")`.
+The `demo` and `cpu` presets also have a recipe of the same name (`RECIPES`: their data and steps; `demo` is what
+`affordhub demo` trains, `cpu` what the Table II experiment trains):
+
+    prior = train_recipe("cpu", ["data/sim"], out_dir="runs/cpu")   # runs/cpu/vqvae, then runs/cpu/prior
 """
 
 from .loop import TrainingError, TrainOptions, TrainResult, latest_checkpoint, train_prior, train_vqvae

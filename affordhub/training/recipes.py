@@ -1,15 +1,15 @@
-"""Training recipes for the goal model: a preset (model size) plus how much data and how many steps.
+"""Training recipes: how a preset is trained, under the preset's own name.
 
-- `small`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU: 400 episodes.
-- `cpu`: the longer CPU recipe: 1200 episodes and more prior steps.
+A preset (`affordhub.policies.affordance.PRESETS`) names the model; the recipe of the same name adds the data and
+the schedule that train it: simulated episodes, VQ-VAE and prior steps and batches, and the pairs each stage
+learns from.
 
-Both (docs/model.md, *Session 8: goals that move one object* and *Session 9*) train a VQ-VAE with cell-local codes
-on 4-px cells (16x16 codes at 64 px) and a codebook of 1024, then a prior whose goal is a move
-(`prior_move_radius`): it names one object's cells and how far they move, trained on (first frame, last frame)
-pairs.
+- `demo`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU: 400 episodes.
+- `cpu`: what `experiment table2 --budget full` trains: 1200 episodes and 400 prior steps.
 
-Both use the `small` architecture, changed by the recipe's `vqvae_config` / `prior_config` fields; the ablations
-behind them are in docs/model.md (*Goal quality: the recipe* and the sessions after it).
+Both presets are one model, `small` with cell-local codes and a move goal (`configuration_affordance.MOVE_GOAL`): a VQ-VAE on 4-px cells
+(16x16 codes at 64 px) with a codebook of 1024, then a prior that names one object's cells and how far they move,
+trained on (first frame, last frame) pairs; only data and steps differ (docs/model.md measures them).
 `train_recipe` runs both stages; the same runs from the command line are printed by `recipe_commands`.
 """
 
@@ -24,17 +24,14 @@ from affordhub.data.relabel import PairGap
 
 @dataclass(frozen=True)
 class GoalRecipe:
-    """A preset plus the data and steps to train it: simulated episodes, VQ-VAE and prior steps and batches.
+    """How the preset `name` is trained: simulated episodes, VQ-VAE and prior steps and batches.
 
     `vqvae_pairs` / `prior_pairs` cut each stage's training pairs (the VQ-VAE reconstructs both images of a pair,
     so every frame counts; the prior learns p(goal | current) from the pairs it is given), mirrored left-right half
-    of the time when `hflip`; `vqvae_config` / `prior_config` are `AffordanceConfig` fields set over the preset's
-    for each stage (`--set FIELD=VALUE`); `temperature` / `top_k` are the sampling settings its figures were
-    measured with.
+    of the time when `hflip`; `temperature` / `top_k` are the sampling settings its figures were measured with.
     """
 
     name: str
-    preset: str
     sim_episodes: int
     vqvae_steps: int
     vqvae_batch_size: int
@@ -43,8 +40,6 @@ class GoalRecipe:
     vqvae_pairs: PairGap = PairGap.last()
     prior_pairs: PairGap = PairGap.last()
     hflip: bool = True
-    vqvae_config: tuple[tuple[str, object], ...] = ()
-    prior_config: tuple[tuple[str, object], ...] = ()
     temperature: float = 1.0
     top_k: int | None = None
 
@@ -55,26 +50,18 @@ class GoalRecipe:
         return {"gap": self.vqvae_pairs if stage == "vqvae" else self.prior_pairs, "hflip": self.hflip}
 
 
-# Both recipes: cell-local codes on 4-px cells (16x16 codes) with a codebook of 1024, and a prior whose goal moves
-# one object by up to 8 cells (docs/model.md, *Session 8* and *Session 9*); only data and steps differ.
-MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024), ("vq_num_downsamples", 2))
-MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 8))
-
-_SMALL = GoalRecipe(
-    "small",
-    "small",
+_DEMO = GoalRecipe(
+    "demo",
     sim_episodes=400,
     vqvae_steps=1500,
     vqvae_batch_size=16,
     prior_steps=100,
     prior_batch_size=32,
     prior_pairs=PairGap.first_last(),
-    vqvae_config=MOVE_VQVAE,
-    prior_config=MOVE_PRIOR,
 )
 RECIPES: dict[str, GoalRecipe] = {
-    "small": _SMALL,
-    "cpu": replace(_SMALL, name="cpu", sim_episodes=1200, prior_steps=400),
+    "demo": _DEMO,
+    "cpu": replace(_DEMO, name="cpu", sim_episodes=1200, prior_steps=400),
 }
 
 
@@ -106,13 +93,12 @@ def train_recipe(
     vq = train_vqvae(
         dataset_roots,
         out_dir=vq_dir,
-        preset=recipe.preset,
+        preset=recipe.name,
         steps=recipe.vqvae_steps,
         seed=seed,
         batch_size=recipe.vqvae_batch_size,
         progress=progress,
         resume=resume and vq_dir.exists(),
-        config_overrides=dict(recipe.vqvae_config),
         dataset_kwargs=recipe.pair_options("vqvae"),
         **options,
     )
@@ -120,13 +106,12 @@ def train_recipe(
         vq.out_dir,
         dataset_roots,
         out_dir=prior_dir,
-        preset=recipe.preset,
+        preset=recipe.name,
         steps=recipe.prior_steps,
         seed=seed,
         batch_size=recipe.prior_batch_size,
         progress=progress,
         resume=resume and prior_dir.exists(),
-        config_overrides=dict(recipe.prior_config),
         dataset_kwargs=recipe.pair_options("prior"),
         **options,
     )
@@ -138,20 +123,12 @@ def recipe_commands(recipe: GoalRecipe | str, data: str = "data/sim", out: str =
     flip = " --hflip" if recipe.hflip else ""
     return [
         f"affordhub simdata {data} --episodes {recipe.sim_episodes} --workers 2 --exclude-eval-objects --image-format png",
-        f"affordhub train vqvae --dataset {data} --preset {recipe.preset} --steps {recipe.vqvae_steps} "
-        f"--batch-size {recipe.vqvae_batch_size}{pair_flags(recipe.vqvae_pairs)}{flip}"
-        f"{set_flags(recipe.vqvae_config)} --out {out}/vqvae",
-        f"affordhub train prior --vqvae {out}/vqvae --dataset {data} --preset {recipe.preset} "
+        f"affordhub train vqvae --dataset {data} --preset {recipe.name} --steps {recipe.vqvae_steps} "
+        f"--batch-size {recipe.vqvae_batch_size}{pair_flags(recipe.vqvae_pairs)}{flip} --out {out}/vqvae",
+        f"affordhub train prior --vqvae {out}/vqvae --dataset {data} --preset {recipe.name} "
         f"--steps {recipe.prior_steps} --batch-size {recipe.prior_batch_size}{pair_flags(recipe.prior_pairs)}{flip}"
-        f"{set_flags(recipe.prior_config)} --out {out}/prior",
+        f" --out {out}/prior",
     ]
-
-
-def set_flags(fields: tuple[tuple[str, object], ...]) -> str:
-    """The `--set FIELD=VALUE` options (JSON values) of config `fields`."""
-    import json
-
-    return "".join(f" --set {name}={json.dumps(value)}" for name, value in fields)
 
 
 def pair_flags(gap: PairGap) -> str:

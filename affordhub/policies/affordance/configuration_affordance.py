@@ -1,8 +1,13 @@
 """Configuration of the `affordance` policy: VQ-VAE + autoregressive prior + goal-conditioned action head.
 
-Two presets: `paper` follows the appendix of Bharadhwaj et al. (ICRA 2023) exactly, `small` is sized to train
-to sensible goals on a 2-core CPU in minutes. Image size and the number of downsampling steps are plain fields,
-so e.g. the official code's 128x128 input works by setting `image_size=128, vq_num_downsamples=2`.
+Presets (`PRESETS`), each a named model:
+- `paper` follows the appendix of Bharadhwaj et al. (ICRA 2023) exactly;
+- `small` is sized to train on a 2-core CPU in minutes (the default);
+- `demo` and `cpu` are the goal model that `affordhub demo` and `experiment table2` train: `small` with cell-local
+  codes on 4-px cells and a prior whose goal moves one object. Each is trained by the recipe of the same name
+  (`affordhub.training.RECIPES`: its data and steps), and the two differ only there.
+Image size and the number of downsampling steps are plain fields, so e.g. the official code's 128x128 input works
+by setting `image_size=128, vq_num_downsamples=2`.
 """
 
 from __future__ import annotations
@@ -112,8 +117,8 @@ PRESETS: dict[str, dict] = {
         action_code_channels=1,
         action_hidden_dims=[256, 64],
     ),
-    # 64x64 -> 8x8 codes (cond + goal = 128 tokens), codebook 512 x 64, 4-layer width-128 prior: sized so that
-    # `affordhub demo` trains both stages on a 2-core CPU in about 10 minutes (measured in README.md).
+    # 64x64 -> 8x8 codes (cond + goal = 128 tokens), codebook 512 x 64, 4-layer width-128 prior: both stages
+    # train on a 2-core CPU in minutes.
     "small": dict(
         image_size=64,
         vq_num_downsamples=3,
@@ -137,6 +142,11 @@ PRESETS: dict[str, dict] = {
         action_hidden_dims=[256, 64],
     ),
 }
+# `small` with cell-local codes on 4-px cells (16x16 codes at 64 px) and a codebook of 1024, and a prior whose goal
+# moves one object (up to 6 of its cells named) by up to 8 cells each way.
+MOVE_GOAL = dict(vq_num_downsamples=2, vq_local_codes=True, codebook_size=1024, prior_plan_cells=6, prior_move_radius=8)
+PRESETS["demo"] = {**PRESETS["small"], **MOVE_GOAL}
+PRESETS["cpu"] = {**PRESETS["small"], **MOVE_GOAL}
 
 
 @PreTrainedConfig.register_subclass("affordance")
@@ -160,7 +170,7 @@ class AffordanceConfig(PreTrainedConfig):
         prior_copy_current: the prior's gated copy of the current code of each goal cell (see `prior.py`); not in
             the paper, which trains on far more scenes. On in `small`, where it is what makes goals keep the scene.
         prior_plan_cells: the prior's change plan (see `prior.py`): it first names this many cells where the scene
-            changes, then draws the goal codes; 0 (both presets) turns it off. Not in the paper.
+            changes, then draws the goal codes; 0 (`paper`, `small`) turns it off. Not in the paper.
         prior_plan_threshold: a training pair's cell enters its plan when its mean absolute pixel change (images in
             [0, 1]) is at least this.
         prior_plan_keeps_rest: at sampling, every goal cell the sampled plan does not name keeps its current code
@@ -168,10 +178,10 @@ class AffordanceConfig(PreTrainedConfig):
         prior_move_radius: R > 0 makes the goal a move (see `prior.py`): the plan names one object's cells and the
             prior then draws by how many whole cells, up to R each way, they move; the goal is the current codes with
             that object moved. Needs a plan and is meant for cell-local codes; the copy path and
-            `prior_plan_keeps_rest` do not apply. 0 (both presets) off. Not in the paper.
+            `prior_plan_keeps_rest` do not apply. 0 (`paper`, `small`) off. Not in the paper.
         prior_move_pointer: with a move goal, the offset's logits also point at the current cell the move would
             put the object on (`prior.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
-            Off in both presets. Not in the paper.
+            Off in every preset. Not in the paper.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -307,9 +317,10 @@ class AffordanceConfig(PreTrainedConfig):
         goal_candidate_offsets(self.pair_gap(), self.dataset_fps, self.pair_goal_candidates)
 
     def matching_preset(self) -> str | None:
-        """The name of the preset whose every field this config has, or None (a custom size)."""
-        for name, values in PRESETS.items():
-            if all(getattr(self, key) == value for key, value in values.items()):
+        """The name of the preset whose every field this config has, or None (a custom size); the preset it started
+        from comes first (`demo` and `cpu` are the same model)."""
+        for name in sorted(PRESETS, key=lambda name: name != self.preset):
+            if all(getattr(self, key) == value for key, value in PRESETS[name].items()):
                 return name
         return None
 
@@ -334,7 +345,7 @@ class AffordanceConfig(PreTrainedConfig):
 
     @classmethod
     def from_preset(cls, preset: str, **overrides) -> AffordanceConfig:
-        """Build a config from a named preset ("paper" or "small"); keyword arguments override single fields."""
+        """Build a config from a named preset (a key of `PRESETS`); keyword arguments override single fields."""
         if preset not in PRESETS:
             raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
         return cls(**{"preset": preset, **PRESETS[preset], **overrides})

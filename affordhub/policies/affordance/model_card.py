@@ -26,7 +26,7 @@ def render_model_card(config, training_metadata: dict) -> ModelCard:
         differences = ", ".join(
             f"{k} {mine} (not {theirs})" for k, (mine, theirs) in config.preset_differences().items()
         )
-        preset_title = "custom size"
+        preset_title = "custom configuration"
         preset_note = (
             f"This configuration matches no preset: it starts from `{config.preset}` and differs in {differences}.\n\n"
         )
