@@ -18,7 +18,7 @@ def test_every_error_class_derives_from_affordhub_error():
     from affordhub.evaluation import EvalError, PolicyLoadError
     from affordhub.goals import GoalSamplerError
     from affordhub.metrics.goal_quality import SceneReadbackError
-    from affordhub.policies.affordance.modeling_affordance import CheckpointError
+    from affordhub.policies.affordance.checkpoint import CheckpointError
     from affordhub.sim.rendering import RenderingUnavailableError
     from affordhub.sim.simdata import UnstableEpisodeError
     from affordhub.training import TrainingError

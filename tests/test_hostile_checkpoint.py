@@ -10,7 +10,7 @@ from safetensors.torch import load_file, save_file
 from test_policy_packaging import tiny_policy
 
 from affordhub.policies.affordance import AffordancePolicy
-from affordhub.policies.affordance.modeling_affordance import CheckpointError
+from affordhub.policies.affordance.checkpoint import CheckpointError
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import pytest
 import torch
 from test_policy_packaging import tiny_policy
 
-from affordhub.policies.affordance import AffordancePolicy, modeling_affordance
+from affordhub.policies.affordance import AffordancePolicy, checkpoint
 
 REPO = "someone/affordance-revisions"
 COMMITS = {"main": "a" * 40, "v1": "b" * 40}
@@ -50,7 +50,7 @@ def test_every_hub_argument_reaches_each_download(cache, monkeypatch, tmp_path):
         return download
 
     # lerobot's own policy loader (the weights), affordhub's extra files, and lerobot's processor loader
-    for module in (lerobot_pretrained, modeling_affordance, lerobot_pipeline):
+    for module in (lerobot_pretrained, checkpoint, lerobot_pipeline):
         monkeypatch.setattr(module, "hf_hub_download", spy(module))
     arguments = dict(cache_dir=cache, revision="v1", resume_download=True, token="hf_unused", local_files_only=True)
     with pytest.warns(UserWarning, match="resume_download"):  # huggingface_hub got it: deprecated, ignored

@@ -14,7 +14,7 @@ from safetensors.torch import load_file, save_file
 
 import affordhub.policies.affordance  # noqa: F401  (registers the policy type)
 from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
-from affordhub.policies.affordance.modeling_affordance import CheckpointError
+from affordhub.policies.affordance.checkpoint import CheckpointError
 
 TINY = dict(
     image_size=32,

@@ -269,8 +269,8 @@ def record_goal_quality(policy, policy_dir: str | Path, rows: dict[str, dict], c
 
     `rows` are `run_metrics` rows (the model's own, its reconstruction and the references).
     """
+    from affordhub.policies.affordance.checkpoint import METADATA_NAME
     from affordhub.policies.affordance.model_card import render_model_card
-    from affordhub.policies.affordance.modeling_affordance import METADATA_NAME
 
     folder = Path(policy_dir)
     metadata_path = folder / METADATA_NAME

@@ -549,7 +549,7 @@ def train_prior(
     """
     from affordhub.data import PairGap
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
-    from affordhub.policies.affordance.modeling_affordance import CheckpointError
+    from affordhub.policies.affordance.checkpoint import CheckpointError
 
     try:
         vq_policy = AffordancePolicy.from_pretrained(_resolve_vqvae_source(vqvae))
