@@ -7,7 +7,8 @@ from contextlib import contextmanager
 
 import torch
 from huggingface_hub import PyTorchModelHubMixin, constants, hf_hub_download
-from safetensors.torch import load_model
+
+from affordhub.utils.weights import load_weights
 
 
 class GoalModelHubMixin(PyTorchModelHubMixin):
@@ -46,8 +47,8 @@ class GoalModelHubMixin(PyTorchModelHubMixin):
                 token=token,
                 local_files_only=local_files_only,
             )
-        load_model(model, model_file, strict=True, device=map_location)
-        return model
+        load_weights(model, model_file)
+        return model.to(map_location)
 
 
 @contextmanager

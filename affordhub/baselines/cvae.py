@@ -21,7 +21,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings
+from affordhub.utils.bounds import check_float_fields, check_int_fields, check_sampling_arguments
 from affordhub.utils.generators import per_image_generators
+
+# Accepted ranges of the config fields that size memory or work (closed intervals).
+CVAE_INT_RANGES = {"image_size": (8, 1024), "z_dim": (1, 4096), "skip_levels": (0, 8), "kl_warmup_steps": (0, 10**8)}
+CVAE_FLOAT_RANGES = {"beta": (0.0, 1e3), "free_bits": (0.0, 100.0), "lr": (0.0, 10.0)}
 
 
 @dataclass
@@ -37,6 +42,18 @@ class CVAEConfig:
     kl_warmup_steps: int = 500
     free_bits: float = 0.05
     lr: float = 3e-4
+
+    def __post_init__(self) -> None:
+        """Refuse sizes and weights outside what a model can be built and trained from (config.json is input)."""
+        check_int_fields(self, CVAE_INT_RANGES)
+        check_float_fields(self, CVAE_FLOAT_RANGES)
+        channels = self.channels
+        if (
+            not isinstance(channels, list | tuple)
+            or not 1 <= len(channels) <= 8
+            or any(type(width) is not int or not 8 <= width <= 4096 or width % 8 for width in channels)
+        ):
+            raise ValueError(f"channels must be 1 to 8 multiples of 8 in [8, 4096], got {channels!r}")
 
 
 def _trunk(in_channels: int, channels: tuple[int, ...]) -> nn.ModuleList:
@@ -139,8 +156,7 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         `generator`: one for the batch, or B, one per image (image i's noise then comes from generator i only).
         """
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
-        if num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        check_sampling_arguments(num_samples, temperature)
         b = len(images)
         per_image = per_image_generators(generator, b)
         repeated = images.repeat_interleave(num_samples, 0)

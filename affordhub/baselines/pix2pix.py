@@ -21,7 +21,12 @@ import torch
 from torch import nn
 
 from affordhub.baselines.common import GoalModelHubMixin, check_images, num_halvings, seeded_global_rng
+from affordhub.utils.bounds import check_float_fields, check_int_fields, check_sampling_arguments
 from affordhub.utils.generators import per_image_generators
+
+# Accepted ranges of the config fields that size memory or work (closed intervals).
+PIX2PIX_INT_RANGES = {"image_size": (32, 1024), "ngf": (1, 1024), "ndf": (1, 1024), "n_layers_d": (1, 8)}
+PIX2PIX_FLOAT_RANGES = {"lambda_l1": (0.0, 1e4), "dropout": (0.0, 1.0), "lr": (0.0, 10.0)}
 
 
 @dataclass
@@ -36,6 +41,11 @@ class Pix2PixConfig:
     lambda_l1: float = 100.0
     dropout: float = 0.5
     lr: float = 2e-4
+
+    def __post_init__(self) -> None:
+        """Refuse sizes and weights outside what a model can be built and trained from (config.json is input)."""
+        check_int_fields(self, PIX2PIX_INT_RANGES)
+        check_float_fields(self, PIX2PIX_FLOAT_RANGES)
 
 
 class UnetSkipBlock(nn.Module):
@@ -154,8 +164,7 @@ class Pix2PixGoalModel(
         masks are drawn by torch's dropout from the global RNG, so each image runs through the network on its own).
         """
         images = check_images(images, self.image_size).to(next(self.parameters()).device)
-        if num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        check_sampling_arguments(num_samples, temperature)
         per_image = per_image_generators(generator, len(images))
         was_training = self.training
         self.eval()

@@ -52,6 +52,7 @@ from affordhub.utils.files import (
     write_text_atomic,
 )
 from affordhub.utils.pool import one_math_thread, spawn_pool, start_all_workers
+from affordhub.utils.weights import load_weights
 
 STATE_DIR = "state"
 RUN_FILE = "run.json"
@@ -231,10 +232,10 @@ def _load_state(out: Path, bc, curiosity) -> tuple[int, list[dict]]:
     recover_folder(root)  # killed between the two renames of _save_state
     if not (root / "progress.json").is_file():
         return -1, []
-    bc.head.load_state_dict(load_file(root / "action_head.safetensors"))
+    load_weights(bc.head, str(root / "action_head.safetensors"))
     optimizers = {"action_head": bc.optimizer}
     if curiosity is not None:
-        curiosity.icm.load_state_dict(load_file(root / "icm.safetensors"))
+        load_weights(curiosity.icm, str(root / "icm.safetensors"))
         optimizers["icm"] = curiosity.optimizer
     load_optimizer_state(optimizers, root / "optimizers")
     progress = json.loads((root / "progress.json").read_text())

@@ -22,9 +22,9 @@ import torch
 from huggingface_hub import hf_hub_download
 from huggingface_hub.errors import EntryNotFoundError, HFValidationError, LocalEntryNotFoundError
 from lerobot.policies.pretrained import PreTrainedPolicy
-from safetensors import SafetensorError, safe_open
 
 from affordhub.errors import AffordhubError
+from affordhub.utils.weights import check_weights_header, load_weights
 
 from .configuration_affordance import AffordanceConfig
 
@@ -32,6 +32,7 @@ WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 METADATA_NAME = "training_metadata.json"
 PREPROCESSOR_NAME = "policy_preprocessor.json"
+_MODEL = "the model described by its config.json"
 # The Hub arguments of lerobot's `PreTrainedPolicy.from_pretrained` (revision, force_download, token, ...):
 # `load_checkpoint` hands them to lerobot and uses them for its own files (metadata, processors) too.
 HUB_ARGUMENTS = tuple(
@@ -103,20 +104,20 @@ def load_weights_into(
 ) -> PreTrainedPolicy:
     """lerobot's `_load_as_safetensor` hook: read `model_file` into the policy lerobot built (on the meta device).
 
-    The file's header is checked against that policy's tensors first; only then is the real policy built (with
-    the keyword arguments given to `load_checkpoint`) and its weights loaded, checked finite. A policy that is
+    The file's header (names, shapes, dtype kinds: `affordhub.utils.weights`) is checked against that policy's
+    tensors first; only then is the real policy built (with the keyword arguments given to `load_checkpoint`) and
+    its weights loaded, checked finite. A policy that is
     not on the meta device is loaded into as it is.
     """
     if not os.path.isfile(model_file):
         raise CheckpointError(f"{model_file}: file not found")
-    expected = {name: tuple(tensor.shape) for name, tensor in model.state_dict().items()}
-    _check_weights_fit(expected, model_file, strict)
+    check_weights_header(model_file, model.state_dict(), strict, CheckpointError, _MODEL)
     policy = model
     if any(tensor.is_meta for tensor in model.state_dict().values()):
         policy_kwargs, device = _BUILDING.get(({}, torch.device("cpu")))
         with torch.device(device):
             policy = policy_class(model.config, **policy_kwargs)
-    _load_weights(policy, model_file, strict)
+    load_weights(policy, model_file, strict, CheckpointError)
     return policy
 
 
@@ -154,52 +155,5 @@ def _load_config(config_path: str) -> AffordanceConfig:
         # draccus wraps the field checks' ValueError in a generic "Couldn't instantiate class": report the check.
         while str(cause).startswith("Couldn't instantiate") and (cause.__cause__ or cause.__context__):
             cause = cause.__cause__ or cause.__context__
-        raise CheckpointError(f"{config_path}: invalid affordance config: {cause}") from e
-
-
-def _weight_shapes(weights_path: str) -> dict[str, tuple[int, ...]]:
-    """Name -> shape of every tensor in a safetensors file, read from its header only (no tensor is loaded)."""
-    try:
-        with safe_open(weights_path, framework="pt", device="cpu") as f:
-            return {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}  # noqa: SIM118 (safe_open is not iterable)
-    except (SafetensorError, OSError, ValueError) as e:
-        raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
-
-
-def _check_weights_fit(expected: dict[str, tuple[int, ...]], weights_path: str, strict: bool) -> None:
-    """Raise CheckpointError unless the tensors in `weights_path` have the names and `expected` shapes."""
-    shapes = _weight_shapes(weights_path)
-    missing = sorted(set(expected) - set(shapes))
-    unexpected = sorted(set(shapes) - set(expected))
-    if strict and (missing or unexpected):
-        raise CheckpointError(
-            f"{weights_path}: tensors do not match the model described by its config.json"
-            + (f"; missing: {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}" if missing else "")
-            + (
-                f"; unexpected: {', '.join(unexpected[:5])}{' ...' if len(unexpected) > 5 else ''}"
-                if unexpected
-                else ""
-            )
-        )
-    for name, shape in shapes.items():
-        if name in expected and shape != expected[name]:
-            raise CheckpointError(
-                f"{weights_path}: tensor {name} has shape {shape}, the model expects {expected[name]}"
-            )
-
-
-def _load_weights(policy: PreTrainedPolicy, weights_path: str, strict: bool) -> None:
-    """Load the tensors of `weights_path` (checked by `_check_weights_fit`) into `policy`; no pickle is involved.
-
-    Floating-point tensors must be finite: NaN or infinite weights are refused here, naming the tensor.
-    """
-    expected = policy.state_dict()
-    try:
-        with safe_open(weights_path, framework="pt", device="cpu") as f:
-            tensors = {name: f.get_tensor(name) for name in f.keys() if name in expected}  # noqa: SIM118
-    except (SafetensorError, OSError, ValueError) as e:
-        raise CheckpointError(f"{weights_path}: not a readable safetensors file ({e})") from e
-    for name, tensor in tensors.items():
-        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
-            raise CheckpointError(f"{weights_path}: tensor {name} has NaN or infinite values")
-    policy.load_state_dict(tensors, strict=strict)
+        detail = str(cause) or type(cause).__name__  # a MemoryError, say, has no message of its own
+        raise CheckpointError(f"{config_path}: invalid affordance config: {detail}") from e

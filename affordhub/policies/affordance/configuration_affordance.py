@@ -16,6 +16,7 @@ from lerobot.optim import AdamConfig
 from affordhub.data.relabel import PairGap, goal_candidate_offsets
 from affordhub.keys import OBS_IMAGE
 from affordhub.sim import ACTION_MODES
+from affordhub.utils.bounds import check_float_fields, check_int_fields
 
 STAGES = ("vqvae", "prior", "action")
 # The paper's head on VQ code vectors; a pixel keypoint head; the keypoint head with the state (keypoint_head.py).
@@ -45,6 +46,8 @@ INT_RANGES: dict[str, tuple[int, int]] = {
     "action_chunk": (1, 64),
     "action_dim": (1, 1024),
     "batch_size": (1, 65536),
+    "dataset_fps": (1, 1000),
+    "pair_goal_candidates": (1, 256),  # frames lerobot loads ahead of each training frame
 }
 FLOAT_RANGES: dict[str, tuple[float, float]] = {  # closed intervals
     "ema_decay": (0.0, 1.0),
@@ -56,22 +59,19 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {  # closed intervals
     "vqvae_lr": (0.0, 10.0),
     "prior_lr": (0.0, 10.0),
     "action_lr": (0.0, 10.0),
+    "pair_min_gap_s": (0.0, 3600.0),
+    "pair_max_gap_s": (0.0, 3600.0),  # or None: up to the episode's end
 }
 MAX_ACTION_HIDDEN_LAYERS = 16
+# The prior's sequence holds 2 x side**2 codes and its attention grows with the square of that: the paper's 32x32
+# grid is 2048 tokens.
+MAX_LATENT_SIDE = 64
 
 
 def check_field_values(config) -> None:
     """Raise ValueError naming the first field whose type or value is outside what a model can be built from."""
-    import math
-
-    for name, (low, high) in INT_RANGES.items():
-        value = getattr(config, name)
-        if type(value) is not int or not low <= value <= high:
-            raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-    for name, (low, high) in FLOAT_RANGES.items():
-        value = getattr(config, name)
-        if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
-            raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
+    check_int_fields(config, INT_RANGES)
+    check_float_fields(config, FLOAT_RANGES, optional=("pair_max_gap_s",))
     for name in ("prior_copy_current", "prior_plan_keeps_rest", "prior_move_pointer", "vq_local_codes"):
         if type(getattr(config, name)) is not bool:
             raise ValueError(f"{name} must be true or false, got {getattr(config, name)!r}")
@@ -83,6 +83,12 @@ def check_field_values(config) -> None:
     ):
         raise ValueError(
             f"action_hidden_dims must be at most {MAX_ACTION_HIDDEN_LAYERS} integers in [1, 65536], got {hidden!r}"
+        )
+    side = config.image_size // 2**config.vq_num_downsamples
+    if side > MAX_LATENT_SIDE:
+        raise ValueError(
+            f"image_size / 2**vq_num_downsamples must be at most {MAX_LATENT_SIDE} codes a side, got "
+            f"{config.image_size} / 2**{config.vq_num_downsamples} = {side}"
         )
 
 
@@ -301,8 +307,6 @@ class AffordanceConfig(PreTrainedConfig):
             raise ValueError("prior_move_pointer needs a move goal: set prior_move_radius > 0")
         if self.prior_plan_cells > self.num_codes:
             raise ValueError(f"prior_plan_cells {self.prior_plan_cells} exceeds the {self.num_codes} codes of an image")
-        if self.dataset_fps < 1:
-            raise ValueError(f"dataset_fps must be >= 1, got {self.dataset_fps}")
         self.pair_gap()  # validates the gap
         goal_candidate_offsets(self.pair_gap(), self.dataset_fps, self.pair_goal_candidates)
 

@@ -25,6 +25,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import nn
 
 from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
+from affordhub.utils.bounds import check_sampling_arguments
 
 from .checkpoint import METADATA_NAME, CheckpointError, load_checkpoint, load_weights_into
 from .configuration_affordance import AffordanceConfig
@@ -191,13 +192,14 @@ class AffordancePolicy(PreTrainedPolicy):
         """Goal code grids sampled for each image: (B, 3, H, W) -> (B, num_samples, h, w).
 
         `copy_bias` shifts the prior's copy gate (logit; < 0 copies the scene less), for priors with the copy path.
+        Arguments out of range (a non-finite or vanishing temperature, say) raise `SamplingError`
+        (`affordhub.utils.bounds.check_sampling_arguments`).
         """
         if self.config.stage == "vqvae":
             raise RuntimeError(
                 "this checkpoint has no trained prior (stage 'vqvae'); train it with `affordhub train prior`"
             )
-        if num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        check_sampling_arguments(num_samples, temperature, top_k, top_p, copy_bias)
         codes = self.encode(images)
         b, h, w = codes.shape
         with self._autocast():
