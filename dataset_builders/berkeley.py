@@ -38,6 +38,18 @@ class BerkeleyValOptions:
     )
 
 
+def val_image_size(image) -> tuple[int, int]:
+    """(height, width) that `decode_val_image` gives for `image`, checked without decoding; ValueError if none."""
+    dtype, shape = getattr(image, "dtype", None), getattr(image, "shape", None)
+    if not isinstance(image, np.ndarray) or not (dtype == np.uint8 or dtype.kind == "f"):
+        raise ValueError(f"unsupported image dtype {dtype if dtype is not None else type(image).__name__}")
+    if image.ndim == 3 and shape[2] == 3:
+        return shape[0], shape[1]
+    if image.size == 3 * SMALL_SIDE * SMALL_SIDE:
+        return SMALL_SIDE, SMALL_SIDE
+    raise ValueError(f"unrecognised image_observation shape {shape}")
+
+
 def decode_val_image(image: np.ndarray, inverted: bool = False) -> np.ndarray:
     """Turn one VAL `image_observation` into (H, W, 3) uint8 RGB, whichever variant it is.
 
@@ -45,16 +57,13 @@ def decode_val_image(image: np.ndarray, inverted: bool = False) -> np.ndarray:
     `inverted` undoes the release script's uint8 wrap-around, x -> (256 - x) mod 256.
     """
     image = np.asarray(image)
+    val_image_size(image)
     if image.dtype.kind == "f":
         image = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
-    if image.dtype != np.uint8:
-        raise ValueError(f"unsupported image dtype {image.dtype}")
     if image.ndim == 3 and image.shape[2] == 3:
         rgb = image[:, :, ::-1]
-    elif image.size == 3 * SMALL_SIDE * SMALL_SIDE:
-        rgb = image.reshape(3, SMALL_SIDE, SMALL_SIDE).transpose(2, 1, 0)
     else:
-        raise ValueError(f"unrecognised image_observation shape {image.shape}")
+        rgb = image.reshape(3, SMALL_SIDE, SMALL_SIDE).transpose(2, 1, 0)
     if inverted:
         rgb = ((256 - rgb.astype(np.int16)) % 256).astype(np.uint8)
     return np.ascontiguousarray(rgb)
@@ -106,45 +115,62 @@ class BerkeleyValSource(Source):
         trajectories = self._load(path)
         if trajectories.dtype != object:
             raise SourceError(path, f"expected an object array of trajectory dicts, found dtype {trajectories.dtype}")
+        # Check every trajectory (its steps, and its frames' decoded size against the limits) before decoding any
+        # frame: a bad one leaves no episode of this file behind, and one frame the pickle references a thousand
+        # times is refused before it is decoded a thousand times. Episodes are then decoded one at a time.
+        checked = [self._check_trajectory(path, index, traj) for index, traj in enumerate(trajectories.ravel())]
         inverted = self.options.val_inverted
-        # Read every trajectory before yielding, so a bad one leaves no episode of this file behind.
-        episodes = [self._episode(path, item, index, traj, inverted) for index, traj in enumerate(trajectories.ravel())]
-        yield from episodes
+        for index, (images, states, actions, skipped) in enumerate(checked):
+            yield self._episode(item, index, images, states, actions, skipped, inverted)
 
-    def _episode(self, path: Path, item: str, index: int, traj, inverted: bool) -> Episode:
+    def _check_trajectory(self, path: Path, index: int, traj) -> tuple[list, np.ndarray, np.ndarray, int]:
+        """The trajectory's images (undecoded), states, actions and empty-observation count, or SourceError."""
         where = f"{path} (trajectory {index})"
         if not isinstance(traj, dict) or "observations" not in traj or "actions" not in traj:
             raise SourceError(where, "not a trajectory dict with 'observations' and 'actions'")
-        observations, actions = list(traj["observations"]), list(traj["actions"])
-        frames, states, kept_actions = [], [], []
+        try:
+            observations, actions = list(traj["observations"]), list(traj["actions"])
+        except TypeError as error:
+            raise SourceError(where, f"observations and actions must be sequences ({error})") from error
+        images, states, kept_actions, sizes = [], [], [], set()
         for step, observation in enumerate(observations):
-            if not observation:  # VAL leaves some observation entries empty
-                continue
+            if observation is None or (isinstance(observation, dict | list | tuple) and not observation):
+                continue  # VAL leaves some observation entries empty
+            if not isinstance(observation, dict):
+                raise SourceError(where, f"observation {step} is a {type(observation).__name__}, not a dict")
             if step >= len(actions):
                 raise SourceError(where, f"observation {step} has no action")
             try:
-                frames.append(decode_val_image(observation["image_observation"], inverted))
-                states.append(np.asarray(observation["state_observation"], np.float32).reshape(-1)[:3])
+                sizes.add(val_image_size(observation["image_observation"]))
+                state = np.asarray(observation["state_observation"], np.float32).reshape(-1)[:3]
                 action = np.asarray(actions[step], np.float32).reshape(-1)
             except (KeyError, ValueError, TypeError) as error:
                 raise SourceError(where, f"bad observation {step}: {type(error).__name__}: {error}") from error
+            if state.shape != (3,):
+                raise SourceError(where, f"state {step} has {state.size} values, expected at least 3")
             if action.shape != (4,):
                 raise SourceError(where, f"action {step} has shape {action.shape}, expected (4,)")
+            images.append(observation["image_observation"])
+            states.append(state)
             kept_actions.append(action)
-        if not frames:
+        if not images:
             raise SourceError(where, "trajectory has no non-empty observation")
-        if len({frame.shape for frame in frames}) != 1:
+        if len(sizes) != 1:
             raise SourceError(where, "image size changes inside the trajectory")
-        self.limits.check_episode(where, len(frames), *frames[0].shape[:2])
-        variant = "raw" if frames[0].shape[0] > SMALL_SIDE else "small"
-        category = task_category(path)
+        self.limits.check_episode(where, len(images), *sizes.pop())
+        return images, np.stack(states), np.stack(kept_actions), len(observations) - len(images)
+
+    def _episode(self, item, index, images, states, actions, skipped: int, inverted: bool) -> Episode:
+        frames = np.stack([decode_val_image(image, inverted) for image in images])
+        variant = "raw" if frames.shape[1] > SMALL_SIDE else "small"
+        category = task_category(self.src / item)
         return Episode(
             key=f"berkeley/{item}#{index}",
-            frames=np.stack(frames),
+            frames=frames,
             fps=NOMINAL_FPS,
             task=f"sawyer manipulation ({category.replace('fixed_', '')})",
-            state=np.stack(states),
-            action=np.stack(kept_actions),
+            state=states,
+            action=actions,
             metadata={
                 "source": self.name,
                 "source_file": item,
@@ -152,6 +178,6 @@ class BerkeleyValSource(Source):
                 "category": category,
                 "image_variant": variant,
                 "colour_inversion_undone": inverted,
-                "empty_observations_skipped": len(observations) - len(frames),
+                "empty_observations_skipped": skipped,
             },
         )

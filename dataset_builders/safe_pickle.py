@@ -10,13 +10,17 @@ Allow-listing names is not enough on its own: numpy's own `dtype.__setstate__` a
 object dtype flags that make `ndarray.__setstate__` take 8 raw bytes as a `PyObject*` (a forged
 pointer: a crash, or worse). So the unpickler here also checks every step that builds numpy data:
 - `numpy.dtype(...)` only for simple type strings (bool, integers, floats, complex, bytes, str,
-  void, object), and a dtype's BUILD state may only set the byte order: its flags, size,
-  alignment, fields and sub-array must be what numpy computed itself;
+  void, object), always as a fresh copy, and a dtype's BUILD state must be exactly the state numpy
+  itself pickles for that dtype in one of its byte orders ('<' or '>' only where the type has one:
+  multi-byte numbers and str; an object dtype byte-swapped to '>O' would crash numpy);
 - an object array is only filled from a list of Python objects (never from raw bytes), any other
   array only from a byte string of exactly the announced size;
 - `_reconstruct` only makes the empty placeholder numpy pickles start from (no allocation from a
   declared shape), and `numpy.ndarray` itself can never be called;
-- NEWOBJ / OBJ / INST opcodes (instances of arbitrary classes) are refused.
+- NEWOBJ / OBJ / INST opcodes (instances of arbitrary classes) are refused;
+- what the pickle builds is bounded: every constructor call (`list(L)` copies L, a memo'd byte string
+  can fill many arrays) is charged its result's size against a budget proportional to the file, so a
+  small file cannot grow into gigabytes without reading them.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import os
 import pickle
 import re
 import struct
+import sys
 import tokenize
 from pathlib import Path
 from typing import Any
@@ -44,13 +49,17 @@ class UnsafePickleError(AffordhubError, pickle.UnpicklingError):
 _SIMPLE_DTYPE = re.compile(r"[biufcSUVO][0-9]{0,10}")
 
 
-def _plain_dtype(obj: Any, align: bool = False, copy: bool = False) -> np.dtype:
-    """`numpy.dtype` as pickles call it, for simple (non-structured, non-datetime) type strings only."""
+def _plain_dtype(obj: Any, align: bool = False, copy: bool = True) -> np.dtype:
+    """`numpy.dtype` as pickles call it, for simple (non-structured, non-datetime) type strings only.
+
+    Always a fresh copy (numpy's pickles ask for one): a BUILD on numpy's shared builtin dtype would change it for
+    the whole process.
+    """
     if not isinstance(obj, str) or not _SIMPLE_DTYPE.fullmatch(obj):
         raise UnsafePickleError(
             f"refusing numpy.dtype({obj!r}): only simple numeric, string and object dtypes are allowed"
         )
-    return np.dtype(obj, align=bool(align), copy=bool(copy))
+    return np.dtype(obj, align=bool(align), copy=True)
 
 
 def _empty_array(subtype: Any, shape: Any, typecode: Any) -> np.ndarray:
@@ -127,31 +136,35 @@ _SAFE_GLOBALS: dict[tuple[str, str], Any] = {
     ("_codecs", "encode"): _codecs_encode,
 }
 _CALLABLE = {id(value) for value in (*_NUMPY_GLOBALS.values(), *_SAFE_GLOBALS.values()) if value is not np.ndarray}
-_DTYPE_BYTE_ORDERS = ("<", ">", "|", "=")
 
 
-def _check_dtype_state(dtype: np.dtype, state: Any) -> None:
-    """Allow a dtype BUILD only when it changes nothing but the byte order of a simple dtype."""
+def _plain_dtype_state(dtype: np.dtype, state: Any) -> tuple:
+    """The BUILD state of a simple dtype, if `state` is exactly what numpy pickles for it in some byte order.
+
+    Only multi-byte numbers and str have a byte order ('<' or '>', '=' for the native one); everything else
+    (objects, bytes, void, bool, single bytes) is '|'. Anything else is refused, whatever its flags say.
+    """
     if not isinstance(state, tuple) or len(state) not in (8, 9) or state[0] not in (3, 4):
         raise UnsafePickleError("refusing numpy.dtype state of an unknown layout")
-    _, byte_order, subarray, names, fields, itemsize, alignment, flags = state[:8]
-    metadata = state[8] if len(state) == 9 else None
-    if (
-        byte_order not in _DTYPE_BYTE_ORDERS
-        or subarray is not None
-        or names is not None
-        or fields is not None
-        or metadata is not None
-    ):
-        raise UnsafePickleError("refusing numpy.dtype state with fields, sub-arrays or metadata")
-    if flags != dtype.flags or itemsize not in (-1, dtype.itemsize) or alignment not in (-1, dtype.alignment):
+    byte_order = state[1]
+    if byte_order == "=":
+        byte_order = "<" if sys.byteorder == "little" else ">"
+    swappable = dtype.kind in "iufcU" and dtype.itemsize > 1
+    if byte_order not in (("<", ">") if swappable else ("|",)):
+        raise UnsafePickleError(f"refusing numpy.dtype state with byte order {state[1]!r} for {dtype.str[1:]}")
+    plain = dtype.newbyteorder(byte_order) if swappable else dtype
+    canonical = plain.__reduce__()[2]
+    if tuple(state[:8]) != canonical or (len(state) == 9 and state[8] is not None):
         raise UnsafePickleError(
-            f"refusing numpy.dtype state that changes {dtype}'s flags/size/alignment ({flags}, {itemsize}, {alignment})"
+            f"refusing numpy.dtype state {state!r}: not the plain {plain.str} dtype numpy pickles as {canonical!r} "
+            "(flags, size, alignment, fields, sub-array or metadata changed)"
         )
+    return canonical
 
 
-def _build_array(array: np.ndarray, state: Any) -> None:
-    """Fill the empty array from `_reconstruct` with checked BUILD state (version, shape, dtype, fortran, data)."""
+def _build_array(array: np.ndarray, state: Any, charge) -> None:
+    """Fill the empty array from `_reconstruct` with checked BUILD state (version, shape, dtype, fortran, data);
+    `charge(nbytes, what)` counts the copy it makes against the pickle's budget before it is made."""
     if not isinstance(state, tuple) or len(state) != 5:
         raise UnsafePickleError("refusing ndarray state of an unknown layout")
     version, shape, dtype, fortran_order, data = state
@@ -169,6 +182,7 @@ def _build_array(array: np.ndarray, state: Any) -> None:
         raise UnsafePickleError(
             f"ndarray data of {len(data) if hasattr(data, '__len__') else '?'} bytes for {shape} {dtype}"
         )
+    charge(count * dtype.itemsize, f"a {shape} {dtype} array")
     array.__setstate__(state)
 
 
@@ -181,6 +195,20 @@ class RestrictedUnpickler(pickle._Unpickler):
     """
 
     dispatch = dict(pickle._Unpickler.dispatch)
+
+    def __init__(self, file, *, max_bytes: int, **kwargs):
+        super().__init__(file, **kwargs)
+        self.max_bytes = max_bytes
+        self.built_bytes = 0
+
+    def charge(self, nbytes: int, what: str) -> None:
+        """Count `nbytes` that building `what` takes; UnsafePickleError past `max_bytes` in all."""
+        self.built_bytes += nbytes
+        if self.built_bytes > self.max_bytes:
+            raise UnsafePickleError(
+                f"refusing a pickle that builds more than {self.max_bytes / 2**20:.0f} MiB "
+                f"(at {what}): a file this size holds less data"
+            )
 
     def find_class(self, module: str, name: str) -> Any:
         if self.proto < 3 and (module, name) in _compat_pickle.NAME_MAPPING:
@@ -201,7 +229,11 @@ class RestrictedUnpickler(pickle._Unpickler):
         func = self.stack[-1]
         if id(func) not in _CALLABLE or not isinstance(args, tuple):
             raise UnsafePickleError(f"refusing to call {getattr(func, '__name__', type(func).__name__)}")
-        self.stack[-1] = func(*args)
+        result = func(*args)
+        # Copies (list(L), bytes(b), ...) are what grows without reads: each is charged what it holds.
+        size = len(args[0]) if func is _frombuffer and args and hasattr(args[0], "__len__") else sys.getsizeof(result)
+        self.charge(size, f"{getattr(func, '__name__', 'a call')}()")
+        self.stack[-1] = result
 
     dispatch[pickle.REDUCE[0]] = load_reduce
 
@@ -209,10 +241,9 @@ class RestrictedUnpickler(pickle._Unpickler):
         state = self.stack.pop()
         target = self.stack[-1]
         if isinstance(target, np.dtype):
-            _check_dtype_state(target, state)
-            target.__setstate__(state)
+            target.__setstate__(_plain_dtype_state(target, state))
         elif type(target) is np.ndarray:
-            _build_array(target, state)
+            _build_array(target, state, self.charge)
         else:
             raise UnsafePickleError(f"refusing to set the state of a {type(target).__name__}")
 
@@ -258,23 +289,38 @@ class _BoundedReader:
         return data
 
 
-def load_npy_restricted(path: str | Path) -> np.ndarray:
+# What an object array's pickle may build, as a multiple of its file's size plus a constant: numpy's own pickles
+# build about twice their size (each byte string is read, then copied into its array).
+BUILD_FACTOR = 4
+BUILD_SLACK_BYTES = 64 * 2**20
+
+
+def load_npy_restricted(path: str | Path, max_bytes: int | None = None) -> np.ndarray:
     """Read an `.npy` file; object arrays are rebuilt with `RestrictedUnpickler`.
 
-    Raises UnsafePickleError for a pickle that asks for anything but plain data, and
-    ValueError / pickle.UnpicklingError / EOFError for corrupt or truncated files.
+    `max_bytes` bounds what the pickle may build (default: `BUILD_FACTOR` times the file's size plus
+    `BUILD_SLACK_BYTES`). Raises UnsafePickleError for a pickle that asks for anything but plain data or
+    builds more, and ValueError / pickle.UnpicklingError / EOFError for corrupt or truncated files.
     """
     with open(path, "rb") as handle:
+        if max_bytes is None:
+            max_bytes = BUILD_FACTOR * os.fstat(handle.fileno()).st_size + BUILD_SLACK_BYTES
         try:
             version = np.lib.format.read_magic(handle)
             shape, fortran_order, dtype = np.lib.format._read_array_header(handle, version)
         except (SyntaxError, tokenize.TokenError, TypeError, KeyError) as error:  # the header is a Python literal
             raise ValueError(f"corrupt .npy header ({type(error).__name__}: {error})") from None
         if not dtype.hasobject:
+            # The header is input too: an array larger than the rest of the file would be allocated before the
+            # short read is noticed.
+            announced = math.prod(shape) * dtype.itemsize
+            left = os.fstat(handle.fileno()).st_size - handle.tell()
+            if announced > left:
+                raise ValueError(f"the .npy header announces {announced} bytes of data, the file holds {left}")
             handle.seek(0)
             return np.load(handle, allow_pickle=False)
         try:
-            array = RestrictedUnpickler(_BoundedReader(handle), encoding="latin1").load()
+            array = RestrictedUnpickler(_BoundedReader(handle), max_bytes=max_bytes, encoding="latin1").load()
         except (UnsafePickleError, EOFError):
             raise
         except (

@@ -30,9 +30,12 @@ def _raw(value: bytes) -> bytes:
     return pickle.SHORT_BINBYTES + bytes([len(value)]) + value
 
 
-def object_dtype_op(flags: int = 63) -> bytes:
-    """Pickle ops that push `numpy.dtype('O8')` and BUILD it with `flags` (63 is what numpy itself pickles)."""
-    state = pickle.MARK + _int(3) + _text("|") + pickle.NONE * 3 + _int(-1) + _int(-1) + _int(flags) + pickle.TUPLE
+def object_dtype_op(flags: int = 63, byte_order: str = "|") -> bytes:
+    """Pickle ops that push `numpy.dtype('O8')` and BUILD it with `flags` (63 is what numpy itself pickles) and
+    `byte_order` ('|' is numpy's; '>' swaps the object pointers)."""
+    state = (
+        pickle.MARK + _int(3) + _text(byte_order) + pickle.NONE * 3 + _int(-1) + _int(-1) + _int(flags) + pickle.TUPLE
+    )
     return (
         _global("numpy", "dtype")
         + _text("O8")
@@ -73,6 +76,31 @@ def array_pickle(dtype_op: bytes, shape: tuple[int, ...], data_op: bytes) -> byt
 def forged_pointer_pickle(pointer: int = 0x4141414141414141) -> bytes:
     """Only allow-listed names, but the object dtype loses NPY_LIST_PICKLE, so 8 raw bytes become a `PyObject*`."""
     return array_pickle(object_dtype_op(flags=63 & ~0x02), (1,), _raw(struct.pack("<Q", pointer)))
+
+
+def swapped_object_pickle() -> bytes:
+    """Only allow-listed names and numpy's own flags, but the object dtype byte-swapped to '>O': numpy then
+    byte-swaps the object pointers of the list it is filled from (a crash)."""
+    return array_pickle(object_dtype_op(byte_order=">"), (1,), pickle.EMPTY_LIST + _int(7) + pickle.APPEND)
+
+
+def list_copy_pickle(items: int = 2**20, copies: int = 3000) -> bytes:
+    """A memo'd list of `items` Nones, then `list(L)` called `copies` times: a 1 MB file that builds 25 GB."""
+    build_list = pickle.EMPTY_LIST + pickle.BINPUT + b"\x00" + pickle.MARK + pickle.NONE * items + pickle.APPENDS
+    list_call = _global("builtins", "list") + pickle.BINPUT + b"\x01" + pickle.POP
+    copy = pickle.BINGET + b"\x01" + pickle.BINGET + b"\x00" + pickle.TUPLE1 + pickle.REDUCE + pickle.POP
+    return pickle.PROTO + b"\x03" + build_list + list_call + copy * copies + pickle.STOP
+
+
+def repeated_frame_npy(path: Path, references: int = 20_000, shape: tuple[int, ...] = (480, 640, 3)) -> Path:
+    """A VAL file of one trajectory whose every observation is the same memo'd frame: about one frame on disk,
+    `references` frames once decoded (18 GB for the raw 480x640 frames)."""
+    observation = {"image_observation": np.zeros(shape, np.uint8), "state_observation": np.zeros(3, np.float32)}
+    trajectory = {"observations": [observation] * references, "actions": [np.zeros(4, np.float32)] * references}
+    array = np.empty(1, dtype=object)
+    array[0] = trajectory
+    np.save(path, array, allow_pickle=True)
+    return path
 
 
 def write_object_npy(path: Path, pickle_bytes: bytes, shape: tuple[int, ...] = (1,)) -> Path:
@@ -161,6 +189,48 @@ def hostile_pickles() -> dict[str, bytes]:
         + pickle.STOP,
         # object array whose shape claims more objects than the list holds
         "object_count_mismatch": array_pickle(object_dtype_op(), (1000,), pickle.EMPTY_LIST),
+        # numpy's own object dtype state, byte-swapped
+        "swapped_object_dtype": swapped_object_pickle(),
+        # a byte-swapped single-byte or bytes dtype has no byte order either
+        "swapped_bytes_dtype": pickle.PROTO
+        + b"\x03"
+        + _global("numpy", "dtype")
+        + _text("S4")
+        + pickle.NEWFALSE
+        + pickle.NEWTRUE
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + pickle.MARK
+        + _int(3)
+        + _text(">")
+        + pickle.NONE * 3
+        + _int(4)
+        + _int(1)
+        + _int(0)
+        + pickle.TUPLE
+        + pickle.BUILD
+        + pickle.STOP,
+        # numpy's shared builtin dtype asked for (copy=False), to be changed for the whole process by a BUILD
+        "shared_dtype_build": pickle.PROTO
+        + b"\x03"
+        + _global("numpy", "dtype")
+        + _text("O8")
+        + pickle.NEWFALSE
+        + pickle.NEWFALSE
+        + pickle.TUPLE3
+        + pickle.REDUCE
+        + pickle.MARK
+        + _int(3)
+        + _text(">")
+        + pickle.NONE * 3
+        + _int(-1)
+        + _int(-1)
+        + _int(63)
+        + pickle.TUPLE
+        + pickle.BUILD
+        + pickle.STOP,
+        # growth without reads: list(L) of a memo'd million-item list, over and over
+        "list_copies": list_copy_pickle(items=2**16, copies=2000),
     }
 
 

@@ -1,6 +1,8 @@
-"""Issue 10 (1): the restricted unpickler is memory-safe: forged numpy state is refused, the conversion goes on."""
+"""The restricted unpickler is memory-safe and bounded: forged or byte-swapped numpy state is refused, what a pickle
+builds is charged against a budget, a VAL episode is checked against its limit before decoding; the conversion goes on."""
 
 import json
+import math
 import os
 import pickle
 import subprocess
@@ -9,7 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hostile_inputs import forged_pointer_pickle, hostile_pickles, write_object_npy
+from hostile_inputs import (
+    forged_pointer_pickle,
+    hostile_pickles,
+    list_copy_pickle,
+    repeated_frame_npy,
+    swapped_object_pickle,
+    write_object_npy,
+)
 
 from dataset_builders.safe_pickle import load_npy_restricted
 from dataset_builders.samples import make_berkeley_sample
@@ -96,10 +105,11 @@ def test_plain_data_of_every_protocol_still_loads(tmp_path, protocol):
             assert type(loaded[key]) is type(value) and loaded[key] == value, key
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_convert_skips_the_forged_file_and_converts_the_rest(tmp_path, workers):
+@pytest.mark.parametrize("workers, hostile", [(1, "forged"), (2, "forged"), (1, "swapped")])
+def test_convert_skips_the_forged_file_and_converts_the_rest(tmp_path, workers, hostile):
     src = make_berkeley_sample(tmp_path / "src", variant="small", num_files=2, num_steps=3)
-    write_object_npy(src / "forged.npy", forged_pointer_pickle())
+    pickles = {"forged": forged_pointer_pickle, "swapped": swapped_object_pickle}
+    write_object_npy(src / "forged.npy", pickles[hostile]())
     out = tmp_path / "out"
     argv = [
         "convert",
@@ -121,3 +131,61 @@ def test_convert_skips_the_forged_file_and_converts_the_rest(tmp_path, workers):
     (skipped,) = report["skipped"]
     assert skipped["path"].endswith("forged.npy") and "refusing" in skipped["reason"]
     assert "Traceback" not in result.stderr
+
+
+def test_copies_of_a_memod_list_are_refused_before_they_grow(tmp_path):
+    import resource
+
+    from dataset_builders.safe_pickle import UnsafePickleError
+
+    path = write_object_npy(tmp_path / "copies.npy", list_copy_pickle())  # 1 MB that would build 25 GB
+    assert path.stat().st_size < 2**21
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(UnsafePickleError, match=r"builds more than 68 MiB \(at list\(\)\)"):
+        load_npy_restricted(path)
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 200, f"peak memory grew by {grown_mb:.0f} MB before the pickle was refused"
+
+
+def test_a_budget_below_what_the_arrays_hold_is_refused_and_the_default_fits_numpys_own_pickles(tmp_path):
+    from dataset_builders.safe_pickle import UnsafePickleError
+
+    array = np.empty(1, dtype=object)
+    array[0] = {"frames": [np.full((48, 48, 3), k, np.uint8) for k in range(50)]}  # 50 x 6912 bytes
+    np.save(tmp_path / "plain.npy", array, allow_pickle=True)
+    assert len(load_npy_restricted(tmp_path / "plain.npy")[0]["frames"]) == 50
+    with pytest.raises(UnsafePickleError, match="builds more than"):
+        load_npy_restricted(tmp_path / "plain.npy", max_bytes=100_000)
+
+
+def test_an_npy_header_announcing_more_data_than_the_file_holds_is_refused_before_allocating(tmp_path):
+    path = tmp_path / "huge.npy"
+    with open(path, "wb") as handle:
+        np.lib.format.write_array_header_1_0(handle, {"descr": "<f8", "fortran_order": False, "shape": (2**31,)})
+        handle.write(b"\0" * 64)
+    with pytest.raises(ValueError, match=r"announces 17179869184 bytes of data, the file holds 64"):
+        load_npy_restricted(path)
+
+
+@pytest.mark.parametrize("references, shape", [(20_000, (480, 640, 3)), (20_000, (6912,))])
+def test_one_frame_referenced_many_times_is_checked_against_the_episode_limit_before_decoding(
+    tmp_path, references, shape
+):
+    import resource
+
+    from dataset_builders.base import DecodeLimits, SourceError
+    from dataset_builders.berkeley import BerkeleyValSource
+
+    src = tmp_path / "src"
+    src.mkdir()
+    repeated_frame_npy(src / "repeated.npy", references, shape)
+    assert (src / "repeated.npy").stat().st_size < 2**21
+    source = BerkeleyValSource(src)
+    source.limits = DecodeLimits(max_episode_mb=100)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    side = "640x480" if len(shape) == 3 else "48x48"
+    assert references * math.prod(shape) > 100 * 2**20
+    with pytest.raises(SourceError, match=rf"trajectory 0\): {references} frames of {side} need .* limit of 100 MiB"):
+        list(source.read_item("repeated.npy"))
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 400, f"peak memory grew by {grown_mb:.0f} MB"
