@@ -192,3 +192,17 @@ def write_hostile_npy(path: Path, marker: Path) -> Path:
     array[0] = _Hostile(marker)
     np.save(path, array, allow_pickle=True)
     return path
+
+
+def hostile_step_entries(marker: Path) -> dict[str, dict]:
+    """Saved processor-pipeline steps that would run code or read outside the policy folder if built."""
+    command = ["touch", str(marker)]
+    return {
+        "popen": {"class": "subprocess.Popen", "config": {"args": command}},
+        "os_system": {"class": "os.system", "config": {"command": f"touch {marker}"}},
+        "builtins_exec": {"class": "builtins.exec", "config": {"source": f"open({str(marker)!r}, 'w')"}},
+        "unregistered_name": {"registry_name": "no_such_step_anywhere", "config": {}},
+        "not_a_string": {"class": ["subprocess", "Popen"], "config": {}},
+        "registry_name_not_a_string": {"registry_name": {"class": "subprocess.Popen"}, "config": {}},
+        "state_outside": {"registry_name": "normalizer_processor", "config": {}, "state_file": "../../x.safetensors"},
+    }

@@ -28,6 +28,8 @@ ACTION_DIM = 4
 ENV_IMAGE_KEYS = ("pixels", "goal_image")
 ENV_STATE_KEY = "agent_pos"
 PREPROCESSOR_FILE = "policy_preprocessor.json"
+POSTPROCESSOR_FILE = "policy_postprocessor.json"
+MAX_PROCESSOR_FILE_BYTES = 1 << 20  # a saved pipeline is a few KB of JSON; its statistics live in .safetensors
 DEFAULT_ACTION_MODE = "delta"  # what a policy folder without a recorded `action_mode` was trained in
 
 
@@ -200,6 +202,31 @@ def load_policy_config(directory: Path):
     return config
 
 
+def check_saved_processors(directory: Path) -> None:
+    """Refuse a policy folder whose saved pre/post-processor names a step that is not a registered one.
+
+    lerobot would import and call whatever class path the JSON names (`subprocess.Popen` included);
+    `affordhub.policies.processor_steps` restricts loading to registered steps, and this check says so as a
+    one-line `PolicyLoadError` before any weights or worker processes are touched.
+    """
+    import json
+
+    from affordhub.policies.processor_steps import UnknownProcessorStepError, check_pipeline_config
+
+    for name in (PREPROCESSOR_FILE, POSTPROCESSOR_FILE):
+        path = directory / name
+        if not path.exists():
+            continue
+        if not path.is_file() or path.stat().st_size > MAX_PROCESSOR_FILE_BYTES:
+            raise PolicyLoadError(f"{path}: not a regular JSON file of at most {MAX_PROCESSOR_FILE_BYTES} bytes")
+        try:
+            check_pipeline_config(json.loads(path.read_text(encoding="utf-8")))
+        except (ValueError, RecursionError) as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+            raise PolicyLoadError(f"{path}: not a readable processor pipeline ({_one_line(err)})") from None
+        except UnknownProcessorStepError as err:
+            raise PolicyLoadError(f"{path}: {err}") from None
+
+
 class PretrainedPolicy:
     """A LeRobot `PreTrainedPolicy` loaded with `from_pretrained`, with its saved processors when present."""
 
@@ -224,14 +251,22 @@ class PretrainedPolicy:
         self.device = torch.device(device)
         self.preprocessor = self.postprocessor = None
         if (directory / PREPROCESSOR_FILE).is_file():
+            check_saved_processors(directory)
             try:
-                self.preprocessor, self.postprocessor = make_pre_post_processors(
-                    config,
-                    pretrained_path=str(directory),
-                    preprocessor_overrides={"device_processor": {"device": device}},
-                )
-            except KeyError:  # pipelines saved without a device step: nothing to override
-                self.preprocessor, self.postprocessor = make_pre_post_processors(config, pretrained_path=str(directory))
+                try:
+                    self.preprocessor, self.postprocessor = make_pre_post_processors(
+                        config,
+                        pretrained_path=str(directory),
+                        preprocessor_overrides={"device_processor": {"device": device}},
+                    )
+                except KeyError:  # pipelines saved without a device step: nothing to override
+                    self.preprocessor, self.postprocessor = make_pre_post_processors(
+                        config, pretrained_path=str(directory)
+                    )
+            except AffordhubError:
+                raise
+            except Exception as err:  # lerobot's reactions to a saved pipeline it cannot build
+                raise PolicyLoadError(f"{directory}: cannot load the saved processors ({_one_line(err)})") from None
 
     def reset(self, env, seed: int) -> None:
         """Clear the policy's action/observation queues and seed torch so sampling policies are repeatable."""
@@ -313,6 +348,7 @@ def parse_policy_spec(
     directory = resolve_pretrained_dir(policy)
     config = load_policy_config(directory)
     match = match_policy_features(config.input_features, config.output_features, str(directory))
+    check_saved_processors(directory)
     mode = check_action_mode(recorded_action_mode(config), action_mode, str(directory / "config.json"))
     return PolicySpec(
         kind="pretrained",

@@ -1,12 +1,17 @@
 """The `affordance` policy: VQ-VAE + autoregressive Transformer affordance model (Bharadhwaj et al., 2023).
 
-Importing this package registers the `affordance` type with LeRobot's config registry; the model classes
+Importing this package registers the `affordance` type with LeRobot's config registry and restricts saved
+processor pipelines to registered steps (`affordhub.policies.processor_steps`); the model classes
 (torch-heavy) load on first use:
 
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 """
 
+from affordhub.policies import processor_steps
+
 from .configuration_affordance import PRESETS, AffordanceConfig
+
+processor_steps.install()  # saved pipelines may name registered processor steps only
 
 __all__ = ["PRESETS", "AffordanceConfig", "AffordancePolicy", "make_affordance_pre_post_processors"]
 
