@@ -11,6 +11,8 @@ which the CLI makes its arguments (`affordhub.utils.options`) and the writer its
 from __future__ import annotations
 
 import abc
+import os
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,12 +61,15 @@ class DecodeLimits:
         """`max_episode_mb` in bytes."""
         return self.max_episode_mb * 2**20
 
-    def check_episode(self, path: str | Path, num_frames: int, height: int, width: int) -> None:
-        """Raise SourceError when `num_frames` RGB frames of height x width would exceed `max_episode_mb`."""
-        if num_frames * height * width * 3 > self.max_episode_bytes:
+    def check_episode(self, path: str | Path, num_frames: int, height: int, width: int, held_bytes: int = 0) -> None:
+        """Raise SourceError when `num_frames` RGB frames of height x width (plus `held_bytes` of the episode's
+        data already in memory) would exceed `max_episode_mb`."""
+        decoded = num_frames * height * width * 3
+        if decoded + held_bytes > self.max_episode_bytes:
+            held = f" besides {held_bytes / 2**20:.1f} MiB of source data" if held_bytes else ""
             raise SourceError(
                 path,
-                f"{num_frames} frames of {width}x{height} need {num_frames * height * width * 3 / 2**20:.0f} MiB decoded, "
+                f"{num_frames} frames of {width}x{height} need {decoded / 2**20:.0f} MiB decoded{held}, "
                 f"above the limit of {self.max_episode_mb} MiB (--max-episode-mb)",
             )
 
@@ -76,6 +81,38 @@ class SourceError(AffordhubError):
         super().__init__(f"{path}: {reason}")
         self.path = str(path)
         self.reason = reason
+
+
+FILE_KINDS = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
+def regular_file_in(root: str | Path, path: str | Path) -> Path:
+    """`path` resolved to the regular file it is, which must lie inside `root`; SourceError (the skip) otherwise.
+
+    What every source reads (a video, an `.h5f`, an `.npy`, an annotation or split list) goes through here:
+    a link is followed, but one that ends outside `root` is refused, as is anything that is not a regular file
+    (a FIFO would block the reader forever, a device would never end). Only `stat` is used, nothing is opened.
+    """
+    path = Path(path)
+    try:
+        resolved = Path(os.path.realpath(path, strict=True))
+        mode = os.stat(resolved).st_mode
+    except FileNotFoundError:
+        raise SourceError(path, "missing (or a link to nothing)") from None
+    except (OSError, RuntimeError) as error:  # a loop of links, no permission
+        raise SourceError(path, f"cannot be resolved ({type(error).__name__}: {error})") from None
+    if not resolved.is_relative_to(os.path.realpath(root)):
+        raise SourceError(path, "is a link to a file outside SRC: refused")
+    if not stat.S_ISREG(mode):
+        kind = next((name for test, name in FILE_KINDS if test(mode)), "not a regular file")
+        raise SourceError(path, f"is {kind}, not a regular file: refused")
+    return resolved
 
 
 @dataclass(frozen=True)
@@ -115,6 +152,10 @@ class Source(abc.ABC):
             raise TypeError(
                 f"{type(self).__name__} takes {self.options_class.__name__}, got {type(self.options).__name__}"
             )
+
+    def source_file(self, item: str | Path) -> Path:
+        """The SRC-relative `item` as a regular file inside SRC (`regular_file_in`); SourceError if it is not one."""
+        return regular_file_in(self.src, self.src / item)
 
     @abc.abstractmethod
     def list_items(self) -> list[str]:

@@ -103,6 +103,7 @@ class BerkeleyValSource(Source):
 
     def read_item(self, item: str) -> Iterator[Episode]:
         path = self.src / item
+        self.source_file(item)  # a regular file inside SRC, or the item is skipped
         trajectories = self._load(path)
         if trajectories.dtype != object:
             raise SourceError(path, f"expected an object array of trajectory dicts, found dtype {trajectories.dtype}")

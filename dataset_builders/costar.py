@@ -15,11 +15,19 @@ from pathlib import Path
 import numpy as np
 
 from affordhub.utils.options import option
-from dataset_builders.base import Episode, Source, SourceError, register_source
+from dataset_builders.base import Episode, Source, SourceError, register_source, regular_file_in
 from dataset_builders.image import decode_image_rgb
 
 NOMINAL_FPS = 10
 OUTCOMES = ("success", "failure", "all")
+READ_KEYS = ("image", "pose", "gripper", "label", "labels_to_name")
+REQUIRED_KEYS = ("image", "pose", "gripper")
+# Reading one chunk decompresses all of it, whatever the dataset's extent: h5py's own chunks are at most 1 MiB.
+MAX_CHUNK_BYTES = 64 * 2**20
+# What one variable-length element costs in memory before its bytes (a Python object and its pointer).
+VLEN_ELEMENT_BYTES = 64
+# HDF5 filters that decompress into the declared chunk: deflate, shuffle, fletcher32, szip, lzf.
+KNOWN_FILTERS = {1: "deflate", 2: "shuffle", 3: "fletcher32", 4: "szip", 32000: "lzf"}
 
 
 @dataclass(frozen=True)
@@ -85,7 +93,7 @@ class CostarSource(Source):
                 if split not in ("train", "val", "test"):
                     continue
                 try:
-                    lines = listing.read_text(encoding="utf-8").splitlines()
+                    lines = regular_file_in(self.src, listing).read_text(encoding="utf-8").splitlines()
                 except (UnicodeDecodeError, OSError) as error:
                     raise SourceError(
                         listing, f"split list cannot be read as UTF-8 text ({type(error).__name__}: {error})"
@@ -111,12 +119,10 @@ class CostarSource(Source):
         import h5py
 
         path = self.src / item
+        self.source_file(item)
         try:
             with h5py.File(path, "r") as data:
-                missing = [key for key in ("image", "pose", "gripper") if key not in data]
-                if missing:
-                    raise SourceError(path, f"missing HDF5 keys {missing}")
-                self._check_sizes(path, data)
+                read_bytes = self._check_datasets(path, data)
                 encoded = data["image"][()]
                 if len(encoded) == 0:
                     raise SourceError(path, "0 frames")
@@ -131,7 +137,7 @@ class CostarSource(Source):
         num_frames = len(encoded)
         if pose.shape != (num_frames, 7) or gripper.shape[0] != num_frames:
             raise SourceError(path, f"pose {pose.shape} / gripper {gripper.shape} do not match {num_frames} frames")
-        frames = self._decode_frames(path, encoded)
+        frames = self._decode_frames(path, encoded, read_bytes)
         actions_seen = []
         if action_labels is not None and label_names:
             for label in dict.fromkeys(int(x) for x in action_labels):
@@ -157,29 +163,78 @@ class CostarSource(Source):
             },
         )
 
-    def _check_sizes(self, path: Path, data) -> None:
-        """Refuse datasets whose declared size is out of proportion before reading them (HDF5 data may be compressed)."""
-        limit = self.limits.max_episode_bytes
-        for key in ("image", "pose", "gripper", "label", "labels_to_name"):
-            if key in data:
-                dataset = data[key]
-                if not hasattr(dataset, "shape") or dataset.shape is None:
-                    raise SourceError(path, f"HDF5 key {key!r} is not a dataset")
-                declared = int(np.prod(dataset.shape, dtype=np.int64)) * dataset.dtype.itemsize
-                if declared > limit:
-                    raise SourceError(
-                        path,
-                        f"HDF5 dataset {key!r} declares {declared / 2**20:.0f} MiB, above the limit of "
-                        f"{self.limits.max_episode_mb} MiB (--max-episode-mb)",
-                    )
-        if data["image"].ndim != 1 or data["image"].dtype.kind not in "SO":
+    def _check_datasets(self, path: Path, data) -> int:
+        """Refuse, before reading anything, what would read outside the file or hold too much memory.
+
+        Each key read must be a hard link to a dataset stored inside this file: an external link, external
+        storage (`create_dataset(..., external=[...])`) or a virtual dataset would make HDF5 read other files.
+        Its memory (declared elements x element size, variable-length elements at `VLEN_ELEMENT_BYTES` each,
+        and at least one whole chunk, which HDF5 decompresses in full) is bounded per chunk and, summed over
+        the keys, by `--max-episode-mb`. Returns the bytes the keys will take in memory.
+        """
+        import h5py
+
+        links = {key: data.get(key, getlink=True) for key in READ_KEYS}
+        missing = [key for key in REQUIRED_KEYS if links[key] is None]
+        if missing:
+            raise SourceError(path, f"missing HDF5 keys {missing}")
+        total = 0
+        for key, link in links.items():
+            if link is None:
+                continue
+            if not isinstance(link, h5py.HardLink):
+                raise SourceError(
+                    path, f"HDF5 key {key!r} is a {type(link).__name__}, not a dataset in the file: refused"
+                )
+            dataset = data[key]
+            if not isinstance(dataset, h5py.Dataset) or dataset.shape is None:
+                raise SourceError(path, f"HDF5 key {key!r} is not a dataset")
+            total += self._dataset_bytes(path, key, dataset)
+            if total > self.limits.max_episode_bytes:
+                raise SourceError(
+                    path,
+                    f"HDF5 datasets {[k for k in READ_KEYS if links[k] is not None]} declare "
+                    f"{total / 2**20:.0f} MiB or more in memory, above the limit of {self.limits.max_episode_mb} MiB "
+                    "(--max-episode-mb)",
+                )
+        image = data["image"]
+        if image.ndim != 1 or not (image.dtype.kind == "S" or h5py.check_vlen_dtype(image.dtype) in (bytes, str)):
+            raise SourceError(path, f"'image' must be a 1-D array of encoded frames, found {image.shape} {image.dtype}")
+        return total
+
+    def _dataset_bytes(self, path: Path, key: str, dataset) -> int:
+        """What reading `dataset` whole costs in memory; SourceError when it reads outside the file or a chunk is too big."""
+        import h5py
+
+        plist = dataset.id.get_create_plist()
+        if dataset.is_virtual or plist.get_layout() == h5py.h5d.VIRTUAL:
+            raise SourceError(path, f"HDF5 dataset {key!r} is a virtual dataset (it maps other files): refused")
+        if plist.get_external_count():
+            raise SourceError(path, f"HDF5 dataset {key!r} is stored in external files: refused")
+        for index in range(plist.get_nfilters()):
+            filter_id = plist.get_filter(index)[0]
+            if filter_id not in KNOWN_FILTERS:
+                raise SourceError(path, f"HDF5 dataset {key!r} uses the unknown filter {filter_id}: refused")
+        dtype = dataset.dtype
+        if dtype.kind == "O" and h5py.check_vlen_dtype(dtype) not in (bytes, str):
+            raise SourceError(path, f"HDF5 dataset {key!r} holds {dtype.metadata or dtype}, not numbers or text")
+        if dtype.kind not in "biufSO" or dtype.fields is not None or dtype.subdtype is not None:
+            raise SourceError(path, f"HDF5 dataset {key!r} has the unsupported type {dtype}")
+        element = VLEN_ELEMENT_BYTES if dtype.kind == "O" else dtype.itemsize
+        declared = int(np.prod(dataset.shape, dtype=np.int64)) * element
+        chunk = int(np.prod(dataset.chunks, dtype=np.int64)) * element if dataset.chunks else 0
+        if chunk > MAX_CHUNK_BYTES:
             raise SourceError(
                 path,
-                f"'image' must be a 1-D array of encoded frames, found {data['image'].shape} {data['image'].dtype}",
+                f"HDF5 dataset {key!r} declares chunks of {chunk / 2**20:.0f} MiB, above {MAX_CHUNK_BYTES // 2**20} MiB",
             )
+        return declared + chunk
 
-    def _decode_frames(self, path: Path, encoded) -> np.ndarray:
-        """Decode every JPEG with the declared-size and episode-size limits checked before the pixels are decoded."""
+    def _decode_frames(self, path: Path, encoded, read_bytes: int) -> np.ndarray:
+        """Decode every JPEG with the declared-size and episode-size limits checked before the pixels are decoded.
+
+        The episode limit covers the decoded frames together with the `read_bytes` the HDF5 data already holds.
+        """
         frames = []
         for index, raw in enumerate(encoded):
             try:
@@ -187,7 +242,7 @@ class CostarSource(Source):
             except ValueError as error:
                 raise SourceError(path, f"frame {index} cannot be decoded: {error}") from error
             if index == 0:
-                self.limits.check_episode(path, len(encoded), *frame.shape[:2])
+                self.limits.check_episode(path, len(encoded), *frame.shape[:2], held_bytes=read_bytes)
             elif frame.shape != frames[0].shape:
                 raise SourceError(
                     path,

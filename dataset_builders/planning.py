@@ -122,15 +122,15 @@ def check_finished_matches(report: ConversionReport, source: Source, options: Co
         )
 
 
-def load_or_create_plan(source: Source, work: Path, options: ConvertOptions) -> dict:
+def load_or_create_plan(source: Source, work: Path, options: ConvertOptions, items: list[str]) -> dict:
     """The plan in `work/state.json` (checked against this source and these options), or a new one saved there.
 
+    `items` are the source's `listed_items`, listed (and so validated) before anything was written into OUT.
     The plan holds the fingerprint, the items of this shard, `items_total` (after `--limit`, before sharding),
     the part boundaries `parts` as (start, stop) item indices, and the integer `fps` of the output.
     """
     state_path = work / STATE_FILE
     fingerprint = conversion_fingerprint(source, options)
-    items = listed_items(source, options)
     items_total = len(items)
     items = contiguous_shard(items, options.num_shards, options.shard_index)
     if state_path.is_file():

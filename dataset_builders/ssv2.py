@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from affordhub.utils.options import option
-from dataset_builders.base import DecodeLimits, Episode, Source, SourceError, register_source
+from dataset_builders.base import DecodeLimits, Episode, Source, SourceError, register_source, regular_file_in
 from dataset_builders.image import check_frame_size
 
 VIDEO_DIR = "20bn-something-something-v2"
@@ -44,7 +44,33 @@ def _strip_brackets(template: str) -> str:
 # allowed before a video counts as truncated, in frame intervals.
 TRUNCATION_TOLERANCE_FRAMES = 3
 PLAIN_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+NUMBER = re.compile(r"[0-9]{1,18}")  # ASCII digits only: "²" and "٣" pass str.isdigit() but are no ids
 MAX_ID_LENGTH = 128
+# Real annotation files have no malformed entry; past this many the file is refused before anything is written.
+MAX_MALFORMED_ENTRIES = 100
+MAX_ANNOTATION_BYTES = 512 * 2**20  # the largest real one, train.json, is about 26 MB
+
+
+def parse_video_id(value) -> str:
+    """The video id `value` (a JSON string or non-negative integer) as the plain name it must be; ValueError if not.
+
+    The one parser of ids, wherever they come from (annotations, test answers, file names): a plain name is
+    at most MAX_ID_LENGTH ASCII letters, digits, '_', '-', '.', not starting with '.', so it can be joined to
+    the video folder without leaving it.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 10**18:
+        return str(value)
+    if isinstance(value, str) and len(value) <= MAX_ID_LENGTH and PLAIN_ID.fullmatch(value):
+        return value
+    shown = repr(value)[:80] if isinstance(value, str | int) else type(value).__name__
+    raise ValueError(
+        f"video id {shown} is not a plain name (at most {MAX_ID_LENGTH} ASCII letters, digits, '_', '-', '.')"
+    )
+
+
+def video_id_order(video_id: str) -> tuple:
+    """Sort key of ids: numeric ids in numeric order first, then the others by name."""
+    return (0, int(video_id), video_id) if NUMBER.fullmatch(video_id) else (1, 0, video_id)
 
 
 def decode_video(path: Path, limits: DecodeLimits = DecodeLimits()) -> tuple[np.ndarray, float]:
@@ -114,11 +140,10 @@ def _parse_entry(entry: dict, labels: dict, test_answer: str | None) -> dict:
         raise ValueError("'placeholders' is not a list of text")
     index = labels.get(_strip_brackets(template)) if template else None
     if index is not None:
-        if isinstance(index, bool) or not (
-            isinstance(index, int) or (isinstance(index, str) and index.strip().isdigit())
-        ):
-            raise ValueError(f"labels maps {_strip_brackets(template)!r} to {index!r}, not a class index")
-        index = int(index)
+        if isinstance(index, str) and NUMBER.fullmatch(index.strip()):
+            index = int(index.strip())
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < 10**6:
+            raise ValueError(f"labels maps {_strip_brackets(template)!r} to {repr(index)[:80]}, not a class index")
     return {"label": label, "template": template, "template_index": index, "placeholders": list(placeholders)}
 
 
@@ -166,15 +191,21 @@ class SSv2Source(Source):
             "not an SSv2 root: expected annotations/something-something-v2-labels.json or labels/labels.json",
         )
 
-    @staticmethod
-    def _load_json(path: Path, expected: type):
+    def _load_json(self, path: Path, expected: type):
         """A whole annotation file, which must hold a JSON `expected` (dict or list); SourceError otherwise."""
+        if not path.exists() and not path.is_symlink():
+            raise SourceError(path, "annotation file is missing")
+        size = regular_file_in(self.src, path).stat().st_size
+        if size > MAX_ANNOTATION_BYTES:
+            raise SourceError(
+                path, f"annotation file is {size / 2**20:.0f} MiB, above {MAX_ANNOTATION_BYTES // 2**20} MiB"
+            )
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise SourceError(path, "annotation file is missing") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise SourceError(path, f"annotation file is not valid JSON ({error})") from error
+            raise SourceError(path, f"annotation file is not valid JSON ({error})") from None
+        except RecursionError:
+            raise SourceError(path, "annotation file is not SSv2 JSON: nested too deep") from None
         if not isinstance(data, expected):
             what = {dict: "an object", list: "a list"}[expected]
             raise SourceError(
@@ -182,9 +213,13 @@ class SSv2Source(Source):
             )
         return data
 
-    @staticmethod
-    def _load_test_answers(path: Path) -> dict[str, str]:
+    def _load_test_answers(self, path: Path) -> dict[str, str]:
         """`id;Template name` rows of the Qualcomm `test-answers.csv`."""
+        size = regular_file_in(self.src, path).stat().st_size
+        if size > MAX_ANNOTATION_BYTES:
+            raise SourceError(
+                path, f"test answers are {size / 2**20:.0f} MiB, above {MAX_ANNOTATION_BYTES // 2**20} MiB"
+            )
         try:
             with path.open(newline="", encoding="utf-8") as handle:
                 return {row[0]: row[1] for row in csv.reader(handle, delimiter=";") if len(row) >= 2}
@@ -197,7 +232,9 @@ class SSv2Source(Source):
         """Video id -> annotation of the chosen split; an unusable annotation file raises SourceError.
 
         A single malformed entry (wrong types, an id that is not a plain name, a label index that is not a
-        number) does not stop the conversion: its video is skipped with the reason (`_bad_entries`).
+        number) does not stop the conversion: its video is skipped with the reason (`_bad_entries`). More than
+        MAX_MALFORMED_ENTRIES of them refuse the file as a whole, so nonsense is refused before anything is
+        written rather than converted into a million skip records.
         """
         if self._annotations is not None:
             return self._annotations
@@ -206,26 +243,46 @@ class SSv2Source(Source):
         test_answers = self._load_test_answers(answers_path) if answers_path is not None else {}
         by_split: dict[str, dict[str, dict]] = {}
         bad: dict[str, tuple[Path, str]] = {}
+        malformed = 0
         for split in SPLITS:
-            entries = self._load_json(files[split], list) if files[split].is_file() else []
+            present = files[split].exists() or files[split].is_symlink()
+            entries = self._load_json(files[split], list) if present else []
             by_split[split] = {}
             for position, entry in enumerate(entries):
                 video_id = entry.get("id") if isinstance(entry, dict) else None
                 if isinstance(video_id, bool) or not isinstance(video_id, str | int):
                     if split == self.split:
+                        malformed += 1
                         bad[f"{files[split].name}#{position}"] = (
                             files[split],
                             f"entry {position} has no string or integer 'id'",
                         )
                     continue
-                by_split[split][str(video_id)] = entry
+                try:
+                    video_id = parse_video_id(video_id)
+                except ValueError as error:
+                    if split == self.split:
+                        malformed += 1
+                        item = (
+                            video_id[:MAX_ID_LENGTH] if isinstance(video_id, str) else f"{files[split].name}#{position}"
+                        )
+                        bad[item] = (files[split], f"entry {position}: {error}")
+                    continue
+                by_split[split][video_id] = entry
         self._annotated_anywhere = {vid for entries in by_split.values() for vid in entries}
         annotations = {}
         for video_id, entry in by_split[self.split].items():
             try:
                 annotations[video_id] = _parse_entry(entry, labels, test_answers.get(video_id))
             except ValueError as error:
+                malformed += 1
                 bad[video_id] = (files[self.split], f"entry of video {video_id!r}: {error}")
+        if malformed > MAX_MALFORMED_ENTRIES:
+            first = next(iter(bad.values()))[1]
+            raise SourceError(
+                files[self.split],
+                f"{malformed} malformed entries (more than {MAX_MALFORMED_ENTRIES}): not SSv2 annotations; the first: {first}",
+            )
         self._bad_entries = bad
         self._annotations = annotations
         return annotations
@@ -239,24 +296,22 @@ class SSv2Source(Source):
         on_disk = {path.stem for path in video_dir.glob("*.webm")}
         orphans = on_disk - self._annotated_anywhere
         items = set(annotations) | orphans | set(self._bad_entries)
-        return sorted(items, key=lambda vid: (not vid.isdigit(), int(vid) if vid.isdigit() else 0, vid))
+        return sorted(items, key=video_id_order)
 
     def read_item(self, item: str) -> Iterator[Episode]:
         annotations = self._load_annotations()
         if item in self._bad_entries:
             raise SourceError(*self._bad_entries[item])
-        if len(item) > MAX_ID_LENGTH or not PLAIN_ID.fullmatch(item):
-            # Ids are joined to the video folder: `../../elsewhere/7` would read a video outside SRC.
-            raise SourceError(
-                self.src / VIDEO_DIR,
-                f"video id {item[:80]!r} is not a plain name (at most {MAX_ID_LENGTH} letters, digits, '_', '-', '.')",
-            )
+        try:  # ids are joined to the video folder: `../../elsewhere/7` would read a video outside SRC
+            parse_video_id(item)
+        except ValueError as error:
+            raise SourceError(self.src / VIDEO_DIR, str(error)) from None
         path = self.src / VIDEO_DIR / f"{item}.webm"
         if item not in annotations:
             raise SourceError(path, "video has no annotation entry in any split")
-        if not path.is_file():
+        if not path.exists() and not path.is_symlink():
             raise SourceError(path, f"annotated video of the {self.split} split is missing")
-        frames, rate = decode_video(path, self.limits)
+        frames, rate = decode_video(self.source_file(path.relative_to(self.src)), self.limits)
         annotation = annotations[item]
         task = annotation["label"] or (
             _strip_brackets(annotation["template"])

@@ -34,7 +34,13 @@ from dataset_builders.conversion import (
     source_option_values,
 )
 from dataset_builders.parts import exclusive_lock
-from dataset_builders.planning import check_finished_matches, load_or_create_plan, part_specs, prepare_out
+from dataset_builders.planning import (
+    check_finished_matches,
+    listed_items,
+    load_or_create_plan,
+    part_specs,
+    prepare_out,
+)
 from dataset_builders.workers import run_parts
 
 __all__ = ["ConversionError", "ConversionReport", "ConvertOptions", "convert"]
@@ -66,6 +72,9 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
         source_options=source_option_values(source),
         resumed=resumed,
     )
+    # Listing reads and checks the whole index of the source (annotations, split lists): bad input stops here,
+    # before OUT holds a work folder.
+    items = listed_items(source, options)
     out_existed = out.exists()
     try:
         work.mkdir(parents=True, exist_ok=True)
@@ -74,7 +83,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
     with exclusive_lock(work / "conversion.lock", wait=False):
         if not (work / "assembled").is_dir():
             try:
-                state = load_or_create_plan(source, work, options)
+                state = load_or_create_plan(source, work, options, items)
             except ConversionError:
                 if not resumed:  # a conversion that could not start leaves OUT as it found it
                     shutil.rmtree(work)

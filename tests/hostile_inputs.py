@@ -206,3 +206,88 @@ def hostile_step_entries(marker: Path) -> dict[str, dict]:
         "registry_name_not_a_string": {"registry_name": {"class": "subprocess.Popen"}, "config": {}},
         "state_outside": {"registry_name": "normalizer_processor", "config": {}, "state_file": "../../x.safetensors"},
     }
+
+
+def hostile_costar_variants(good: Path, outside: Path) -> dict[str, Path]:
+    """Copies of the CoSTAR file `good`, each changed so h5py would read `outside` or allocate far too much.
+
+    `outside` is a file outside SRC (an HDF5 file with a `pose` dataset of shape (T, 7), as `good`'s):
+    external storage, an external link and a virtual dataset would copy its bytes into the episode; the
+    others declare memory the file does not hold (2**27 variable-length strings never written, a (T, 7)
+    dataset inside one huge chunk, several datasets each just under a 4 MiB limit).
+    """
+    import shutil
+
+    import h5py
+
+    with h5py.File(good, "r") as data:
+        frames = len(data["image"])
+    variants = {}
+
+    def variant(name: str) -> Path:
+        path = good.with_name(good.name.replace(".success.h5f", f"_{name}.success.h5f"))
+        shutil.copyfile(good, path)
+        variants[name] = path
+        return path
+
+    with h5py.File(variant("external_storage"), "r+") as data:
+        del data["pose"]
+        data.create_dataset("pose", (frames, 7), "<f4", external=[(str(outside), 0, frames * 7 * 4)])
+    with h5py.File(variant("external_link"), "r+") as data:
+        del data["pose"]
+        data["pose"] = h5py.ExternalLink(str(outside), "/pose")
+    with h5py.File(variant("virtual"), "r+") as data:
+        del data["pose"]
+        layout = h5py.VirtualLayout((frames, 7), "<f4")
+        layout[:] = h5py.VirtualSource(str(outside), "pose", shape=(frames, 7))
+        data.create_virtual_dataset("pose", layout)
+    with h5py.File(variant("soft_link"), "r+") as data:
+        data.move("pose", "pose_elsewhere")
+        data["pose"] = h5py.SoftLink("/pose_elsewhere")
+    with h5py.File(variant("vlen_never_written"), "r+") as data:
+        del data["labels_to_name"]
+        data.create_dataset("labels_to_name", (2**27,), h5py.string_dtype(), chunks=(2**14,))
+    with h5py.File(variant("huge_chunk"), "r+") as data:
+        del data["pose"]
+        data.create_dataset(
+            "pose", (frames, 7), "<f4", chunks=(2**14, 2**13), maxshape=(None, None), compression="gzip"
+        )
+    with h5py.File(variant("reference_labels"), "r+") as data:
+        del data["labels_to_name"]
+        data.create_dataset("labels_to_name", (2,), h5py.ref_dtype)
+    with h5py.File(variant("many_just_under"), "r+") as data:  # each under 4 MiB, together over it
+        for key, dtype in (("label", "<i8"), ("labels_to_name", "S64")):
+            del data[key]
+            count = (4 * 2**20 - 2**16) // np.dtype(dtype).itemsize
+            data.create_dataset(key, (count,), dtype, chunks=(2**12,), compression="gzip")
+    return variants
+
+
+def plant_non_regular_items(folder: Path, suffix: str, outside_file: Path) -> dict[str, Path]:
+    """Entries in `folder` named like source files (`*<suffix>`) that are not regular files inside SRC.
+
+    A link to `outside_file` (a real source file outside SRC), a FIFO (`mkfifo SRC/x.npy`: opening it blocks),
+    a link to the endless device /dev/zero, a folder, and a link to nothing.
+    """
+    import os
+
+    planted = {
+        kind: folder / f"{kind}{suffix}" for kind in ("outside_link", "fifo", "device_link", "folder", "dangling_link")
+    }
+    planted["outside_link"].symlink_to(outside_file)
+    os.mkfifo(planted["fifo"])
+    planted["device_link"].symlink_to("/dev/zero")
+    planted["folder"].mkdir()
+    planted["dangling_link"].symlink_to(folder / "nothing-here")
+    return planted
+
+
+def deeply_nested_json(depth: int = 100_000) -> bytes:
+    """A JSON list nested `depth` deep: valid JSON that Python's parser cannot take (RecursionError)."""
+    return b"[" * depth + b"]" * depth
+
+
+def nonsense_annotations(count: int = 10**6) -> bytes:
+    """An SSv2 split file of `count` entries that are no annotations at all (numbers, lists, id-less objects)."""
+    kinds = (b"1", b"[]", b'{"label": 2}', b'{"id": [3]}', b'{"id": "../x"}')
+    return b"[" + b",".join(kinds[i % len(kinds)] for i in range(count)) + b"]"

@@ -219,7 +219,8 @@ def test_costar_episode_memory_limit_is_an_option(tmp_path):
     )
     assert main(["convert", "costar", str(root), str(tmp_path / "out"), "--max-episode-mb", "1", "--no-progress"]) == 1
     (skipped,) = read_report(tmp_path / "out")["skipped"]
-    assert "3 frames of 640x480 need 3 MiB decoded, above the limit of 1 MiB (--max-episode-mb)" in skipped["reason"]
+    assert "3 frames of 640x480 need 3 MiB decoded besides" in skipped["reason"]
+    assert "MiB of source data, above the limit of 1 MiB (--max-episode-mb)" in skipped["reason"]
 
 
 def test_costar_non_utf8_split_list_names_the_list(tmp_path, capsys):
