@@ -56,10 +56,10 @@ def free_port() -> int:
 
 
 class ServerProcess:
-    """`affordhub study serve STUDY` in a subprocess on 127.0.0.1:port, killable with SIGKILL."""
+    """`affordhub study serve STUDY [ARGS]` in a subprocess on 127.0.0.1:port, killable with SIGKILL."""
 
-    def __init__(self, study: Path, port: int, log: Path):
-        self.study, self.port, self.log = study, port, log
+    def __init__(self, study: Path, port: int, log: Path, args: tuple[str, ...] = ()):
+        self.study, self.port, self.log, self.args = study, port, log, args
         self.process: subprocess.Popen | None = None
 
     @property
@@ -75,7 +75,17 @@ class ServerProcess:
         )
         with open(self.log, "ab") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "affordhub.cli", "study", "serve", str(self.study), "--port", str(self.port)],
+                [
+                    sys.executable,
+                    "-m",
+                    "affordhub.cli",
+                    "study",
+                    "serve",
+                    str(self.study),
+                    "--port",
+                    str(self.port),
+                    *self.args,
+                ],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,
@@ -102,3 +112,17 @@ class ServerProcess:
         if self.process and self.process.poll() is None:
             os.kill(self.process.pid, signal.SIGKILL)
             self.process.wait()
+
+
+def answer_in_order(store, study, worker_id: str, choices: dict[str, str]) -> None:
+    """Record `worker_id`'s answers (question id -> side) through the store as the server does: the worker's
+    order is the study's question order, each question served before it is answered."""
+    questions = {q.id: q for q in study.questions}
+    order = store.worker_order(worker_id, lambda: list(questions))
+    for question_id in order:
+        if question_id not in choices:
+            return
+        served = store.serve_next(worker_id, order)
+        assert served.question_id == question_id
+        choice = choices[question_id]
+        store.record(worker_id, question_id, choice, questions[question_id].model_on(choice), 500, order=order)

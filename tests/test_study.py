@@ -14,7 +14,7 @@ import httpx
 import numpy as np
 import pytest
 from PIL import Image
-from study_helpers import ServerProcess, free_port, make_scene_folder, make_tiny_policy
+from study_helpers import ServerProcess, answer_in_order, free_port, make_scene_folder, make_tiny_policy
 
 from affordhub.cli import main as cli_main
 from affordhub.study.manifest import Study
@@ -55,6 +55,10 @@ def create_args(policy_dir, scenes_dir, out, *extra):
         "6",
         "--attention-checks",
         "2",
+        "--initial-seconds",
+        "0",
+        "--display-seconds",
+        "0.05",  # with the timer slack, an answer may come at once
         "--out",
         str(out),
         *extra,
@@ -204,13 +208,11 @@ def test_each_worker_has_an_own_stable_order_and_resumes(client):
     assert step["question"]["id"] == order_alice[3] and step["answered"] == 3
     assert client.get("/api/workers/bob/next").json()["question"]["id"] == order_bob[0]
     for qid in order_alice[3:]:
+        assert client.get("/api/workers/alice/next").json()["question"]["id"] == qid
         assert answer(client, "alice", qid, "right").status_code == 200
-    assert client.get("/api/workers/alice/next").json() == {
-        "worker_id": "alice",
-        "answered": total,
-        "total": total,
-        "done": True,
-    }
+    done = client.get("/api/workers/alice/next").json()
+    assert re.fullmatch("[0-9A-F]{12}", done.pop("completion_code"))
+    assert done == {"worker_id": "alice", "answered": total, "total": total, "done": True}
     question = step["question"]
     for url in (question["initial"], question["left"], question["right"]):
         response = client.get(url)
@@ -218,7 +220,7 @@ def test_each_worker_has_an_own_stable_order_and_resumes(client):
 
 
 def test_repeated_answers_count_once(client):
-    qid = client.study.questions[0].id
+    qid = client.get("/api/workers/w1/next").json()["question"]["id"]
     assert answer(client, "w1", qid, "left").json()["recorded"] is True
     assert answer(client, "w1", qid, "left").json() == {
         "recorded": False,
@@ -233,14 +235,14 @@ def test_repeated_answers_count_once(client):
 
 
 def test_bad_requests_get_clear_4xx(client):
-    qid = client.study.questions[0].id
+    qid = client.get("/api/workers/w1/next").json()["question"]["id"]
     cases = [
         (answer(client, "w1", qid, "up"), 422, "choice"),
         (answer(client, "w1", "q9999"), 404, "unknown question 'q9999'"),
         (answer(client, "no spaces", qid), 422, "worker_id"),
         (answer(client, "w1", qid, response_ms=-5), 422, "response_ms"),
         (answer(client, "w1", qid, surprise=1), 422, "surprise"),
-        (client.post("/api/answers", content=b"{not json", headers={"content-type": "application/json"}), 422, "JSON"),
+        (client.post("/api/answers", content=b"{not json", headers={"content-type": "application/json"}), 400, "JSON"),
         (client.get("/api/workers/bad%20id/next"), 422, "worker id"),
         (client.get("/api/workers/trailing%0A/next"), 422, "worker id"),
         (client.get("/media/answers.sqlite"), 404, ""),
@@ -343,13 +345,9 @@ def test_report_statistics_on_known_answers(study_dir, tmp_path):
     other = {"left": "right", "right": "left"}
     # alice prefers ours 5/6, bob 4/6, carol 3/6 and fails one attention check
     for worker, n_ours, checks_passed in (("alice", 5, 2), ("bob", 4, 2), ("carol", 3, 1)):
-        store.worker_order(worker, lambda: [q.id for q in study.questions])
-        for i, q in enumerate(pairs):
-            choice = ours_side[q.id] if i < n_ours else other[ours_side[q.id]]
-            store.record(worker, q.id, choice, q.model_on(choice), 500)
-        for i, q in enumerate(checks):
-            choice = q.expected if i < checks_passed else other[q.expected]
-            store.record(worker, q.id, choice, q.model_on(choice), 500)
+        choices = {q.id: ours_side[q.id] if i < n_ours else other[ours_side[q.id]] for i, q in enumerate(pairs)}
+        choices |= {q.id: q.expected if i < checks_passed else other[q.expected] for i, q in enumerate(checks)}
+        answer_in_order(store, study, worker, choices)
 
     everyone = build_report(study, min_attention=0.0)
     assert everyone["attention"]["excluded_workers"] == []
@@ -526,3 +524,247 @@ def test_app_without_a_study(scenes_dir, capsys):
         assert all(np.array_equal(c, center_crop_resize(scenes[2][1], 64)) for c in cells)
     assert cli_main(["app", "--models", "x=copy", "--scenes", str(scenes_dir / "nowhere")]) == 2
     assert "nowhere: no such scene folder" in capsys.readouterr().err
+
+
+def test_malformed_requests_get_a_short_4xx_without_the_input(client):
+    """Wrong media types, undecodable text, NaN, lone surrogates, deep nesting and huge or odd fields: each a 4xx
+    with a one-line detail that repeats none of the input, and nothing stored."""
+    qid = client.get("/api/workers/w1/next").json()["question"]["id"]
+    good = {"worker_id": "w1", "question_id": qid, "choice": "left"}
+    json_type = {"content-type": "application/json"}
+    secret = "SECRET:INPUT:" * 4  # not a valid id, longer than the 40 characters an error may quote
+    cases = [
+        (dict(content=json.dumps(good), headers={"content-type": "text/plain"}), 415, "Content-Type: application/json"),
+        (dict(data=good), 415, "Content-Type"),  # a form
+        (dict(content=json.dumps(good)), 415, "Content-Type"),  # no content type at all
+        (dict(content=b'{"worker_id": "\xff\xfe"}', headers=json_type), 400, "UTF-8"),
+        (
+            dict(content='{"worker_id": "\\ud800", "question_id": "q", "choice": "left"}', headers=json_type),
+            400,
+            "surrogate",
+        ),
+        (dict(content=json.dumps(good | {"response_ms": float("nan")}), headers=json_type), 400, "NaN is not JSON"),
+        (
+            dict(content=json.dumps(good | {"response_ms": float("inf")}), headers=json_type),
+            400,
+            "Infinity is not JSON",
+        ),
+        (dict(content="[" * 5000 + "]" * 5000, headers=json_type), 400, "nested too deeply"),
+        (dict(content="[1, 2]", headers=json_type), 422, "valid dictionary"),
+        (dict(json=good | {"response_ms": 1.5}), 422, "response_ms"),
+        (dict(json=good | {"response_ms": True}), 422, "response_ms"),
+        (dict(json=good | {"worker_id": secret}), 422, "worker_id"),
+        (dict(json=good | {"question_id": secret}), 422, "question_id"),
+        (dict(json=good | {secret * 20: 1}), 422, "Extra inputs"),
+        (dict(json=good | {"worker_id": "x" * 20_000}), 413, "larger than 16 KiB"),
+    ]
+    for request, status, text in cases:
+        response = client.post("/api/answers", **request)
+        assert response.status_code == status, (request, response.status_code, response.text[:300])
+        detail = response.json()["detail"]
+        assert text in detail and "\n" not in detail and len(response.content) < 400, (request, response.text[:300])
+        assert secret not in response.text
+    for url in (f"/api/workers/{secret}!/next", "/api/workers/%ED%A0%80/next", f"/api/app/scenes/{secret}.png"):
+        response = client.get(url)
+        assert response.status_code in (404, 422) and secret not in response.text, response.text
+    for field in ("model", "scene"):
+        form = {"model": "ours", "scene": "s000"} | {field: secret * 30}
+        response = client.post("/api/app/sample", data=form)
+        assert response.status_code == 404 and secret * 2 not in response.text, response.text
+    assert AnswerStore(client.study.answers_path).answers() == []
+
+
+def test_sample_numbers_are_checked_at_the_http_layer(client):
+    """Temperature, goal count and seed: finite and in range, or 422 (no model call, no echo)."""
+    for field, value in [
+        ("temperature", "1e-45"),
+        ("temperature", "0"),
+        ("temperature", "nan"),
+        ("temperature", "inf"),
+        ("temperature", "-inf"),
+        ("temperature", "11"),
+        ("num", "1e9"),
+        ("num", "17"),
+        ("num", "nan"),
+        ("seed", "-1"),
+        ("seed", "9" * 5000),
+        ("seed", "1.5"),
+    ]:
+        response = client.post("/api/app/sample", data={"model": "ours", "scene": "s000", field: value})
+        assert response.status_code == 422 and field in response.json()["detail"], (field, value, response.text)
+        assert value[:20] not in response.json()["detail"] or value in ("0", "11", "17", "-1"), response.text
+    response = client.post(
+        "/api/app/sample", data={"model": "ours", "scene": "s000", "temperature": "0.01", "num": "1"}
+    )
+    assert response.status_code == 200 and response.headers["content-type"] == "image/png"
+
+
+def _fake_http(body_chunks, headers=()):
+    """An ASGI http scope and a receive() that hands out `body_chunks`, counting how many were taken."""
+    taken = []
+
+    async def receive():
+        if len(taken) < len(body_chunks):
+            taken.append(body_chunks[len(taken)])
+            return {"type": "http.request", "body": taken[-1], "more_body": len(taken) < len(body_chunks)}
+        return {"type": "http.disconnect"}
+
+    scope = {"type": "http", "method": "POST", "path": "/api/answers", "headers": list(headers), "query_string": b""}
+    return scope, receive, taken
+
+
+def test_body_limit_stops_reading_at_the_limit():
+    """The middleware answers 413 from the declared length without reading, and stops a streamed body once it
+    passes the limit: at most one chunk beyond it is ever taken from the connection."""
+    import asyncio
+
+    from affordhub.study.server import BodyLimit
+
+    reached = []
+
+    async def app(scope, receive, send):
+        reached.append((await receive())["body"])
+
+    def run(chunks, headers=()):
+        scope, receive, taken = _fake_http(chunks, headers)
+        sent = []
+
+        async def send(message):
+            sent.append(message)
+
+        asyncio.run(BodyLimit(app, {}, default_limit=1000)(scope, receive, send))
+        status = next((m["status"] for m in sent if m["type"] == "http.response.start"), None)
+        return status, len(taken)
+
+    many = [b"x" * 100] * 10_000  # 1 MB in 100-byte chunks
+    assert run(many, [(b"content-length", b"1000000")]) == (413, 0)
+    assert run(many, [(b"content-length", b"-1")]) == (413, 0)
+    assert run(many) == (413, 11)  # chunked, no length: stops right after passing 1000 bytes
+    assert reached == []
+    assert run([b"y" * 600, b"z" * 400]) == (None, 2) and reached == [b"y" * 600 + b"z" * 400]
+
+
+def test_answers_are_bound_to_the_served_question_in_order(client):
+    questions = [q.id for q in client.study.questions]
+    order = worker_question_order(client.study.manifest["seed"], "w7", questions)
+    # not served yet, or not the one served: refused, nothing stored
+    refused = answer(client, "w7", order[0])
+    assert refused.status_code == 409 and "not served" in refused.json()["detail"]
+    assert client.get("/api/workers/w7/next").json()["question"]["id"] == order[0]
+    later = answer(client, "w7", order[1])
+    assert later.status_code == 409 and "not served" in later.json()["detail"]
+    assert answer(client, "w7", order[0]).json()["recorded"] is True
+    assert answer(client, "w7", order[1]).status_code == 409  # served is order[0]'s successor only once asked for
+    assert client.get("/api/workers/w7/next").json()["question"]["id"] == order[1]
+    assert answer(client, "w7", order[1]).status_code == 200
+    stored = AnswerStore(client.study.answers_path).answers()
+    assert [a.question_id for a in stored] == order[:2]
+    assert all(a.elapsed_ms is not None and 0 <= a.elapsed_ms < 60_000 for a in stored)
+
+
+def test_a_reload_does_not_show_the_goals_again(client):
+    first = client.get("/api/workers/w8/next").json()["question"]
+    assert first["served_before"] is False and {"left", "right"} <= set(first)
+    again = client.get("/api/workers/w8/next").json()["question"]
+    assert again["id"] == first["id"] and again["served_before"] is True
+    assert "left" not in again and "right" not in again and again["initial"] == first["initial"]
+    assert answer(client, "w8", first["id"]).status_code == 200
+    assert client.get("/api/workers/w8/next").json()["question"]["served_before"] is False
+
+
+def test_an_answer_sooner_than_the_display_is_refused(tmp_path):
+    out = tmp_path / "slow"
+    args = ["study", "create", "--models", "a=copy", "b=copy", "--sim-scenes", "1", "--questions", "1"]
+    assert cli_main([*args, "--initial-seconds", "0.2", "--display-seconds", "0.4", "--out", str(out)]) == 0
+    with TestClient(create_app(Study.open(out))) as client:
+        qid = client.get("/api/workers/fast/next").json()["question"]["id"]
+        early = answer(client, "fast", qid)
+        assert early.status_code == 409 and "sooner than the 0.55 s" in early.json()["detail"]
+        time.sleep(0.6)
+        assert answer(client, "fast", qid).json()["recorded"] is True
+    (stored,) = AnswerStore(out / "answers.sqlite").answers()
+    assert stored.elapsed_ms >= 550
+
+
+def test_completion_code_and_redirect(study_dir, tmp_path):
+    import shutil
+
+    shutil.copytree(study_dir, tmp_path / "study")
+    study = Study.open(tmp_path / "study")
+    url = "https://crowd.example/complete?cc={code}&w={worker}"
+    with TestClient(create_app(study, completion_url=url)) as client:
+        step = client.get("/api/workers/w.9/next").json()
+        assert "completion_code" not in step
+        while not step["done"]:
+            assert answer(client, "w.9", step["question"]["id"]).status_code == 200
+            step = client.get("/api/workers/w.9/next").json()
+    code = step["completion_code"]
+    assert step["completion_url"] == f"https://crowd.example/complete?cc={code}&w=w.9"
+    assert (
+        code
+        == AnswerStore(study.answers_path).completion_code("w.9")
+        != AnswerStore(study.answers_path).completion_code("w10")
+    )
+    report = build_report(study)
+    assert report["completion_codes"] == {"w.9": code} and f"| w.9 | {len(study.questions)} |" in render_markdown(
+        report
+    )
+    for bad in ("ftp://x/y", "/relative", "javascript:alert(1)"):
+        assert cli_main(["study", "serve", str(study.root), "--completion-url", bad]) == 2
+
+
+def test_report_requires_a_minimum_of_answers_per_worker(study_dir, tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(study_dir, tmp_path / "study")
+    study = Study.open(tmp_path / "study")
+    store = AnswerStore(study.answers_path)
+    questions = study.questions
+    answer_in_order(store, study, "full", {q.id: "left" for q in questions})
+    answer_in_order(store, study, "partial", {q.id: "left" for q in questions[:3]})
+    default = build_report(study, min_attention=0.0)  # every question
+    assert default["min_answers"] == {"min_answers": len(questions), "excluded_workers": ["partial"]}
+    assert default["n_workers_kept"] == 1 and default["preference"][0]["n_workers"] == 1
+    assert default["preference_all_workers"][0]["n_workers"] == 2
+    assert "1 worker(s) with fewer than 8 answers left out" in render_markdown(default)
+    lenient = build_report(study, min_attention=0.0, min_answers=3)
+    assert lenient["min_answers"]["excluded_workers"] == [] and lenient["preference"][0]["n_workers"] == 2
+    assert set(lenient["answer_seconds_median"]) == {"full", "partial"}
+    assert (
+        cli_main(
+            [
+                "study",
+                "report",
+                str(study.root),
+                "--min-answers",
+                "3",
+                "--min-attention",
+                "0",
+                "--out",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 0
+    )
+    assert json.loads((tmp_path / "r" / "report.json").read_text())["min_answers"]["min_answers"] == 3
+    assert cli_main(["study", "report", str(study.root), "--min-answers", "99"]) == 2
+    assert "minimum number of answers per worker must be in [0, 8]" in capsys.readouterr().err
+
+
+def test_create_and_app_options_are_bounded(tmp_path, capsys):
+    base = ["study", "create", "--models", "a=copy", "b=copy", "--sim-scenes", "1", "--out", str(tmp_path / "x")]
+    for option, value in [
+        ("--questions", "1000000000"),
+        ("--attention-checks", "-1"),
+        ("--display-seconds", "nan"),
+        ("--initial-seconds", "inf"),
+        ("--image-size", "100000"),
+        ("--temperature", "1e-45"),
+        ("--temperature", "nan"),
+    ]:
+        assert cli_main([*base, "--questions", "2", option, value]) == 2, option
+        err = capsys.readouterr().err
+        assert option in err and "Traceback" not in err, err
+    assert cli_main(["app", "--models", "x=copy", "--sim-scenes", "100000000"]) == 2
+    assert "--sim-scenes must be a number in" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -39,10 +39,14 @@ def run(args: argparse.Namespace) -> int:
     """Serve the page until interrupted; returns the exit code."""
     import uvicorn
 
+    from affordhub.commands.study import MAX_IMAGE_SIZE, MAX_SIM_SCENES, check_bounds
     from affordhub.study.models import parse_model_specs
     from affordhub.study.scenes import folder_scenes, simulator_scenes
     from affordhub.study.server import create_app
 
+    check_bounds(
+        [("--image-size", args.image_size, 8, MAX_IMAGE_SIZE), ("--sim-scenes", args.sim_scenes, 1, MAX_SIM_SCENES)]
+    )
     specs = parse_model_specs(args.models)
     scenes = []
     if args.scenes:

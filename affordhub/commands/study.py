@@ -2,16 +2,26 @@
 
     affordhub study create --models ours=runs/prior/policy copy=copy --sim-scenes 12 --questions 40 --out STUDY
     affordhub study serve STUDY [--host 127.0.0.1] [--port 8000]     # workers open /study?worker=ID
-    affordhub study report STUDY                                     # STUDY/report.md + report.json
+        [--completion-url 'https://app.prolific.com/submissions/complete?cc={code}']
+    affordhub study report STUDY [--min-answers N]                   # STUDY/report.md + report.json
 
 `create` samples every goal once (PNG) so every worker sees the same questions; `serve` stores each answer in
-STUDY/answers.sqlite before acknowledging it; the same server has the "try the model" page at /app.
+STUDY/answers.sqlite before acknowledging it; the same server has the "try the model" page at /app. A worker
+who answered every question sees a completion code (and is sent to `--completion-url`, if given); `report`
+lists the codes.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from urllib.parse import urlsplit
+
+MAX_QUESTIONS = 10_000
+MAX_SIM_SCENES = 1_000
+MAX_IMAGE_SIZE = 1024
+MAX_SECONDS = 600.0
 
 
 def register(subparsers) -> None:
@@ -74,6 +84,12 @@ def register(subparsers) -> None:
     )
     serve.add_argument("--port", type=int, default=8000)
     serve.add_argument(
+        "--completion-url",
+        metavar="URL",
+        help="send a worker who answered every question to this http(s) URL (a crowd platform's completion "
+        "link); {code} and {worker} are replaced by their completion code and worker id",
+    )
+    serve.add_argument(
         "--no-app",
         action="store_true",
         help="leave out the 'try the model' page (e.g. when the study is open to a crowd)",
@@ -89,7 +105,43 @@ def register(subparsers) -> None:
         default=1.0,
         help="keep workers passing at least this fraction of the attention checks (default: 1.0)",
     )
+    report.add_argument(
+        "--min-answers",
+        type=int,
+        metavar="N",
+        help="keep workers who answered at least N questions (default: every question of the study)",
+    )
     report.set_defaults(func=run_report, user_errors=(ValueError, OSError))
+
+
+def check_bounds(bounds: list[tuple[str, float | None, float, float]]) -> None:
+    """Raise ValueError for the first (option, value, low, high) whose value is given and is not a finite number
+    in [low, high]."""
+    for name, value, low, high in bounds:
+        if value is not None and not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(f"{name} must be a number in [{low}, {high}], got {value}")
+
+
+def check_create_args(args: argparse.Namespace) -> None:
+    """Raise ValueError for a count, size or time that is not a finite number in its range."""
+    check_bounds(
+        [
+            ("--questions", args.questions, 1, MAX_QUESTIONS),
+            ("--attention-checks", args.attention_checks, 0, MAX_QUESTIONS),
+            ("--sim-scenes", args.sim_scenes, 1, MAX_SIM_SCENES),
+            ("--image-size", args.image_size, 8, MAX_IMAGE_SIZE),
+            ("--display-seconds", args.display_seconds, 0, MAX_SECONDS),
+            ("--initial-seconds", args.initial_seconds, 0, MAX_SECONDS),
+        ]
+    )
+
+
+def check_completion_url(url: str | None) -> None:
+    """Raise ValueError unless `url` is None or an absolute http(s) URL."""
+    if url is not None:
+        parts = urlsplit(url)
+        if parts.scheme not in ("http", "https") or not parts.netloc:
+            raise ValueError(f"--completion-url must be an absolute http(s) URL, got {url[:80]!r}")
 
 
 def run_create(args: argparse.Namespace) -> int:
@@ -101,11 +153,10 @@ def run_create(args: argparse.Namespace) -> int:
     from affordhub.study.models import parse_model_specs
     from affordhub.study.scenes import folder_scenes, simulator_scenes
 
+    check_create_args(args)
     specs = parse_model_specs(args.models)
     models = load_models(specs)
     size = args.image_size or default_image_size(models)
-    if size < 8:
-        raise ValueError(f"--image-size must be >= 8, got {size}")
     scenes = folder_scenes(args.scenes, size) if args.scenes else simulator_scenes(args.sim_scenes, size, args.seed)
     plan = StudyPlan(
         models=specs,
@@ -136,8 +187,9 @@ def run_serve(args: argparse.Namespace) -> int:
     from affordhub.study.manifest import Study
     from affordhub.study.server import create_app
 
+    check_completion_url(args.completion_url)
     study = Study.open(args.study)
-    app = create_app(study, with_app=not args.no_app)
+    app = create_app(study, with_app=not args.no_app, completion_url=args.completion_url)
     base = f"http://{args.host}:{args.port}"
     print(
         f"study {study.root}: {len(study.questions)} questions, answers in {study.answers_path}\n"
@@ -156,7 +208,7 @@ def run_report(args: argparse.Namespace) -> int:
     if not 0 <= args.min_attention <= 1:
         raise ValueError(f"--min-attention must be in [0, 1], got {args.min_attention}")
     study = Study.open(args.study)
-    markdown, json_path, _ = write_report(study, args.out, args.min_attention)
+    markdown, json_path, _ = write_report(study, args.out, args.min_attention, args.min_answers)
     print(markdown.read_text())
     print(f"-> {markdown} and {json_path}")
     return 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import random
 import shutil
@@ -30,7 +31,7 @@ from affordhub.study.manifest import (
     Question,
     StudyError,
 )
-from affordhub.study.models import ModelSpec, load_goal_model
+from affordhub.study.models import MAX_TEMPERATURE, MIN_TEMPERATURE, ModelSpec, load_goal_model
 from affordhub.study.store import AnswerStore
 from affordhub.utils.files import prepare_output_dir
 from affordhub.utils.images import center_crop_resize, to_float, to_uint8
@@ -64,10 +65,10 @@ class StudyPlan:
             raise ValueError(f"--attention-checks must be >= 0, got {self.attention_checks}")
         if not self.scenes:
             raise ValueError("no scenes")
-        if self.display_seconds <= 0 or self.initial_seconds < 0:
-            raise ValueError("--display-seconds must be > 0 and --initial-seconds >= 0")
-        if self.temperature <= 0:
-            raise ValueError(f"--temperature must be > 0, got {self.temperature}")
+        if not (0 < self.display_seconds < math.inf and 0 <= self.initial_seconds < math.inf):
+            raise ValueError("--display-seconds must be > 0 and --initial-seconds >= 0, both finite")
+        if not MIN_TEMPERATURE <= self.temperature <= MAX_TEMPERATURE:
+            raise ValueError(f"--temperature must be in [{MIN_TEMPERATURE}, {MAX_TEMPERATURE}], got {self.temperature}")
 
 
 def plan_questions(plan: StudyPlan) -> list[dict]:

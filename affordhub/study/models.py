@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import torch
 
 COPY_MODEL = "copy"  # built-in reference: every goal is the input itself
+MIN_TEMPERATURE, MAX_TEMPERATURE = 0.01, 10.0  # below 0.01, logits / temperature overflow float32 sampling
 MODEL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$")
 
 

@@ -4,7 +4,9 @@ For a pair (A, B), each worker's preference for A is the share of their A-vs-B q
 goal. The table gives the mean and the standard deviation (ddof 1) of that share over workers, as the paper
 does ("averaged over 40 workers"), a 95% Student-t interval of the mean over workers, and the pooled share of
 all trials with its 95% Wilson interval. Workers who fail the attention checks (a model goal against pure
-noise) are left out of the main table and reported separately.
+noise) or answered fewer than the minimum number of questions (default: every question) are left out of the
+main table and reported separately. The report also lists each worker's completion code (to check the codes
+submitted on a crowd platform) and the median time from serving a question to its answer, measured by the server.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 import sqlite3
+import statistics
 from collections import defaultdict
 from pathlib import Path
 
@@ -89,38 +92,53 @@ def attention_results(study: Study, answers) -> dict[str, dict]:
     return results
 
 
-def build_report(study: Study, min_attention: float = 1.0) -> dict:
+def build_report(study: Study, min_attention: float = 1.0, min_answers: int | None = None) -> dict:
     """The report as a JSON-ready dict. Workers whose attention-check pass rate is below `min_attention`
-    (a fraction) are excluded from `preference`; `preference_all_workers` keeps everyone."""
+    (a fraction) or who answered fewer than `min_answers` questions (None: every question of the study) are
+    excluded from `preference`; `preference_all_workers` keeps everyone."""
+    total = len(study.questions)
+    min_answers = total if min_answers is None else min_answers
+    if not 0 <= min_answers <= total:
+        raise StudyError(f"the minimum number of answers per worker must be in [0, {total}], got {min_answers}")
     if not study.answers_path.is_file():
         raise StudyError(f"{study.answers_path}: file not found (the study's answers database)")
+    store = AnswerStore(study.answers_path)
     try:
-        answers = AnswerStore(study.answers_path).answers()
+        store.initialize()  # a database of an older study gains the columns read below
+        answers = store.answers()
     except sqlite3.DatabaseError as error:
         raise StudyError(f"{study.answers_path}: not a usable answers database ({error})") from None
     workers = {a.worker_id for a in answers}
+    per_worker = {w: sum(a.worker_id == w for a in answers) for w in sorted(workers)}
     attention = attention_results(study, answers)
     excluded = sorted(w for w, r in attention.items() if r["passed"] < min_attention * r["answered"])
-    kept = workers - set(excluded)
+    too_few = sorted(w for w, n in per_worker.items() if n < min_answers)
+    kept = workers - set(excluded) - set(too_few)
     n_pair = sum(q.kind == "pair" for q in study.questions)
+    elapsed = {w: [a.elapsed_ms for a in answers if a.worker_id == w and a.elapsed_ms is not None] for w in workers}
     report = {
         "study": str(study.root),
         "models": study.model_names,
         "n_pair_questions": n_pair,
-        "n_attention_checks": len(study.questions) - n_pair,
+        "n_attention_checks": total - n_pair,
         "n_workers": len(workers),
+        "n_workers_kept": len(kept),
         "n_answers": len(answers),
-        "n_answers_per_worker": {w: sum(a.worker_id == w for a in answers) for w in sorted(workers)},
+        "n_answers_per_worker": per_worker,
+        "answer_seconds_median": {w: round(statistics.median(v) / 1000, 2) for w, v in sorted(elapsed.items()) if v},
+        "completion_codes": {w: store.completion_code(w) for w, n in per_worker.items() if n == total},
         "statistic": {
             "mean_std": "share of a worker's trials of the pair where the row model was chosen, mean and "
             "std (ddof 1) over workers, in %",
             "ci95": "Student-t 95% interval of the mean over workers",
             "pooled_ci95": "95% Wilson interval of the pooled share of trials",
+            "answer_seconds_median": "per worker, median time from serving a question to its answer (server clock)",
         },
+        "min_answers": {"min_answers": min_answers, "excluded_workers": too_few},
         "attention": {"min_pass_rate": min_attention, "workers": attention, "excluded_workers": excluded},
         "preference": pair_preferences(study, answers, kept),
     }
-    if excluded:
+    if excluded or too_few:
         report["preference_all_workers"] = pair_preferences(study, answers, workers)
     return report
 
@@ -162,6 +180,12 @@ def _preference_tables(entries: list[dict], models: list[str]) -> list[str]:
 def render_markdown(report: dict) -> str:
     """The report as markdown: the Table I form (row model preferred over column model, %), then per pair."""
     excluded = report["attention"]["excluded_workers"]
+    too_few = report["min_answers"]["excluded_workers"]
+    left_out = []
+    if excluded:
+        left_out.append(f"{len(excluded)} worker(s) who failed the attention checks")
+    if too_few:
+        left_out.append(f"{len(too_few)} worker(s) with fewer than {report['min_answers']['min_answers']} answers")
     lines = [
         f"# Perceptual study: {report['study']}",
         "",
@@ -174,7 +198,7 @@ def render_markdown(report: dict) -> str:
         "",
         (
             "% of trials where workers chose the row model's goal over the column model's, mean ± std over workers"
-            + (f", {len(excluded)} worker(s) who failed the attention checks left out" if excluded else "")
+            + (f", {' and '.join(left_out)} left out" if left_out else "")
             + "."
         ),
         "",
@@ -199,15 +223,25 @@ def render_markdown(report: dict) -> str:
             lines.append(
                 f"| {worker} | {result['passed']} / {result['answered']} | {'no' if worker in excluded else 'yes'} |"
             )
-        if "preference_all_workers" in report:
-            lines += ["", "### All workers, failed attention checks included", ""]
-            lines += _preference_tables(report["preference_all_workers"], report["models"])
+    lines += ["", "## Workers", "", "| worker | answers | median s per answer | completion code | kept |"]
+    lines.append("|---|---|---|---|---|")
+    for worker, count in report["n_answers_per_worker"].items():
+        median = report["answer_seconds_median"].get(worker)
+        lines.append(
+            f"| {worker} | {count} | {'–' if median is None else f'{median:.2f}'} | "
+            f"{report['completion_codes'].get(worker, '–')} | {'no' if worker in excluded or worker in too_few else 'yes'} |"
+        )
+    if "preference_all_workers" in report:
+        lines += ["", "## All workers, excluded ones included", ""]
+        lines += _preference_tables(report["preference_all_workers"], report["models"])
     return "\n".join(lines) + "\n"
 
 
-def write_report(study: Study, out: str | Path | None = None, min_attention: float = 1.0) -> tuple[Path, Path, dict]:
+def write_report(
+    study: Study, out: str | Path | None = None, min_attention: float = 1.0, min_answers: int | None = None
+) -> tuple[Path, Path, dict]:
     """Write `report.md` and `report.json` into `out` (default: the study folder), each atomically."""
-    report = build_report(study, min_attention)
+    report = build_report(study, min_attention, min_answers)
     folder = Path(out) if out else study.root
     markdown = write_text_atomic(folder / "report.md", render_markdown(report))
     json_path = write_json_atomic(folder / "report.json", report, indent=2, newline=True)

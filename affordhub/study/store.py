@@ -4,11 +4,18 @@ Every write is its own `BEGIN IMMEDIATE ... COMMIT` transaction in WAL mode with
 committed answer survives the process being killed (SIGKILL) or the machine losing power; the server replies
 only after the commit. The primary key (worker, question) makes a second answer to the same question a no-op:
 the first answer counts, once.
+
+The store also binds answers to questions: `serve_next` records when a worker's next question was first
+served, and `record` accepts an answer only to that question, no sooner than `shortest_answer_s` after it was
+served, storing the time from serving to answering as measured here (`elapsed_ms`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
+import secrets
 import sqlite3
 import time
 from collections.abc import Callable
@@ -29,9 +36,38 @@ CREATE TABLE IF NOT EXISTS answers (
     chosen_model TEXT NOT NULL,
     response_ms INTEGER,                   -- from the moment the choice was enabled to the click / key press
     answered_at REAL NOT NULL,
+    elapsed_ms INTEGER,                    -- from first serving the question to the answer, on the server
     PRIMARY KEY (worker_id, question_id)
 );
+CREATE TABLE IF NOT EXISTS served (
+    worker_id TEXT NOT NULL REFERENCES workers (worker_id),
+    question_id TEXT NOT NULL,
+    served_at REAL NOT NULL,               -- the first time the question was served to the worker
+    times INTEGER NOT NULL,                -- how often it was served (more than once: the page was reloaded)
+    PRIMARY KEY (worker_id, question_id)
+);
+CREATE TABLE IF NOT EXISTS settings (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+COMPLETION_SECRET = "completion_secret"
+COMPLETION_CODE_CHARS = 12
+
+
+class AnswerRefused(Exception):
+    """An answer the worker was not asked (yet): another question than the one served, or sent too soon."""
+
+
+@dataclass(frozen=True)
+class Served:
+    """The worker's next question as `serve_next` served it (`question_id` None when every one is answered)."""
+
+    question_id: str | None
+    answered: int
+    times: int = 0
+
+    @property
+    def done(self) -> bool:
+        """Every question of the worker's order is answered."""
+        return self.question_id is None
 
 
 @dataclass(frozen=True)
@@ -44,6 +80,7 @@ class Answer:
     chosen_model: str
     response_ms: int | None
     answered_at: float
+    elapsed_ms: int | None
 
 
 class AnswerStore:
@@ -71,10 +108,28 @@ class AnswerStore:
             connection.execute("COMMIT")
 
     def initialize(self) -> None:
-        """Create the tables (idempotent) and switch the file to write-ahead logging."""
+        """Create the tables and the completion-code secret (idempotent; a database of an older study gains the
+        new column and tables) and switch the file to write-ahead logging."""
         with self._connect() as connection:
             connection.execute("PRAGMA journal_mode = WAL")
             connection.executescript(SCHEMA)
+            columns = {row[1] for row in connection.execute("PRAGMA table_info(answers)")}
+            if "elapsed_ms" not in columns:
+                connection.execute("ALTER TABLE answers ADD COLUMN elapsed_ms INTEGER")
+            connection.execute(
+                "INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT (key) DO NOTHING",
+                (COMPLETION_SECRET, secrets.token_hex(32)),
+            )
+
+    def completion_code(self, worker_id: str) -> str:
+        """The worker's completion code for a crowd platform: an HMAC of the worker id with this study's secret,
+        so a code cannot be made without the server and the report can check each one."""
+        with self._connect() as connection:
+            row = connection.execute("SELECT value FROM settings WHERE key = ?", (COMPLETION_SECRET,)).fetchone()
+        if row is None:
+            raise sqlite3.DatabaseError("no completion secret (the database was not initialized)")
+        digest = hmac.new(bytes.fromhex(row[0]), worker_id.encode(), hashlib.sha256).hexdigest()
+        return digest[:COMPLETION_CODE_CHARS].upper()
 
     def worker_order(self, worker_id: str, make_order: Callable[[], list[str]]) -> list[str]:
         """The worker's question order, stored on first use (`make_order()`), the same ever after."""
@@ -95,28 +150,78 @@ class AnswerStore:
             rows = connection.execute("SELECT question_id, choice FROM answers WHERE worker_id = ?", (worker_id,))
             return dict(rows.fetchall())
 
-    def record(
-        self, worker_id: str, question_id: str, choice: str, chosen_model: str, response_ms: int | None
-    ) -> tuple[bool, str]:
-        """Store an answer durably; returns (newly recorded, the stored choice). A repeat changes nothing."""
+    def serve_next(self, worker_id: str, order: list[str]) -> Served:
+        """Serve the worker's first unanswered question of `order`: remember when it was first served and how
+        often (the worker must exist, `worker_order`)."""
         with self._transaction() as connection:
-            cursor = connection.execute(
-                "INSERT INTO answers (worker_id, question_id, choice, chosen_model, response_ms, answered_at) "
-                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (worker_id, question_id) DO NOTHING",
-                (worker_id, question_id, choice, chosen_model, response_ms, time.time()),
+            answered = self._answered_ids(connection, worker_id)
+            question_id = next((q for q in order if q not in answered), None)
+            if question_id is None:
+                return Served(None, len(answered))
+            connection.execute(
+                "INSERT INTO served (worker_id, question_id, served_at, times) VALUES (?, ?, ?, 1) "
+                "ON CONFLICT (worker_id, question_id) DO UPDATE SET times = times + 1",
+                (worker_id, question_id, time.time()),
             )
-            if cursor.rowcount == 1:
-                return True, choice
+            (times,) = connection.execute(
+                "SELECT times FROM served WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
+            ).fetchone()
+            return Served(question_id, len(answered), times)
+
+    @staticmethod
+    def _answered_ids(connection, worker_id: str) -> set[str]:
+        rows = connection.execute("SELECT question_id FROM answers WHERE worker_id = ?", (worker_id,))
+        return {row[0] for row in rows}
+
+    def record(
+        self,
+        worker_id: str,
+        question_id: str,
+        choice: str,
+        chosen_model: str,
+        response_ms: int | None,
+        order: list[str],
+        shortest_answer_s: float = 0.0,
+    ) -> tuple[bool, str]:
+        """Store an answer durably; returns (newly recorded, the stored choice). A repeat changes nothing.
+
+        A new answer must be to the question `serve_next` served last (the first unanswered one of the worker's
+        `order`), at least `shortest_answer_s` after it was first served; otherwise AnswerRefused."""
+        now = time.time()
+        with self._transaction() as connection:
             stored = connection.execute(
                 "SELECT choice FROM answers WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
             ).fetchone()
-            return False, stored[0]
+            if stored is not None:
+                return False, stored[0]
+            answered = self._answered_ids(connection, worker_id)
+            current = next((q for q in order if q not in answered), None)
+            served = connection.execute(
+                "SELECT served_at FROM served WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
+            ).fetchone()
+            if question_id != current or served is None:
+                raise AnswerRefused(
+                    f"question {question_id} was not served to worker {worker_id} as their next question; "
+                    "ask for the next question again"
+                )
+            elapsed = now - served[0]
+            if elapsed < shortest_answer_s:
+                raise AnswerRefused(
+                    f"answer to {question_id} came {elapsed:.2f} s after it was served, sooner than the "
+                    f"{shortest_answer_s:.2f} s the scene and the goals are shown"
+                )
+            connection.execute(
+                "INSERT INTO answers (worker_id, question_id, choice, chosen_model, response_ms, answered_at, "
+                "elapsed_ms) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (worker_id, question_id, choice, chosen_model, response_ms, now, round(1000 * elapsed)),
+            )
+            return True, choice
 
     def answers(self) -> list[Answer]:
         """Every stored answer, in the order they were given."""
         with self._connect() as connection:
             rows = connection.execute(
-                "SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at "
+                "SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at, elapsed_ms "
                 "FROM answers ORDER BY answered_at, rowid"
             ).fetchall()
         return [Answer(*row) for row in rows]

@@ -1,11 +1,18 @@
 // The study page: instructions, then per question the scene alone, the two goals for a few seconds, the choice.
-// Every answer is retried until the server acknowledges it (it is stored before the reply), so a server
-// restart loses nothing; the server counts a repeated answer once.
+// An answer is retried while the server is unreachable or restarting (it is stored before the reply), so a
+// restart loses nothing and the server counts a repeated answer once. A refusal (4xx) or a server failure that
+// persists is shown and not retried. The server decides what is shown: a question it served before (a reload)
+// comes without its goals, and the worker only chooses.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
 const WORKER_ID = /^[A-Za-z0-9_.\-]{1,64}$/;
-const RETRY_MS = 1000;
+const RETRY_FIRST_MS = 1000;
+const RETRY_MAX_MS = 10000;
+const SERVER_ERROR_TRIES = 3;    // a 500 is a server bug, not a restart: give up after this many tries
+const IMAGE_TRIES = 6;           // 1 + 2 + 4 + 8 + 10 s of waiting in all, then an error
+const REDIRECT_SECONDS = 5;
+const UNREACHABLE = new Set([502, 503, 504]);  // a proxy in front of a restarting server
 let study = null;
 let worker = null;
 let question = null;
@@ -17,23 +24,46 @@ function showScreen(id) {
 }
 function setStatus(text, isError = false) { $("status").textContent = text; $("status").className = isError ? "error" : ""; }
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+const backoff = (attempt) => Math.min(RETRY_FIRST_MS * 2 ** attempt, RETRY_MAX_MS);
 
-// fetch with retries on network errors and 5xx (server restarting); 4xx are returned to the caller.
-async function request(url, options = {}) {
-  for (let attempt = 0; ; attempt++) {
-    try {
-      const response = await fetch(url, options);
-      if (response.status < 500) {
-        if (attempt > 0) setStatus("");
-        return { status: response.status, body: await response.json() };
-      }
-    } catch (error) { /* network error: the server is down or restarting */ }
-    setStatus("Connection to the server lost; retrying until it is back (your earlier answers are saved)…", true);
-    await sleep(RETRY_MS);
+// The page stops here: the message stays on screen, nothing is retried.
+function fail(message) {
+  setState("error");
+  setStatus("");
+  $("page-error").textContent = message;
+  $("page-error").hidden = false;
+}
+
+async function readDetail(response) {
+  try {
+    const body = await response.json();
+    return { body, detail: typeof body.detail === "string" ? body.detail : response.statusText };
+  } catch (error) {
+    return { body: {}, detail: `${response.status} ${response.statusText}` };
   }
 }
 
-function loadImage(img, url) {
+// fetch that waits out a server restart: network errors and 502-504 are retried with a growing pause (at most
+// RETRY_MAX_MS); another 5xx a few times; a 4xx goes back to the caller at once as {status, body, detail}.
+async function request(url, options = {}) {
+  let serverErrors = 0;
+  for (let attempt = 0; ; attempt++) {
+    let response = null;
+    try { response = await fetch(url, options); } catch (error) { /* the server is down or restarting */ }
+    if (response && response.status < 500) {
+      if (attempt > 0) setStatus("");
+      return { status: response.status, ...(await readDetail(response)) };
+    }
+    if (response && !UNREACHABLE.has(response.status) && ++serverErrors >= SERVER_ERROR_TRIES) {
+      const { detail } = await readDetail(response);
+      throw new Error(`The server failed (${detail}). Your earlier answers are saved; reload the page later.`);
+    }
+    setStatus("Connection to the server lost; retrying until it is back (your earlier answers are saved)…", true);
+    await sleep(backoff(attempt));
+  }
+}
+
+function loadOnce(img, url) {
   return new Promise((resolve, reject) => {
     img.onload = () => resolve();
     img.onerror = () => reject(new Error(`cannot load ${url}`));
@@ -41,8 +71,25 @@ function loadImage(img, url) {
   });
 }
 
+// An image, retried with a growing pause (the message says so); an error after IMAGE_TRIES tries.
+async function loadImage(img, url) {
+  for (let attempt = 0; ; attempt++) {
+    try {
+      await loadOnce(img, attempt ? `${url}?try=${attempt}` : url);
+      return;
+    } catch (error) {
+      if (attempt + 1 >= IMAGE_TRIES) throw new Error(`The images of this question cannot be loaded (${url}). ` +
+                                                       "Your answers so far are saved; reload the page later.");
+      const wait = backoff(attempt);
+      setStatus(`An image did not load; trying again in ${Math.round(wait / 1000)} s…`, true);
+      await sleep(wait);
+    }
+  }
+}
+
 async function boot() {
-  const { body } = await request("/api/study");
+  const { status, body, detail } = await request("/api/study");
+  if (status !== 200) { fail(`The study cannot be opened: ${detail}`); return; }
   study = body;
   $("instructions").textContent = study.instructions;
   $("display-seconds").textContent = study.display_seconds;
@@ -74,43 +121,67 @@ function showProgress(answered, total) {
   document.body.dataset.answered = answered;
 }
 
-async function nextQuestion() {
-  const { status, body } = await request(`/api/workers/${encodeURIComponent(worker)}/next`);
-  if (status !== 200) { $("start-error").textContent = body.detail; showScreen("instructions-screen"); return; }
-  showProgress(body.answered, body.total);
-  if (body.done) {
-    $("done-count").textContent = body.total;
-    $("done-worker").textContent = worker;
-    showScreen("done-screen");
-    setState("done");
-    return;
+function showDone(body) {
+  $("done-count").textContent = body.total;
+  $("done-worker").textContent = worker;
+  $("completion-code").textContent = body.completion_code;
+  if (body.completion_url) {
+    $("completion-link").href = body.completion_url;
+    $("completion-redirect").hidden = false;
+    setTimeout(() => location.assign(body.completion_url), REDIRECT_SECONDS * 1000);
   }
-  question = body.question;
-  document.body.dataset.question = question.id;
+  showScreen("done-screen");
+  setState("done");
+}
+
+function hideGoals(label) {
   for (const side of ["left", "right"]) {
     $(`${side}-image`).hidden = true;
     $(`${side}-slot`).hidden = false;
-    $(`${side}-slot`).textContent = "\u00a0";
+    $(`${side}-slot`).textContent = label ? `${side}?` : "\u00a0";
+  }
+}
+
+function enableChoice() {
+  hideGoals(true);
+  for (const side of ["left", "right"]) $(`choice-${side}`).disabled = false;
+  choiceShownAt = performance.now();
+  setState("choice");
+}
+
+async function nextQuestion() {
+  const { status, body, detail } = await request(`/api/workers/${encodeURIComponent(worker)}/next`);
+  if (status !== 200) { $("start-error").textContent = detail; showScreen("instructions-screen"); setState("instructions"); return; }
+  showProgress(body.answered, body.total);
+  if (body.done) { showDone(body); return; }
+  question = body.question;
+  document.body.dataset.question = question.id;
+  document.body.dataset.servedBefore = question.served_before;
+  hideGoals(false);
+  for (const side of ["left", "right"]) {
     $(`choice-${side}`).disabled = true;
     $(`choice-${side}`).style.borderColor = "";
   }
   showScreen("question-screen");
   setState("loading");
-  await Promise.all([loadImage($("initial-image"), question.initial), loadImage($("left-image"), question.left),
-                     loadImage($("right-image"), question.right)]);
+  setStatus("");
+  const images = [loadImage($("initial-image"), question.initial)];
+  if (!question.served_before) {
+    images.push(loadImage($("left-image"), question.left), loadImage($("right-image"), question.right));
+  }
+  await Promise.all(images);
+  setStatus("");
+  if (question.served_before) {  // the goals were shown when this question was first served
+    setStatus("This question was opened before, so its two images are not shown again: choose from what you saw.");
+    enableChoice();
+    return;
+  }
   setState("initial");
   await sleep(study.initial_seconds * 1000);
   for (const side of ["left", "right"]) { $(`${side}-slot`).hidden = true; $(`${side}-image`).hidden = false; }
   setState("display");
   await sleep(study.display_seconds * 1000);
-  for (const side of ["left", "right"]) {
-    $(`${side}-image`).hidden = true;
-    $(`${side}-slot`).hidden = false;
-    $(`${side}-slot`).textContent = side === "left" ? "left?" : "right?";
-    $(`choice-${side}`).disabled = false;
-  }
-  choiceShownAt = performance.now();
-  setState("choice");
+  enableChoice();
 }
 
 async function choose(side) {
@@ -120,22 +191,25 @@ async function choose(side) {
   $(`choice-${side}`).style.borderColor = "#2d5fa8";
   const answer = { worker_id: worker, question_id: question.id, choice: side,
                    response_ms: Math.round(performance.now() - choiceShownAt) };
-  const { status, body } = await request("/api/answers", {
+  const { status, detail } = await request("/api/answers", {
     method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(answer) });
-  if (status === 200 || status === 409) {  // 409: answered before (the first answer counts)
+  if (status === 200 || status === 409) {  // 409: answered before, or not the question served: ask again
     setStatus("");
     await nextQuestion();
   } else {
-    setStatus(`The server refused the answer: ${body.detail}`, true);
+    fail(`The server refused the answer: ${detail}`);
   }
 }
 
-$("start").addEventListener("click", start);
-$("worker-input").addEventListener("keydown", (event) => { if (event.key === "Enter") start(); });
-$("choice-left").addEventListener("click", () => choose("left"));
-$("choice-right").addEventListener("click", () => choose("right"));
+// Any error that ends a step (a failed server, images that never load) is shown, and the page stops.
+const guarded = (step) => (...args) => step(...args).catch((error) => fail(error.message));
+
+$("start").addEventListener("click", guarded(start));
+$("worker-input").addEventListener("keydown", (event) => { if (event.key === "Enter") guarded(start)(); });
+$("choice-left").addEventListener("click", guarded(() => choose("left")));
+$("choice-right").addEventListener("click", guarded(() => choose("right")));
 document.addEventListener("keydown", (event) => {
-  if (["ArrowLeft", "1"].includes(event.key)) choose("left");
-  if (["ArrowRight", "2"].includes(event.key)) choose("right");
+  if (["ArrowLeft", "1"].includes(event.key)) guarded(choose)("left");
+  if (["ArrowRight", "2"].includes(event.key)) guarded(choose)("right");
 });
-boot();
+guarded(boot)();
