@@ -1,6 +1,8 @@
 """End to end in headless Chromium: a worker answers a study by clicking, the server is SIGKILLed in the middle
-and restarted, the worker finishes, and the report counts every acknowledged answer exactly once. The same run
-tries the "try the model" page and takes screenshots of both pages: into a temporary folder, or into the folder
+and restarted, an image fails to load and is retried, a reload during the display does not show the goals again,
+the worker finishes and is sent to the completion URL with their code, and the report counts every acknowledged
+answer exactly once. A second worker sees the page at phone width and the page's handling of refusals and server
+failures (shown, not retried forever). The same run tries the "try the model" page and takes screenshots: into a temporary folder, or into the folder
 AFFORDHUB_SCREENSHOTS_DIR names (`AFFORDHUB_SCREENSHOTS_DIR=docs/images` refreshes the README's pictures), so an
 ordinary test run leaves the checkout as it was.
 
@@ -26,6 +28,7 @@ from study_helpers import (
 from affordhub.cli import main as cli_main
 from affordhub.study.manifest import Study
 from affordhub.study.report import build_report
+from affordhub.study.server import worker_question_order
 from affordhub.study.store import AnswerStore
 
 CHROMIUM = shutil.which("chromium")
@@ -44,6 +47,22 @@ if (document.body.dataset.state !== "display") return null;
 const image = document.getElementById("left-image");
 return {left_image_shown: !image.hidden && image.getClientRects().length > 0,
         choice_enabled: !document.getElementById("choice-left").disabled};
+"""
+# The first phase the page reaches after loading: "initial" / "display" (the goals will be shown) or "choice".
+FIRST_PHASE = """
+const state = document.body.dataset.state;
+return ["initial", "display", "choice"].includes(state) ? state : null;
+"""
+# Replace the page's fetch of /api/answers by a canned reply (status, non-JSON body), counting the calls.
+FAKE_ANSWER_REPLIES = """
+const replyStatus = arguments[0];
+window.answerCalls = 0;
+const realFetch = window.fetch;
+window.fetch = (url, options) => {
+  if (!String(url).includes("/api/answers")) return realFetch(url, options);
+  window.answerCalls++;
+  return Promise.resolve(new Response("plain text, not JSON", {status: replyStatus}));
+};
 """
 
 
@@ -111,8 +130,12 @@ def study_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def server(study_dir, tmp_path_factory):
-    """One server for the module (each start imports torch and lerobot): killed and restarted by the first test."""
-    process = ServerProcess(study_dir, free_port(), tmp_path_factory.mktemp("server") / "server.log").start()
+    """One server for the module (each start imports torch and lerobot): killed and restarted by the first test.
+    A worker who finishes is sent to a page of the same server with their completion code."""
+    port = free_port()
+    completion_url = f"http://127.0.0.1:{port}/api/study?cc={{code}}&worker={{worker}}"
+    log = tmp_path_factory.mktemp("server") / "server.log"
+    process = ServerProcess(study_dir, port, log, args=("--completion-url", completion_url)).start()
     yield process
     process.kill()
 
@@ -134,6 +157,10 @@ def state(driver) -> str:
 
 def status(driver) -> str:
     return driver.execute_script("return document.getElementById('status')?.textContent")
+
+
+def page_error(driver) -> str:
+    return driver.execute_script("return document.getElementById('page-error').textContent")
 
 
 def answered(driver) -> int:
@@ -186,31 +213,49 @@ def test_worker_answers_through_a_sigkill_and_the_report_counts_each_answer_once
     server.start()
     wait_for(browser, lambda d: answered(d) == 4, "acknowledgement 4 after the restart")
 
-    # the keyboard works too
+    # the keyboard works too; the next question's left goal is missing for a while: a message, then a retry
     wait_for(browser, lambda d: state(d) == "choice", "question 5")
     question = browser.execute_script("return document.body.dataset.question")
-    browser.find_element(By.TAG_NAME, "body").send_keys("1")
-    clicked[question] = "left"
-    wait_for(browser, lambda d: answered(d) == 5, "acknowledgement 5")
+    order = worker_question_order(study.manifest["seed"], "worker-1", [q.id for q in study.questions])
+    missing = study_dir / "goals" / f"{order[5]}_left.png"
+    missing.rename(missing.with_suffix(".away"))
+    try:
+        browser.find_element(By.TAG_NAME, "body").send_keys("1")
+        clicked[question] = "left"
+        wait_for(browser, lambda d: answered(d) == 5, "acknowledgement 5")
+        wait_for(browser, lambda d: "did not load; trying again" in (status(d) or ""), "the image-retry notice")
+        assert state(browser) == "loading"
+    finally:
+        missing.with_suffix(".away").rename(missing)
+    wait_for(browser, lambda d: d.execute_script(DISPLAY_PHASE), "question 6's goals after the retry")
+    clicked[answer_current(browser, "right")] = "right"
+    wait_for(browser, lambda d: answered(d) == 6, "acknowledgement 6")
 
-    # leaving and coming back: the same link resumes where the worker stopped
+    # a reload while the goals are on screen: the same link resumes at that question, straight at the choice
+    wait_for(browser, lambda d: d.execute_script(DISPLAY_PHASE), "question 7's goals")
     browser.get(f"{server.url}/study?worker=worker-1")
     wait_for(browser, lambda d: state(d) == "instructions", "the instructions again")
     browser.find_element(By.ID, "start").click()
-    wait_for(browser, lambda d: state(d) == "choice", "question 6")
-    assert browser.find_element(By.ID, "progress-text").text == f"Question 6 of {total}"
+    assert wait_for(browser, lambda d: d.execute_script(FIRST_PHASE), "question 7 again") == "choice"
+    assert browser.execute_script("return document.body.dataset.servedBefore") == "true"
+    assert "not shown again" in status(browser)
+    assert browser.find_element(By.ID, "progress-text").text == f"Question 7 of {total}"
     while len(clicked) < total:
         done = len(clicked)
         clicked[answer_current(browser, "left")] = "left"
         wait_for(browser, lambda d, n=done + 1: answered(d) == n, f"acknowledgement {done + 1}")
     wait_for(browser, lambda d: state(d) == "done", "the thank-you page")
     assert f"All {total} questions" in browser.find_element(By.ID, "done-screen").text
+    code = browser.find_element(By.ID, "completion-code").text
+    assert code == AnswerStore(study.answers_path).completion_code("worker-1")
+    wait_for(browser, lambda d: f"cc={code}&worker=worker-1" in d.current_url, "the completion redirect", 15)
 
     stored = {a.question_id: a for a in AnswerStore(study.answers_path).answers()}
     assert sorted(stored) == sorted(clicked) == sorted(q.id for q in study.questions)
     assert {qid: a.choice for qid, a in stored.items()} == clicked
     report = build_report(study, min_attention=0.0)
     assert report["n_answers"] == total and report["n_answers_per_worker"] == {"worker-1": total}
+    assert report["completion_codes"] == {"worker-1": code}
     pair_trials = sum(e["trials"] for e in report["preference"] if e["model"] == "ours")
     assert pair_trials == 6  # every pair question once
     ours_chosen = sum(
@@ -219,6 +264,47 @@ def test_worker_answers_through_a_sigkill_and_the_report_counts_each_answer_once
         if study_question.kind == "pair"
     )
     assert report["preference"][0]["chosen"] == ours_chosen
+
+
+def test_phone_width_refusals_and_server_failures(browser, server):
+    """At 390 x 844 the scene and both goals are on screen without scrolling; a 4xx answer reply is shown and not
+    retried, a persisting 500 is retried a few times, then shown."""
+    from selenium.webdriver.common.by import By
+
+    server.ensure_running()
+    browser.set_window_size(390, 844)
+    try:
+        browser.get(f"{server.url}/study?worker=phone-1")
+        wait_for(browser, lambda d: state(d) == "instructions", "the instructions")
+        assert browser.execute_script("return document.documentElement.scrollWidth <= window.innerWidth")
+        browser.find_element(By.ID, "start").click()
+        wait_for(browser, lambda d: d.execute_script(DISPLAY_PHASE), "the goals on a phone")
+        boxes = browser.execute_script(
+            "return ['initial-image', 'left-image', 'right-image'].map((id) => "
+            "document.getElementById(id).getBoundingClientRect().toJSON())"
+        )
+        width, height = browser.execute_script("return [window.innerWidth, window.innerHeight]")
+        for box in boxes:
+            assert 0 <= box["left"] and box["right"] <= width and 0 <= box["top"] and box["bottom"] <= height, boxes
+            assert box["width"] >= 100, boxes  # not shrunk to nothing
+        assert browser.execute_script("return document.documentElement.scrollWidth <= window.innerWidth")
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(str(SCREENSHOTS / "study_page_phone.png"))
+
+        for reply, calls, message in ((422, 1, "The server refused the answer"), (500, 3, "The server failed")):
+            browser.get(f"{server.url}/study?worker=phone-1")  # a fresh page: the question again, at the choice
+            wait_for(browser, lambda d: state(d) == "instructions", "the instructions")
+            browser.find_element(By.ID, "start").click()
+            wait_for(browser, lambda d: state(d) == "choice", "the choice")
+            browser.execute_script(FAKE_ANSWER_REPLIES, reply)
+            browser.find_element(By.ID, "choice-left").click()
+            wait_for(browser, lambda d: state(d) == "error", f"the error for a {reply}")
+            assert message in page_error(browser) and browser.find_element(By.ID, "page-error").is_displayed()
+            time.sleep(2.5)  # longer than the first pauses between tries: nothing more is sent
+            assert browser.execute_script("return window.answerCalls") == calls
+        assert AnswerStore(server.study / "answers.sqlite").answered("phone-1") == {}
+    finally:
+        browser.set_window_size(1100, 760)
 
 
 def test_try_the_model_page_in_the_browser(browser, server, tmp_path):

@@ -10,9 +10,16 @@ function selectScene(id) {
   if (id !== null) $("upload").value = "";
 }
 
+// GET a JSON list; an Error with the server's detail (or the status) when it is not one.
+async function getJson(url) {
+  const response = await fetch(url);
+  const body = await response.json().catch(() => null);
+  if (!response.ok || !Array.isArray(body)) throw new Error(`${url}: ${body?.detail ?? `${response.status} ${response.statusText}`}`);
+  return body;
+}
+
 async function boot() {
-  const [models, scenes] = await Promise.all([fetch("/api/app/models").then((r) => r.json()),
-                                              fetch("/api/app/scenes").then((r) => r.json())]);
+  const [models, scenes] = await Promise.all([getJson("/api/app/models"), getJson("/api/app/scenes")]);
   for (const model of models) {
     const option = document.createElement("option");
     option.value = model.name;
@@ -45,12 +52,16 @@ async function sample() {
   try {
     const response = await fetch("/api/app/sample", { method: "POST", body: form });
     if (!response.ok) {
-      const body = await response.json().catch(() => ({ detail: response.statusText }));
-      throw new Error(body.detail);
+      const body = await response.json().catch(() => ({}));
+      throw new Error(typeof body.detail === "string" ? body.detail : `${response.status} ${response.statusText}`);
     }
     const blob = await response.blob();
     const grid = $("grid");
-    await new Promise((resolve) => { grid.onload = resolve; grid.src = URL.createObjectURL(blob); });
+    await new Promise((resolve, reject) => {
+      grid.onload = resolve;
+      grid.onerror = () => reject(new Error("the returned image cannot be shown"));
+      grid.src = URL.createObjectURL(blob);
+    });
     grid.style.width = `${Math.min(grid.naturalWidth * 3, 940)}px`;
     grid.hidden = false;
     $("timing").textContent = `${$("num").value} goals from ${$("model").value}, seed ${$("seed").value}, ` +
@@ -66,4 +77,8 @@ async function sample() {
 
 $("upload").addEventListener("change", () => { if ($("upload").files.length) selectScene(null); });
 $("sample").addEventListener("click", sample);
-boot();
+boot().catch((error) => {
+  $("app-error").textContent = `The page cannot start: ${error.message}. Reload it to try again.`;
+  $("sample").disabled = true;
+  document.body.dataset.state = "error";
+});
