@@ -9,6 +9,7 @@ import math
 import re
 import time
 import warnings
+from pathlib import Path
 
 import httpx
 import numpy as np
@@ -393,6 +394,33 @@ def test_report_cli_writes_markdown_and_json(study_dir, tmp_path, capsys):
         assert "answers.sqlite: not a usable answers database" in err and "Traceback" not in err
 
 
+def resident_mb(pid: int) -> float:
+    """The resident memory of process `pid` in MB (Linux)."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(re.search(r"^VmRSS:\s+(\d+)", status, re.MULTILINE).group(1)) / 1024
+
+
+def assert_huge_body_refused_unread(server: ServerProcess) -> None:
+    """A 50 MB answer (a huge worker id) is refused with a short 413 from its declared length, before its body is
+    sent, and the server's memory does not grow."""
+    import socket
+
+    before = resident_mb(server.process.pid)
+    for _ in range(3):
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as connection:
+            head = (
+                "POST /api/answers HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                f"Content-Length: {50 * 2**20}\r\n\r\n"
+            )
+            connection.sendall(head.encode() + b'{"worker_id": "' + b"w" * 4096)
+            reply = b""
+            while chunk := connection.recv(65536):
+                reply += chunk
+        assert reply.startswith(b"HTTP/1.1 413") and len(reply) < 1000, reply[:300]
+        assert b"larger than 16 KiB" in reply
+    assert resident_mb(server.process.pid) - before < 10
+
+
 def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
     """Four workers answer at once; SIGKILL lands while answers are in flight: every acknowledged one is stored."""
     import shutil
@@ -400,6 +428,7 @@ def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
 
     shutil.copytree(study_dir, tmp_path / "study")
     server = ServerProcess(tmp_path / "study", free_port(), tmp_path / "server.log").start()
+    assert_huge_body_refused_unread(server)
     acknowledged, lock, stop = set(), threading.Lock(), threading.Event()
 
     def worker(worker_id):
