@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, change_plan, sample_from_logits
+from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, sample_from_logits
+from affordhub.policies.affordance.prior_plan import change_plan
 
 TINY = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128)
 

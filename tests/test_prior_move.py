@@ -5,14 +5,8 @@ import torch
 
 from affordhub.policies.affordance.configuration_affordance import AffordanceConfig
 from affordhub.policies.affordance.modeling_affordance import AffordancePolicy
-from affordhub.policies.affordance.prior import (
-    AffordancePrior,
-    PriorConfig,
-    apply_move,
-    move_offsets,
-    move_plan,
-    object_cells,
-)
+from affordhub.policies.affordance.prior import AffordancePrior, PriorConfig
+from affordhub.policies.affordance.prior_plan import apply_move, move_offsets, move_plan, object_cells
 
 TABLE = torch.tensor([0.45, 0.38, 0.3])
 MOVE = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128, plan_cells=3,

@@ -159,18 +159,18 @@ class AffordanceConfig(PreTrainedConfig):
         prior_*: decoder-only Transformer over [current codes ; goal codes] in raster order.
         prior_copy_current: the prior's gated copy of the current code of each goal cell (see `prior.py`); not in
             the paper, which trains on far more scenes. On in `small`, where it is what makes goals keep the scene.
-        prior_plan_cells: the prior's change plan (see `prior.py`): it first names this many cells where the scene
+        prior_plan_cells: the prior's change plan (see `prior_plan.py`): it first names this many cells where the scene
             changes, then draws the goal codes; 0 (both presets) turns it off. Not in the paper.
         prior_plan_threshold: a training pair's cell enters its plan when its mean absolute pixel change (images in
             [0, 1]) is at least this.
         prior_plan_keeps_rest: at sampling, every goal cell the sampled plan does not name keeps its current code
             (a sampling-time rule; training is the same either way).
-        prior_move_radius: R > 0 makes the goal a move (see `prior.py`): the plan names one object's cells and the
+        prior_move_radius: R > 0 makes the goal a move (see `prior_plan.py`): the plan names one object's cells and the
             prior then draws by how many whole cells, up to R each way, they move; the goal is the current codes with
             that object moved. Needs a plan and is meant for cell-local codes; the copy path and
             `prior_plan_keeps_rest` do not apply. 0 (both presets) off. Not in the paper.
         prior_move_pointer: with a move goal, the offset's logits also point at the current cell the move would
-            put the object on (`prior.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
+            put the object on (`prior_plan.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
             Off in both presets. Not in the paper.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.

@@ -37,7 +37,8 @@ from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead, StateKeypointEnsemble
-from .prior import AffordancePrior, PriorConfig, change_plan, move_plan
+from .prior import AffordancePrior, PriorConfig
+from .prior_plan import change_plan, move_plan
 from .vqvae import VQVAE
 
 WEIGHTS_NAME = "model.safetensors"
@@ -179,9 +180,9 @@ class AffordancePolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def change_plan(self, current_images: torch.Tensor, goal_images: torch.Tensor) -> torch.Tensor | None:
-        """The prior's change-plan tokens of (current, goal) image pairs (`prior.change_plan`); None without a plan.
+        """The prior's change-plan tokens of (current, goal) image pairs (`prior_plan.change_plan`); None without a plan.
 
-        For a move goal (`prior_move_radius` > 0) the move's tokens, the cells then the offset (`prior.move_plan`).
+        For a move goal (`prior_move_radius` > 0) the move's tokens, the cells then the offset (`prior_plan.move_plan`).
         """
         if not self.config.prior_plan_cells:
             return None

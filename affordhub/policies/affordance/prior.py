@@ -12,34 +12,8 @@ output distribution is a mixture, gated per cell, of the Transformer's distribut
 code (a pointer-generator copy). The model then only has to learn where the scene changes and into what; without
 it, a small prior trained on a few hundred scenes memorises their goal frames before it learns to keep the scene.
 
-Optional change plan (`plan_cells` P > 0, off in the paper preset): P tokens between the two images name the cells
-where the scene changes most, most-changed first, or "none" (token `num_codes`) once the change falls below a
-threshold: [current ; plan ; goal]. Their targets come from the pixels of the training pair (`change_plan`); at
-sampling the prior draws them first (with `plan_keeps_rest`, every cell the plan does not name then keeps its
-current code). Without a plan, each goal cell decides on its own whether its object stays,
-so a sample often erases an object here without placing it there, or places a copy while keeping the original;
-with one, "which object moves, and where to" is decided once, up front, and every goal cell also sees whether
-the plan names it. The plan head is a pointer over the current cells (`_plan_logits`).
-
-Optional move goal (`move_radius` R > 0, with a plan; not in the paper): the goal is not drawn code by code at all.
-The plan names the cells of one object in the current image, and one more token, predicted at the last plan
-position, says by how many whole cells (dy, dx), each in [-R, R], that object moves (`move_offsets`); the goal
-codes are then the current ones with the object's cells emptied and their codes written at the moved place
-(`apply_move`). The object is the one the plan names first, grown to the whole object in code space
-(`object_cells`), so a plan that names only part of an object still moves all of it, and one that strays onto a
-second object does not move that one too. With cell-local codes (`vq_local_codes`) an
-object's codes stay its codes wherever it is, so the goal shows the same object, in its colour, elsewhere, and
-every other cell unchanged. Training targets come from
-the pixels of the pair (`move_plan`): a goal in which one object moved rigidly, as in the simulator's pushes,
-pick-and-places and stacks (not what a hand deforming a towel does). Sampling allows only offsets that keep the
-named cells on the grid.
-
-Optional destination pointer (`move_pointer`, with a move goal; not in the paper): the offset's logits also get a
-pointer term, the scaled dot product of a query at the last plan position with a key of the current cell where the
-offset would put the object's first named cell (`first_object_cell`). A plain offset head has to compute "the other
-object is 3 cells down and 5 left" from one vector, and a small prior barely learns it (its held-out offset bits stay
-near a uniform draw's); a pointer reads "put it on that object" where that object is, as the plan's pointer does for
-"move this one", so stacks become goals the prior can draw.
+The change plan (`plan_cells`), the move goal (`move_radius`) and the destination pointer (`move_pointer`), none of
+them in the paper preset, are in prior_plan.py (`PlanAndMove`): this file calls them where the sequence has a plan.
 """
 
 from __future__ import annotations
@@ -53,6 +27,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from affordhub.utils.generators import per_image_generators
+
+from .prior_plan import PlanAndMove
+from .sampling import sample_from_logits
 
 COPY_GATE_INIT = 2.0  # initial logit of the copy gate
 
@@ -215,7 +192,7 @@ class Block(nn.Module):
         return x + self.mlp(self.ln_2(x))
 
 
-class AffordancePrior(nn.Module):
+class AffordancePrior(PlanAndMove, nn.Module):
     """Decoder-only Transformer over [current codes ; plan ; goal codes]."""
 
     def __init__(self, config: PriorConfig):
@@ -230,19 +207,7 @@ class AffordancePrior(nn.Module):
                 config.vocab_size, config.n_embd
             )  # current code of the cell predicted
             self.copy_gate = nn.Linear(config.n_embd, 1)  # logit of "copy the current code" per goal cell
-        if plan:
-            self.plan_embedding = nn.Embedding(config.num_codes + 1, config.n_embd)  # the cell named, or none
-            self.plan_slot_embedding = nn.Embedding(config.plan_cells, config.n_embd)
-            self.planned_embedding = nn.Embedding(2, config.n_embd)  # does the plan name the goal cell predicted?
-            # the plan head points at current cells: query (the position predicting a plan slot) . key (a cell)
-            self.plan_query = nn.Linear(config.n_embd, config.n_embd)
-            self.plan_key = nn.Linear(config.n_embd, config.n_embd)
-            self.plan_none = nn.Linear(config.n_embd, 1)  # the logit of "no further change"
-        if config.move_radius:
-            self.offset_head = nn.Linear(config.n_embd, config.num_offsets)  # where the planned cells move
-        if config.move_pointer:  # query (the position predicting the offset) . key (the destination cell)
-            self.destination_query = nn.Linear(config.n_embd, config.n_embd)
-            self.destination_key = nn.Linear(config.n_embd, config.n_embd)
+        self._add_plan_layers()  # prior_plan.py
         self.drop = nn.Dropout(config.dropout)
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -293,8 +258,7 @@ class AffordancePrior(nn.Module):
         positions = torch.arange(start, start + t, device=tokens.device)
         x = self._embed(tokens, positions, sequence)
         # position j predicts token j + 1: a plan slot for n - 1 <= j < n + p - 1, then goal cell j + 1 - n - p
-        # (or, for a move, the offset at j = n + p - 1)
-        predicts_plan = (positions >= n - 1) & (positions < n + p - 1)
+        # (or, for a move, the offset at j = n + p - 1, and no goal cell)
         move = self.config.move_radius > 0
         goal_cells = positions[positions >= n + p - 1] + 1 - n - p if not move else positions[:0]
         predicts_goal = slice(t - len(goal_cells), t)
@@ -304,8 +268,7 @@ class AffordancePrior(nn.Module):
                 current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
                 hints = hints + self.aligned_embedding(current)
             if p:
-                planned = (sequence[:, n : n + p, None] == goal_cells).any(1)  # (B, t_goal)
-                hints = hints + self.planned_embedding(planned.long())
+                hints = hints + self._planned_hints(sequence, goal_cells)
             x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + hints], 1)
         x = self.drop(x)
         for layer, block in enumerate(self.blocks):
@@ -319,97 +282,19 @@ class AffordancePrior(nn.Module):
         other = h[:, : predicts_goal.start]  # positions that predict a current code or a plan token
         other_logits = self._pad(self.head(other).float())
         if p:
-            plan_logits = self._pad(self._plan_logits(other, h, positions, cache))
-            other_logits = torch.where(predicts_plan[: predicts_goal.start, None], plan_logits, other_logits)
-        if move:
-            predicts_offset = (positions == n + p - 1)[:, None]
-            offset_logits = self.offset_head(other).float()
-            if self.config.move_pointer:
-                offset_logits = offset_logits + self._destination_logits(other, h, positions, sequence, cache)
-            other_logits = torch.where(predicts_offset, self._pad(offset_logits), other_logits)
+            other_logits = self._plan_and_move_logits(other_logits, other, h, positions, sequence, cache)
         return torch.cat([other_logits, self._pad(goal_logits)], 1)
-
-    def _plan_logits(
-        self, queries: torch.Tensor, h: torch.Tensor, positions: torch.Tensor, cache: KVCache | None
-    ) -> torch.Tensor:
-        """Plan logits (B, T, num_codes + 1) at `queries`: a pointer over the current cells, then "none".
-
-        A cell's logit is the scaled dot product of the query with that cell's key, computed from the current
-        image's own output at the cell, so "is there something to move here" is read where the cell is, not
-        decoded from one vector. Keys of the current cells in `h` (at `positions`) are kept in the cache.
-        """
-        n = self.config.num_codes
-        is_cell = positions < n
-        if cache is not None:
-            if is_cell.any():
-                cache.cell_keys[:, positions[is_cell]] = self.plan_key(h[:, is_cell]).to(cache.cell_keys.dtype)
-            keys = cache.cell_keys
-        else:  # without a cache, every current cell is in this call
-            keys = self.plan_key(h[:, :n])
-        cells = self.plan_query(queries).float() @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])
-        return torch.cat([cells, self.plan_none(queries).float()], -1)
-
-    def _destination_logits(
-        self,
-        queries: torch.Tensor,
-        h: torch.Tensor,
-        positions: torch.Tensor,
-        sequence: torch.Tensor,
-        cache: KVCache | None,
-    ) -> torch.Tensor:
-        """The destination pointer's share of the offset logits (B, T, num_offsets) at `queries`.
-
-        For each offset, the scaled dot product of the query with the destination key of the cell where that offset
-        puts the plan's first object cell (0 for an offset that leaves the grid, which sampling rules out anyway).
-        Computed only at the position that predicts the offset (zeros at the others), where the whole plan is in
-        `sequence`. Keys of the current cells in `h` (at `positions`) are kept in the cache.
-        """
-        n, p = self.config.num_codes, self.config.plan_cells
-        is_cell = positions < n
-        if cache is not None:
-            if is_cell.any():
-                keys = self.destination_key(h[:, is_cell]).to(cache.destination_keys.dtype)
-                cache.destination_keys[:, positions[is_cell]] = keys
-            keys = cache.destination_keys
-        else:  # without a cache, every current cell is in this call
-            keys = self.destination_key(h[:, :n])
-        logits = queries.new_zeros(*queries.shape[:2], self.config.num_offsets, dtype=torch.float32)
-        row = (positions[: queries.shape[1]] == n + p - 1).nonzero().flatten()  # the offset's position, if here
-        if not len(row):
-            return logits
-        query = self.destination_query(queries[:, row]).float()  # (B, 1, E)
-        cells = query @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])  # (B, 1, num_codes)
-        h_grid, w_grid = self.config.grid
-        anchor = first_object_cell(sequence[:, :n], sequence[:, n : n + p], self.config.grid)  # (B,)
-        dy, dx = move_offsets(self.config.move_radius).to(anchor.device).unbind(-1)  # (O,)
-        y, x = (anchor // w_grid)[:, None] + dy, (anchor % w_grid)[:, None] + dx  # (B, O)
-        inside = (y >= 0) & (y < h_grid) & (x >= 0) & (x < w_grid)
-        destination = (y.clamp(0, h_grid - 1) * w_grid + x.clamp(0, w_grid - 1))[:, None]  # (B, 1, O)
-        logits[:, row] = cells.gather(2, destination).masked_fill(~inside[:, None], 0.0)
-        return logits
 
     def _embed(self, tokens: torch.Tensor, positions: torch.Tensor, sequence: torch.Tensor) -> torch.Tensor:
         """Input vectors of `tokens` at `positions`: token + cell position + segment, or, for a plan token, the cell
-        it names (its plan embedding, position and current code) + its slot."""
+        it names and its slot (`_embed_plan`)."""
         n, p = self.config.num_codes, self.config.plan_cells
         is_plan = (positions >= n) & (positions < n + p)
         is_goal = positions >= n + p
         cells = torch.where(is_goal, positions - n - p, positions).clamp(max=n - 1)
         codes = tokens.masked_fill(is_plan, 0)
         x = self.token_embedding(codes) + self.position_embedding(cells) + self.segment_embedding(is_goal.long())
-        if not p or not is_plan.any():
-            return x
-        named = tokens.masked_fill(~is_plan, n)  # the cell each plan token names (none elsewhere)
-        real = (named < n).unsqueeze(-1)
-        cell = named.clamp(max=n - 1)
-        current_code = sequence[:, :n].gather(1, cell)  # plan tokens come after every current code
-        plan = (
-            self.plan_embedding(named)
-            + self.plan_slot_embedding((positions - n).clamp(0, p - 1))
-            + self.segment_embedding.weight[2]
-            + real * (self.position_embedding(cell) + self.token_embedding(current_code))
-        )
-        return torch.where(is_plan[:, None], plan, x)
+        return self._embed_plan(x, tokens, positions, sequence) if p else x
 
     def _pad(self, logits: torch.Tensor) -> torch.Tensor:
         """Right-pad the last dimension with -inf to `logits_width`."""
@@ -438,11 +323,7 @@ class AffordancePrior(nn.Module):
         """
         n, p = self.config.num_codes, self.config.plan_cells
         if self.config.move_radius:
-            if plan is None or plan.shape != (current_codes.shape[0], p + 1):
-                raise ValueError(f"this prior moves {p} cells: pass move tokens of shape (B, {p + 1})")
-            logits = self(torch.cat([current_codes, plan[:, :p]], dim=1))[:, n - 1 :].float()
-            plan_loss = F.cross_entropy(logits[:, :p].reshape(-1, logits.shape[-1]), plan[:, :p].reshape(-1))
-            return F.cross_entropy(logits[:, p], plan[:, p]), plan_loss
+            return self._move_losses(current_codes, plan)
         if p and (plan is None or plan.shape != (current_codes.shape[0], p)):
             raise ValueError(f"this prior plans {p} cells: pass plan tokens of shape (B, {p})")
         parts = [current_codes, plan, goal_codes] if p else [current_codes, goal_codes]
@@ -500,20 +381,13 @@ class AffordancePrior(nn.Module):
         fed = self.sequence_length - (0 if self.config.move_radius else 1)  # a move feeds its whole plan
         cache = KVCache(self.config, prompt.shape[0], fed, prompt.device, dtype)
         logits = self(prompt, cache, copy_bias)[:, -1]
-        plan = torch.empty(prompt.shape[0], p, dtype=torch.long, device=prompt.device)
-        for slot in range(p):
-            plan[:, slot] = sample_from_logits(
-                self._plan_constraints(logits, plan[:, :slot]), temperature, None, None, generator
-            )
-            logits = self(plan[:, slot : slot + 1], cache, copy_bias)[:, -1]
-        if self.config.move_radius:
-            moving = object_cells(prompt, plan, self.config.grid)
-            logits = logits.masked_fill(~self._offsets_inside(moving), float("-inf"))
-            offset = sample_from_logits(logits, temperature, None, None, generator)
-            return apply_move(prompt, moving, offset, self.config.grid, self.config.move_radius).view(b, num_samples, n)
         keep = None
-        if p and self.config.plan_keeps_rest:  # (B * N, n): cells outside the plan, which keep their current code
-            keep = ~(plan[:, :, None] == torch.arange(n, device=plan.device)).any(1)
+        if p:
+            plan, logits = self._sample_plan(logits, cache, temperature, generator, copy_bias)
+            if self.config.move_radius:
+                return self._sample_move(prompt, plan, logits, temperature, generator).view(b, num_samples, n)
+            if self.config.plan_keeps_rest:
+                keep = self._cells_the_plan_leaves(plan)
         goal = torch.empty(prompt.shape[0], n, dtype=torch.long, device=prompt.device)
         for i in range(n):
             goal[:, i] = sample_from_logits(logits, temperature, top_k, top_p, generator)
@@ -522,205 +396,3 @@ class AffordancePrior(nn.Module):
             if i + 1 < n:
                 logits = self(goal[:, i : i + 1], cache, copy_bias)[:, -1]
         return goal.view(b, num_samples, n)
-
-    def _offsets_inside(self, moving: torch.Tensor) -> torch.Tensor:
-        """(B, logits_width) bool: the offsets that keep every cell of `moving` (B, h * w) bool on the grid."""
-        h, w = self.config.grid
-        cells = torch.arange(h * w, device=moving.device)
-        y, x = (cells // w)[None, :, None], (cells % w)[None, :, None]  # (1, n, 1)
-        dy, dx = move_offsets(self.config.move_radius).to(moving.device).unbind(-1)  # (O,)
-        inside = ((y + dy >= 0) & (y + dy < h) & (x + dx >= 0) & (x + dx < w)) | ~moving[:, :, None]
-        return F.pad(inside.all(1), (0, self.logits_width - self.config.num_offsets), value=False)
-
-    def _plan_constraints(self, logits: torch.Tensor, chosen: torch.Tensor) -> torch.Tensor:
-        """Plan logits (B, width) with the cells already chosen ruled out, and only "none" left after a "none"."""
-        if not chosen.shape[1]:
-            return logits
-        none = self.config.none_cell
-        logits = logits.scatter(1, chosen, float("-inf"))
-        only_none = torch.full_like(logits, float("-inf"))
-        only_none[:, none] = 0.0
-        return torch.where((chosen == none).any(1, keepdim=True), only_none, logits)
-
-
-def change_plan(
-    current_images: torch.Tensor, goal_images: torch.Tensor, grid: tuple[int, int], cells: int, threshold: float
-) -> torch.Tensor:
-    """The plan tokens of (current, goal) image pairs: (B, 3, H, W) x 2 -> (B, cells).
-
-    A cell's change is the mean absolute pixel difference over its patch of the image (the code grid `grid` laid
-    over the pixels); the plan names the `cells` most-changed cells, most-changed first, and "none" (index h * w)
-    for every slot whose change is below `threshold`.
-    """
-    h, w = grid
-    change = F.adaptive_avg_pool2d((goal_images.float() - current_images.float()).abs().mean(1, keepdim=True), (h, w))
-    scores, order = change.flatten(1).topk(cells, dim=1)
-    return order.masked_fill(scores < threshold, h * w)
-
-
-def sample_from_logits(
-    logits: torch.Tensor,
-    temperature: float = 1.0,
-    top_k: int | None = None,
-    top_p: float | None = None,
-    generator: torch.Generator | list[torch.Generator] | None = None,
-) -> torch.Tensor:
-    """One token per row of `logits` (B, V): temperature, then optional top-k and nucleus (top-p) filtering.
-
-    temperature 0 means greedy. `generator`: one generator for every row, or a list of G generators for G equal
-    contiguous groups of rows (group g, e.g. the samples of image g, draws from generator g only). A generator on
-    another device than the logits is honoured by sampling there.
-    """
-    logits = logits.float()
-    if temperature == 0:
-        return logits.argmax(-1)
-    if temperature < 0:
-        raise ValueError(f"temperature must be >= 0, got {temperature}")
-    logits = logits / temperature
-    if top_k is not None:
-        if top_k < 1:
-            raise ValueError(f"top_k must be >= 1, got {top_k}")
-        kth = torch.topk(logits, min(top_k, logits.shape[-1]), dim=-1).values[:, -1:]
-        logits = logits.masked_fill(logits < kth, float("-inf"))
-    if top_p is not None:
-        if not 0 < top_p <= 1:
-            raise ValueError(f"top_p must be in (0, 1], got {top_p}")
-        sorted_logits, order = torch.sort(logits, descending=True, dim=-1)
-        cumulative = sorted_logits.softmax(-1).cumsum(-1)
-        remove = cumulative - sorted_logits.softmax(-1) >= top_p  # keep the smallest set reaching top_p
-        logits = logits.masked_fill(remove.scatter(1, order, remove), float("-inf"))
-    probs = logits.softmax(-1)
-    if isinstance(generator, list):
-        if len(probs) % len(generator):
-            raise ValueError(f"{len(probs)} rows cannot be split into {len(generator)} equal groups")
-        groups = probs.view(len(generator), -1, probs.shape[-1])
-        return torch.cat([_multinomial(group, g) for group, g in zip(groups, generator)])
-    return _multinomial(probs, generator)
-
-
-def _multinomial(probs: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """One index per row of `probs` (B, V) drawn from `generator`, on the generator's device."""
-    if generator is not None and generator.device != probs.device:
-        return torch.multinomial(probs.to(generator.device), 1, generator=generator).squeeze(1).to(probs.device)
-    return torch.multinomial(probs, 1, generator=generator).squeeze(1)
-
-
-# ------------------------------------------------------------------ the move goal (`move_radius` R > 0)
-OBJECT_COLOR_DISTANCE = 0.12  # a pixel is part of an object when a channel differs this much from the table
-SAME_OBJECT_COLOR_DISTANCE = 0.2  # a goal pixel shows the moved object when its colour is this close to it
-
-
-def move_offsets(radius: int) -> torch.Tensor:
-    """The (dy, dx) cell offsets a move can take, (2R+1)^2 x 2 int64, row-major: index (dy + R) * (2R+1) + dx + R."""
-    steps = torch.arange(-radius, radius + 1)
-    return torch.cartesian_prod(steps, steps)
-
-
-def move_plan(
-    current_images: torch.Tensor, goal_images: torch.Tensor, grid: tuple[int, int], cells: int, radius: int
-) -> torch.Tensor:
-    """The move targets of (current, goal) image pairs: (B, 3, H, W) x 2 -> (B, cells + 1) int64.
-
-    One object is taken to have moved whole: the one whose pixels in the current image changed most. Its tokens
-    are the cells its pixels cover in the current image, most-covered first, "none" (index h * w) after them,
-    then the index of its displacement in whole cells (`move_offsets`), clipped to `radius`. The table colour
-    is each image's median colour; an object pixel differs from it by `OBJECT_COLOR_DISTANCE` in some channel.
-    The displacement is the one between the object's pixels in the two images (in the goal: the component of
-    its colour that overlaps where the scene changed). A pair with no such object gives no cells and offset 0.
-    """
-    import cv2
-    import numpy as np
-
-    h, w = grid
-    side = 2 * radius + 1
-    none = h * w
-    current = current_images.detach().float().cpu().permute(0, 2, 3, 1).numpy()
-    goal = goal_images.detach().float().cpu().permute(0, 2, 3, 1).numpy()
-    rows = []
-    for c, g in zip(current, goal):
-        cell_h, cell_w = c.shape[0] / h, c.shape[1] / w
-        tokens = [none] * cells + [radius * side + radius]
-        object_c = np.abs(c - np.median(c.reshape(-1, 3), 0)).max(-1) > OBJECT_COLOR_DISTANCE
-        object_g = np.abs(g - np.median(g.reshape(-1, 3), 0)).max(-1) > OBJECT_COLOR_DISTANCE
-        changed = np.abs(g - c).max(-1) > OBJECT_COLOR_DISTANCE
-        left = changed & object_c & ~object_g  # the object was here and is no longer
-        count, labels = cv2.connectedComponents(object_c.astype(np.uint8), connectivity=8)
-        overlap = np.bincount(labels[left], minlength=count)
-        overlap[0] = 0
-        if overlap.max() >= 2:
-            footprint = labels == overlap.argmax()
-            color = c[footprint].mean(0)
-            same = object_g & (np.abs(g - color).max(-1) < SAME_OBJECT_COLOR_DISTANCE)
-            count_g, labels_g = cv2.connectedComponents(same.astype(np.uint8), connectivity=8)
-            arrived = np.bincount(labels_g[same & changed], minlength=count_g)
-            arrived[0] = 0
-            if arrived.max() >= 2:
-                ys, xs = np.nonzero(footprint)
-                yg, xg = np.nonzero(labels_g == arrived.argmax())
-                dy = int(np.clip(np.rint((yg.mean() - ys.mean()) / cell_h), -radius, radius))
-                dx = int(np.clip(np.rint((xg.mean() - xs.mean()) / cell_w), -radius, radius))
-                covered = np.bincount((ys // cell_h).astype(int) * w + (xs // cell_w).astype(int), minlength=h * w)
-                named = [int(i) for i in np.argsort(-covered, kind="stable") if covered[i] > 0][:cells]
-                tokens = named + [none] * (cells - len(named)) + [(dy + radius) * side + dx + radius]
-        rows.append(tokens)
-    return torch.tensor(rows, dtype=torch.long, device=current_images.device)
-
-
-def _named_object_cells(
-    current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(objects (B, h * w): cells whose code is not the table's (the most frequent code), first (B,): the plan's
-    first named cell that is not bare table (its first cell when every named cell is), any (B,): whether there is one)."""
-    h, w = grid
-    table = current_codes.mode(dim=1).values
-    objects = current_codes != table[:, None]
-    on_object = (plan < h * w) & objects.gather(1, plan.clamp(max=h * w - 1))
-    first = plan.gather(1, on_object.int().argmax(1, keepdim=True)).squeeze(1).clamp(max=h * w - 1)
-    return objects, first, on_object.any(1)
-
-
-def first_object_cell(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
-    """The cell (B,) int64 that a move's plan (B, P) names first on an object (`object_cells` grows it to the
-    object); its first cell (clamped to the grid) when it names none."""
-    return _named_object_cells(current_codes, plan, grid)[1]
-
-
-def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
-    """The cells (B, h * w) bool of the one object that the plan (B, P) names first: its first named cell that is
-    not bare table, grown to the 8-connected cells whose code is not the table's (the most frequent code of the
-    current image). Named cells of bare table seed nothing, since moving them would only paint table over what lies
-    at the destination; cells the plan names on other objects are left where they are, so a goal moves one object.
-
-    With cell-local codes a cell shows table and nothing else exactly when it has the table's code, so this is the
-    whole of the object, however many of its cells the plan named.
-    """
-    h, w = grid
-    objects, first, any_object = _named_object_cells(current_codes, plan, grid)
-    seed = torch.zeros(len(plan), h * w, device=plan.device).scatter_(1, first[:, None], 1.0)
-    cells = (seed * any_object[:, None]).view(-1, 1, h, w)
-    objects = objects.view(-1, 1, h, w).float()
-    for _ in range(h * w):
-        grown = torch.maximum(cells, F.max_pool2d(cells, 3, 1, 1) * objects)
-        if torch.equal(grown, cells):
-            break
-        cells = grown
-    return cells.view(-1, h * w) > 0
-
-
-def apply_move(
-    current_codes: torch.Tensor, moving: torch.Tensor, offset: torch.Tensor, grid: tuple[int, int], radius: int
-) -> torch.Tensor:
-    """The goal codes (B, h * w) of moving the cells `moving` (B, h * w) bool by `offset` (B,) (`move_offsets`).
-
-    The moving cells are first emptied (they get the most frequent code of the current image, its table) and
-    then their current codes are written at the moved positions; cells moved off the grid are dropped.
-    """
-    h, w = grid
-    table = current_codes.mode(dim=1).values
-    goal = torch.where(moving, table[:, None], current_codes)
-    dy, dx = move_offsets(radius).to(goal.device)[offset].unbind(-1)
-    row, cell = torch.nonzero(moving, as_tuple=True)
-    y, x = cell // w + dy[row], cell % w + dx[row]
-    inside = (y >= 0) & (y < h) & (x >= 0) & (x < w)
-    goal[row[inside], (y * w + x)[inside]] = current_codes[row[inside], cell[inside]]
-    return goal
