@@ -1,12 +1,16 @@
 """`affordhub metrics`: goal quality of one or more goal samplers on simulator scenes with held-out objects.
 
     affordhub metrics --model runs/prior/policy [--model NAME=PATH ...] --scenes 24 --out metrics/
+    affordhub metrics --model ours=runs/prior/policy --model random=written:random-translation --out metrics/
 
 Each scene has the red / blue cubes that training never shows (`--scene-objects seen`: objects training shows
 instead, the in-distribution reference); for each model and scene N goals are sampled
 (seeded) and read back by colour: objects present in their colour, objects invented, change rate (an object
-moved >= 2 cm or stacked), diversity and distance to the scene's reachable configurations. The table also has a
-copy-the-input row and the held-out pairs' own figures (the real interaction of each scene). Writes
+moved >= 2 cm or stacked), the shares that stack an object or move one on the table, diversity and distance to
+the scene's reachable configurations; and where objects go, against the held-out pairs (the real interaction of
+each scene): the energy distance between the goals' moves and the pairs', per-object rates, and a move prior's
+bits per move on the pairs. The table also has a copy-the-input row and the held-out pairs' own figures.
+`written:random-translation` is the control that moves one object uniformly (simulator scenes only). Writes
 OUT/metrics.md, OUT/metrics.json and OUT/goals_<model>.png.
 """
 
@@ -31,7 +35,8 @@ def register(subparsers) -> None:
         action="append",
         required=True,
         metavar="[NAME=]PATH",
-        help="policy folder or Hub id; repeat for several models (NAME defaults to the path)",
+        help="policy folder, Hub id or written:random-translation; repeat for several models "
+        "(NAME defaults to the path)",
     )
     parser.add_argument("--scenes", type=int, default=24, help="number of held-out scenes (default: 24)")
     parser.add_argument("--samples", type=int, default=8, help="goals per scene (default: 8)")

@@ -52,6 +52,27 @@ _TYPES: dict[str, str] = {
 }
 
 
+# Written samplers (no weights, no config.json), loaded as "written:NAME": the controls that learn nothing.
+WRITTEN_PREFIX = "written:"
+_WRITTEN: dict[str, str] = {
+    "random-translation": "affordhub.goals.random_translation:RandomTranslationSampler",
+}
+
+
+def written_sampler_names() -> list[str]:
+    """The NAMEs `load_goal_sampler("written:NAME")` knows."""
+    return sorted(_WRITTEN)
+
+
+def load_written_sampler(name: str, image_size: int = 64) -> GoalSampler:
+    """The written sampler called `name` (e.g. "random-translation") for `image_size`-px images."""
+    if name not in _WRITTEN:
+        raise GoalSamplerError(
+            f"{WRITTEN_PREFIX}{name}: no such written goal sampler; known: {', '.join(written_sampler_names())}"
+        )
+    return _import_target(_WRITTEN[name])(image_size=image_size)
+
+
 def register_goal_sampler(type_name: str, target: str) -> None:
     """Make `load_goal_sampler` load checkpoints whose config says `type: type_name` with `target` ("module:Class")."""
     _TYPES[type_name] = target
@@ -83,8 +104,8 @@ def _config_path(source: str, revision: str | None) -> Path:
         ) from None
 
 
-def _resolve_class(type_name: str) -> Callable:
-    module_name, class_name = _TYPES[type_name].split(":")
+def _import_target(target: str) -> Callable:
+    module_name, class_name = target.split(":")
     return getattr(importlib.import_module(module_name), class_name)
 
 
@@ -92,9 +113,12 @@ def load_goal_sampler(path_or_repo: str | Path, revision: str | None = None, dev
     """Load a goal sampler from a folder, the HF cache (works with HF_HUB_OFFLINE=1) or the Hub.
 
     The class comes from the `type` field of `config.json` (`affordance`, `cvae`, `pix2pix`); weights are
-    safetensors only. Raises `GoalSamplerError` with a one-line reason when it cannot be loaded.
+    safetensors only. `written:NAME` is a written sampler instead (`load_written_sampler`), which has no folder.
+    Raises `GoalSamplerError` with a one-line reason when it cannot be loaded.
     """
     source = str(path_or_repo)
+    if source.startswith(WRITTEN_PREFIX):
+        return load_written_sampler(source[len(WRITTEN_PREFIX) :])
     config_path = _config_path(source, revision)
     try:
         type_name = json.loads(config_path.read_text()).get("type")
@@ -104,7 +128,7 @@ def load_goal_sampler(path_or_repo: str | Path, revision: str | None = None, dev
         raise GoalSamplerError(
             f"{config_path}: type {type_name!r} is not a goal sampler; known: {', '.join(goal_sampler_types())}"
         )
-    cls = _resolve_class(type_name)
+    cls = _import_target(_TYPES[type_name])
     try:
         sampler = cls.from_pretrained(source, revision=revision)
     except GoalSamplerError:

@@ -10,6 +10,10 @@ Two reference rows come with every table:
 
 Models that can reconstruct (`encode` / `decode`) also get a `reconstruction` row: the VQ-VAE's round trip of the
 input, which separates what the autoencoder loses (colours, sizes) from what the prior imagines.
+
+Every row is also compared with the held-out pairs on where objects go (`affordhub.metrics.distribution`): the
+energy distance of its move features to the pairs', its per-object rates and, for a move prior, its bits per
+move on the pairs. A written control is a `--model` too: `written:random-translation` moves one object uniformly.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from affordhub.metrics.goal_quality import readback_dict, score_scene, summarize
+from affordhub.metrics.distribution import distribution_row, held_out_move_bits
+from affordhub.metrics.goal_quality import GoalReadback, readback_dict, score_scene, summarize
 from affordhub.metrics.scenes import Scene
 from affordhub.metrics.segmentation import rendered_palette
 from affordhub.utils.files import write_json_atomic, write_text_atomic
@@ -118,8 +123,11 @@ def reconstruct_scenes(model, scenes: list[Scene]) -> np.ndarray:
     return _to_scene_images(decoded, scene_size)[:, None]
 
 
-def evaluate_goals(scenes: list[Scene], goals: np.ndarray) -> tuple[dict, list[dict]]:
-    """The summary row and per-goal readbacks of goals (S, N, H, W, 3) uint8 for `scenes`."""
+def evaluate_goals(
+    scenes: list[Scene], goals: np.ndarray, pairs: list[GoalReadback] | None = None
+) -> tuple[dict, list[dict]]:
+    """The summary row and per-goal readbacks of goals (S, N, H, W, 3) uint8 for `scenes`; with the held-out
+    pairs' readbacks `pairs` (`pair_readbacks`), the row also has the where-objects-go figures against them."""
     palette = rendered_palette(scenes[0].image.shape[0])
     scores = [score_scene(scene, scene_goals, palette) for scene, scene_goals in zip(scenes, goals)]
     details = [
@@ -127,7 +135,16 @@ def evaluate_goals(scenes: list[Scene], goals: np.ndarray) -> tuple[dict, list[d
         for scene, s in zip(scenes, scores)
         for g, r in enumerate(s.readbacks)
     ]
-    return summarize(scores), details
+    row = summarize(scores)
+    if pairs is not None:
+        row.update(distribution_row([r for s in scores for r in s.readbacks], pairs))
+    return row, details
+
+
+def pair_readbacks(scenes: list[Scene]) -> list[GoalReadback]:
+    """The readback of each scene's real goal (the held-out pair), one per scene."""
+    palette = rendered_palette(scenes[0].image.shape[0])
+    return [score_scene(scene, scene.real_goal[None], palette).readbacks[0] for scene in scenes]
 
 
 def reference_rows(scenes: list[Scene], num_samples: int) -> dict[str, dict]:
@@ -137,12 +154,20 @@ def reference_rows(scenes: list[Scene], num_samples: int) -> dict[str, dict]:
 
     copies = np.stack([np.repeat(s.image[None], num_samples, 0) for s in scenes])
     real = np.stack([s.real_goal[None] for s in scenes])
-    pairs = evaluate_goals(scenes, real)[0]
+    reference = pair_readbacks(scenes)
+    pairs = evaluate_goals(scenes, real, reference)[0]
     pairs["true_state"] = summarize_interactions(
         interaction_stats(np.stack([s.start_poses[:, :3], s.end_poses[:, :3]]), [o["half_size"] for o in s.objects])
         for s in scenes
     )
-    return {COPY_ROW: evaluate_goals(scenes, copies)[0], PAIRS_ROW: pairs}
+    return {COPY_ROW: evaluate_goals(scenes, copies, reference)[0], PAIRS_ROW: pairs}
+
+
+def scene_move_bits(model, scenes: list[Scene]) -> dict:
+    """`held_out_move_bits` of `model` on the scenes' held-out pairs (at the model's image size)."""
+    size = _model_size(model, scenes[0].image.shape[0])
+    current = _to_model_input(np.stack([s.image for s in scenes]), size)
+    return held_out_move_bits(model, current, _to_model_input(np.stack([s.real_goal for s in scenes]), size))
 
 
 COLUMNS = (
@@ -151,6 +176,9 @@ COLUMNS = (
     ("change_rate", "change rate", "pct"),
     ("valid_change_rate", "valid change (changed, all kept, none invented)", "pct"),
     ("stack_rate", "goals stacking an object", "pct"),
+    ("push_rate", "goals moving one on the table", "pct"),
+    ("move_energy_cm", "where objects go: energy distance to the pairs (cm)", "bits"),
+    ("move_bits", "held-out bits per move", "bits"),
     ("mean_move_cm", "mean move (cm)", "num"),
     ("diversity_rmse", "diversity (pairwise RMSE)", "num"),
     ("goal_to_reachable_rmse", "to nearest reachable (RMSE)", "num"),
@@ -165,6 +193,8 @@ def _cell(value, kind: str) -> str:
         return f"{100 * value:.0f} %"
     if kind == "ratio":
         return f"{value:.2f}×"
+    if kind == "bits":
+        return f"{value:.2f}"
     return f"{value:.3f}" if abs(value) < 1 else f"{value:.1f}"
 
 
@@ -183,6 +213,19 @@ def markdown_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def per_object_table(rows: dict[str, dict]) -> str:
+    """Per object colour, the share of goals keeping it / moving it, one row per model or reference."""
+    colors = sorted({c for row in rows.values() for c in row.get("per_object", {})})
+    lines = ["| model | " + " | ".join(f"{c}: kept / moved" for c in colors) + " |", "|---|" + "---|" * len(colors)]
+    for name, row in rows.items():
+        rates = row.get("per_object", {})
+        cells = [
+            f"{100 * rates[c]['kept']:.0f} / {100 * rates[c]['moved']:.0f} %" if c in rates else "–" for c in colors
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]], meta: dict) -> tuple[Path, Path]:
     """Write OUT/metrics.json (rows, per-goal readbacks, settings) and OUT/metrics.md; returns both paths."""
     out.mkdir(parents=True, exist_ok=True)
@@ -192,9 +235,14 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
     text = (
         f"# Goal quality on {meta['scenes']} simulator scenes with {meta['scene_objects']} objects\n\n"
         f"Command: `{meta['command']}`\n\n{markdown_table(rows)}\n\n"
+        f"Per object (share of the goals of scenes holding it):\n\n{per_object_table(rows)}\n\n"
         "Rates are shares of goals (objects present: share of input objects). Diversity and distances are RMSE "
         "on images in [0, 1]; *to nearest reachable* is the distance to the closest of the scene's reachable "
         "configurations, *vs input's own* divides it by the input's distance to the same bank. "
+        "*Where objects go* is the energy distance between the goals' move features (the displacement of the object "
+        "moved most and how far from the other objects it ends, cm) and the held-out pairs' (0: the same "
+        "distribution); *bits per move* is a move prior's NLL of the pairs' own offsets "
+        f"(a uniform draw: {_uniform_bits(rows)}). "
         f"From the simulator's true poses, the held-out pairs moved an object in "
         f"{100 * rows[PAIRS_ROW]['true_state']['moved']:.0f} % and stacked one in "
         f"{100 * rows[PAIRS_ROW]['true_state']['stacked']:.0f} % of the scenes. "
@@ -202,6 +250,11 @@ def write_report(out: Path, rows: dict[str, dict], details: dict[str, list[dict]
     )
     write_text_atomic(md_path, text)
     return json_path, md_path
+
+
+def _uniform_bits(rows: dict[str, dict]) -> str:
+    uniform = sorted({row["uniform_move_bits"] for row in rows.values() if row.get("uniform_move_bits")})
+    return " / ".join(f"{bits:.2f} bits" for bits in uniform) or "no move prior here"
 
 
 def save_goal_grid(path: Path, scenes: list[Scene], goals: np.ndarray, scale: int = 3) -> Path:
@@ -233,10 +286,12 @@ def run_metrics(
     started = time.perf_counter()
     rows: dict[str, dict] = {}
     details: dict[str, list[dict]] = {}
+    pairs = pair_readbacks(scenes)
     for name, path in tqdm(models.items(), desc="models", unit="model", disable=not progress):
         model = load_goal_sampler(path)
         goals = sample_scene_goals(model, scenes, options)
-        rows[name], details[name] = evaluate_goals(scenes, goals)
+        rows[name], details[name] = evaluate_goals(scenes, goals, pairs)
+        rows[name].update(scene_move_bits(model, scenes))
         if hasattr(model, "encode") and hasattr(model, "decode"):
             rows[f"{name} (reconstruction)"] = evaluate_goals(scenes, reconstruct_scenes(model, scenes))[0]
         if out is not None and grids:

@@ -8,9 +8,15 @@ for it, read the objects back by colour (`affordhub.metrics.segmentation`) and m
   is **invented** (a blob of an object colour the input does not have, or a second blob of an input colour, of
   at least `INVENTED_MIN_SHARE` of the input's median object area);
 - **change**: some present object moved at least `MOVED_METRES` (2 cm) in the table plane, or was stacked;
-  a covered object counts as stacked on. The share of goals that stack an object is reported on its own
-  (`stack_rate`): a goal model that only imagines moves on the table never shows an exploring robot a stack. From overhead a lift shows only as a small growth in apparent size
-  (7 % for a 4 cm stack), which the VQ-VAE's own size error swamps, so lifting is read only as stacking;
+  a covered object counts as stacked on. The shares of goals that stack an object (`stack_rate`) and that
+  move one on the table without a stack (`push_rate`: a push or a pick-and-place, which look alike in their
+  last frame) are reported on their own: a goal model that only imagines moves on the table never shows an
+  exploring robot a stack. From overhead a lift shows only as a small growth in apparent size (7 % for a 4 cm
+  stack), which the VQ-VAE's own size error swamps, so a lift is read only where it ends, on the table or on
+  another object (the held-out pairs' true lift share comes from the simulator's poses, `true_state`);
+- **where objects go**: the present object displaced most (`mover`), its displacement and how far from the
+  other objects' places it ends (`clearance_m`), which `affordhub.metrics.distribution` compares with the real
+  pairs'; and, per object colour, which objects are kept and which move;
 - **diversity**: mean pairwise RMSE (images in [0, 1]) between the goals of one input;
 - **plausibility**: RMSE from each goal to the nearest configuration of the scene's reachable bank (the
   simulator's renders after random valid object moves), against the same distance for the input itself.
@@ -26,7 +32,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from affordhub.errors import AffordhubError
-from affordhub.metrics.segmentation import Blob, Palette, find_objects
+from affordhub.metrics.segmentation import Blob, Palette, find_objects, metres_per_pixel
 
 MOVED_METRES = 0.02
 PRESENT_AREA_RANGE = (0.4, 3.0)  # a goal blob of the input object's colour counts as it within this area ratio
@@ -48,6 +54,11 @@ class GoalReadback:
     moved: int  # present objects moved >= MOVED_METRES
     stacked: int  # input objects covered by another object that moved onto them
     max_displacement_m: float  # largest displacement of a present object
+    colors: tuple[str, ...] = ()  # the input's object colours
+    present_colors: tuple[str, ...] = ()  # of them present in their colour or covered
+    mover: str | None = None  # the present object displaced most (by any distance); None when none is present
+    move_m: tuple[float, float] | None = None  # its displacement (rows, columns of the image) in table metres
+    clearance_m: float | None = None  # from where it ends to the nearest other object's place in the input
 
     @property
     def all_present(self) -> bool:
@@ -102,6 +113,14 @@ def read_goal(goal: np.ndarray, reference: dict[str, Blob], palette: Palette) ->
         if c not in matched and any(m.distance_m(reference[c], image_size) <= COVER_METRES for m in movers)
     ]
     invented = [b for b in unexplained if b.area >= invented_min]
+    mover = max(displacements, key=displacements.get, default=None)
+    move, clearance = None, None
+    if mover is not None:
+        scale = metres_per_pixel(image_size)
+        end, start = matched[mover].centroid, reference[mover].centroid
+        move = ((end[0] - start[0]) * scale, (end[1] - start[1]) * scale)
+        others = [matched[mover].distance_m(reference[c], image_size) for c in reference if c != mover]
+        clearance = min(others, default=None)
     return GoalReadback(
         objects=len(reference),
         present=len(matched) + len(covered),
@@ -109,6 +128,11 @@ def read_goal(goal: np.ndarray, reference: dict[str, Blob], palette: Palette) ->
         moved=len(movers),
         stacked=len(covered),
         max_displacement_m=max(displacements.values(), default=0.0),
+        colors=tuple(reference),
+        present_colors=tuple(c for c in reference if c in matched or c in covered),
+        mover=mover,
+        move_m=move,
+        clearance_m=clearance,
     )
 
 
@@ -174,6 +198,7 @@ def summarize(scores: list[SceneScores]) -> dict:
         "change_rate": float(np.mean([r.changed for r in readbacks])),
         "valid_change_rate": float(np.mean([r.valid_change for r in readbacks])),
         "stack_rate": float(np.mean([r.stacked > 0 for r in readbacks])),
+        "push_rate": float(np.mean([r.moved > 0 and not r.stacked for r in readbacks])),
         "mean_move_cm": 100 * float(np.mean(moved)) if moved else None,
         "diversity_rmse": float(np.mean(diversities)) if diversities else None,
         "goal_to_reachable_rmse": goal_distance,
