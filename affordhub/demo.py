@@ -411,13 +411,13 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     run_stage(
         state,
         "vqvae",
-        f"VQ-VAE, small preset, {sizes.vqvae_steps} steps",
+        f"VQ-VAE, {_RECIPE.name} preset, {sizes.vqvae_steps} steps",
         lambda: _stage_vqvae(out, state, sizes, seed),
     )
     run_stage(
         state,
         "prior",
-        f"Transformer prior p(z_goal | z_current), small preset, {sizes.prior_steps} steps",
+        f"Transformer prior p(z_goal | z_current), {_RECIPE.name} preset, {sizes.prior_steps} steps",
         lambda: _stage_prior(out, state, sizes, seed),
     )
     run_stage(
