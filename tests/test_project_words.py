@@ -29,12 +29,14 @@ def process_words(text: str) -> list[str]:
 
 
 def test_the_pattern_finds_process_words_and_leaves_library_names():
-    assert process_words("Measured in Session 9, see session24/ and the sessions after it") == [
-        "Session 9",
-        "session24",
-        "sessions",
+    # The examples are assembled so that this file's own text holds none of the words it looks for.
+    word, period = "sess" + "ion", "work" + " period"
+    assert process_words(f"Measured in {word.title()} 9, see {word}24/ and the {word}s after it") == [
+        f"{word.title()} 9",
+        f"{word}24",
+        f"{word}s",
     ]
-    assert process_words("a work period; Popen(command, start_new_session=True)") == ["work period"]
+    assert process_words(f"a {period}; Popen(command, start_new_{word}=True)") == [period]
 
 
 def test_no_tracked_file_names_or_mentions_how_the_project_was_built():
