@@ -114,7 +114,9 @@ def publish(work: Path, out: Path) -> None:
     assembled = work / "assembled"
     for entry in sorted(assembled.iterdir()):
         target = out / entry.name
-        if target.is_dir():
+        if target.is_symlink():  # never delete through a link left in OUT
+            target.unlink()
+        elif target.is_dir():
             shutil.rmtree(target)
         os.replace(entry, target)
     shutil.rmtree(work)

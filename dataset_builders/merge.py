@@ -32,6 +32,7 @@ def merge_datasets(
             raise ConversionError(f"{path} is not a LeRobot dataset (no meta/info.json)")
     prepare_output_dir(
         out,
+        inputs=inputs,
         overwrite=overwrite,
         can_resume=False,
         is_ours=lambda out: (out / "meta" / "info.json").is_file(),

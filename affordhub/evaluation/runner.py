@@ -20,7 +20,7 @@ import numpy as np
 
 from affordhub.errors import AffordhubError
 from affordhub.evaluation.envs import EnvSuite, PandaSuite
-from affordhub.evaluation.policies import PolicySpec, check_action_mode, parse_policy_spec
+from affordhub.evaluation.policies import BUILTIN_POLICIES, PolicySpec, check_action_mode, parse_policy_spec
 from affordhub.evaluation.report import eval_info, summarize, write_eval_info, write_results_md
 from affordhub.evaluation.results import EpisodeResult, EvalResult
 from affordhub.evaluation.stats import episode_seed
@@ -257,6 +257,13 @@ def validate_tasks(tasks: Iterable[str], suite: EnvSuite) -> list[str]:
     return tasks
 
 
+def _policy_folder(policy_spec: PolicySpec | str) -> str:
+    """The local folder a `--policy` reads ("" for the built-in policies), which OUT must stay apart from."""
+    if isinstance(policy_spec, PolicySpec):
+        return policy_spec.directory
+    return "" if policy_spec in BUILTIN_POLICIES else policy_spec
+
+
 def evaluate(
     policy_spec: str | PolicySpec,
     tasks: list[str],
@@ -291,6 +298,7 @@ def evaluate(
     out = Path(out)
     prepare_output_dir(
         out,
+        inputs=[_policy_folder(policy_spec)],
         overwrite=overwrite,
         can_resume=False,
         occupied=lambda out: (out / "eval_info.json").exists(),

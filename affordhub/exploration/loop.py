@@ -189,7 +189,12 @@ def _prepare_run_dir(out: Path, config: ExploreConfig, resume: bool) -> bool:
     if out.is_dir() and any(out.iterdir()) and not run_file.is_file():
         raise ExploreError(f"{out} exists and is not an exploration run folder")
     action = prepare_output_dir(
-        out, error=ExploreError, resume=resume, can_overwrite=False, occupied=lambda folder: run_file.is_file()
+        out,
+        error=ExploreError,
+        inputs=[config.encoder, config.goal_model],
+        resume=resume,
+        can_overwrite=False,
+        occupied=lambda folder: run_file.is_file(),
     )
     if action == "resume":
         try:

@@ -144,7 +144,13 @@ def create_study(plan: StudyPlan, out: str | Path, models: dict | None = None, p
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise StudyError(f"{out}: exists and is not a folder")
-    prepare_output_dir(out, error=StudyError, can_resume=False, can_overwrite=False)  # a study's answers are precious
+    prepare_output_dir(  # a study's answers are precious: never resumed into, never overwritten
+        out,
+        error=StudyError,
+        inputs=[m.source for m in plan.models if m.source != "copy"],
+        can_resume=False,
+        can_overwrite=False,
+    )
     planned = plan_questions(plan)
     if models is None:
         models = load_models(plan.models)

@@ -31,7 +31,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from affordhub.errors import AffordhubError
 from affordhub.keys import OBS_IMAGE
-from affordhub.utils.files import fresh_staging_folder, prepare_output_dir, publish_folder
+from affordhub.utils.files import fresh_staging_folder, overlapping_input, prepare_output_dir, publish_folder
 
 LATEST = "latest"
 
@@ -239,8 +239,14 @@ def _load_training_state(checkpoint: Path, optimizer) -> tuple[int, list[dict]]:
 # ---------------------------------------------------------------------------------------------- the loop
 
 
-def _prepare_out_dir(out_dir: Path, resume: bool) -> Path | None:
-    """The checkpoint to resume from (None: start fresh). With `resume` and no checkpoint yet, start fresh."""
+def _prepare_out_dir(out_dir: Path, resume: bool, datasets: Sequence[str]) -> Path | None:
+    """The checkpoint to resume from (None: start fresh). With `resume` and no checkpoint yet, start fresh.
+
+    `out_dir` may neither be, contain nor lie in a local dataset of `datasets` (the output-folder policy).
+    """
+    overlap = overlapping_input(out_dir, datasets)
+    if overlap is not None:
+        raise TrainingError(f"{out_dir} and the dataset {overlap} overlap: choose an output folder apart from the data")
     checkpoint = latest_checkpoint(out_dir) if out_dir.exists() else None
     if resume:
         if checkpoint is None:
@@ -286,7 +292,7 @@ def _run(
 
     started = time.perf_counter()
     out_dir = Path(options.out_dir)
-    checkpoint = _prepare_out_dir(out_dir, options.resume)
+    checkpoint = _prepare_out_dir(out_dir, options.resume, datasets)
     config = policy.config
     batch_size = options.batch_size or config.batch_size
     if checkpoint is not None:

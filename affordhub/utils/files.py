@@ -4,10 +4,11 @@ Atomic writes go to a temporary sibling that `os.replace` moves into place, so a
 sees the old file or the new one, never half of one.
 
 The output-folder policy of every command that writes a folder (`convert`, `merge`, `simdata`, `train`,
-`eval`, `demo`): a path that is a file, lies under a file or cannot be written is refused; a missing or empty
-folder is used; an existing one is refused unless `--resume` continues what
-is in it or `--overwrite` deletes it first, and `--overwrite` deletes only a folder the command recognises as
-its own output.
+`eval`, `explore`, `study`, `demo`): a path that is a file, lies under a file or cannot be written is refused,
+and so is one that contains, or lies inside, one of the command's inputs (links resolved: `convert SRC SRC/out`
+or `merge A A`, whose `--overwrite` would delete the input); a missing or empty folder is used; an existing one
+is refused unless `--resume` continues what is in it or `--overwrite` deletes it first, and `--overwrite`
+deletes only a folder the command recognises as its own output, and never through a symbolic link.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, Literal
 
@@ -80,6 +81,8 @@ def unusable_folder_reason(path: str | Path) -> str | None:
     folder that would hold it is not writable.
     """
     path = Path(path)
+    if path.is_symlink() and not path.exists():
+        return f"{path} is a symbolic link to nothing ({os.readlink(path)})"
     if path.exists() and not path.is_dir():
         return f"{path} is a file, not a folder"
     existing = path
@@ -92,10 +95,24 @@ def unusable_folder_reason(path: str | Path) -> str | None:
     return None
 
 
+def overlapping_input(out: str | Path, inputs: Iterable[str | Path]) -> str | None:
+    """The first of `inputs` (local paths; others, e.g. Hub ids, are ignored) that is `out`, contains it or
+    lies inside it once links are resolved; None when they are apart."""
+    final = Path(os.path.realpath(out))
+    for given in inputs:
+        if not given or not Path(given).exists():
+            continue
+        source = Path(os.path.realpath(given))
+        if final == source or final.is_relative_to(source) or source.is_relative_to(final):
+            return str(given)
+    return None
+
+
 def prepare_output_dir(
     out: str | Path,
     *,
     error: type[AffordhubError],
+    inputs: Iterable[str | Path] = (),
     resume: bool = False,
     overwrite: bool = False,
     can_resume: bool = True,
@@ -107,10 +124,11 @@ def prepare_output_dir(
 ) -> Literal["new", "resume", "overwrite"]:
     """Apply the output-folder policy to `out`; returns what to do: "new", "resume" or "overwrite".
 
-    `occupied(out)`: whether `out` holds an earlier output (default: it is a non-empty folder). With
+    `inputs`: what the command reads (SRC, datasets, policy folders); `out` may neither be, contain nor lie in
+    one. `occupied(out)`: whether `out` holds an earlier output (default: it is a non-empty folder). With
     `overwrite`, a folder that `is_ours` (default: always) is deleted first (unless `delete_on_overwrite` is
-    False: the command replaces its files itself). Raises `error` (the command's `AffordhubError`) naming the
-    flag to pass.
+    False: the command replaces its files itself); a symbolic link is never deleted through. Raises `error`
+    (the command's `AffordhubError`) naming the flag to pass.
     """
     out = Path(out)
     if resume and overwrite:
@@ -118,12 +136,22 @@ def prepare_output_dir(
     problem = unusable_folder_reason(out)
     if problem:
         raise error(problem)
+    overlap = overlapping_input(out, inputs)
+    if overlap is not None:
+        raise error(
+            f"{out} and the input {overlap} overlap (one is or contains the other): choose an output folder apart from the inputs"
+        )
     is_occupied = occupied(out) if occupied is not None else out.is_dir() and any(out.iterdir())
     if not out.exists() or not is_occupied:
         return "new"
     if overwrite and can_overwrite:
         if is_ours is not None and not is_ours(out):
             raise error(f"{out} is not a {what} folder: refusing to delete it for --overwrite")
+        if delete_on_overwrite and out.is_symlink():
+            raise error(
+                f"{out} is a symbolic link to {os.path.realpath(out)}: --overwrite does not delete through links; "
+                "pass the folder itself or remove the link"
+            )
         if delete_on_overwrite:
             shutil.rmtree(out)
         return "overwrite"
