@@ -10,8 +10,17 @@ PLUGINS := plugins/lerobot_policy_affordance plugins/lerobot_env_affordhub
 
 install: $(STAMP)
 
+# torchcodec, lerobot's video decoder, loads the system's FFmpeg libraries (4 to 7): installed with Debian's ffmpeg
+# package when they are missing and this runs as root with apt-get; otherwise a note says what to install.
+FFMPEG_NOTE := note: no FFmpeg libraries found; lerobot's torchcodec video decoding needs them (Debian/Ubuntu: sudo apt-get install ffmpeg)
+
 $(STAMP): pyproject.toml $(foreach p,$(PLUGINS),$(p)/pyproject.toml $(wildcard $(p)/*/*.py))
 	@test -n "$(PYTHON312)" || { echo "Python 3.12 not found: install it (pyenv install 3.12) or pass PYTHON312=/path/to/python3.12"; exit 1; }
+	@if ! { ldconfig -p || /sbin/ldconfig -p; } 2>/dev/null | grep -q 'libavcodec\.so\.'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq ffmpeg; \
+	  else echo "$(FFMPEG_NOTE)"; fi; \
+	fi
 	test -x $(VENV)/bin/python || $(PYTHON312) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --upgrade pip
 	$(VENV)/bin/python -m pip install -q -e ".[test]" $(addprefix ./,$(PLUGINS))

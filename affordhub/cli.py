@@ -15,6 +15,7 @@ import sys
 
 from affordhub.commands import report_error
 from affordhub.errors import AffordhubError
+from affordhub.utils.threads import use_free_cores
 
 COMMAND_MODULES = [
     "convert",
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
+    use_free_cores()  # before any command imports torch
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
