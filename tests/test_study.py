@@ -797,3 +797,33 @@ def test_create_and_app_options_are_bounded(tmp_path, capsys):
     assert cli_main(["app", "--models", "x=copy", "--sim-scenes", "100000000"]) == 2
     assert "--sim-scenes must be a number in" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_an_answers_database_from_before_the_served_table_still_works(study_dir, tmp_path):
+    """A study whose answers.sqlite has no `served` / `settings` tables and no `elapsed_ms` column: the report reads
+    it as it is, and serving adds what is missing without losing an answer."""
+    import shutil
+    import sqlite3
+
+    shutil.copytree(study_dir, tmp_path / "study")
+    study = Study.open(tmp_path / "study")
+    study.answers_path.unlink()
+    qid = study.questions[0].id
+    with sqlite3.connect(study.answers_path) as connection:
+        connection.executescript(
+            "CREATE TABLE workers (worker_id TEXT PRIMARY KEY, question_order TEXT NOT NULL, started_at REAL NOT NULL);"
+            "CREATE TABLE answers (worker_id TEXT NOT NULL, question_id TEXT NOT NULL, choice TEXT NOT NULL, "
+            "chosen_model TEXT NOT NULL, response_ms INTEGER, answered_at REAL NOT NULL, "
+            "PRIMARY KEY (worker_id, question_id));"
+        )
+        connection.execute("INSERT INTO workers VALUES ('old', ?, 1.0)", (json.dumps([q.id for q in study.questions]),))
+        connection.execute(
+            "INSERT INTO answers VALUES ('old', ?, 'left', ?, 700, 2.0)", (qid, study.questions[0].left_model)
+        )
+    report = build_report(study, min_attention=0.0, min_answers=1)
+    assert report["n_answers"] == 1 and report["completion_codes"] == {} and report["answer_seconds_median"] == {}
+    with TestClient(create_app(study)) as client:
+        step = client.get("/api/workers/old/next").json()
+        assert step["answered"] == 1 and step["question"]["id"] == study.questions[1].id
+        assert answer(client, "old", step["question"]["id"]).json()["recorded"] is True
+    assert [a.elapsed_ms is None for a in AnswerStore(study.answers_path).answers()] == [True, False]

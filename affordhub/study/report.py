@@ -104,12 +104,15 @@ def build_report(study: Study, min_attention: float = 1.0, min_answers: int | No
         raise StudyError(f"{study.answers_path}: file not found (the study's answers database)")
     store = AnswerStore(study.answers_path)
     try:
-        store.initialize()  # a database of an older study gains the columns read below
         answers = store.answers()
     except sqlite3.DatabaseError as error:
         raise StudyError(f"{study.answers_path}: not a usable answers database ({error})") from None
     workers = {a.worker_id for a in answers}
     per_worker = {w: sum(a.worker_id == w for a in answers) for w in sorted(workers)}
+    try:
+        codes = {w: store.completion_code(w) for w, n in per_worker.items() if n == total}
+    except sqlite3.DatabaseError:  # no secret: the study was never served by a server that gives codes
+        codes = {}
     attention = attention_results(study, answers)
     excluded = sorted(w for w, r in attention.items() if r["passed"] < min_attention * r["answered"])
     too_few = sorted(w for w, n in per_worker.items() if n < min_answers)
@@ -126,7 +129,7 @@ def build_report(study: Study, min_attention: float = 1.0, min_answers: int | No
         "n_answers": len(answers),
         "n_answers_per_worker": per_worker,
         "answer_seconds_median": {w: round(statistics.median(v) / 1000, 2) for w, v in sorted(elapsed.items()) if v},
-        "completion_codes": {w: store.completion_code(w) for w, n in per_worker.items() if n == total},
+        "completion_codes": codes,
         "statistic": {
             "mean_std": "share of a worker's trials of the pair where the row model was chosen, mean and "
             "std (ddof 1) over workers, in %",

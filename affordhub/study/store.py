@@ -218,10 +218,13 @@ class AnswerStore:
             return True, choice
 
     def answers(self) -> list[Answer]:
-        """Every stored answer, in the order they were given."""
+        """Every stored answer, in the order they were given (`elapsed_ms` None in a database from before the
+        server measured it)."""
         with self._connect() as connection:
+            columns = {row[1] for row in connection.execute("PRAGMA table_info(answers)")}
+            elapsed = "elapsed_ms" if "elapsed_ms" in columns else "NULL"
             rows = connection.execute(
-                "SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at, elapsed_ms "
+                f"SELECT worker_id, question_id, choice, chosen_model, response_ms, answered_at, {elapsed} "
                 "FROM answers ORDER BY answered_at, rowid"
             ).fetchall()
         return [Answer(*row) for row in rows]
