@@ -1,12 +1,14 @@
 """The prior's move goal: targets read from pixels, the move applied to codes, training and seeded sampling."""
 
+from dataclasses import replace
+
 import pytest
 import torch
 
 from affordhub.policies.affordance.configuration_affordance import AffordanceConfig
 from affordhub.policies.affordance.modeling_affordance import AffordancePolicy
 from affordhub.policies.affordance.prior import AffordancePrior, PriorConfig
-from affordhub.policies.affordance.prior_plan import apply_move, move_offsets, move_plan, object_cells
+from affordhub.policies.affordance.prior_plan import apply_move, footprint_scores, move_offsets, move_plan, object_cells
 
 TABLE = torch.tensor([0.45, 0.38, 0.3])
 MOVE = PriorConfig(vocab_size=32, num_codes=16, n_layer=2, n_head=4, n_embd=64, ffn_dim=128, plan_cells=3,
@@ -175,18 +177,18 @@ def stack_pairs(batch, generator):
     return current, plan
 
 
-def offset_loss_after_training(config, steps=150):
+def offset_loss_after_training(config, steps=150, pairs=stack_pairs):
     torch.manual_seed(0)
     prior = AffordancePrior(config)
     optimizer = torch.optim.Adam(prior.parameters(), lr=3e-3)
     data = torch.Generator().manual_seed(0)
     for _ in range(steps):
-        current, plan = stack_pairs(32, data)
+        current, plan = pairs(32, data)
         loss = prior.combined_loss(*prior.losses(current, current, plan))
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    current, plan = stack_pairs(256, torch.Generator().manual_seed(1))  # unseen pairs
+    current, plan = pairs(256, torch.Generator().manual_seed(1))  # unseen pairs
     with torch.no_grad():
         return prior.eval().losses(current, current, plan)[0].item()
 
@@ -197,20 +199,64 @@ def test_the_destination_pointer_learns_to_stack_where_the_offset_head_does_not(
     assert with_pointer < 0.5 and plain > 2 * with_pointer, (with_pointer, plain)
 
 
-def test_the_destination_pointer_gives_the_same_offset_logits_through_the_kv_cache():
+def square_stack_pairs(batch, generator, side=6, radius=2):
+    """2x2 objects A (codes 1-5) and B (codes 6-10) on a side x side grid (table code 0), at least 2 cells apart one
+    way; move tokens [A's four cells in a random order, the offset that puts A exactly on B] (a stack)."""
+    n = side * side
+    current = torch.zeros(batch, n, dtype=torch.long)
+    plan = torch.full((batch, 5), n, dtype=torch.long)
+    for row in range(batch):
+        while True:
+            ay, ax, by, bx = torch.randint(0, side - 1, (4,), generator=generator).tolist()
+            dy, dx = by - ay, bx - ax
+            if max(abs(dy), abs(dx)) >= 2 and abs(dy) <= radius and abs(dx) <= radius:
+                break
+        a = [(ay + i) * side + ax + j for i in (0, 1) for j in (0, 1)]
+        b = [(by + i) * side + bx + j for i in (0, 1) for j in (0, 1)]
+        current[row, a] = 1 + torch.randint(0, 5, (4,), generator=generator)
+        current[row, b] = 6 + torch.randint(0, 5, (4,), generator=generator)
+        plan[row, :4] = torch.tensor(a)[torch.randperm(4, generator=generator)]
+        plan[row, 4] = offset_index(dy, dx, radius)
+    return current, plan
+
+
+def test_the_footprint_pointer_stacks_whole_objects_where_one_cell_does_not():
+    # the plan names A's cells in any order: where its first cell lands says only roughly where A lands, the
+    # footprint's mean is highest where all of A covers B
+    config = PriorConfig(vocab_size=32, num_codes=36, n_layer=2, n_head=4, n_embd=64, ffn_dim=128, plan_cells=4,
+                         move_radius=2, move_pointer=True, move_footprint=True)  # fmt: skip
+    footprint = offset_loss_after_training(config, steps=60, pairs=square_stack_pairs)
+    one_cell = offset_loss_after_training(replace(config, move_footprint=False), steps=60, pairs=square_stack_pairs)
+    assert footprint < 0.05 and one_cell > 5 * footprint, (footprint, one_cell)
+    with pytest.raises(ValueError, match="prior_move_footprint needs the destination pointer"):
+        AffordanceConfig(vq_local_codes=True, prior_plan_cells=4, prior_move_radius=3, prior_move_footprint=True)
+
+
+def test_footprint_scores_average_the_landing_cells():
+    scores = torch.arange(16, dtype=torch.float32)[None]  # a 4 x 4 grid, cell c scores c
+    moving = cells_mask(0, 1)
+    result = footprint_scores(scores, moving, (4, 4), radius=1)
+    assert result[0, offset_index(1, 1, 1)].item() == (5 + 6) / 2  # cells 0, 1 land on 5, 6
+    assert result[0, offset_index(1, -1, 1)].item() == (0 + 4) / 2  # cell 0 leaves the grid (0), cell 1 lands on 4
+    assert footprint_scores(scores, cells_mask(), (4, 4), 1).abs().sum() == 0
+
+
+@pytest.mark.parametrize("footprint", [False, True])
+def test_the_destination_pointer_gives_the_same_offset_logits_through_the_kv_cache(footprint):
     from affordhub.policies.affordance.prior import KVCache
 
+    config = replace(POINTER, move_footprint=footprint)
     torch.manual_seed(2)
-    prior = AffordancePrior(POINTER).eval()
+    prior = AffordancePrior(config).eval()
     current, plan = stack_pairs(3, torch.Generator().manual_seed(3))
     with torch.no_grad():
         full = prior(torch.cat([current, plan[:, :3]], 1))[:, -1]
-        cache = KVCache(POINTER, 3, POINTER.sequence_length, current.device, torch.float32)
+        cache = KVCache(config, 3, config.sequence_length, current.device, torch.float32)
         prior(current, cache)
         for slot in range(3):
             cached = prior(plan[:, slot : slot + 1], cache)[:, -1]
     torch.testing.assert_close(cached, full)
-    assert torch.isfinite(full[:, : POINTER.num_offsets]).all()
+    assert torch.isfinite(full[:, : config.num_offsets]).all()
 
 
 def test_a_pointer_move_policy_round_trips_and_says_so_in_its_card(tmp_path):

@@ -72,7 +72,13 @@ def check_field_values(config) -> None:
         value = getattr(config, name)
         if type(value) not in (int, float) or not math.isfinite(value) or not low <= value <= high:
             raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
-    for name in ("prior_copy_current", "prior_plan_keeps_rest", "prior_move_pointer", "vq_local_codes"):
+    for name in (
+        "prior_copy_current",
+        "prior_plan_keeps_rest",
+        "prior_move_pointer",
+        "prior_move_footprint",
+        "vq_local_codes",
+    ):
         if type(getattr(config, name)) is not bool:
             raise ValueError(f"{name} must be true or false, got {getattr(config, name)!r}")
     hidden = config.action_hidden_dims
@@ -172,6 +178,9 @@ class AffordanceConfig(PreTrainedConfig):
         prior_move_pointer: with a move goal, the offset's logits also point at the current cell the move would
             put the object on (`prior_plan.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
             Off in both presets. Not in the paper.
+        prior_move_footprint: with the destination pointer, an offset's pointer score is the mean over every cell
+            the moved object would cover of that cell's score, not the score of the one cell its first named cell
+            lands on, so "the whole object on that object" is what scores highest. Off in both presets.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).
@@ -236,6 +245,7 @@ class AffordanceConfig(PreTrainedConfig):
     prior_plan_keeps_rest: bool = False
     prior_move_radius: int = 0
     prior_move_pointer: bool = False
+    prior_move_footprint: bool = False
 
     action_code_channels: int = 16
     action_hidden_dims: list[int] = field(default_factory=lambda: [256, 64])
@@ -299,6 +309,8 @@ class AffordanceConfig(PreTrainedConfig):
             raise ValueError("prior_move_radius needs a change plan: set prior_plan_cells > 0")
         if self.prior_move_pointer and not self.prior_move_radius:
             raise ValueError("prior_move_pointer needs a move goal: set prior_move_radius > 0")
+        if self.prior_move_footprint and not self.prior_move_pointer:
+            raise ValueError("prior_move_footprint needs the destination pointer: set prior_move_pointer=true")
         if self.prior_plan_cells > self.num_codes:
             raise ValueError(f"prior_plan_cells {self.prior_plan_cells} exceeds the {self.num_codes} codes of an image")
         if self.dataset_fps < 1:

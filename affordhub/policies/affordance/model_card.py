@@ -122,7 +122,12 @@ def plan_note(config) -> str:
         return (
             f"; its goal is a move: it names up to {config.prior_plan_cells} cells of one object and by how many whole"
             f" cells (up to {config.prior_move_radius} each way) that object moves"
-            + (", read partly as a pointer at the cell it lands on" if config.prior_move_pointer else "")
+            + (", read partly as a pointer at the cells it lands on" if config.prior_move_footprint else "")
+            + (
+                ", read partly as a pointer at the cell it lands on"
+                if config.prior_move_pointer and not config.prior_move_footprint
+                else ""
+            )
             + ", and the goal is the current codes with the object moved (not in the paper; see affordhub's"
             " docs/model.md)"
         )

@@ -47,7 +47,8 @@ class PriorConfig:
     plan_cells: int = 0  # the change plan of the module docstring: P tokens before the goal codes
     plan_keeps_rest: bool = False  # at sampling, cells the plan does not name keep their current code
     move_radius: int = 0  # the move goal of the module docstring: the plan's cells move by at most R cells
-    move_pointer: bool = False  # the destination pointer of the module docstring
+    move_pointer: bool = False  # the destination pointer (prior_plan.py)
+    move_footprint: bool = False  # the pointer scores the moved object's whole footprint (prior_plan.py)
 
     @classmethod
     def from_affordance_config(cls, config) -> PriorConfig:
@@ -65,6 +66,7 @@ class PriorConfig:
             config.prior_plan_keeps_rest,
             config.prior_move_radius,
             config.prior_move_pointer,  # AffordanceConfig refuses it without a move goal
+            config.prior_move_footprint,  # and this one without the pointer
         )
 
     @property
@@ -108,13 +110,13 @@ class KVCache:
             config.n_layer, 2, batch_size, config.n_head, max_len, head_dim, device=device, dtype=dtype
         )
         self.tokens = torch.empty(batch_size, max_len, dtype=torch.long, device=device)
-        # with the change plan: the pointer keys of the current cells (`AffordancePrior._plan_logits`)
+        # with the change plan: the pointer keys of the current cells (`PlanAndMove._plan_logits`)
         self.cell_keys = (
             torch.empty(batch_size, config.num_codes, config.n_embd, device=device, dtype=dtype)
             if config.plan_cells
             else None
         )
-        # with the destination pointer: its keys of the current cells (`AffordancePrior._destination_logits`)
+        # with the destination pointer: its keys of the current cells (`PlanAndMove._destination_logits`)
         self.destination_keys = (
             torch.empty(batch_size, config.num_codes, config.n_embd, device=device, dtype=dtype)
             if config.move_pointer

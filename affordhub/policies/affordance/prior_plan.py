@@ -28,6 +28,12 @@ offset would put the object's first named cell (`first_object_cell`). A plain of
 object is 3 cells down and 5 left" from one vector, and a small prior barely learns it (its held-out offset bits stay
 near a uniform draw's); a pointer reads "put it on that object" where that object is, as the plan's pointer does for
 "move this one", so stacks become goals the prior can draw.
+
+Optional footprint (`move_footprint`, with the pointer): an offset's pointer term is the mean of the query's
+scores over every cell the moved object would cover (`footprint_scores`), not over its first named cell's landing
+cell alone. Which of an object's cells the plan names first varies, so one cell's landing place says only roughly
+where the object lands (a cell or two off puts it next to the other object, not on it); the footprint's mean is
+highest where the whole object covers the cells that score high, e.g. the cells of the object it is stacked on.
 """
 
 from __future__ import annotations
@@ -153,7 +159,9 @@ class PlanAndMove:
         """The destination pointer's share of the offset logits (B, T, num_offsets) at `queries`.
 
         For each offset, the scaled dot product of the query with the destination key of the cell where that offset
-        puts the plan's first object cell (0 for an offset that leaves the grid, which sampling rules out anyway).
+        puts the plan's first object cell (0 for an offset that leaves the grid, which sampling rules out anyway);
+        with `move_footprint`, the mean of those products over every cell the moved object lands on
+        (`footprint_scores`).
         Computed only at the position that predicts the offset (zeros at the others), where the whole plan is in
         `sequence`. Keys of the current cells in `h` (at `positions`) are kept in the cache.
         """
@@ -172,6 +180,10 @@ class PlanAndMove:
             return logits
         query = self.destination_query(queries[:, row]).float()  # (B, 1, E)
         cells = query @ keys.float().transpose(1, 2) / math.sqrt(queries.shape[-1])  # (B, 1, num_codes)
+        if self.config.move_footprint:
+            moving = object_cells(sequence[:, :n], sequence[:, n : n + p], self.config.grid)
+            logits[:, row] = footprint_scores(cells[:, 0], moving, self.config.grid, self.config.move_radius)[:, None]
+            return logits
         h_grid, w_grid = self.config.grid
         anchor = first_object_cell(sequence[:, :n], sequence[:, n : n + p], self.config.grid)  # (B,)
         dy, dx = move_offsets(self.config.move_radius).to(anchor.device).unbind(-1)  # (O,)
@@ -360,6 +372,25 @@ def object_cells(current_codes: torch.Tensor, plan: torch.Tensor, grid: tuple[in
             break
         cells = grown
     return cells.view(-1, h * w) > 0
+
+
+def landing_cells(grid: tuple[int, int], radius: int) -> torch.Tensor:
+    """(h * w, O) int64: the cell where offset o (`move_offsets`) puts cell c, or h * w when it leaves the grid."""
+    h, w = grid
+    cells = torch.arange(h * w)
+    dy, dx = move_offsets(radius).unbind(-1)
+    y, x = (cells // w)[:, None] + dy, (cells % w)[:, None] + dx
+    inside = (y >= 0) & (y < h) & (x >= 0) & (x < w)
+    return torch.where(inside, y * w + x, h * w)
+
+
+def footprint_scores(scores: torch.Tensor, moving: torch.Tensor, grid: tuple[int, int], radius: int) -> torch.Tensor:
+    """(B, O): for each offset, the mean of the cell `scores` (B, h * w) over the cells where the offset puts the
+    `moving` cells (B, h * w) bool; a cell moved off the grid scores 0, and no moving cell gives 0 everywhere."""
+    landing = landing_cells(grid, radius).to(scores.device)
+    padded = F.pad(scores.float(), (0, 1))  # the off-grid cell scores 0
+    weights = moving.float() / moving.sum(1, keepdim=True).clamp(min=1)
+    return torch.einsum("bn,bno->bo", weights, padded[:, landing])
 
 
 def apply_move(
