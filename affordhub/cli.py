@@ -38,6 +38,10 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         self.set_defaults(prog=self.prog)
 
+    def error(self, message: str):
+        """A bad command line is one line too: `affordhub <command>: error: <message> (see --help)`, exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available subcommand."""

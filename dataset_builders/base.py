@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from affordhub.errors import AffordhubError
+from affordhub.utils.options import check_bounds
 
 
 @dataclass
@@ -152,6 +153,7 @@ class Source(abc.ABC):
             raise TypeError(
                 f"{type(self).__name__} takes {self.options_class.__name__}, got {type(self.options).__name__}"
             )
+        check_bounds(self.options)
 
     def source_file(self, item: str | Path) -> Path:
         """The SRC-relative `item` as a regular file inside SRC (`regular_file_in`); SourceError if it is not one."""

@@ -8,7 +8,13 @@ from typing import TYPE_CHECKING, Any
 
 from affordhub.utils import options as typed_options
 from dataset_builders.base import DecodeLimits, Source
-from dataset_builders.conversion import ConversionError, ConvertOptions
+from dataset_builders.conversion import MAX_CPUS_PER_TASK, MAX_TASKS, ConversionError, ConvertOptions
+
+
+def _bounded(kind: type, name: str):
+    """The argparse type of the ConvertOptions field `name`: `kind` within the bounds the field declares."""
+    return typed_options.number(kind, *typed_options.field_bounds(ConvertOptions, name))
+
 
 if TYPE_CHECKING:
     from dataset_builders.distributed import ExecutorOptions
@@ -30,29 +36,47 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("output")
     group.add_argument("--repo-id", default=None, help="dataset repo id (default: local/<OUT folder name>)")
     group.add_argument(
-        "--size", type=int, default=64, help="side of the square RGB frames in pixels (default: 64, the paper's)"
+        "--size",
+        type=_bounded(int, "size"),
+        default=64,
+        help="side of the square RGB frames in pixels (default: 64, the paper's)",
     )
     group.add_argument(
-        "--fps", type=float, default=None, help="subsample to this frame rate (default: the source's rate)"
+        "--fps",
+        type=_bounded(float, "fps"),
+        default=None,
+        help="subsample to this frame rate (default: the source's rate)",
     )
     group.add_argument(
         "--image-format", choices=("video", "png"), default="video", help="AV1 video (default) or lossless PNG images"
     )
-    group.add_argument("--limit", type=int, default=None, help="convert only the first N work items (videos or files)")
+    group.add_argument(
+        "--limit",
+        type=_bounded(int, "limit"),
+        default=None,
+        help="convert only the first N work items (videos or files)",
+    )
     group.add_argument(
         "--workers",
-        type=int,
+        type=typed_options.number(int, 1, MAX_TASKS),  # in this process or locally at most MAX_WORKERS (validate)
         default=None,
         help="worker processes decoding and writing in parallel (default: 1); with --executor: ranks running at once (default: local, one per CPU core; slurm, no cap)",
     )
-    group.add_argument("--items-per-part", type=int, default=200, help="work items per resumable part (default: 200)")
+    group.add_argument(
+        "--items-per-part",
+        type=_bounded(int, "items_per_part"),
+        default=200,
+        help="work items per resumable part (default: 200)",
+    )
     group.add_argument(
         "--num-shards",
-        type=int,
+        type=_bounded(int, "num_shards"),
         default=1,
         help="convert by hand only contiguous shard I of K (what rank I of --tasks K does); join with `affordhub merge`",
     )
-    group.add_argument("--shard-index", type=int, default=0, help="which shard this run converts, 0 <= I < K")
+    group.add_argument(
+        "--shard-index", type=_bounded(int, "shard_index"), default=0, help="which shard this run converts, 0 <= I < K"
+    )
     existing = group.add_mutually_exclusive_group()
     existing.add_argument("--resume", action="store_true", help="continue an interrupted conversion into OUT")
     existing.add_argument("--overwrite", action="store_true", help="delete OUT first")
@@ -64,14 +88,14 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     limits = parser.add_argument_group("input limits (an item over a limit is skipped with the reason)")
     limits.add_argument(
         "--max-frame-pixels",
-        type=int,
+        type=_bounded(int, "max_frame_pixels"),
         default=DecodeLimits.max_frame_pixels,
         metavar="N",
         help=f"largest width x height a frame (JPEG, PNG, video) may declare (default: {DecodeLimits.max_frame_pixels})",
     )
     limits.add_argument(
         "--max-episode-mb",
-        type=int,
+        type=_bounded(int, "max_episode_mb"),
         default=DecodeLimits.max_episode_mb,
         metavar="MB",
         help=f"largest decoded size of one episode's RGB frames in MiB (default: {DecodeLimits.max_episode_mb})",
@@ -90,11 +114,19 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="run as a datatrove pipeline on this machine or on Slurm (default: one conversion in this process)",
     )
-    group.add_argument("--tasks", type=int, default=None, help="with --executor: number of ranks K (default: 1)")
+    group.add_argument(
+        "--tasks",
+        type=typed_options.number(int, 1, MAX_TASKS),
+        default=None,
+        help="with --executor: number of ranks K (default: 1)",
+    )
     group.add_argument("--partition", default=None, help="slurm: partition (required with --executor slurm)")
     group.add_argument("--time", default="08:00:00", help="slurm: time limit of each task (default: 08:00:00)")
     group.add_argument(
-        "--cpus-per-task", type=int, default=2, help="slurm: CPUs of each task (default: 2: decoding thread + writer)"
+        "--cpus-per-task",
+        type=typed_options.number(int, 1, MAX_CPUS_PER_TASK),
+        default=2,
+        help="slurm: CPUs of each task (default: 2: decoding thread + writer)",
     )
     group.add_argument("--mem-per-cpu", default="2G", help="slurm: memory per CPU, e.g. 1950M (default: 2G)")
     group.add_argument("--qos", default=None, help="slurm: quality of service (default: none)")

@@ -15,6 +15,7 @@ import numpy as np
 
 from affordhub.errors import AffordhubError
 from affordhub.utils.files import write_json_atomic
+from affordhub.utils.options import bounds_problems, option
 from dataset_builders.base import DecodeLimits, Source
 
 WORK_DIR = ".affordhub_work"
@@ -23,6 +24,10 @@ PROVENANCE_FILE = "provenance.jsonl"
 MIN_VIDEO_SIZE = 32  # libsvtav1 dies with SIGFPE on smaller frames
 MAX_SIZE = 1024  # output side; 64 is the paper's, a 100000-pixel side would only fail item by item out of memory
 MAX_WORKERS = 64
+# A shard or rank lists its items from bounds of every shard: K shards cost K-sized lists and K runs.
+MAX_SHARDS = 10_000
+MAX_TASKS = 1000  # ranks of one datatrove pipeline (Slurm's default MaxArraySize is 1001)
+MAX_CPUS_PER_TASK = 256
 
 
 class ConversionError(AffordhubError):
@@ -34,21 +39,21 @@ class ConvertOptions:
     """Options of one conversion; the CLI builds them with `dataset_builders.cli.options_from_args`."""
 
     repo_id: str | None = None
-    size: int = 64
-    fps: float | None = None
-    limit: int | None = None
-    workers: int = 1
+    size: int = option(64, low=8, high=MAX_SIZE)
+    fps: float | None = option(None, low=0.01, high=1000.0)
+    limit: int | None = option(None, low=1, high=10**9)
+    workers: int = option(1, low=1, high=MAX_WORKERS)
     resume: bool = False
     overwrite: bool = False
     image_format: Literal["video", "png"] = "video"
-    num_shards: int = 1
-    shard_index: int = 0
+    num_shards: int = option(1, low=1, high=MAX_SHARDS)
+    shard_index: int = option(0, low=0, high=MAX_SHARDS - 1)
     progress: bool = True
-    items_per_part: int = 200
+    items_per_part: int = option(200, low=1, high=10**6)
     push_to_hub: bool = False
     private: bool = False
-    max_frame_pixels: int = DecodeLimits.max_frame_pixels
-    max_episode_mb: int = DecodeLimits.max_episode_mb
+    max_frame_pixels: int = option(DecodeLimits.max_frame_pixels, low=1, high=2**28)
+    max_episode_mb: int = option(DecodeLimits.max_episode_mb, low=1, high=2**16)
 
     @property
     def decode_limits(self) -> DecodeLimits:
@@ -57,29 +62,15 @@ class ConvertOptions:
 
     def validate(self) -> None:
         """Raise ConversionError for values no conversion can use."""
-        problems = []
-        if not 8 <= self.size <= MAX_SIZE:
-            problems.append(f"--size must be in [8, {MAX_SIZE}], got {self.size}")
-        if self.fps is not None and self.fps <= 0:
-            problems.append(f"--fps must be positive, got {self.fps}")
-        if self.limit is not None and self.limit < 1:
-            problems.append(f"--limit must be at least 1, got {self.limit}")
-        if not 1 <= self.workers <= MAX_WORKERS:
-            problems.append(f"--workers must be in [1, {MAX_WORKERS}], got {self.workers}")
-        if not 1 <= self.max_frame_pixels <= 2**28:
-            problems.append(f"--max-frame-pixels must be in [1, {2**28}], got {self.max_frame_pixels}")
-        if not 1 <= self.max_episode_mb <= 2**16:
-            problems.append(f"--max-episode-mb must be in [1, {2**16}], got {self.max_episode_mb}")
+        problems = bounds_problems(self)
         if self.image_format == "video" and self.size < MIN_VIDEO_SIZE:
             problems.append(
                 f"--size {self.size} is below {MIN_VIDEO_SIZE}, the smallest frame the AV1 encoder takes: use --image-format png"
             )
         if self.image_format not in ("video", "png"):
             problems.append(f"--image-format must be video or png, got {self.image_format!r}")
-        if self.num_shards < 1 or not 0 <= self.shard_index < self.num_shards:
+        if self.shard_index >= self.num_shards:
             problems.append(f"--shard-index must be in [0, {self.num_shards}), got {self.shard_index}")
-        if not 1 <= self.items_per_part <= 10**6:
-            problems.append(f"--items-per-part must be in [1, {10**6}], got {self.items_per_part}")
         if self.resume and self.overwrite:
             problems.append("--resume and --overwrite exclude each other")
         if problems:

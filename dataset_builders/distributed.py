@@ -37,6 +37,8 @@ from datatrove.pipeline.base import PipelineStep
 from affordhub.utils.files import write_json_atomic
 from dataset_builders.base import Source
 from dataset_builders.conversion import (
+    MAX_CPUS_PER_TASK,
+    MAX_TASKS,
     MAX_WORKERS,
     REPORT_FILE,
     WORK_DIR,
@@ -79,16 +81,16 @@ class ExecutorOptions:
         problems = []
         if self.executor not in ("local", "slurm"):
             problems.append(f"--executor must be local or slurm, got {self.executor!r}")
-        if self.tasks < 1:
-            problems.append(f"--tasks must be at least 1, got {self.tasks}")
+        if not 1 <= self.tasks <= MAX_TASKS:
+            problems.append(f"--tasks must be in [1, {MAX_TASKS}], got {self.tasks}")
         if self.workers is not None and self.workers < 1:
             problems.append(f"--workers must be at least 1, got {self.workers}")
         if self.executor == "local" and self.workers is not None and self.workers > MAX_WORKERS:
             problems.append(f"--workers must be in [1, {MAX_WORKERS}] with --executor local, got {self.workers}")
         if self.executor == "slurm" and not self.partition:
             problems.append("--executor slurm needs --partition")
-        if self.cpus_per_task < 1:
-            problems.append(f"--cpus-per-task must be at least 1, got {self.cpus_per_task}")
+        if not 1 <= self.cpus_per_task <= MAX_CPUS_PER_TASK:
+            problems.append(f"--cpus-per-task must be in [1, {MAX_CPUS_PER_TASK}], got {self.cpus_per_task}")
         if problems:
             raise ConversionError("; ".join(problems))
 

@@ -21,7 +21,7 @@ from dataset_builders.writer import convert
 class SimOptions:
     """Options of the simulated source (`affordhub simdata`); `objects` and `behaviours` are comma-separated."""
 
-    episodes: int = option(help="number of episodes to generate")
+    episodes: int = option(help="number of episodes to generate (at most 1000000)", low=1, high=10**6)
     seed: int = option(0, "base seed; episode i uses (seed, i) (default: 0)")
     objects: str | None = option(
         None,
@@ -53,8 +53,6 @@ class SimSource(Source):
         super().__init__(src, options)
         from affordhub.sim.simdata import object_pool
 
-        if options.episodes < 1:
-            raise ValueError(f"--episodes must be at least 1, got {options.episodes}")
         objects = [entry for entry in (options.objects or "").split(",") if entry.strip()] or None
         self.pool = object_pool(objects, exclude_eval_objects=options.exclude_eval_objects)
         self.behaviours = tuple(b.strip() for b in (options.behaviours or ",".join(TASK_NAMES)).split(",") if b.strip())

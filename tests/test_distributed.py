@@ -259,12 +259,14 @@ def test_cli_executor_arguments(tmp_path, capsys):
         (["--tasks", "2"], "--tasks needs --executor"),
         (["--executor", "slurm", "--tasks", "2"], "--executor slurm needs --partition"),
         (["--executor", "local", "--tasks", "2", "--num-shards", "2"], "exclude each other"),
-        (["--executor", "local", "--tasks", "0"], "--tasks must be at least 1"),
         (["--executor", "slurm", "--partition", "cpu", "--push-to-hub"], "--push-to-hub runs on this machine"),
     ):
         assert main(base + extra) == 2
         err = capsys.readouterr().err
         assert "error: " in err and message in err and err.count("\n") == 1 and "Traceback" not in err
+    with pytest.raises(SystemExit):  # refused while parsing
+        main(base + ["--executor", "local", "--tasks", "0"])
+    assert "argument --tasks: must be in [1, 1000], got 0" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     assert main(base + ["--executor", "local", "--tasks", "2", "--workers", "1"]) == 0
     assert "berkeley: 2 episodes" in capsys.readouterr().out

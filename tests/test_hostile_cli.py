@@ -118,19 +118,47 @@ def test_eval_out_a_file_is_a_one_line_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "option, message",
+    "command, option, message",
     [
-        (["--size", "100000"], "--size must be in [8, 1024], got 100000"),
-        (["--workers", "100000"], "--workers must be in [1, 64]"),
-        (["--max-frame-pixels", "0"], "--max-frame-pixels must be in [1, "),
-        (["--max-episode-mb", "10000000"], "--max-episode-mb must be in [1, 65536]"),
-        (["--items-per-part", "0"], "--items-per-part must be in [1, "),
+        ("convert", ["--size", "100000"], "argument --size: must be in [8, 1024], got 100000"),
+        ("convert", ["--workers", "100000"], "argument --workers: must be in [1, 1000]"),
+        ("convert", ["--max-frame-pixels", "0"], "argument --max-frame-pixels: must be in [1, "),
+        ("convert", ["--max-episode-mb", "10000000"], "argument --max-episode-mb: must be in [1, 65536]"),
+        ("convert", ["--items-per-part", "0"], "argument --items-per-part: must be in [1, "),
+        ("convert", ["--num-shards", "1000000000"], "argument --num-shards: must be in [1, 10000]"),
+        ("convert", ["--shard-index", "-1"], "argument --shard-index: must be in [0, 9999]"),
+        ("convert", ["--executor", "local", "--tasks", "100000"], "argument --tasks: must be in [1, 1000]"),
+        ("convert", ["--cpus-per-task", "0"], "argument --cpus-per-task: must be in [1, 256]"),
+        ("convert", ["--limit", "0"], "argument --limit: must be in [1, "),
+        ("convert", ["--fps", "nan"], "argument --fps: must be a finite number, got nan"),
+        ("convert", ["--fps", "inf"], "argument --fps: must be a finite number, got inf"),
+        ("convert", ["--fps", "0"], "argument --fps: must be in [0.01, 1000.0], got 0.0"),
+        ("convert", ["--size", "1e3"], "argument --size: expected an integer, got '1e3'"),
+        ("simdata", ["--episodes", "1000000000"], "argument --episodes: must be in [1, 1000000]"),
+        ("simdata", ["--episodes", "1", "--fps=-inf"], "argument --fps: must be a finite number, got -inf"),
     ],
 )
-def test_unbounded_knobs_are_refused_before_anything_runs(val_root, tmp_path, capsys, option, message):
-    assert main(["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--no-progress", *option]) == 2
-    assert message in one_line_error(capsys)
+def test_unbounded_knobs_are_refused_while_parsing(val_root, tmp_path, capsys, command, option, message):
+    argv = ["convert", "berkeley", str(val_root)] if command == "convert" else ["simdata"]
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, str(tmp_path / "out"), "--no-progress", *option])
+    assert exit_.value.code == 2 and message in one_line_error(capsys)
     assert not (tmp_path / "out").exists()
+
+
+def test_bounds_hold_for_options_built_in_code(val_root):
+    from affordhub.utils.options import OptionError
+    from dataset_builders.conversion import ConversionError, ConvertOptions
+    from dataset_builders.distributed import ExecutorOptions
+    from dataset_builders.sim import SimOptions, SimSource
+
+    with pytest.raises(OptionError, match=r"--episodes must be in \[1, 1000000\], got 1000000000"):
+        SimSource(SimSource.default_src(), SimOptions(episodes=10**9))
+    for bad in ({"fps": float("nan")}, {"num_shards": 10**9}, {"size": 10**5}, {"workers": 0}):
+        with pytest.raises(ConversionError, match="must be"):
+            ConvertOptions(**bad).validate()
+    with pytest.raises(ConversionError, match=r"--tasks must be in \[1, 1000\]"):
+        ExecutorOptions(tasks=100_000).validate()
 
 
 def test_a_finished_report_records_what_resume_must_match(finished_out):
