@@ -1,9 +1,9 @@
 """How many math threads torch uses: the cores this process may run on that other work is not using.
 
-torch's intra-op threads are OpenMP threads. By default each one that waits at a barrier spins on its core, so
-when another process takes one of the cores, the thread that was descheduled holds up every other, which burns
-its core spinning: on 2 cores beside one busy process, a VQ-VAE trained about ten times slower than alone
-(docs of the measurement: benchmarks/train_threads.py). Two things keep a busy machine's slowdown in proportion:
+torch's intra-op threads are OpenMP threads, one per core by default, and each one that waits at a barrier spins
+on its core. When another process takes one of the cores, the descheduled thread holds up every other one, which
+burns its core spinning, so training slows many times more than the share of the machine it lost
+(`benchmarks/train_threads.py` measures it). Two things keep a busy machine's slowdown in proportion:
 
 - threads = the usable cores (affinity, and the cgroup's CPU quota) minus the 1-minute load average, at least 1;
 - `OMP_WAIT_POLICY=PASSIVE`: a waiting thread sleeps instead of spinning, for load that arrives later.
