@@ -17,15 +17,15 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.evaluation import EVAL_EPISODE_STEPS
 from affordhub.training.recipes import RECIPES
-from affordhub.utils.files import prepare_output_dir, write_json_atomic
+from affordhub.utils.files import prepare_output_dir
+from affordhub.utils.stages import RunState, run_stage
 
 
 @dataclass(frozen=True)
@@ -88,40 +88,6 @@ class DemoError(AffordhubError):
     """A user-facing demo failure (printed without a traceback)."""
 
 
-@dataclass
-class DemoState:
-    """Which stages have completed, with what each produced; persisted as OUT/demo_state.json."""
-
-    path: Path
-    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-    @classmethod
-    def load(cls, out: Path, filename: str = "demo_state.json") -> DemoState:
-        """Read the state of an earlier run in OUT (empty when there is none)."""
-        path = out / filename
-        stages = json.loads(path.read_text())["stages"] if path.exists() else {}
-        return cls(path=path, stages=stages)
-
-    def record(self, stage: str, result: dict[str, Any]) -> None:
-        """Mark `stage` complete, atomically (a crash never leaves a half-written state file)."""
-        self.stages[stage] = result
-        write_json_atomic(self.path, {"stages": self.stages}, indent=2)
-
-
-def run_stage(state: DemoState, name: str, title: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
-    """Run one stage unless an earlier run completed it; print its title and wall time."""
-    if name in state.stages:
-        print(f"[{name}] {title}: done in an earlier run, reused")
-        return state.stages[name]
-    print(f"\n[{name}] {title}")
-    start = time.perf_counter()
-    result = fn()
-    result["seconds"] = round(time.perf_counter() - start, 1)
-    state.record(name, result)
-    print(f"[{name}] finished in {result['seconds']:.0f} s")
-    return result
-
-
 GRID_SCALE = 3  # 64x64 cells are hard to see; goals.png shows them 3x, nearest-neighbour
 SAMPLE_SOURCES = ("ssv2", "berkeley", "costar")
 SAMPLE_MIX_WEIGHT = 0.05  # each converted sample source's share of the VQ-VAE's training pairs; the rest is simdata
@@ -170,7 +136,7 @@ def _stage_convert(out: Path, sizes: DemoSizes, seed: int, workers: int) -> dict
     return {"datasets": converted}
 
 
-def _training_mix(state: DemoState) -> tuple[list[str], list[float]]:
+def _training_mix(state: RunState) -> tuple[list[str], list[float]]:
     """The VQ-VAE's dataset roots and mixing weights: mostly simulated data, a small share of each sample source."""
     roots = [state.stages["simdata"]["root"]]
     weights = [1.0]
@@ -187,7 +153,7 @@ def _pair_options(stage: str, weights: list[float] | None) -> dict[str, Any]:
     return {"weights": weights, **_SMALL.pair_options(stage)}
 
 
-def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+def _stage_vqvae(out: Path, state: RunState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
     from affordhub.training import train_vqvae
 
     roots, weights = _training_mix(state)
@@ -207,7 +173,7 @@ def _stage_vqvae(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> di
     return {"run": str(run), "policy_dir": str(result.policy_dir), "metrics": result.metrics}
 
 
-def _stage_prior(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+def _stage_prior(out: Path, state: RunState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
     from affordhub.training import train_prior
 
     # Simulated pairs only: the dozen converted sample clips would take 15% of the prior's budget and be memorised
@@ -235,35 +201,15 @@ def _print_metrics(name: str, metrics: dict[str, Any]) -> None:
     print(f"  {name} held-out metrics: {shown}")
 
 
-def evaluation_scenes(seed: int, image_size: int = 64):
-    """The first observation of every test goal of every task: (names, images float (N, 3, S, S) in [0, 1])."""
-    import gymnasium as gym
-    import torch
-
-    import affordhub.sim.registration  # noqa: F401  (registers the environments)
-    from affordhub.sim import TASK_NAMES, env_id
-    from affordhub.utils.images import to_float
-
-    names, images = [], []
-    for task in TASK_NAMES:
-        env = gym.make(env_id(task), goal_index=0, image_size=image_size)
-        for goal_index in range(env.unwrapped.task.num_test_goals):
-            env.close()
-            env = gym.make(env_id(task), goal_index=goal_index, image_size=image_size)
-            obs, _ = env.reset(seed=seed)
-            names.append(f"{task} goal {goal_index}")
-            images.append(to_float(obs["pixels"]))
-        env.close()
-    return names, torch.stack(images)
-
-
-def _stage_goals(out: Path, state: DemoState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
+def _stage_goals(out: Path, state: RunState, sizes: DemoSizes, seed: int) -> dict[str, Any]:
     import torch
 
     from affordhub.policies.affordance import AffordancePolicy
     from affordhub.utils.images import save_image_grid
 
     policy = AffordancePolicy.from_pretrained(state.stages["prior"]["policy_dir"])
+    from affordhub.evaluation.scenes import evaluation_scenes
+
     names, scenes = evaluation_scenes(seed)
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():
@@ -299,7 +245,7 @@ def _goal_quality(out: Path, policy, policy_dir: str, sizes: DemoSizes, seed: in
     return rows
 
 
-def _stage_explore(out: Path, state: DemoState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+def _stage_explore(out: Path, state: RunState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
     """What `affordhub explore --goals ours:POLICY` does, with the demo's policy as goal sampler and encoder."""
     from affordhub.exploration.dataset import export_dataset
     from affordhub.exploration.loop import explore
@@ -340,7 +286,7 @@ def _stage_explore(out: Path, state: DemoState, sizes: DemoSizes, seed: int, wor
 AFFORDANCE_ROW = "affordance (explored, position mode)"
 
 
-def _stage_eval(out: Path, state: DemoState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
+def _stage_eval(out: Path, state: RunState, sizes: DemoSizes, seed: int, workers: int) -> dict[str, Any]:
     from affordhub.evaluation import evaluate, format_results_table, write_results_md
     from affordhub.exploration.evaluation import evaluate_position_mode, record_evaluation_in_card
     from affordhub.sim import TASK_NAMES
@@ -396,7 +342,7 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     out = Path(out)
     prepare_output_dir(out, resume=resume, can_overwrite=False, error=DemoError)
     out.mkdir(parents=True, exist_ok=True)
-    state = DemoState.load(out)
+    state = RunState.load(out, "demo_state.json")
     started = time.perf_counter()
     run_stage(
         state,
@@ -447,7 +393,7 @@ def run_demo(out: Path, quick: bool = False, resume: bool = False, seed: int = 0
     return state.stages
 
 
-def _print_where(out: Path, state: DemoState, seconds: float) -> None:
+def _print_where(out: Path, state: RunState, seconds: float) -> None:
     """The closing summary: where each artefact is and how to read its figures."""
     stages = state.stages
     vq, prior = stages["vqvae"]["metrics"], stages["prior"]["metrics"]

@@ -3,7 +3,7 @@
 Both runs are `run_table2` on the same rows (default: oracle goals and no goals, 2 seeds: 4 rows, no goal model to
 train), the same budget (default `full`, its exploration resized by `--episodes`) and `--workers`, into fresh
 folders: one row at a time, each exploration and evaluation with all the workers (what every `experiment table2`
-ran before session 23), then `--rows-at-once` rows at a time, each with `workers // rows_at_once` processes. The
+ran before `--rows-at-once` existed), then `--rows-at-once` rows at a time, each with `workers // rows_at_once` processes. The
 encoder is a randomly initialised `small`-preset policy (the cost of a trained one). Timed: the rows' stages only
 (the report, the references and the videos are the same work in both runs and are left out). Printed: the wall
 time of each run, the ratio (one at a time / side by side; > 1 is faster), and whether the two tables are
@@ -11,8 +11,9 @@ identical (they must be).
 
     MUJOCO_GL=egl python benchmarks/table2_rows.py [--episodes 40] [--workers 2] [--rows-at-once 2] [--learner paper]
 
-`--learner measured` runs the measured Table II's learner (README) instead of the paper's head: the keypoint_state
-head planning 4 actions, waypoint chunks pushing what the goal shows moved, BC on their starts.
+`--learner push-rule-ablation` runs the measured Table II's learner (README; `affordhub.exploration.options.LEARNERS`)
+instead of the paper's: the keypoint_state head planning 4 actions, waypoint chunks pushing what the goal shows
+moved, BC on their starts.
 """
 
 from __future__ import annotations
@@ -26,33 +27,28 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-MEASURED_LEARNER = dict(
-    head="keypoint_state",
-    action_chunk=4,
-    random_waypoint_prob=0.5,
-    waypoint_targets="goal",
-    bc_tuples="waypoint",
-)
-
-LEARNERS = {"paper": "the paper's learner", "measured": "the measured table's learner"}
+from affordhub.exploration.options import LEARNERS  # noqa: E402  (after MUJOCO_GL)
 
 
-def timed_rows(out: Path, rows_at_once: int, arguments: dict) -> float:
+def timed_rows(out: Path, rows_at_once: int, options, learner) -> float:
     """Run the table into `out`; the wall seconds of its rows (from the first row stage's start to the last's end)."""
-    import affordhub.experiments.table2 as table2
+    from dataclasses import replace
 
-    original, spans = table2._run_rows, []
+    import affordhub.experiments.table2.rows as rows
+    from affordhub.experiments.table2 import run_table2
+
+    original, spans = rows.run_rows, []
 
     def timed(*args, **kwargs):
         start = time.perf_counter()
         original(*args, **kwargs)
         spans.append(time.perf_counter() - start)
 
-    table2._run_rows = timed
+    rows.run_rows = timed
     try:
-        table2.run_table2(out, rows_at_once=rows_at_once, progress=False, **arguments)
+        run_table2(out, replace(options, rows_at_once=rows_at_once, no_progress=True), learner)
     finally:
-        table2._run_rows = original
+        rows.run_rows = original
     return spans[0]
 
 
@@ -71,37 +67,37 @@ def main() -> None:
     parser.add_argument("--updates-per-round", type=int, help="default: the budget's (full: 60)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--rows-at-once", type=int, default=2)
-    parser.add_argument("--learner", choices=["paper", "measured"], default="paper")
+    parser.add_argument("--learner", choices=list(LEARNERS), default="paper", help="named learner options")
     args = parser.parse_args()
 
     import torch
 
+    from affordhub.experiments.table2 import Table2Options
     from affordhub.policies.affordance import AffordanceConfig, AffordancePolicy
 
     with tempfile.TemporaryDirectory(prefix="affordhub-bench-table2-") as scratch:
         encoder = Path(scratch) / "encoder"
         torch.manual_seed(0)
         AffordancePolicy(AffordanceConfig.from_preset("small", device="cpu", stage="prior")).save_pretrained(encoder)
-        arguments = dict(
+        options = Table2Options(
             budget=args.budget,
             seeds=args.seeds,
             workers=args.workers,
             model=str(encoder),
-            methods=tuple(args.methods.split(",")),
+            methods=args.methods,
             episodes=args.episodes,
             episodes_per_round=args.episodes_per_round,
             updates_per_round=args.updates_per_round,
-            **(MEASURED_LEARNER if args.learner == "measured" else {}),
         )
         load_before = load_average()
         walls, tables = {}, {}
         for rows_at_once in (1, args.rows_at_once):
             out = Path(scratch) / f"rows_at_once_{rows_at_once}"
-            walls[rows_at_once] = timed_rows(out, rows_at_once, arguments)
+            walls[rows_at_once] = timed_rows(out, rows_at_once, options, LEARNERS[args.learner])
             tables[rows_at_once] = json.loads((out / "table2.json").read_text())["rows"]
-        rows = args.seeds * len(arguments["methods"])
+        rows = args.seeds * len(options.method_names)
         print(
-            f"\n{rows} rows, budget {args.budget} ({args.episodes} episodes per row), {LEARNERS[args.learner]}, "
+            f"\n{rows} rows, budget {args.budget} ({args.episodes} episodes per row), learner {args.learner}, "
             f"{args.workers} workers; load average before {load_before}, after {load_average()}"
         )
         print(f"one row at a time:        {walls[1]:7.1f} s")

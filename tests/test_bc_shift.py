@@ -11,6 +11,7 @@ import pytest
 import torch
 from test_exploration import TINY, models, run_explore, state_episode, table2_explore_config  # noqa: F401
 
+from affordhub.cli import main as cli_main
 from affordhub.exploration.augment import shift_images, shift_scene, table_shift
 from affordhub.exploration.learner import BehaviourCloning
 from affordhub.exploration.rollout import ExploreConfig, episode_rng
@@ -122,13 +123,11 @@ def test_bc_shift_is_checked_recorded_and_a_resume_must_match(models, tmp_path, 
     assert "shifted on the table" not in (old / "policy" / "README.md").read_text().replace("\n  ", " ")
 
 
-def test_table2_gives_every_method_the_same_shift(models, tmp_path, monkeypatch):  # noqa: F811
-    from affordhub.experiments.table2 import ExperimentError, run_table2
-
+def test_table2_gives_every_method_the_same_shift(models, tmp_path, monkeypatch, capsys):  # noqa: F811
     out = tmp_path / "t2"
     config = table2_explore_config(out, models, monkeypatch, "--head", "keypoint", "--bc-shift", "3")
     assert config.bc_shift == 3
     assert json.loads((out / "table2_state.json").read_text())["stages"]["settings"]["bc_shift"] == 3
-    with pytest.raises(ExperimentError, match="bc_shift needs a pixel head"):
-        run_table2(tmp_path / "bad", budget="toy", bc_shift=2)
+    code = cli_main(["experiment", "table2", "--out", str(tmp_path / "bad"), "--budget", "toy", "--bc-shift", "2"])
+    assert code != 0 and "bc_shift needs a pixel head" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()

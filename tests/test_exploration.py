@@ -563,12 +563,11 @@ def test_table2_resumes_with_the_settings_it_was_started_with(models, tmp_path, 
     assert again == first
 
 
-def test_table2_refuses_an_unknown_head_before_writing_anything(tmp_path):
-    from affordhub.experiments.table2 import ExperimentError, run_table2
+def test_learner_options_refuse_an_unknown_head():
+    from affordhub.exploration.options import LearnerOptions
 
-    with pytest.raises(ExperimentError, match="unknown head 'cnn'; choose one of mlp, keypoint, keypoint_state"):
-        run_table2(tmp_path / "t2", budget="toy", head="cnn")
-    assert not (tmp_path / "t2").exists()
+    with pytest.raises(ValueError, match="head must be one of mlp, keypoint, keypoint_state, got 'cnn'"):
+        LearnerOptions(head="cnn")
 
 
 def test_table2_resizes_every_methods_exploration_and_records_it(models, tmp_path, monkeypatch, capsys):

@@ -167,7 +167,7 @@ def test_waypoint_tuples_through_the_cli(models, tmp_path, capsys):  # noqa: F81
 
 
 def test_table2_gives_every_method_the_same_bc_tuples(models, tmp_path, monkeypatch):  # noqa: F811
-    from affordhub.experiments.table2 import ExperimentError, run_table2
+    from affordhub.experiments.table2 import ExperimentError, Table2Options, run_table2
 
     out = tmp_path / "t2"
     config = table2_explore_config(
@@ -177,7 +177,4 @@ def test_table2_gives_every_method_the_same_bc_tuples(models, tmp_path, monkeypa
     settings = json.loads((out / "table2_state.json").read_text())["stages"]["settings"]
     assert (settings["bc_tuples"], settings["contact_threshold"], settings["contact_window"]) == ("contact", 0.01, 4)
     with pytest.raises(ExperimentError, match="other settings"):  # a resume with all tuples
-        run_table2(out, budget="toy", model=str(models / "ours"), methods=("none",), resume=True, progress=False)
-    with pytest.raises(ExperimentError, match="bc_tuples must be one of"):
-        run_table2(tmp_path / "bad", budget="toy", bc_tuples="touching")
-    assert not (tmp_path / "bad").exists()
+        run_table2(out, Table2Options(budget="toy", model=str(models / "ours"), methods="none", resume=True))

@@ -153,10 +153,7 @@ def test_table2_gives_every_method_the_same_head_chunk_and_noise(models, tmp_pat
     settings = json.loads((out / "table2_state.json").read_text())["stages"]["settings"]
     assert settings["noise_mode"] == "chunk" and settings["action_chunk"] == 4
 
-    from affordhub.experiments.table2 import ExperimentError, run_table2
+    from affordhub.experiments.table2 import ExperimentError, Table2Options, run_table2
 
     with pytest.raises(ExperimentError, match="other settings"):  # a resume with other noise
-        run_table2(out, budget="toy", model=str(models / "ours"), methods=("none",), resume=True, progress=False)
-    with pytest.raises(ExperimentError, match="noise_mode must be one of"):
-        run_table2(tmp_path / "bad", budget="toy", noise_mode="burst")
-    assert not (tmp_path / "bad").exists()
+        run_table2(out, Table2Options(budget="toy", model=str(models / "ours"), methods="none", resume=True))

@@ -268,11 +268,13 @@ def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp
     """`experiment table2 --goal-clearance` reaches ours, the CVAE and Pix2Pix alike and no method that samples no
     goals; it is recorded, a resume must match it (a run from before the option ran without it), and a value
     explore refuses, or a table with no goal-model row, is refused before anything is written."""
-    import affordhub.experiments.table2 as table2
-    from affordhub.experiments.table2 import BUDGETS, ExperimentError, explore_config, run_table2
+    import affordhub.experiments.table2.stages as stages
+    from affordhub.experiments.table2 import BUDGETS, ExperimentError, Table2Options, explore_config, run_table2
+    from affordhub.experiments.table2.report import goal_clearance_description
+    from affordhub.exploration.options import LearnerOptions
 
     # the toy models take 32x32 images, not the evaluation scenes' 64x64 of the goal grids (not under test here)
-    monkeypatch.setattr(table2, "_stage_goal_grids", lambda *args: {"grids": {}, "methods_in_all": []})
+    monkeypatch.setattr(stages, "stage_goal_grids", lambda *args: {"grids": {}, "methods_in_all": []})
     out = tmp_path / "t2"
     config = table2_explore_config(out, models, monkeypatch, "--goal-clearance", "0.07", methods="ours")
     assert (config.method, config.goal_clearance) == ("ours", 0.07)
@@ -280,10 +282,10 @@ def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp
     assert json.loads(state_file.read_text())["stages"]["settings"]["goal_clearance"] == 0.07
     goal_models = {"ours": "a", "cvae": "b", "pix2pix": "c"}
     for method in METHODS:
-        clearance = explore_config(method, 1, "enc", goal_models, BUDGETS["toy"], "final", {}, 0.07).goal_clearance
-        assert clearance == (0.07 if method in GOAL_MODEL_METHODS else 0.0), method
-    assert "less than 0.07 m beside another object are drawn again" in table2._goal_clearance_description(0.07)
-    assert table2._goal_clearance_description(0.0) == ""
+        clearance = explore_config(method, 1, "enc", goal_models, BUDGETS["toy"], LearnerOptions(goal_clearance=0.07))
+        assert clearance.goal_clearance == (0.07 if method in GOAL_MODEL_METHODS else 0.0), method
+    assert "less than 0.07 m beside another object are drawn again" in goal_clearance_description(0.07)
+    assert goal_clearance_description(0.0) == ""
 
     older = tmp_path / "older"
     table2_explore_config(older, models, monkeypatch, methods="ours")
@@ -292,12 +294,13 @@ def test_table2_redraws_every_goal_models_goals_and_no_other_methods(models, tmp
     (older / "table2_state.json").write_text(json.dumps(state))
     assert table2_explore_config(older, models, monkeypatch, "--resume", methods="ours").goal_clearance == 0.0
     with pytest.raises(ExperimentError, match="was started with other settings"):
-        run_table2(older, budget="toy", model=str(models / "ours"), methods=("ours",), resume=True, goal_clearance=0.07)
+        options = Table2Options(budget="toy", model=str(models / "ours"), methods="ours", resume=True)
+        run_table2(older, options, LearnerOptions(goal_clearance=0.07))
 
-    for methods, clearance, message in [
-        (("ours",), 0.02, "goal_clearance must be 0 .off. or a finite number > 0.025"),
-        (("oracle", "none"), 0.07, "none of the methods oracle, none samples any"),
-    ]:
-        with pytest.raises(ExperimentError, match=message):
-            run_table2(tmp_path / "bad", budget="toy", methods=methods, goal_clearance=clearance)
-        assert not (tmp_path / "bad").exists()
+    with pytest.raises(ValueError, match="goal_clearance must be 0 .off. or a finite number > 0.025"):
+        LearnerOptions(goal_clearance=0.02)
+    with pytest.raises(ExperimentError, match="none of the methods oracle, none samples any"):
+        run_table2(
+            tmp_path / "bad", Table2Options(budget="toy", methods="oracle,none"), LearnerOptions(goal_clearance=0.07)
+        )
+    assert not (tmp_path / "bad").exists()

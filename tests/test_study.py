@@ -457,7 +457,7 @@ def test_acknowledged_answers_survive_sigkill(study_dir, tmp_path):
 
 
 def test_create_from_simulator_scenes(tmp_path):
-    from affordhub.demo import evaluation_scenes
+    from affordhub.evaluation.scenes import evaluation_scenes
 
     out = tmp_path / "sim"
     assert (

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from affordhub.experiments.table2 import BUDGETS, run_table2
+from affordhub.experiments.table2 import BUDGETS, Table2Options, run_table2
 from affordhub.policies.affordance import AffordancePolicy
 from affordhub.training import RECIPES
 
@@ -32,7 +32,7 @@ def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch, ca
     monkeypatch.setattr(loop, "explore", stop_at_exploration)
     out = tmp_path / "t2"
     with pytest.raises(Stop):
-        run_table2(out, budget="toy", methods=("none",), workers=1, progress=False)
+        run_table2(out, Table2Options(budget="toy", methods="none", workers=1, no_progress=True))
     assert "%|" not in capfd.readouterr().err  # progress=False silences every stage's bar, the data's too
     stage = json.loads((out / "table2_state.json").read_text())["stages"]["affordance"]
     policy = AffordancePolicy.from_pretrained(stage["policy_dir"])

@@ -30,6 +30,43 @@ def test_options_become_arguments_and_back():
         parser.parse_args(["--count", "1", "--split", "dev"])
 
 
+@dataclass(frozen=True)
+class _Preset:
+    width: int = option(4, "how wide", aliases=("--w",))
+    deep: bool = option(False, "go deep")
+    name: str = option("plain", "what to call it")
+
+
+def test_arguments_over_a_preset_override_only_what_is_given():
+    presets = {"wide": _Preset(width=9, name="wide")}
+    parser = argparse.ArgumentParser()
+    add_arguments(parser, _Preset, preset="--recipe")
+    args = parser.parse_args(["--w", "5", "--deep"])
+    assert from_arguments(_Preset, args, base=presets["wide"]) == _Preset(width=5, deep=True, name="wide")
+    assert from_arguments(_Preset, parser.parse_args([]), base=presets["wide"]) == presets["wide"]
+    assert "as --recipe sets it; the field's own default: 4" in " ".join(parser.format_help().split())
+    required = argparse.ArgumentParser()
+    add_arguments(required, _Preset, required=("width",))
+    with pytest.raises(SystemExit):  # a default in the class, but this command line must give it
+        required.parse_args([])
+    assert from_arguments(_Preset, required.parse_args(["--width", "2"])) == _Preset(width=2)
+
+
+def test_learner_recipes_are_valid_and_both_clis_take_them():
+    from affordhub.cli import build_parser
+    from affordhub.exploration.options import LEARNERS, PAPER, LearnerOptions
+
+    assert LEARNERS["paper"] == PAPER == LearnerOptions()
+    ablation = LEARNERS["push-rule-ablation"]
+    assert (ablation.waypoint_targets, ablation.bc_tuples, ablation.random_waypoint_prob) == ("goal", "waypoint", 0.5)
+    parser = build_parser()
+    for command in (["explore", "--goals", "none", "--episodes", "4"], ["experiment", "table2"]):
+        args = parser.parse_args([*command, "--out", "x", "--learner", "push-rule-ablation", "--ensemble", "1"])
+        assert from_arguments(LearnerOptions, args, base=LEARNERS[args.learner]) == ablation
+        args = parser.parse_args([*command, "--out", "x", "--learner", "push-rule-ablation", "--bc-tuples", "all"])
+        assert from_arguments(LearnerOptions, args, base=LEARNERS[args.learner]).bc_tuples == "all"
+
+
 def test_every_source_declares_typed_options():
     import dataclasses
 

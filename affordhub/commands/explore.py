@@ -17,6 +17,8 @@ starts of the waypoint chunks that `--random-waypoint-prob` put in (the explorat
 noisy chunks); until the buffer holds such a tuple, on all tuples. `--bc-shift PX` (pixel heads, not the paper's)
 trains on batches translated on the table: o_t and o_g shifted by up to PX pixels, the targets and state with them.
 `--goal-clearance M` (goal models, not the paper's) draws a goal again while it puts its object beside another.
+`--learner NAME` sets all of these at once from a named recipe (`affordhub.exploration.options.LEARNERS`: `paper`,
+the default, or `push-rule-ablation`, the written push rule's learner); a flag given beside it overrides its value.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -29,11 +31,9 @@ import argparse
 
 def register(subparsers) -> None:
     """Add `affordhub explore`."""
-    from affordhub.exploration.relabel import BC_TUPLES
-    from affordhub.exploration.rollout import GOAL_REDRAWS, ExploreConfig
-    from affordhub.exploration.waypoints import WAYPOINT_TARGETS
+    from affordhub.exploration.options import LEARNERS, ExplorationSizes, LearnerOptions, learner_help
+    from affordhub.utils.options import add_arguments
 
-    d = ExploreConfig(method="none", encoder="")
     parser = subparsers.add_parser(
         "explore",
         help="explore with sampled goals and train a goal-conditioned policy",
@@ -51,128 +51,15 @@ def register(subparsers) -> None:
         help="affordance policy folder whose VQ-VAE encodes the policy's images "
         "(default: the ours: model; required for the other methods)",
     )
-    parser.add_argument("--episodes", type=int, required=True, help="exploration episodes (the budget)")
     parser.add_argument("--out", required=True, help="run folder")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="exploration processes (results do not depend on it)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
-    parser.add_argument(
-        "--episode-steps",
-        type=int,
-        default=d.episode_steps,
-        help=f"T, actions per episode (default: {d.episode_steps})",
-    )
-    parser.add_argument(
-        "--episodes-per-round", type=int, default=d.episodes_per_round, help=f"K (default: {d.episodes_per_round})"
-    )
-    parser.add_argument(
-        "--updates-per-round",
-        type=int,
-        default=d.updates_per_round,
-        help=f"M BC updates after each K episodes (default: {d.updates_per_round})",
-    )
-    parser.add_argument("--batch-size", type=int, default=d.batch_size, help=f"BC batch size (default: {d.batch_size})")
-    parser.add_argument("--lr", type=float, default=d.lr, help=f"BC learning rate (default: {d.lr})")
-    parser.add_argument(
-        "--noise-std", type=float, default=d.noise_std, help=f"exploration noise (default: {d.noise_std})"
-    )
-    parser.add_argument(
-        "--noise-mode",
-        choices=["step", "chunk"],
-        default=d.noise_mode,
-        help="step: a fresh noise draw for every action; chunk: one draw per planned action chunk, added to all its "
-        f"waypoints (default: {d.noise_mode})",
-    )
-    parser.add_argument(
-        "--random-waypoint-prob",
-        type=float,
-        default=d.random_waypoint_prob,
-        metavar="EPS",
-        help="probability that a planned chunk is replaced by a waypoint chunk (--waypoint-targets; epsilon-greedy "
-        f"exploration; default: {d.random_waypoint_prob})",
-    )
-    parser.add_argument(
-        "--waypoint-targets",
-        choices=list(WAYPOINT_TARGETS),
-        default=d.waypoint_targets,
-        help="where those chunks go: uniform, one random waypoint low over the objects, gripper open or closed at "
-        "random; goal, a push of the object the goal image shows moved toward where it shows it, read from the two "
-        "images (a uniform waypoint when the goal shows no move; not the paper's); goal_pick, the same but a "
-        "pick-and-place onto the other object when the goal shows it stacked there "
-        f"(default: {d.waypoint_targets})",
-    )
-    parser.add_argument(
-        "--relabel",
-        choices=["final", "future"],
-        default=d.relabel,
-        help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)",
-    )
-    parser.add_argument(
-        "--bc-tuples",
-        choices=list(BC_TUPLES),
-        default=d.bc_tuples,
-        help="the tuples BC draws from: all transitions (the paper's); contact, those whose action chunk moved an "
-        "object in the simulator (privileged hindsight; all of them until the first contact); or waypoint, the starts "
-        f"of the waypoint chunks of --random-waypoint-prob (default: {d.bc_tuples})",
-    )
-    parser.add_argument(
-        "--contact-threshold",
-        type=float,
-        default=d.contact_threshold,
-        metavar="M",
-        help="with --bc-tuples contact: an object moved more than this (m) during the chunk makes a contact "
-        f"(default: {d.contact_threshold})",
-    )
-    parser.add_argument(
-        "--contact-window",
-        type=int,
-        default=d.contact_window,
-        metavar="N",
-        help="with --bc-tuples contact: also the N transitions before each contact chunk, the approach "
-        f"(default: {d.contact_window})",
-    )
-    parser.add_argument(
-        "--bc-shift",
-        type=int,
-        default=d.bc_shift,
-        metavar="PX",
-        help="shift augmentation for pixel heads: each BC tuple's o_t and o_g shifted together by up to PX pixels "
-        f"and its action targets and state by the table distance that covers (not the paper's) (default: {d.bc_shift})",
-    )
-    parser.add_argument(
-        "--head",
-        choices=["mlp", "keypoint", "keypoint_state"],
-        default=d.head,
-        help="the policy's action head: mlp, the paper's (VQ code vectors -> MLP), keypoint (pixels -> "
-        "spatial soft-argmax keypoints -> MLP; not in the paper) or keypoint_state (the keypoint head that also "
-        "reads observation.state, the hand's position and gripper, and targets an offset from the hand) "
-        "(default: mlp)",
-    )
-    parser.add_argument(
-        "--action-chunk",
-        type=int,
-        default=d.action_chunk,
-        help="actions the keypoint_state head plans at once and executes open loop before planning again, "
-        f"trained on the next K actions of each episode (action chunking; default: {d.action_chunk})",
-    )
-    parser.add_argument(
-        "--ensemble",
-        type=int,
-        default=d.action_ensemble,
-        metavar="E",
-        help="keypoint_state heads initialized independently, trained on the same batches, acting on the mean of "
-        f"their chunks (a deep ensemble; not the paper's; default: {d.action_ensemble})",
-    )
-    parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
-    parser.add_argument(
-        "--goal-clearance",
-        type=float,
-        default=d.goal_clearance,
-        metavar="M",
-        help=f"ours / cvae / pix2pix: draw a goal again (up to {GOAL_REDRAWS} times) while it puts the object it "
-        "moves less than M metres from another object of the first frame but not on it, where a push runs into "
-        "that object's side (not the paper's; 0: off, the default)",
-    )
+    add_arguments(parser.add_argument_group("run sizes"), ExplorationSizes, required=("episodes",))
+    learner = parser.add_argument_group("learner")
+    learner.add_argument("--learner", choices=list(LEARNERS), default="paper", metavar="NAME", help=learner_help())
+    add_arguments(learner, LearnerOptions, preset="--learner")
+    parser.add_argument("--temperature", type=float, default=1.0, help="goal-model sampling temperature")
     parser.add_argument(
         "--snapshots", default="", help="comma-separated episode counts at which to save policy snapshots"
     )
@@ -198,8 +85,10 @@ def parse_goals(goals: str) -> tuple[str, str]:
 def run(args: argparse.Namespace) -> int:
     """Run the exploration; returns the exit code (errors are reported by `affordhub.cli`)."""
     from affordhub.exploration.loop import explore
+    from affordhub.exploration.options import LEARNERS, ExplorationSizes, LearnerOptions
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.policies.affordance import AffordanceConfig
+    from affordhub.utils.options import from_arguments
 
     method, path = parse_goals(args.goals)
     encoder = args.encoder or (path if method == "ours" else "")
@@ -210,31 +99,14 @@ def run(args: argparse.Namespace) -> int:
     except Exception as error:  # missing folder, unreadable or foreign config: one line, not a traceback
         raise ValueError(f"--encoder {encoder}: not an affordance policy folder ({type(error).__name__})") from None
     snapshots = tuple(int(x) for x in args.snapshots.split(",") if x.strip())
-    config = ExploreConfig(
+    config = ExploreConfig.of(
+        from_arguments(ExplorationSizes, args),
+        from_arguments(LearnerOptions, args, base=LEARNERS[args.learner]),
         method=method,
         encoder=encoder,
         goal_model=path,
-        episodes=args.episodes,
-        episode_steps=args.episode_steps,
-        episodes_per_round=args.episodes_per_round,
-        updates_per_round=args.updates_per_round,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        noise_std=args.noise_std,
-        noise_mode=args.noise_mode,
-        random_waypoint_prob=args.random_waypoint_prob,
-        waypoint_targets=args.waypoint_targets,
-        relabel=args.relabel,
-        bc_tuples=args.bc_tuples,
-        contact_threshold=args.contact_threshold,
-        contact_window=args.contact_window,
-        bc_shift=args.bc_shift,
-        head=args.head,
-        action_chunk=args.action_chunk,
-        action_ensemble=args.ensemble,
         seed=args.seed,
         temperature=args.temperature,
-        goal_clearance=args.goal_clearance,
         image_size=image_size,
     )
     result = explore(

@@ -8,7 +8,7 @@ Explorers (the rows of the experiment; everything else is shared):
 - `curiosity`: no goal either; each step executes the candidate action with the highest predicted ICM
   forward error (`curiosity.ICM`).
 
-Exploration noise, the same for every explorer (`ExploreConfig`): each executed action is the policy's plus
+Exploration noise, the same for every explorer (`LearnerOptions`, `options.py`): each executed action is the policy's plus
 N(0, noise_std^2), drawn per action (`noise_mode="step"`) or once per planned action chunk and added to all its
 waypoints (`"chunk"`, a displaced motion rather than jitter); and with probability `random_waypoint_prob` a planned
 chunk is replaced by a waypoint chunk (epsilon-greedy on chunks, `waypoints.py`): one random waypoint low over the
@@ -34,10 +34,9 @@ import numpy as np
 import torch
 
 from affordhub.exploration.buffer import EpisodeRecord
+from affordhub.exploration.options import GOAL_REDRAWS, ExplorationSizes, LearnerOptions
 from affordhub.exploration.relabel import BC_TUPLE_DEFAULTS
 from affordhub.exploration.waypoints import (
-    STACK_RADIUS,
-    WAYPOINT_TARGETS,
     crowds_another_object,
     current_position,
     goal_place_chunk,
@@ -51,8 +50,6 @@ from affordhub.utils.images import to_float, to_uint8
 GOAL_MODEL_METHODS = ("ours", "cvae", "pix2pix")
 METHODS = (*GOAL_MODEL_METHODS, "oracle", "none", "curiosity")
 ENCODE_BATCH = 4  # frames per encoder call after an episode (`RolloutContext._encode_frames`)
-NOISE_MODES = ("step", "chunk")  # a fresh Gaussian draw per executed action, or one per planned chunk
-GOAL_REDRAWS = 4  # further draws for a goal that crowds another object (`ExploreConfig.goal_clearance`)
 # The options added after the first runs, at what a run made before each of them did: a `run.json` (or an
 # experiment's settings) without one of these keys is read with its value here.
 OPTIONS_BEFORE_THEY_EXISTED = {
@@ -66,97 +63,50 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     **BC_TUPLE_DEFAULTS,
     "bc_shift": 0,
     "goal_clearance": 0.0,
+    "batch_size": 128,  # in every run.json; in an experiment's settings since they record all `LearnerOptions`
+    "lr": 1e-3,
 }
 
 
-@dataclass(frozen=True)
-class ExploreConfig:
-    """Everything that determines an exploration run (saved as `run.json`; a resume must match it)."""
+@dataclass(frozen=True, kw_only=True)
+class ExploreConfig(LearnerOptions, ExplorationSizes):
+    """Everything that determines an exploration run (saved as `run.json`; a resume must match it): the explorer,
+    its models, the run's sizes (`ExplorationSizes`) and the learner's options (`LearnerOptions`)."""
 
     method: str
     encoder: str  # affordance policy folder / repo: its VQ-VAE is the policy's image encoder, its head the policy
     goal_model: str = ""  # goal sampler folder / repo for ours / cvae / pix2pix
-    episodes: int = 100
-    episode_steps: int = 15  # T position-mode actions per episode (0.5 s each)
-    episodes_per_round: int = 10  # K
-    updates_per_round: int = 50  # M
-    batch_size: int = 128
-    lr: float = 1e-3
-    noise_std: float = 0.5
-    noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
-    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
-    waypoint_targets: str = "uniform"  # "uniform": random; "goal": push toward the goal; "goal_pick": or stack there
-    relabel: str = "final"
-    bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts
-    contact_threshold: float = 0.005  # m: an object moved more than this during the chunk makes it a contact tuple
-    contact_window: int = 0  # transitions before a contact chunk that are also contact tuples (the approach)
-    bc_shift: int = 0  # px: BC batches translated on the table by up to this (`augment.py`; pixel heads only)
-    head: str = "mlp"  # the policy's action head: "mlp" (the paper's, on VQ code vectors) or "keypoint" (pixels)
-    action_chunk: int = 1  # actions the keypoint_state head plans at once, executed open loop (action chunking)
-    action_ensemble: int = 1  # keypoint_state heads trained together, acting on their mean chunk (a deep ensemble)
     seed: int = 0
     temperature: float = 1.0
-    goal_clearance: float = 0.0  # m: redraw goal-model goals that put an object this close beside another (0: off)
     curiosity_candidates: int = 16
     curiosity_updates_per_round: int = 50
     image_size: int = 64
 
     def __post_init__(self):
-        from affordhub.exploration.relabel import BC_TUPLES, RELABEL_STRATEGIES
-        from affordhub.policies.affordance.configuration_affordance import ACTION_HEAD_TYPES
-
-        problems = []
+        problems = self.learner_problems()
         if self.method not in METHODS:
             problems.append(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
         if self.method in GOAL_MODEL_METHODS and not self.goal_model:
             problems.append(f"method {self.method} needs a goal model path")
-        if self.relabel not in RELABEL_STRATEGIES:
-            problems.append(f"relabel must be one of {', '.join(RELABEL_STRATEGIES)}, got {self.relabel!r}")
-        if self.bc_tuples not in BC_TUPLES:
-            problems.append(f"bc_tuples must be one of {', '.join(BC_TUPLES)}, got {self.bc_tuples!r}")
-        if not math.isfinite(self.contact_threshold) or self.contact_threshold <= 0:
-            problems.append(f"contact_threshold must be a finite number > 0 (m), got {self.contact_threshold}")
-        if self.contact_window < 0:
-            problems.append(f"contact_window must be >= 0, got {self.contact_window}")
-        if not 0 <= self.bc_shift <= self.image_size // 4:
+        if self.bc_shift > self.image_size // 4:
             problems.append(f"bc_shift must be in 0 .. {self.image_size // 4} px, got {self.bc_shift}")
-        elif self.bc_shift and self.head == "mlp":
-            problems.append("bc_shift needs a pixel head (keypoint or keypoint_state), not the mlp head's code grids")
-        if self.head not in ACTION_HEAD_TYPES:
-            problems.append(f"head must be one of {', '.join(ACTION_HEAD_TYPES)}, got {self.head!r}")
-        if self.action_chunk != 1 and (self.head != "keypoint_state" or not 1 <= self.action_chunk <= 64):
-            problems.append(f"action_chunk must be 1, or 2 .. 64 with head keypoint_state; got {self.action_chunk}")
-        if self.action_ensemble != 1 and (self.head != "keypoint_state" or not 1 <= self.action_ensemble <= 64):
-            problems.append(
-                f"action_ensemble must be 1, or 2 .. 64 with head keypoint_state; got {self.action_ensemble}"
-            )
-        for name in ("episodes", "episode_steps", "episodes_per_round", "batch_size", "curiosity_candidates"):
+        for name in ("episodes", "episode_steps", "episodes_per_round", "curiosity_candidates"):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("updates_per_round", "curiosity_updates_per_round"):
             if getattr(self, name) < 0:
                 problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("noise_std", "temperature"):
-            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
-                problems.append(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
-        if not math.isfinite(self.lr) or self.lr <= 0:
-            problems.append(f"lr must be a finite number > 0, got {self.lr}")
-        if self.noise_mode not in NOISE_MODES:
-            problems.append(f"noise_mode must be one of {', '.join(NOISE_MODES)}, got {self.noise_mode!r}")
-        if self.waypoint_targets not in WAYPOINT_TARGETS:
-            problems.append(
-                f"waypoint_targets must be one of {', '.join(WAYPOINT_TARGETS)}, got {self.waypoint_targets!r}"
-            )
-        if self.goal_clearance and not (math.isfinite(self.goal_clearance) and self.goal_clearance > STACK_RADIUS):
-            problems.append(
-                f"goal_clearance must be 0 (off) or a finite number > {STACK_RADIUS} m, got {self.goal_clearance}"
-            )
-        elif self.goal_clearance and self.method not in GOAL_MODEL_METHODS:
+        if not math.isfinite(self.temperature) or self.temperature < 0:
+            problems.append(f"temperature must be a finite number >= 0, got {self.temperature}")
+        if self.goal_clearance and self.method not in GOAL_MODEL_METHODS:
             problems.append(f"goal_clearance redraws a goal model's goals; method {self.method} samples none")
-        if not 0.0 <= self.random_waypoint_prob <= 1.0:
-            problems.append(f"random_waypoint_prob must be in [0, 1], got {self.random_waypoint_prob}")
         if problems:
             raise ValueError("; ".join(problems))
+
+    @classmethod
+    def of(cls, sizes: ExplorationSizes, learner: LearnerOptions, **explorer) -> ExploreConfig:
+        """The config of `explorer`'s fields (method, encoder, ...) with `sizes` and `learner`."""
+        return cls(**vars(sizes), **vars(learner), **explorer)
 
     @property
     def num_rounds(self) -> int:

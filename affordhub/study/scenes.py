@@ -46,7 +46,7 @@ def folder_scenes(folder: str | Path, size: int) -> list[tuple[str, np.ndarray]]
 def simulator_scenes(count: int, size: int, seed: int = 0) -> list[tuple[str, np.ndarray]]:
     """`count` first observations of the simulator's evaluation scenes (every test goal of every task, seeds
     `seed`, `seed + 1`, ... until there are enough) as (name, (size, size, 3) uint8)."""
-    from affordhub.demo import evaluation_scenes
+    from affordhub.evaluation.scenes import evaluation_scenes
     from affordhub.utils.images import to_uint8
 
     if count < 1:
