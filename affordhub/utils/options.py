@@ -14,6 +14,9 @@ Every number that sizes memory or work has bounds: `option(..., low=1, high=10**
 as the `type=` of a hand-written argparse argument) refuses a value outside [low, high] while the command line
 is parsed, and a float must be finite (`nan`, `inf` are refused), so no command starts with an absurd
 size. Code that builds an options dataclass directly checks it with `check_bounds`.
+
+Named presets: `add_arguments(parser, Options, preset="--recipe")` makes every argument default to "not given",
+and `from_arguments(Options, args, base=PRESETS[args.recipe])` lays the given ones over the preset.
 """
 
 from __future__ import annotations
@@ -41,9 +44,11 @@ def option(
     metavar: str | None = None,
     low: float | None = None,
     high: float | None = None,
+    aliases: tuple[str, ...] = (),
 ) -> Any:
-    """A dataclass field with its command-line help (and choices, and for numbers the bounds [low, high])."""
-    metadata = {"help": help, "choices": choices, "metavar": metavar, "low": low, "high": high}
+    """A dataclass field with its command-line help (and choices, for numbers the bounds [low, high], and further
+    flag names such as `--ensemble`)."""
+    metadata = {"help": help, "choices": choices, "metavar": metavar, "low": low, "high": high, "aliases": aliases}
     return dataclasses.field(default=default, metadata=metadata)
 
 
@@ -109,31 +114,52 @@ def _value_type(annotation: Any) -> Any:
     return annotation
 
 
-def add_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup, options_class: type) -> None:
-    """Add one `--field-name` argument per field of the dataclass `options_class`."""
+def add_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    options_class: type,
+    *,
+    preset: str | None = None,
+    required: tuple[str, ...] = (),
+) -> None:
+    """Add one `--field-name` argument per field of the dataclass `options_class`.
+
+    `preset`: the flag that names a preset of these options; every argument then defaults to None (not given, the
+    preset's value stays) and its help names the field's own default. `required`: fields this command line must give
+    although the class has a default for them.
+    """
     hints = typing.get_type_hints(options_class)
     for field in dataclasses.fields(options_class):
         kind = _value_type(hints[field.name])
         kwargs: dict[str, Any] = {"dest": field.name, "help": field.metadata.get("help", "")}
+        if preset is not None and field.default is not dataclasses.MISSING:
+            kwargs["help"] += f" (default: as {preset} sets it; the field's own default: {field.default})"
         if kind is bool:
             if field.default is not False:
                 raise TypeError(f"{options_class.__name__}.{field.name}: a bool option must default to False")
             kwargs["action"] = "store_true"
+            if preset is not None:
+                kwargs["default"] = None
         else:
             low, high = field.metadata.get("low"), field.metadata.get("high")
             kwargs["type"] = number(kind, low, high) if kind in (int, float) else kind
             for key in ("choices", "metavar"):
                 if field.metadata.get(key) is not None:
                     kwargs[key] = field.metadata[key]
-            if field.default is dataclasses.MISSING:
+            if field.default is dataclasses.MISSING or field.name in required:
                 kwargs["required"] = True
             else:
-                kwargs["default"] = field.default
-        parser.add_argument("--" + field.name.replace("_", "-"), **kwargs)
+                kwargs["default"] = None if preset is not None else field.default
+        flags = ["--" + field.name.replace("_", "-"), *field.metadata.get("aliases", ())]
+        parser.add_argument(*flags, **kwargs)
 
 
-def from_arguments(options_class: type, args: argparse.Namespace) -> Any:
-    """The `options_class` instance of arguments parsed with `add_arguments` (its bounds checked)."""
-    options = options_class(**{field.name: getattr(args, field.name) for field in dataclasses.fields(options_class)})
+def from_arguments(options_class: type, args: argparse.Namespace, base: Any = None) -> Any:
+    """The `options_class` instance of arguments parsed with `add_arguments` (its bounds checked); with `base` (a
+    preset, for arguments added with `preset=`), `base` with the arguments that were given."""
+    values = {field.name: getattr(args, field.name) for field in dataclasses.fields(options_class)}
+    if base is None:
+        options = options_class(**values)
+    else:
+        options = dataclasses.replace(base, **{name: value for name, value in values.items() if value is not None})
     check_bounds(options)
     return options
