@@ -40,9 +40,9 @@ class BerkeleyValOptions:
 
 def val_image_size(image) -> tuple[int, int]:
     """(height, width) that `decode_val_image` gives for `image`, checked without decoding; ValueError if none."""
-    dtype, shape = getattr(image, "dtype", None), getattr(image, "shape", None)
-    if not isinstance(image, np.ndarray) or not (dtype == np.uint8 or dtype.kind == "f"):
-        raise ValueError(f"unsupported image dtype {dtype if dtype is not None else type(image).__name__}")
+    if not isinstance(image, np.ndarray) or not (image.dtype == np.uint8 or image.dtype.kind == "f"):
+        raise ValueError(f"unsupported image dtype {getattr(image, 'dtype', type(image).__name__)}")
+    shape = image.shape
     if image.ndim == 3 and shape[2] == 3:
         return shape[0], shape[1]
     if image.size == 3 * SMALL_SIDE * SMALL_SIDE:
@@ -141,7 +141,8 @@ class BerkeleyValSource(Source):
             if step >= len(actions):
                 raise SourceError(where, f"observation {step} has no action")
             try:
-                sizes.add(val_image_size(observation["image_observation"]))
+                image = np.asarray(observation["image_observation"])  # no copy of an array
+                sizes.add(val_image_size(image))
                 state = np.asarray(observation["state_observation"], np.float32).reshape(-1)[:3]
                 action = np.asarray(actions[step], np.float32).reshape(-1)
             except (KeyError, ValueError, TypeError) as error:
@@ -150,7 +151,7 @@ class BerkeleyValSource(Source):
                 raise SourceError(where, f"state {step} has {state.size} values, expected at least 3")
             if action.shape != (4,):
                 raise SourceError(where, f"action {step} has shape {action.shape}, expected (4,)")
-            images.append(observation["image_observation"])
+            images.append(image)
             states.append(state)
             kept_actions.append(action)
         if not images:

@@ -3,7 +3,8 @@
 A part is read item by item (`read_prepared`: checked, resampled, centre-cropped and resized, a bad item
 becomes a skip entry), written with lerobot's own `LeRobotDataset.create` / `add_frame` / `save_episode` /
 `finalize` into `parts/part-NNNNN.tmp/`, and renamed to `parts/part-NNNNN/` with its summary `part.json`
-when done. A per-part lock keeps an orphaned worker of a killed run from racing a resumed one.
+when done. A per-part lock keeps an orphaned worker of a killed run from racing a resumed one, and a per-part
+journal (`ReadingJournal`) lets a resumed run skip, by name, the item an earlier run died reading.
 """
 
 from __future__ import annotations
@@ -142,7 +143,79 @@ def read_prepared(source: Source, item: str, fps: int, size: int) -> list[Episod
         return SourceError(item, f"{type(error).__name__}: {error}")
 
 
-def _read_ahead(source: Source, spec: PartSpec, depth: int = 2):
+class ReadingJournal:
+    """`part-NNNNN.reading`, next to the part: one JSON line when an item's reading starts and one when it ends, and
+    Python's fatal-error report (`faulthandler`: a segfault, an abort, a bus error) if the process dies of one.
+
+    An item whose reading started in an earlier run, never ended, and was followed by a fatal-error report crashed
+    its reader: `read` then skips it by name instead of crashing on it again, so a `--resume` converts every other
+    item. A process that was killed (SIGKILL leaves no report) re-reads its item. The journal lives outside the
+    part's staging folder, which each run starts afresh, and is removed once the part is complete. Use it as a
+    context manager: the fatal-error report is written into it while it is open.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.died_reading: set[str] = set()
+        reading: dict[str, None] = {}
+        if path.is_file():
+            for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+                if line.startswith("Fatal Python error"):
+                    self.died_reading.update(reading)
+                    continue
+                with contextlib.suppress(ValueError, TypeError, AttributeError):  # a report's other lines
+                    ((event, item),) = json.loads(line).items()
+                    if event == "run":  # a new run: what an earlier one left open was killed, not crashed
+                        reading.clear()
+                    elif event == "start":
+                        reading[item] = None
+                    else:
+                        reading.pop(item, None)
+        self._handle = None
+        self._reported_before = False
+
+    def __enter__(self) -> ReadingJournal:
+        import faulthandler
+
+        self._handle = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed by __exit__)
+        self._reported_before = faulthandler.is_enabled()
+        faulthandler.enable(file=self._handle, all_threads=True)
+        self._write("run", str(os.getpid()))
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        import faulthandler
+        import sys
+
+        faulthandler.disable()
+        if self._reported_before:
+            with contextlib.suppress(AttributeError, ValueError, OSError):  # a stderr without a file descriptor
+                faulthandler.enable(file=sys.__stderr__)
+        self._handle.close()
+
+    def _write(self, event: str, item: str) -> None:
+        self._handle.write(json.dumps({event: item}) + "\n")
+        self._handle.flush()  # in the kernel's cache: it outlives the death of this process
+
+    def read(self, source: Source, item: str, fps: int, size: int) -> list[Episode] | SourceError:
+        """`read_prepared`, journaled; an item whose reader crashed in an earlier run becomes a SourceError unread."""
+        if item in self.died_reading:
+            return SourceError(
+                item,
+                "an earlier run of this conversion crashed while reading it (a fatal error in its reader or "
+                "decoder): skipped so that the other items convert; convert it alone to retry",
+            )
+        self._write("start", item)
+        result = read_prepared(source, item, fps, size)
+        self._write("end", item)
+        return result
+
+    def remove(self) -> None:
+        """Delete the journal (the part is complete)."""
+        self.path.unlink(missing_ok=True)
+
+
+def _read_ahead(source: Source, spec: PartSpec, journal: ReadingJournal, depth: int = 2):
     """Yield (item, read_prepared result) in item order while a thread already decodes the next items.
 
     PyAV decoding and cv2 resizing release the GIL, so reading overlaps with lerobot's writing.
@@ -154,7 +227,7 @@ def _read_ahead(source: Source, spec: PartSpec, depth: int = 2):
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="read-ahead") as reader:
         pending = deque()
         for item in items:
-            pending.append((item, reader.submit(read_prepared, source, item, spec.fps, spec.size)))
+            pending.append((item, reader.submit(journal.read, source, item, spec.fps, spec.size)))
             if len(pending) > depth:
                 ready_item, future = pending.popleft()
                 yield ready_item, future.result()
@@ -195,10 +268,11 @@ def write_part(
         # An orphaned worker of a killed run may have been finishing this part: it held the lock until now.
         if spec.summary_file.is_file():
             return json.loads(spec.summary_file.read_text())
-        return _write_part_locked(source, spec, on_item, in_worker)
+        with ReadingJournal(spec.directory.with_name(spec.directory.name + ".reading")) as journal:
+            return _write_part_locked(source, spec, on_item, in_worker, journal)
 
 
-def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool) -> dict:
+def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool, journal: ReadingJournal) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     source_cls = type(source)
@@ -210,7 +284,7 @@ def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool)
     records: list[dict] = []
     skipped: list[dict] = []
     frames_written = 0
-    for item, episodes_or_error in _read_ahead(source, spec):
+    for item, episodes_or_error in _read_ahead(source, spec, journal):
         if in_worker and os.getppid() != parent_pid:
             raise SystemExit(1)
         if isinstance(episodes_or_error, SourceError):
@@ -253,4 +327,5 @@ def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool)
     }
     save_json(tmp / PART_SUMMARY, summary)
     os.replace(tmp, spec.directory)
+    journal.remove()
     return summary

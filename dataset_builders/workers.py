@@ -73,7 +73,7 @@ def _run_parts_in_workers(source: Source, todo: list[PartSpec], workers: int, ba
                 except BrokenProcessPool:  # a worker died (killed, out of memory, or a crash in a decoder)
                     raise ConversionError(
                         "a worker process died while converting; the finished parts are kept: rerun with --resume "
-                        "(with --workers 1 to see which item it was)"
+                        "(an item it died reading is then skipped by name)"
                     ) from None
                 results[summary["index"]] = summary
             try:

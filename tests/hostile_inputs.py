@@ -256,6 +256,23 @@ class _Hostile:
         return (os.system, (f"touch {self.marker}",))
 
 
+class _Abort:
+    """Pickles into a call of os.abort: a reader that dies mid-file, as a crash in a decoder would."""
+
+    def __reduce__(self):
+        import os
+
+        return (os.abort, ())
+
+
+def write_crashing_npy(path: Path) -> Path:
+    """Write an object `.npy` that kills the process reading it with numpy's full unpickler (`--trust-pickle`)."""
+    array = np.empty(1, dtype=object)
+    array[0] = _Abort()
+    np.save(path, array, allow_pickle=True)
+    return path
+
+
 def write_hostile_npy(path: Path, marker: Path) -> Path:
     """Write an object `.npy` whose pickle runs `touch marker` when loaded with numpy's full unpickler."""
     array = np.empty(1, dtype=object)

@@ -17,6 +17,7 @@ from hostile_inputs import (
     list_copy_pickle,
     repeated_frame_npy,
     swapped_object_pickle,
+    write_crashing_npy,
     write_object_npy,
 )
 
@@ -189,3 +190,21 @@ def test_one_frame_referenced_many_times_is_checked_against_the_episode_limit_be
         list(source.read_item("repeated.npy"))
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert grown_mb < 400, f"peak memory grew by {grown_mb:.0f} MB"
+
+
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])  # about 100 s each
+def test_a_reader_that_kills_the_process_is_skipped_by_name_on_resume_and_the_other_files_convert(tmp_path, workers):
+    src = make_berkeley_sample(tmp_path / "src", variant="small", num_files=2, num_steps=3)
+    write_crashing_npy(src / "crash.npy")  # with --workers 1, in the one part that holds the good files too
+    out = tmp_path / "out"
+    argv = ["convert", "berkeley", str(src), str(out), "--size", "32", "--image-format", "png", "--no-progress"]
+    argv += ["--workers", str(workers), "--trust-pickle"]
+    first = run_python(f"import sys\nfrom affordhub.cli import main\nsys.exit(main({argv!r}))")
+    assert first.returncode != 0 and not (out / "meta" / "conversion_report.json").exists()
+    resumed = run_python(f"import sys\nfrom affordhub.cli import main\nsys.exit(main({[*argv, '--resume']!r}))")
+    assert resumed.returncode == 0, f"return code {resumed.returncode}: {resumed.stderr[-2000:]}"
+    report = json.loads((out / "meta" / "conversion_report.json").read_text())
+    assert report["episodes_written"] == 2
+    (skipped,) = report["skipped"]
+    assert skipped["path"] == "crash.npy" and "crashed while reading it" in skipped["reason"]
+    assert "Traceback" not in resumed.stderr
