@@ -217,6 +217,10 @@ def _prepare_pipeline(
     if finished is not None:
         return finished, []
     items = listed_items(source, options)
+    if executor.tasks > max(1, len(items)):  # each rank beyond the items would start, convert nothing and be joined
+        raise ConversionError(
+            f"--tasks {executor.tasks} is more than the {len(items)} work items: pass --tasks {max(1, len(items))} or fewer"
+        )
     record = _pipeline_record(source, options, executor.tasks)
     path = out / WORK_DIR / PIPELINE_FILE
     if path.is_file():

@@ -85,6 +85,7 @@ def test_qualcomm_layout_test_split_uses_answers(tmp_path):
 def test_not_an_ssv2_root_is_a_clear_error(tmp_path):
     from dataset_builders.conversion import ConversionError
 
+    (tmp_path / "src").mkdir()
     with pytest.raises(ConversionError, match="not an SSv2 root"):
-        convert(SSv2Source(tmp_path, ssv2_args()), tmp_path / "out", ConvertOptions(progress=False))
+        convert(SSv2Source(tmp_path / "src", ssv2_args()), tmp_path / "out", ConvertOptions(progress=False))
     assert not (tmp_path / "out").exists()  # nothing half-written: a second attempt is not refused

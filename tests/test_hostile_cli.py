@@ -164,3 +164,10 @@ def test_bounds_hold_for_options_built_in_code(val_root):
 def test_a_finished_report_records_what_resume_must_match(finished_out):
     fingerprint = json.loads((finished_out / "meta" / "conversion_report.json").read_text())["fingerprint"]
     assert fingerprint["source"] == "berkeley" and fingerprint["size"] == 32 and fingerprint["image_format"] == "png"
+
+
+def test_more_ranks_than_work_items_is_a_one_line_error(val_root, tmp_path, capsys):
+    argv = ["convert", "berkeley", str(val_root), str(tmp_path / "out"), "--no-progress", "--executor", "local"]
+    assert main([*argv, "--tasks", "3"]) == 2  # the sample has 2 files: a third rank would convert nothing
+    assert "--tasks 3 is more than the 2 work items: pass --tasks 2 or fewer" in one_line_error(capsys)
+    assert not (tmp_path / "out").exists()

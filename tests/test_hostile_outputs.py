@@ -82,14 +82,18 @@ def test_a_dangling_symlink_out_is_a_one_line_error(raw, tmp_path, capsys):
 
 
 def test_every_command_with_an_out_uses_the_policy(tmp_path, monkeypatch):
-    """train, eval, explore and study hand their inputs to the same check (here called as they call it)."""
+    """train, eval, experiment, explore and study hand their inputs to the same check (here called as they call it)."""
     from affordhub.evaluation.runner import _policy_folder
+    from affordhub.experiments.table2 import run_table2
     from affordhub.training.loop import _prepare_out_dir
 
     data = tmp_path / "data"
     data.mkdir()
     with pytest.raises(AffordhubError, match="overlap"):
         _prepare_out_dir(data / "run", resume=False, datasets=[str(data)])
+    with pytest.raises(AffordhubError, match="overlap"):
+        run_table2(data / "table", budget="toy", model=str(data), progress=False)
+    assert not (data / "table").exists()
     with pytest.raises(AffordhubError, match="overlap"):
         prepare_output_dir(tmp_path, error=AffordhubError, inputs=[_policy_folder(str(data))])
     monkeypatch.chdir(tmp_path)  # a built-in policy reads no folder: OUT anywhere under the working folder is fine

@@ -30,6 +30,7 @@ from typing import Any
 
 from affordhub.errors import AffordhubError
 from affordhub.exploration.evaluation import evaluate_position_mode, record_evaluation_in_card
+from affordhub.utils.files import prepare_output_dir
 
 METHOD_ORDER = ("ours", "cvae", "pix2pix", "curiosity", "oracle", "none")
 REFERENCES = ("scripted", "random")
@@ -258,8 +259,7 @@ def run_table2(
             f"none of the methods {', '.join(methods)} samples any"
         )
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not resume:
-        raise ExperimentError(f"{out} exists; pass --resume to continue that run or choose another --out")
+    prepare_output_dir(out, error=ExperimentError, inputs=[model, cvae, pix2pix], resume=resume, can_overwrite=False)
     out.mkdir(parents=True, exist_ok=True)
     state = DemoState.load(out, STATE_FILE)
     started = time.perf_counter()

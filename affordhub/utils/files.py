@@ -4,7 +4,7 @@ Atomic writes go to a temporary sibling that `os.replace` moves into place, so a
 sees the old file or the new one, never half of one.
 
 The output-folder policy of every command that writes a folder (`convert`, `merge`, `simdata`, `train`,
-`eval`, `explore`, `study`, `demo`): a path that is a file, lies under a file or cannot be written is refused,
+`eval`, `explore`, `experiment`, `study`, `demo`): a path that is a file, lies under a file or cannot be written is refused,
 and so is one that contains, or lies inside, one of the command's inputs (links resolved: `convert SRC SRC/out`
 or `merge A A`, whose `--overwrite` would delete the input); a missing or empty folder is used; an existing one
 is refused unless `--resume` continues what is in it or `--overwrite` deletes it first, and `--overwrite`
