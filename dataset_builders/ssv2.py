@@ -243,7 +243,16 @@ class SSv2Source(Source):
         test_answers = self._load_test_answers(answers_path) if answers_path is not None else {}
         by_split: dict[str, dict[str, dict]] = {}
         bad: dict[str, tuple[Path, str]] = {}
-        malformed = 0
+
+        def skip(item: str, reason: str) -> None:
+            bad[item] = (files[self.split], reason)
+            if len(bad) > MAX_MALFORMED_ENTRIES:  # stop at once: a million of them would only fill memory
+                raise SourceError(
+                    files[self.split],
+                    f"more than {MAX_MALFORMED_ENTRIES} malformed entries: not SSv2 annotations; "
+                    f"the first: {next(iter(bad.values()))[1]}",
+                )
+
         for split in SPLITS:
             present = files[split].exists() or files[split].is_symlink()
             entries = self._load_json(files[split], list) if present else []
@@ -252,21 +261,17 @@ class SSv2Source(Source):
                 video_id = entry.get("id") if isinstance(entry, dict) else None
                 if isinstance(video_id, bool) or not isinstance(video_id, str | int):
                     if split == self.split:
-                        malformed += 1
-                        bad[f"{files[split].name}#{position}"] = (
-                            files[split],
-                            f"entry {position} has no string or integer 'id'",
-                        )
+                        skip(f"{files[split].name}#{position}", f"entry {position} has no string or integer 'id'")
                     continue
                 try:
                     video_id = parse_video_id(video_id)
                 except ValueError as error:
-                    if split == self.split:
-                        malformed += 1
-                        item = (
-                            video_id[:MAX_ID_LENGTH] if isinstance(video_id, str) else f"{files[split].name}#{position}"
+                    if split == self.split:  # a string id names its skip; the entry's position names any other
+                        named = isinstance(video_id, str) and video_id[:MAX_ID_LENGTH] not in bad
+                        skip(
+                            video_id[:MAX_ID_LENGTH] if named else f"{files[split].name}#{position}",
+                            f"entry {position}: {error}",
                         )
-                        bad[item] = (files[split], f"entry {position}: {error}")
                     continue
                 by_split[split][video_id] = entry
         self._annotated_anywhere = {vid for entries in by_split.values() for vid in entries}
@@ -275,14 +280,7 @@ class SSv2Source(Source):
             try:
                 annotations[video_id] = _parse_entry(entry, labels, test_answers.get(video_id))
             except ValueError as error:
-                malformed += 1
-                bad[video_id] = (files[self.split], f"entry of video {video_id!r}: {error}")
-        if malformed > MAX_MALFORMED_ENTRIES:
-            first = next(iter(bad.values()))[1]
-            raise SourceError(
-                files[self.split],
-                f"{malformed} malformed entries (more than {MAX_MALFORMED_ENTRIES}): not SSv2 annotations; the first: {first}",
-            )
+                skip(video_id, f"entry of video {video_id!r}: {error}")
         self._bad_entries = bad
         self._annotations = annotations
         return annotations

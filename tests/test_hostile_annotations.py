@@ -69,5 +69,5 @@ def test_nonsense_entries_are_refused_before_out_holds_anything(tmp_path, capsys
     started = time.monotonic()
     code = main(["convert", "ssv2", str(root), str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "300000 malformed entries (more than 100)" in err
+    assert code == 2 and err.count("\n") == 1 and "more than 100 malformed entries: not SSv2 annotations" in err
     assert list((tmp_path / "out").iterdir()) == [] and time.monotonic() - started < 60
