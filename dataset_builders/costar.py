@@ -168,9 +168,10 @@ class CostarSource(Source):
 
         Each key read must be a hard link to a dataset stored inside this file: an external link, external
         storage (`create_dataset(..., external=[...])`) or a virtual dataset would make HDF5 read other files.
-        Its memory (declared elements x element size, variable-length elements at `VLEN_ELEMENT_BYTES` each,
-        and at least one whole chunk, which HDF5 decompresses in full) is bounded per chunk and, summed over
-        the keys, by `--max-episode-mb`. Returns the bytes the keys will take in memory.
+        Its memory (declared elements x element size, variable-length elements at `VLEN_ELEMENT_BYTES` each
+        plus their bytes, which HDF5 stores uncompressed in the file, so at most the file's size, and at least
+        one whole chunk, which HDF5 decompresses in full) is bounded per chunk and, summed over the keys, by
+        `--max-episode-mb`. Returns the bytes the keys will take in memory.
         """
         import h5py
 
@@ -179,6 +180,7 @@ class CostarSource(Source):
         if missing:
             raise SourceError(path, f"missing HDF5 keys {missing}")
         total = 0
+        vlen_bytes = path.stat().st_size  # counted once, with the first variable-length key
         for key, link in links.items():
             if link is None:
                 continue
@@ -190,6 +192,8 @@ class CostarSource(Source):
             if not isinstance(dataset, h5py.Dataset) or dataset.shape is None:
                 raise SourceError(path, f"HDF5 key {key!r} is not a dataset")
             total += self._dataset_bytes(path, key, dataset)
+            if dataset.dtype.kind == "O":
+                total, vlen_bytes = total + vlen_bytes, 0
             if total > self.limits.max_episode_bytes:
                 raise SourceError(
                     path,

@@ -120,3 +120,22 @@ def test_an_index_file_that_is_a_fifo_is_a_one_line_error(tmp_path, capsys, sour
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "is a FIFO, not a regular file" in err and Path(index).name in err
     assert not (tmp_path / "out").exists()
+
+
+def test_sockets_and_devices_inside_src_are_refused(tmp_path):
+    import socket
+    import stat
+
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(tmp_path / "listening.npy"))
+    try:
+        with pytest.raises(SourceError, match="is a socket, not a regular file"):
+            regular_file_in(tmp_path, tmp_path / "listening.npy")
+    finally:
+        server.close()
+    try:
+        os.mknod(tmp_path / "zero.npy", stat.S_IFCHR | 0o600, os.makedev(1, 5))
+    except (PermissionError, OSError):
+        pytest.skip("creating a device node needs privileges")
+    with pytest.raises(SourceError, match="is a character device, not a regular file"):
+        regular_file_in(tmp_path, tmp_path / "zero.npy")
