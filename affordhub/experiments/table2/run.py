@@ -14,6 +14,7 @@ import affordhub.experiments.table2.stages as stages
 from affordhub.experiments.table2.budgets import BUDGETS, ExperimentError, resize_exploration
 from affordhub.experiments.table2.options import METHOD_ORDER, STATE_FILE, Table2Options
 from affordhub.exploration.options import PAPER, ExplorationSizes, LearnerOptions
+from affordhub.utils.files import prepare_output_dir
 from affordhub.utils.stages import RunState, run_stage
 
 
@@ -63,8 +64,13 @@ def run_table2(
             f"none of the methods {', '.join(methods)} samples any"
         )
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not options.resume:
-        raise ExperimentError(f"{out} exists; pass --resume to continue that run or choose another --out")
+    prepare_output_dir(
+        out,
+        error=ExperimentError,
+        inputs=[path for path in (options.model, options.cvae, options.pix2pix) if path],
+        resume=options.resume,
+        can_overwrite=False,
+    )
     out.mkdir(parents=True, exist_ok=True)
     state = RunState.load(out, STATE_FILE)
     started = time.perf_counter()
