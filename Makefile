@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # lerobot finds plugins by distribution name (lerobot_policy_* / lerobot_env_*): two shims that import affordhub.
 PLUGINS := plugins/lerobot_policy_affordance plugins/lerobot_env_affordhub
 
-.PHONY: demo demo-quick test test-slow lint install
+.PHONY: demo demo-quick test test-slow lint install bench
 
 install: $(STAMP)
 
@@ -25,6 +25,17 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -m slow $(PYTEST_ARGS)
+
+# Every benchmark of benchmarks/ at a size of about 15 minutes on 2 cores (benchmarks/run_all.py): writes
+# docs/results/benchmarks/<name>.json + .md and prints ratio against target. The GPT-2 peer needs the bench extra.
+BENCH_STAMP := $(VENV)/.bench-installed
+
+$(BENCH_STAMP): $(STAMP)
+	$(VENV)/bin/python -m pip install -q -e ".[test,bench]"
+	touch $(BENCH_STAMP)
+
+bench: $(BENCH_STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/python benchmarks/run_all.py $(BENCH_ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
