@@ -248,7 +248,7 @@ def main() -> None:
     prior = build_prior(preset, torch.bfloat16, device)
     for mode in ("default", "reduce-overhead"):
         for batch in compile_batches:
-            if budget.left() < 30:
+            if budget.left() < 90:  # a compilation of the paper prior alone can take a minute
                 say(f"{mode:16} batch {batch:4d}: left out, the budget is spent")
                 continue
             try:
