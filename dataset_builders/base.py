@@ -155,6 +155,10 @@ class Source(abc.ABC):
             )
         check_bounds(self.options)
 
+    def read_folders(self) -> list[Path]:
+        """The folders this source reads; OUT may neither be, contain nor lie in one of them (default: SRC)."""
+        return [self.src]
+
     def source_file(self, item: str | Path) -> Path:
         """The SRC-relative `item` as a regular file inside SRC (`regular_file_in`); SourceError if it is not one."""
         return regular_file_in(self.src, self.src / item)

@@ -213,7 +213,7 @@ def _prepare_pipeline(
         raise ConversionError(
             "--push-to-hub runs on this machine: once the Slurm jobs are done, run the same command with --executor local --resume --push-to-hub"
         )
-    finished = prepare_out(out, options, source.src)
+    finished = prepare_out(out, options, source.read_folders())
     if finished is not None:
         return finished, []
     items = listed_items(source, options)

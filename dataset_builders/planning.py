@@ -84,13 +84,13 @@ def _is_dataset_folder(out: Path) -> bool:
     return (out / WORK_DIR).exists() or (out / "meta" / "info.json").exists() or (out / "meta" / REPORT_FILE).exists()
 
 
-def prepare_out(out: Path, options: ConvertOptions, src: Path) -> ConversionReport | None:
-    """Apply the OUT policy (OUT apart from `src`); returns the saved report when a resumed conversion is complete."""
+def prepare_out(out: Path, options: ConvertOptions, inputs: list[Path]) -> ConversionReport | None:
+    """Apply the OUT policy (OUT apart from the source's `inputs`); returns the saved report when a resumed conversion is complete."""
     work = out / WORK_DIR
     if (
         prepare_output_dir(
             out,
-            inputs=[src],
+            inputs=inputs,
             resume=options.resume,
             overwrite=options.overwrite,
             is_ours=_is_dataset_folder,

@@ -56,7 +56,7 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
     source.limits = options.decode_limits
     out = Path(out)
     started = time.time()
-    finished = prepare_out(out, options, source.src)
+    finished = prepare_out(out, options, source.read_folders())
     if finished is not None:
         check_finished_matches(finished, source, options)
         return finished

@@ -84,7 +84,7 @@ def test_a_dangling_symlink_out_is_a_one_line_error(raw, tmp_path, capsys):
 def test_every_command_with_an_out_uses_the_policy(tmp_path, monkeypatch):
     """train, eval, experiment, explore and study hand their inputs to the same check (here called as they call it)."""
     from affordhub.evaluation.runner import _policy_folder
-    from affordhub.experiments.table2 import run_table2
+    from affordhub.experiments.table2 import Table2Options, run_table2
     from affordhub.training.loop import _prepare_out_dir
 
     data = tmp_path / "data"
@@ -92,7 +92,7 @@ def test_every_command_with_an_out_uses_the_policy(tmp_path, monkeypatch):
     with pytest.raises(AffordhubError, match="overlap"):
         _prepare_out_dir(data / "run", resume=False, datasets=[str(data)])
     with pytest.raises(AffordhubError, match="overlap"):
-        run_table2(data / "table", budget="toy", model=str(data), progress=False)
+        run_table2(data / "table", Table2Options(budget="toy", model=str(data), no_progress=True))
     assert not (data / "table").exists()
     with pytest.raises(AffordhubError, match="overlap"):
         prepare_output_dir(tmp_path, error=AffordhubError, inputs=[_policy_folder(str(data))])

@@ -101,8 +101,9 @@ def test_output_feeds_the_frame_pair_dataset(simdata_root):
 def test_cli_rejects_bad_arguments(tmp_path, capsys):
     from affordhub.cli import main
 
-    assert main(["simdata", str(tmp_path / "a"), "--episodes", "0"]) == 2
-    assert "--episodes" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:  # an out-of-bounds number is refused while parsing
+        main(["simdata", str(tmp_path / "a"), "--episodes", "0"])
+    assert exit_.value.code == 2 and "--episodes" in capsys.readouterr().err
     assert main(["simdata", str(tmp_path / "b"), "--episodes", "2", "--objects", "sphere"]) == 2
     assert "sphere" in capsys.readouterr().err
     assert main(["simdata", str(tmp_path / "c"), "--episodes", "2", "--behaviours", "juggle"]) == 2

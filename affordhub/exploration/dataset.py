@@ -34,6 +34,10 @@ class ExplorationSource(Source):
     robot_type = "franka_panda_sim"
     extra_image_keys = (GOAL_IMAGE_KEY,)
 
+    def read_folders(self) -> list[Path]:
+        """Only the run's episodes are read, so the dataset may be written into the run folder (`RUN/dataset`)."""
+        return [self.src / "episodes"]
+
     def list_items(self) -> list[str]:
         """The run's episode files, in episode order."""
         folder = self.src / "episodes"
