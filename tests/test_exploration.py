@@ -367,7 +367,7 @@ def run_files(run: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in files}
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state"])
+@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state", "spatial"])
 def test_results_do_not_depend_on_workers(models, tmp_path, head):
     assert run_explore(tmp_path / "one", "oracle", models, "--no-dataset", "--head", head) == 0
     assert run_explore(tmp_path / "two", "oracle", models, "--no-dataset", "--workers", "2", "--head", head) == 0
@@ -375,7 +375,8 @@ def test_results_do_not_depend_on_workers(models, tmp_path, head):
 
 
 @pytest.mark.parametrize(
-    "head, workers", [("mlp", 1), ("keypoint_state", 1), pytest.param("mlp", 2, marks=pytest.mark.slow)]
+    "head, workers",
+    [("mlp", 1), ("keypoint_state", 1), ("spatial", 1), pytest.param("mlp", 2, marks=pytest.mark.slow)],
 )
 def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head, workers):
     args = [
@@ -505,7 +506,7 @@ def test_a_run_killed_right_after_a_round_keeps_that_rounds_snapshot(models, tmp
     assert (tmp_path / "killed" / "snapshots" / "episodes_000002" / "config.json").is_file()
 
 
-@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state"])
+@pytest.mark.parametrize("head", ["mlp", "keypoint", "keypoint_state", "spatial"])
 def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, tmp_path, head):
     from lerobot.configs.default import EvalConfig
     from lerobot.configs.eval import EvalPipelineConfig
@@ -526,7 +527,7 @@ def test_trained_policy_folder_round_trips_and_runs_under_lerobot_eval(models, t
 
     adapter = PretrainedPolicy(directory)  # what `affordhub eval` runs: the env's images reach the head
     expected_sources = {"observation.image": "pixels", "observation.goal_image": "goal_image"}
-    if head == "keypoint_state":  # the hand's state reaches the head through observation.state
+    if head in ("keypoint_state", "spatial"):  # the hand's state reaches the head through observation.state
         expected_sources["observation.state"] = "agent_pos"
     assert adapter.match.sources == expected_sources
     observation = {

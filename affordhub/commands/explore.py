@@ -141,12 +141,13 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--head",
-        choices=["mlp", "keypoint", "keypoint_state"],
+        choices=["mlp", "keypoint", "keypoint_state", "spatial"],
         default=d.head,
         help="the policy's action head: mlp, the paper's (VQ code vectors -> MLP), keypoint (pixels -> "
         "spatial soft-argmax keypoints -> MLP; not in the paper) or keypoint_state (the keypoint head that also "
-        "reads observation.state, the hand's position and gripper, and targets an offset from the hand) "
-        "(default: mlp)",
+        "reads observation.state, the hand's position and gripper, and targets an offset from the hand) or spatial "
+        "(pick and place heatmaps over o_t and o_g planning one push or pick-and-place primitive at a time; "
+        "--random-waypoint-prob is then the probability of a uniformly random primitive) (default: mlp)",
     )
     parser.add_argument(
         "--action-chunk",
@@ -164,6 +165,13 @@ def register(subparsers) -> None:
         f"their chunks (a deep ensemble; not the paper's; default: {d.action_ensemble})",
     )
     parser.add_argument("--temperature", type=float, default=d.temperature, help="goal-model sampling temperature")
+    parser.add_argument(
+        "--heatmap-temperature",
+        type=float,
+        default=d.heatmap_temperature,
+        help="spatial head: exploration samples each primitive from softmax(heatmap logits / this) "
+        f"(default: {d.heatmap_temperature})",
+    )
     parser.add_argument(
         "--goal-clearance",
         type=float,
@@ -234,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         action_ensemble=args.ensemble,
         seed=args.seed,
         temperature=args.temperature,
+        heatmap_temperature=args.heatmap_temperature,
         goal_clearance=args.goal_clearance,
         image_size=image_size,
     )

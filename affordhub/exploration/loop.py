@@ -343,16 +343,21 @@ def explore(
             )
         use_action_head(policy, config.head, config.action_chunk, config.action_ensemble)
         reset_parameters(policy.action_head, hash_seed(config.seed, 7))
-        bc = BehaviourCloning(
-            policy,
-            config.lr,
-            config.batch_size,
-            config.relabel,
-            bc_tuples=config.bc_tuples,
-            contact_threshold=config.contact_threshold,
-            contact_window=config.contact_window,
-            shift_px=config.bc_shift,
-        )
+        if getattr(policy.action_head, "plans_primitives", False):
+            from affordhub.exploration.spatial import SpatialLearner
+
+            bc = SpatialLearner(policy, config.lr, config.batch_size, config.relabel, shift_px=config.bc_shift)
+        else:
+            bc = BehaviourCloning(
+                policy,
+                config.lr,
+                config.batch_size,
+                config.relabel,
+                bc_tuples=config.bc_tuples,
+                contact_threshold=config.contact_threshold,
+                contact_window=config.contact_window,
+                shift_px=config.bc_shift,
+            )
         curiosity = None
         if config.method == "curiosity":
             from affordhub.exploration.curiosity import ICM
@@ -425,4 +430,8 @@ def _add_episode(episode: EpisodeRecord, bc, curiosity) -> None:
         return  # a blown-up simulation teaches nothing; the episode stays on disk, flagged
     bc.add(episode)
     if curiosity is not None:
+        if episode.metadata.get("primitives"):  # the ICM learns what a primitive does, frame to frame
+            from affordhub.exploration.spatial import curiosity_view
+
+            episode = curiosity_view(episode)
         curiosity.add(episode)

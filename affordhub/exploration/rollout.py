@@ -66,6 +66,7 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     **BC_TUPLE_DEFAULTS,
     "bc_shift": 0,
     "goal_clearance": 0.0,
+    "heatmap_temperature": 1.0,
 }
 
 
@@ -84,7 +85,7 @@ class ExploreConfig:
     lr: float = 1e-3
     noise_std: float = 0.5
     noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
-    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (`waypoints.py`)
+    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (spatial head: a random primitive)
     waypoint_targets: str = "uniform"  # "uniform": random; "goal": push toward the goal; "goal_pick": or stack there
     relabel: str = "final"
     bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts
@@ -96,6 +97,7 @@ class ExploreConfig:
     action_ensemble: int = 1  # keypoint_state heads trained together, acting on their mean chunk (a deep ensemble)
     seed: int = 0
     temperature: float = 1.0
+    heatmap_temperature: float = 1.0  # spatial head: exploration samples its primitives from softmax(logits / this)
     goal_clearance: float = 0.0  # m: redraw goal-model goals that put an object this close beside another (0: off)
     curiosity_candidates: int = 16
     curiosity_updates_per_round: int = 50
@@ -136,7 +138,7 @@ class ExploreConfig:
         for name in ("updates_per_round", "curiosity_updates_per_round"):
             if getattr(self, name) < 0:
                 problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("noise_std", "temperature"):
+        for name in ("noise_std", "temperature", "heatmap_temperature"):
             if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
                 problems.append(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
         if not math.isfinite(self.lr) or self.lr <= 0:
@@ -355,6 +357,18 @@ class RolloutContext:
         goal_tensor = to_float(goal_image[None])
         if goal_codes is None:
             goal_codes = self.policy.encode(goal_tensor)
+        if getattr(self.policy.action_head, "plans_primitives", False):
+            from affordhub.exploration.spatial import explore_primitives
+
+            arrays = explore_primitives(self, index, first, goal_image, metadata)
+            return EpisodeRecord(
+                index=index,
+                codes=self._encode_frames(list(arrays["frames"])).numpy().astype(np.int16),
+                goal_image=goal_image,
+                goal_codes=goal_codes[0].numpy().astype(np.int16),
+                metadata=json.loads(json.dumps(metadata)),
+                **arrays,
+            )
         noise = episode_rng(config.seed, index, 2)
         push = goal_push(first, goal_image) if config.waypoint_targets != "uniform" else None
         pushed_xy = None if push is None else push.start_xy

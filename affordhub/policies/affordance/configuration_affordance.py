@@ -19,7 +19,7 @@ from affordhub.sim import ACTION_MODES
 
 STAGES = ("vqvae", "prior", "action")
 # The paper's head on VQ code vectors; a pixel keypoint head; the keypoint head with the state (keypoint_head.py).
-ACTION_HEAD_TYPES = ("mlp", "keypoint", "keypoint_state")
+ACTION_HEAD_TYPES = ("mlp", "keypoint", "keypoint_state", "spatial")
 
 # Accepted ranges of the size fields, checked before any module is built (a checkpoint's config.json is input):
 # generous for real models, but they keep a hostile or mistyped value from allocating gigabytes.
@@ -179,8 +179,11 @@ class AffordanceConfig(PreTrainedConfig):
             "keypoint", not in the paper: convolutions on the pixels of o_t and o_g, spatial soft-argmax keypoints,
             then the same MLP widths (`keypoint_head.KeypointActionHead`); or "keypoint_state", the keypoint head
             that also reads `observation.state` and outputs the end-effector target as an offset from where the
-            hand is (`keypoint_head.StateKeypointActionHead`).
-        action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count.
+            hand is (`keypoint_head.StateKeypointActionHead`); or "spatial", spatial action maps: pick and place
+            heatmaps over o_t and o_g that plan one push or pick-and-place primitive at a time, executed as a short
+            sequence of position-mode waypoints (`spatial_head.SpatialActionHead`).
+        action_conv_channels / action_keypoints: width of the keypoint head's convolutions and its keypoint count
+            (the spatial head's U-Net width at full resolution).
         action_modes: action hypotheses of the keypoint_state head (1: one action, trained by MSE; K > 1: K actions
             and a classifier over them, trained winner-take-all, for goals several behaviours reach).
         action_ensemble: keypoint_state heads (of one action mode) initialized independently, trained on the same

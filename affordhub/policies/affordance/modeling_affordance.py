@@ -37,6 +37,7 @@ from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead, StateKeypointEnsemble
+from .spatial_head import SpatialActionHead
 from .prior import AffordancePrior, PriorConfig, change_plan, move_plan
 from .vqvae import VQVAE
 
@@ -87,11 +88,17 @@ class ActionHead(nn.Module):
 
 
 def make_action_head(config: AffordanceConfig) -> nn.Module:
-    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead` or
-    `StateKeypointActionHead` ("keypoint_state"; `StateKeypointEnsemble` for `action_ensemble` > 1)."""
+    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead`,
+    `StateKeypointActionHead` ("keypoint_state"; `StateKeypointEnsemble` for `action_ensemble` > 1) or
+    `SpatialActionHead` ("spatial": one primitive per plan, `spatial_head.py`)."""
     if config.action_ensemble > 1:
         return StateKeypointEnsemble(config)
-    heads = {"mlp": ActionHead, "keypoint": KeypointActionHead, "keypoint_state": StateKeypointActionHead}
+    heads = {
+        "mlp": ActionHead,
+        "keypoint": KeypointActionHead,
+        "keypoint_state": StateKeypointActionHead,
+        "spatial": SpatialActionHead,
+    }
     return heads[config.action_head_type](config)
 
 
