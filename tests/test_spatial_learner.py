@@ -139,7 +139,9 @@ def test_relabelled_goals_are_later_primitive_frames_of_the_same_episode():
     rng = np.random.default_rng(0)
     episodes = [square_episode(i, rng) for i in range(3)]
     frames, plan = primitive_frames(episodes[1])
-    assert frames.shape == (4, 32, 32, 3) and plan.pick.tolist() == [r["pick"] for r in episodes[1].metadata["primitives"]]
+    assert frames.shape == (4, 32, 32, 3) and plan.pick.tolist() == [
+        r["pick"] for r in episodes[1].metadata["primitives"]
+    ]
     for relabel in ("final", "future"):
         learner = SpatialLearner(policy, 1e-3, 256, relabel)
         for episode in episodes:

@@ -95,7 +95,7 @@ def register(subparsers) -> None:
     )
     table2.add_argument(
         "--head",
-        choices=["mlp", "keypoint", "keypoint_state"],
+        choices=["mlp", "keypoint", "keypoint_state", "spatial"],
         default="mlp",
         help="every method's action head: mlp (the paper's), keypoint (pixels -> keypoints -> MLP) or "
         "keypoint_state (the keypoint head with the hand's state, observation.state)",

@@ -553,12 +553,19 @@ def explore_config(
     and `goal_clearance` for the methods that sample goals from a goal model (0 for the others)."""
     from affordhub.exploration.rollout import GOAL_MODEL_METHODS, ExploreConfig
 
+    episode_steps = sizes.episode_steps
+    if (
+        policy_options["head"] == "spatial"
+    ):  # primitives: an episode as long as an evaluation episode, primitive batches
+        from affordhub.exploration.spatial import SPATIAL_BATCH_SIZE, SPATIAL_EPISODE_STEPS
+
+        episode_steps, policy_options = SPATIAL_EPISODE_STEPS, {"batch_size": SPATIAL_BATCH_SIZE, **policy_options}
     return ExploreConfig(
         method=method,
         encoder=encoder,
         goal_model=goal_models.get(method, ""),
         episodes=sizes.explore_episodes,
-        episode_steps=sizes.episode_steps,
+        episode_steps=episode_steps,
         episodes_per_round=sizes.episodes_per_round,
         updates_per_round=sizes.updates_per_round,
         relabel=relabel,

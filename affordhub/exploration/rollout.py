@@ -85,7 +85,9 @@ class ExploreConfig:
     lr: float = 1e-3
     noise_std: float = 0.5
     noise_mode: str = "step"  # "step": N(0, noise_std^2) per action; "chunk": one draw per planned chunk
-    random_waypoint_prob: float = 0.0  # epsilon: a planned chunk becomes a waypoint chunk (spatial head: a random primitive)
+    random_waypoint_prob: float = (
+        0.0  # epsilon: a planned chunk becomes a waypoint chunk (spatial head: a random primitive)
+    )
     waypoint_targets: str = "uniform"  # "uniform": random; "goal": push toward the goal; "goal_pick": or stack there
     relabel: str = "final"
     bc_tuples: str = "all"  # BC on every transition (the paper's), "contact" ones (privileged), "waypoint" starts

@@ -23,12 +23,17 @@ import json
 import numpy as np
 import torch
 
+from affordhub.evaluation.envs import POSITION_EPISODE_STEPS
 from affordhub.exploration.augment import shift_images
 from affordhub.exploration.buffer import EpisodeRecord
-from affordhub.policies.affordance.spatial_head import KINDS, OVERHEAD, PRIMITIVE_STEPS, Primitives, waypoint_tensor
+from affordhub.policies.affordance.spatial_head import KINDS, OVERHEAD, Primitives, waypoint_tensor
 from affordhub.utils.images import to_float
 
 WORKSPACE_MARGIN = 0.02  # m around the object area where random primitives start and end
+SPATIAL_EPISODE_STEPS = (
+    POSITION_EPISODE_STEPS  # an exploration episode lasts one evaluation episode: 2 primitives and 7 steps of a third
+)
+SPATIAL_BATCH_SIZE = 16  # primitives per update (one image pair each; the paper head's 128 steps cost far less)
 
 
 def workspace_pixels(size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -50,7 +55,10 @@ def random_primitive(rng: np.random.Generator, size: int) -> Primitives:
     kind = int(rng.integers(len(KINDS)))
     level = int(rng.integers(2)) if kind else 0
     return Primitives(
-        torch.tensor([kind]), torch.from_numpy(pixels[:1]).long(), torch.from_numpy(pixels[1:]).long(), torch.tensor([level])
+        torch.tensor([kind]),
+        torch.from_numpy(pixels[:1]).long(),
+        torch.from_numpy(pixels[1:]).long(),
+        torch.tensor([level]),
     )
 
 
@@ -202,7 +210,9 @@ class SpatialLearner:
         if self.relabel == "final":
             goal_step = count[flat]
         else:
-            goal_step = step[flat] + 1 + (torch.rand(len(flat), generator=generator) * later).long().clamp(max=later - 1)
+            goal_step = (
+                step[flat] + 1 + (torch.rand(len(flat), generator=generator) * later).long().clamp(max=later - 1)
+            )
         current = frames[offsets[flat] + step[flat]]
         goal = frames[offsets[flat] + goal_step]
         return current, goal, Primitives(*(getattr(labels, f)[flat] for f in vars(labels)))
@@ -268,4 +278,3 @@ def next_frame_hits(head, episodes: list[EpisodeRecord], tolerance_px: int = 1) 
         places += int(((predicted - plan.place).abs().amax(1) <= tolerance_px).sum())
         total += len(plan)
     return {"pick": picks / max(total, 1), "place": places / max(total, 1), "transitions": total}
-

@@ -37,8 +37,8 @@ from affordhub.keys import ACTION, OBS_GOAL_IMAGE, OBS_IMAGE, OBS_STATE
 
 from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead, StateKeypointEnsemble
-from .spatial_head import SpatialActionHead
 from .prior import AffordancePrior, PriorConfig, change_plan, move_plan
+from .spatial_head import SpatialActionHead
 from .vqvae import VQVAE
 
 WEIGHTS_NAME = "model.safetensors"
