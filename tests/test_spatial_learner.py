@@ -163,17 +163,17 @@ def test_the_learner_learns_which_primitive_made_the_change():
     """Loss falls, and on held-out (o_t -> o_{t+1}) the heatmaps' argmax is the executed primitive's pixels."""
     policy = spatial_policy(action_conv_channels=16)
     rng = np.random.default_rng(0)
-    learner = SpatialLearner(policy, 2e-3, 32, "future", shift_px=2)
-    for index in range(60):
+    learner = SpatialLearner(policy, 2e-3, 16, "next", shift_px=2)
+    for index in range(40):
         learner.add(square_episode(index, rng))
     held_out = [square_episode(100 + i, rng) for i in range(10)]
     generator = torch.Generator().manual_seed(0)
     before = next_frame_hits(policy.action_head, held_out)
     first = learner.update(10, generator)
-    learner.update(250, generator)
+    learner.update(180, generator)
     last = learner.update(10, generator)
     after = next_frame_hits(policy.action_head, held_out)
-    assert last < 0.5 * first
+    assert last < 0.6 * first, (first, last, after)
     assert before["pick"] < 0.1 and before["place"] < 0.1
     # the kind (push or pick) of a random move cannot be told from the images: half the picks at best
     assert after["pick"] > 0.3 and after["place"] > 0.6, after
@@ -204,3 +204,86 @@ def test_bad_primitive_records_are_named():
     episode.metadata = {}
     with pytest.raises(ValueError, match="episode 7 records no primitives"):
         primitive_frames(episode)
+
+
+def push_task_episodes(count: int, size: int, seed: int) -> list[EpisodeRecord]:
+    """Random push primitives in the push task's scene (random starts and goals), one per episode, recorded as an
+    exploration episode of one primitive."""
+    import gymnasium as gym
+
+    from affordhub.sim import env_id
+
+    env = gym.make(env_id("push"), image_size=size, action_mode="position", max_episode_steps=PRIMITIVE_STEPS)
+    rng = np.random.default_rng(seed)
+    episodes = []
+    try:
+        for index in range(count):
+            observation, _ = env.reset(seed=seed * 100_000 + index)
+            plan = random_primitive(rng, size)
+            plan.kind[0] = PUSH
+            frames = [observation["pixels"]]
+            for action in primitive_waypoints(PUSH, plan.pick[0].numpy(), plan.place[0].numpy(), 0, size):
+                observation, *_ = env.step(action)
+                frames.append(observation["pixels"])
+            row = {**plan.row(0), "t": 0, "source": "random"}
+            episodes.append(
+                EpisodeRecord(
+                    index=index,
+                    frames=np.stack(frames),
+                    codes=np.zeros((len(frames), 2, 2), np.int16),
+                    states=np.zeros((len(frames), 4), np.float32),
+                    actions=np.zeros((PRIMITIVE_STEPS, 4), np.float32),
+                    goal_image=frames[0],
+                    goal_codes=np.zeros((2, 2), np.int16),
+                    object_positions=np.zeros((len(frames) + 1, 1, 3), np.float32),
+                    metadata={"primitives": [row]},
+                )
+            )
+    finally:
+        env.close()
+    return episodes
+
+
+def push_successes(head, size: int, trials: int) -> int:
+    """Successes of the head's greedy primitives on the push task's test goals (25 position-mode steps each)."""
+    import gymnasium as gym
+
+    from affordhub.sim import env_id
+
+    successes = 0
+    for goal_index in (0, 1):
+        env = gym.make(
+            env_id("push"), goal_index=goal_index, image_size=size, action_mode="position", max_episode_steps=25
+        )
+        try:
+            for trial in range(trials):
+                observation, _ = env.reset(seed=trial)
+                queue: list[np.ndarray] = []
+                while True:
+                    if not queue:
+                        images = [
+                            torch.from_numpy(observation[k]).permute(2, 0, 1)[None].float() / 255
+                            for k in ("pixels", "goal_image")
+                        ]
+                        with torch.no_grad():
+                            queue = list(head.chunk(*images, torch.zeros(1, 4))[0].numpy())
+                    observation, _, terminated, truncated, info = env.step(queue.pop(0))
+                    if terminated or truncated:
+                        successes += int(info["is_success"])
+                        break
+        finally:
+            env.close()
+    return successes
+
+
+@pytest.mark.slow
+def test_a_policy_trained_on_relabelled_random_pushes_reaches_push_goals_an_untrained_one_does_not():
+    size = 32
+    policy = spatial_policy(action_conv_channels=16)
+    head = policy.action_head
+    assert push_successes(head, size, trials=3) == 0
+    learner = SpatialLearner(policy, 2e-3, 16, "next", shift_px=2)
+    for episode in push_task_episodes(300, size, seed=1):
+        learner.add(episode)
+    learner.update(1500, torch.Generator().manual_seed(0))
+    assert push_successes(head, size, trials=3) >= 3

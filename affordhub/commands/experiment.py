@@ -89,9 +89,9 @@ def register(subparsers) -> None:
         )
     table2.add_argument(
         "--relabel",
-        choices=["final", "future"],
+        choices=["final", "future", "next"],
         default="final",
-        help="hindsight goal for BC: the final frame (the paper's) or a random later frame",
+        help="hindsight goal for BC: the final frame (the paper's), a random later frame or the next frame",
     )
     table2.add_argument(
         "--head",

@@ -103,9 +103,10 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--relabel",
-        choices=["final", "future"],
+        choices=["final", "future", "next"],
         default=d.relabel,
-        help="hindsight goal: the final frame (the paper's) or a random later frame (default: final)",
+        help="hindsight goal: the final frame (the paper's), a random later frame, or the next frame (with the spatial "
+        "head: the frame after the primitive) (default: final)",
     )
     parser.add_argument(
         "--bc-tuples",

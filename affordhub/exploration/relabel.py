@@ -1,7 +1,8 @@
 """Hindsight relabelling: (o_t, a_t) tuples from the replay buffer with a goal from the same trajectory.
 
 - `final` (the paper's): o_g = o_T, the episode's last frame (after the arm's retreat);
-- `future` (GCSL / HER-future): o_g = a frame drawn uniformly from o_{t+1} .. o_T of the same episode.
+- `future` (GCSL / HER-future): o_g = a frame drawn uniformly from o_{t+1} .. o_T of the same episode;
+- `next`: o_g = o_{t+1}, the frame the action led to (with primitives: the frame after the primitive).
 
 With action chunking the target of (o_t, o_g) is the chunk a_t .. a_{t+k-1} of the same trajectory
 (`action_chunk_indices`), the last action repeated past the episode's end.
@@ -24,14 +25,14 @@ import torch
 
 from affordhub.data.relabel import PairGap, hindsight_goal_frames
 
-RELABEL_STRATEGIES = ("final", "future")
+RELABEL_STRATEGIES = ("final", "future", "next")
 # Every transition (the paper's), only those around a contact, or only the starts of the waypoint chunks.
 BC_TUPLES = ("all", "contact", "waypoint")
 WAYPOINT_CHUNK_SOURCES = ("waypoint", "goal_push", "goal_place")  # `chunk_starts` sources of a waypoint chunk
 # The BC-tuple options of every run made before them (`ExploreConfig`'s defaults: the paper's sampling).
 BC_TUPLE_DEFAULTS = {"bc_tuples": "all", "contact_threshold": 0.005, "contact_window": 0}
 # "future": any later frame, i.e. at least one frame (0 s at 1 frame per step, clipped to one frame) ahead.
-GAPS = {"final": PairGap.last(), "future": PairGap.seconds(0.0, None)}
+GAPS = {"final": PairGap.last(), "future": PairGap.seconds(0.0, None), "next": PairGap.seconds(0.0, 1.0)}
 
 
 def sample_relabelled(

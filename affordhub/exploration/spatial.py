@@ -209,6 +209,8 @@ class SpatialLearner:
         later = count[flat] - step[flat]  # boundary frames after o_t: the next primitives' starts and the final one
         if self.relabel == "final":
             goal_step = count[flat]
+        elif self.relabel == "next":
+            goal_step = step[flat] + 1
         else:
             goal_step = (
                 step[flat] + 1 + (torch.rand(len(flat), generator=generator) * later).long().clamp(max=later - 1)

@@ -396,6 +396,11 @@ class AffordancePolicy(PreTrainedPolicy):
             return loss, metrics
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
+        if getattr(self.action_head, "plans_primitives", False):
+            raise ValueError(
+                "the spatial action head learns from exploration primitives (affordhub explore), not from per-step "
+                "action batches"
+            )
         target = batch[ACTION].float().reshape(len(current), -1, self.config.action_dim)
         if self.action_head.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
             if OBS_STATE not in batch:
