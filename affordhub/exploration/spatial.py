@@ -23,17 +23,12 @@ import json
 import numpy as np
 import torch
 
-from affordhub.evaluation.envs import POSITION_EPISODE_STEPS
 from affordhub.exploration.augment import shift_images
 from affordhub.exploration.buffer import EpisodeRecord
 from affordhub.policies.affordance.spatial_head import KINDS, OVERHEAD, Primitives, waypoint_tensor
 from affordhub.utils.images import to_float
 
 WORKSPACE_MARGIN = 0.02  # m around the object area where random primitives start and end
-SPATIAL_EPISODE_STEPS = (
-    POSITION_EPISODE_STEPS  # an exploration episode lasts one evaluation episode: 2 primitives and 7 steps of a third
-)
-SPATIAL_BATCH_SIZE = 16  # primitives per update (one image pair each; the paper head's 128 steps cost far less)
 
 
 def workspace_pixels(size: int) -> tuple[np.ndarray, np.ndarray]:
