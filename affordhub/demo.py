@@ -249,8 +249,8 @@ def _stage_explore(out: Path, state: RunState, sizes: DemoSizes, seed: int, work
     """What `affordhub explore --goals ours:POLICY` does, with the demo's policy as goal sampler and encoder."""
     from affordhub.exploration.dataset import export_dataset
     from affordhub.exploration.loop import explore
-    from affordhub.exploration.report import exploration_statistics
     from affordhub.exploration.options import SPATIAL, ExplorationSizes
+    from affordhub.exploration.report import exploration_statistics
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.policies.affordance import AffordancePolicy
 

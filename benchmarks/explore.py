@@ -19,8 +19,10 @@ one to random actions is the one every session before 18 reported).
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/explore.py --model RUN2/policy [--episodes 12] [--steps 15] [--repeats 3]
 
 Without `--model` a randomly initialised `small`-preset policy is used (same cost as a trained one). The loop's
-policy is the paper's head by default; `--head keypoint_state --action-chunk 4 --random-waypoint-prob 0.5
---waypoint-targets goal` measures the learner of the measured Table II (README) instead.
+policy is the paper's head by default; `--head spatial --random-waypoint-prob 0.3 --steps 25` measures the spatial
+learner (`--learner spatial`, the default of `affordhub explore`: one primitive planned from the heatmaps, then its
+waypoints), `--head keypoint_state --action-chunk 4 --random-waypoint-prob 0.5 --waypoint-targets goal` the written
+push rule's ablation.
 """
 
 from __future__ import annotations

@@ -175,8 +175,7 @@ def test_the_learner_learns_which_primitive_made_the_change():
     after = next_frame_hits(policy.action_head, held_out)
     assert last < 0.6 * first, (first, last, after)
     assert before["pick"] < 0.1 and before["place"] < 0.1
-    # the kind (push or pick) of a random move cannot be told from the images: half the picks at best
-    assert after["pick"] > 0.3 and after["place"] > 0.6, after
+    assert after["pick"] > 0.5 and after["place"] > 0.6, after
 
 
 def test_random_primitives_stay_in_the_workspace_and_plans_are_seeded():

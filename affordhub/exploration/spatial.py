@@ -254,8 +254,9 @@ class SpatialLearner:
 
 @torch.no_grad()
 def next_frame_hits(head, episodes: list[EpisodeRecord], tolerance_px: int = 1) -> dict:
-    """On (o_t -> the frame after the primitive) of `episodes`: how often the heatmaps' argmax picks the executed
-    primitive's kind and start pixel, and (given them) its end pixel, within `tolerance_px` (Chebyshev)."""
+    """On (o_t -> the frame after the primitive) of `episodes`: how often the heatmaps' argmax start pixel (over
+    both kinds) is the executed primitive's, and, given its kind and start pixel, the end pixel, within `tolerance_px`
+    (Chebyshev)."""
     picks = places = total = 0
     for episode in episodes:
         frames, plan = primitive_frames(episode)
@@ -264,10 +265,9 @@ def next_frame_hits(head, episodes: list[EpisodeRecord], tolerance_px: int = 1) 
         features = head.features(current, goal)
         pick_logits = head.pick_map(features)
         h, w = pick_logits.shape[-2:]
-        first = pick_logits.flatten(1).argmax(1)
-        kind, pixel = first // (h * w), first % (h * w)
+        pixel = pick_logits.logsumexp(1).flatten(1).argmax(1)
         predicted = torch.stack([pixel // w, pixel % w], 1)
-        picks += int(((kind == plan.kind) & ((predicted - plan.pick).abs().amax(1) <= tolerance_px)).sum())
+        picks += int(((predicted - plan.pick).abs().amax(1) <= tolerance_px).sum())
         logits = head.place_map(features, plan.pick)
         logits = logits.masked_fill(~head.place_mask(plan.kind)[:, :, None, None], float("-inf"))
         second = logits.flatten(1).argmax(1) % (h * w)
