@@ -60,7 +60,7 @@ FULL = DemoSizes(
     metric_scenes=24,
     # one method's exploration at the small Table II budget (tests/test_demo.py checks they agree)
     explore_episodes=40,
-    explore_episode_steps=15,
+    explore_episode_steps=25,
     explore_episodes_per_round=10,
     explore_updates_per_round=40,
     eval_episodes=10,
@@ -247,20 +247,24 @@ def _stage_explore(out: Path, state: RunState, sizes: DemoSizes, seed: int, work
     """What `affordhub explore --goals ours:POLICY` does, with the demo's policy as goal sampler and encoder."""
     from affordhub.exploration.dataset import export_dataset
     from affordhub.exploration.loop import explore
+    from affordhub.exploration.options import SPATIAL, ExplorationSizes
     from affordhub.exploration.report import exploration_statistics
     from affordhub.exploration.rollout import ExploreConfig
     from affordhub.policies.affordance import AffordancePolicy
 
     model = state.stages["prior"]["policy_dir"]
     run = out / "runs" / "explore"
-    config = ExploreConfig(
+    config = ExploreConfig.of(
+        ExplorationSizes(
+            episodes=sizes.explore_episodes,
+            episode_steps=sizes.explore_episode_steps,
+            episodes_per_round=sizes.explore_episodes_per_round,
+            updates_per_round=sizes.explore_updates_per_round,
+        ),
+        SPATIAL,
         method="ours",
         encoder=model,
         goal_model=model,
-        episodes=sizes.explore_episodes,
-        episode_steps=sizes.explore_episode_steps,
-        episodes_per_round=sizes.explore_episodes_per_round,
-        updates_per_round=sizes.explore_updates_per_round,
         seed=seed,
     )
     result = explore(config, run, workers=workers, resume=run.exists())

@@ -4,7 +4,7 @@
                                 [--resume]
                                 [--episodes N] [--episodes-per-round K] [--updates-per-round M]
                                 [--model RUN2/policy] [--cvae RUN3/model] [--pix2pix RUN4/model]
-                                [--learner paper|push-rule-ablation] [--head mlp|keypoint|keypoint_state] ...
+                                [--learner spatial|paper|push-rule-ablation] [--head ...] ...
                                 [--no-datasets]
 
 Trains the goal models on simulated passive data (or takes the given ones), explores and trains one policy per
@@ -12,8 +12,9 @@ method and seed, evaluates each on the test goals of push / pick_place / stack, 
 DIR/table2.json, DIR/learning_curves.png, DIR/goals/*.png, DIR/videos/ and each row's exploration as a LeRobot dataset
 (DIR/runs/explore_<method>_seed<seed>/dataset; not with --no-datasets). `--budget small` is sized for about
 15 minutes on a 2-core machine, `full` for about 2 hours; `toy` is the test suite's. The learner's options (`--learner
-NAME` and the flags that override it: the head, the action chunk, the ensemble, the exploration noise, the BC tuples;
-`affordhub.exploration.options`, the same as `affordhub explore`'s) apply identically to every method;
+NAME`, default `spatial`, and the flags that override it: the head, the action chunk, the ensemble, the exploration
+noise, the BC tuples; `affordhub.exploration.options`, the same as `affordhub explore`'s) apply identically to every
+method;
 `--goal-clearance` to every method that samples goals from a goal model (ours, CVAE, Pix2Pix).
 """
 
@@ -47,7 +48,7 @@ def register(subparsers) -> None:
     table2.add_argument("--out", required=True, help="output folder")
     add_arguments(table2, Table2Options)
     learner = table2.add_argument_group("learner (every method alike)")
-    learner.add_argument("--learner", choices=list(LEARNERS), default="paper", metavar="NAME", help=learner_help())
+    learner.add_argument("--learner", choices=list(LEARNERS), default="spatial", metavar="NAME", help=learner_help())
     add_arguments(learner, LearnerOptions, preset="--learner")
     table2.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
 

@@ -17,8 +17,10 @@ starts of the waypoint chunks that `--random-waypoint-prob` put in (the explorat
 noisy chunks); until the buffer holds such a tuple, on all tuples. `--bc-shift PX` (pixel heads, not the paper's)
 trains on batches translated on the table: o_t and o_g shifted by up to PX pixels, the targets and state with them.
 `--goal-clearance M` (goal models, not the paper's) draws a goal again while it puts its object beside another.
-`--learner NAME` sets all of these at once from a named recipe (`affordhub.exploration.options.LEARNERS`: `paper`,
-the default, or `push-rule-ablation`, the written push rule's learner); a flag given beside it overrides its value.
+`--learner NAME` sets all of these at once from a named recipe (`affordhub.exploration.options.LEARNERS`:
+`spatial`, the default, spatial action maps that plan one push or pick-and-place primitive at a time from pick and
+place heatmaps and learn them by hindsight-relabelled cross-entropy (docs/learner.md); `paper`, the paper's head and
+BC; or `push-rule-ablation`, the written push rule's learner, an ablation); a flag given beside it overrides its value.
 Writes RUN/policy (a normal policy folder: `affordhub eval --policy RUN/policy`), RUN/dataset (the episodes as a
 LeRobot dataset with the goal images and per-episode provenance) and RUN/metrics.jsonl. `--resume` continues a
 killed run to exactly what an uninterrupted run makes; `--workers` changes only the speed.
@@ -57,7 +59,7 @@ def register(subparsers) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     add_arguments(parser.add_argument_group("run sizes"), ExplorationSizes, required=("episodes",))
     learner = parser.add_argument_group("learner")
-    learner.add_argument("--learner", choices=list(LEARNERS), default="paper", metavar="NAME", help=learner_help())
+    learner.add_argument("--learner", choices=list(LEARNERS), default="spatial", metavar="NAME", help=learner_help())
     add_arguments(learner, LearnerOptions, preset="--learner")
     parser.add_argument("--temperature", type=float, default=1.0, help="goal-model sampling temperature")
     parser.add_argument(

@@ -4,7 +4,8 @@
 - `LearnerOptions`: the policy's head, its BC (relabelling, tuples, augmentation, batch, learning rate), the
   exploration noise and the goal redraws; the same for every explorer of a run.
 - `ExplorationSizes`: how long the exploration runs and how often BC updates.
-- `LEARNERS`: named `LearnerOptions` (`--learner NAME`); a flag given beside `--learner` overrides its value.
+- `LEARNERS`: named `LearnerOptions` (`--learner NAME`: `spatial`, the default; `paper`; `push-rule-ablation`); a flag
+  given beside `--learner` overrides its value.
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ class ExplorationSizes:
     """How long an exploration runs: N episodes of T actions, in rounds of K episodes then M BC updates."""
 
     episodes: int = option(100, "exploration episodes (the budget)", metavar="N")
-    episode_steps: int = option(15, "T, position-mode actions per episode (0.5 s each)", metavar="T")
+    episode_steps: int = option(
+        25, "T, position-mode actions per episode (0.5 s each; 25: an evaluation episode's)", metavar="T"
+    )
     episodes_per_round: int = option(10, "K, episodes explored between two rounds of BC updates", metavar="K")
     updates_per_round: int = option(50, "M, BC updates after each round", metavar="M")
 
@@ -39,7 +42,8 @@ class LearnerOptions:
         "mlp",
         "the policy's action head: mlp, the paper's (VQ code vectors -> MLP); keypoint (pixels -> spatial soft-argmax "
         "keypoints -> MLP; not in the paper); keypoint_state (the keypoint head that also reads observation.state, the "
-        "hand's position and gripper, and targets an offset from the hand)",
+        "hand's position and gripper, and targets an offset from the hand); spatial (pick and place heatmaps over o_t "
+        "and o_g planning one push or pick-and-place primitive at a time, Transporter-style; not in the paper)",
         choices=ACTION_HEAD_TYPES,
     )
     action_chunk: int = option(
@@ -57,7 +61,8 @@ class LearnerOptions:
     )
     relabel: str = option(
         "final",
-        "hindsight goal for BC: the final frame (the paper's) or a random later frame",
+        "hindsight goal for BC: the final frame (the paper's), a random later frame (GCSL), or the next frame (the "
+        "spatial head: the frame after the primitive)",
         choices=RELABEL_STRATEGIES,
     )
     bc_tuples: str = option(
@@ -93,7 +98,7 @@ class LearnerOptions:
     random_waypoint_prob: float = option(
         0.0,
         "probability that a planned chunk is replaced by a waypoint chunk (--waypoint-targets; epsilon-greedy "
-        "exploration)",
+        "exploration); spatial head: that a primitive is a uniformly random one in the workspace",
         metavar="EPS",
     )
     waypoint_targets: str = option(
@@ -103,6 +108,11 @@ class LearnerOptions:
         "uniform waypoint when the goal shows no move; a written rule, not the paper's); goal_pick, the same but a "
         "pick-and-place onto the other object when the goal shows it stacked there",
         choices=WAYPOINT_TARGETS,
+    )
+    heatmap_temperature: float = option(
+        1.0,
+        "spatial head: exploration samples each primitive from softmax(heatmap logits / this); with probability "
+        "--random-waypoint-prob a uniformly random primitive instead",
     )
     goal_clearance: float = option(
         0.0,
@@ -142,8 +152,11 @@ class LearnerOptions:
             )
         if self.batch_size < 1:
             problems.append(f"batch_size must be >= 1, got {self.batch_size}")
-        if not math.isfinite(self.noise_std) or self.noise_std < 0:
-            problems.append(f"noise_std must be a finite number >= 0, got {self.noise_std}")
+        for name in ("noise_std", "heatmap_temperature"):
+            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                problems.append(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
+        if self.head == "spatial" and (self.bc_tuples != "all" or self.waypoint_targets != "uniform"):
+            problems.append("the spatial head learns from every primitive: bc_tuples all, waypoint_targets uniform")
         if not math.isfinite(self.lr) or self.lr <= 0:
             problems.append(f"lr must be a finite number > 0, got {self.lr}")
         if self.noise_mode not in NOISE_MODES:
@@ -162,7 +175,19 @@ class LearnerOptions:
 
 
 PAPER = LearnerOptions()
+# The default learner: spatial action maps (`SpatialActionHead`) trained by hindsight-relabelled cross-entropy on
+# their own exploration (`affordhub.exploration.spatial`), a third of the primitives uniformly random.
+SPATIAL = replace(
+    PAPER,
+    head="spatial",
+    relabel="future",
+    bc_shift=4,
+    batch_size=16,
+    noise_std=0.0,
+    random_waypoint_prob=0.3,
+)
 LEARNERS = {
+    "spatial": SPATIAL,
     # The paper's learner: the MLP head on the VQ codes, BC on every relabelled transition, Gaussian noise.
     "paper": PAPER,
     # The learner of the measured Table II (README.md): a chunked keypoint_state head, half of whose planned chunks
@@ -189,5 +214,5 @@ def learner_help() -> str:
     return (
         "named learner options, a flag given beside it overrides its value: "
         + "; ".join(described)
-        + " (default: paper)"
+        + " (default: spatial)"
     )

@@ -65,6 +65,7 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     "goal_clearance": 0.0,
     "batch_size": 128,  # in every run.json; in an experiment's settings since they record all `LearnerOptions`
     "lr": 1e-3,
+    "heatmap_temperature": 1.0,
 }
 
 
@@ -305,6 +306,18 @@ class RolloutContext:
         goal_tensor = to_float(goal_image[None])
         if goal_codes is None:
             goal_codes = self.policy.encode(goal_tensor)
+        if getattr(self.policy.action_head, "plans_primitives", False):
+            from affordhub.exploration.spatial import explore_primitives
+
+            arrays = explore_primitives(self, index, first, goal_image, metadata)
+            return EpisodeRecord(
+                index=index,
+                codes=self._encode_frames(list(arrays["frames"])).numpy().astype(np.int16),
+                goal_image=goal_image,
+                goal_codes=goal_codes[0].numpy().astype(np.int16),
+                metadata=json.loads(json.dumps(metadata)),
+                **arrays,
+            )
         noise = episode_rng(config.seed, index, 2)
         push = goal_push(first, goal_image) if config.waypoint_targets != "uniform" else None
         pushed_xy = None if push is None else push.start_xy

@@ -123,9 +123,11 @@ def write_report(
         f"actions per method and seed, {sizes.updates_per_round} BC updates after every {sizes.episodes_per_round} "
         f"episodes; {seeds} seed(s); evaluation {sizes.eval_episodes_per_goal} trials per test goal (2 per task); "
         f"action head `{head}`"
-        + {"mlp": " (the paper's)", "keypoint": " (pixel keypoints, not the paper's)"}.get(
-            head, " (pixel keypoints and the hand's state, not the paper's)"
-        )
+        + {
+            "mlp": " (the paper's)",
+            "keypoint": " (pixel keypoints, not the paper's)",
+            "spatial": " (spatial action maps planning push and pick-and-place primitives, not the paper's)",
+        }.get(head, " (pixel keypoints and the hand's state, not the paper's)")
         + (f" planning {chunk} actions at once" if (chunk := learner.action_chunk) > 1 else "")
         + (f", an ensemble of {size} heads" if (size := learner.action_ensemble) > 1 else "")
         + f", hindsight relabelling `{learner.relabel}`{bc_tuples_description(learner)}; exploration noise "
@@ -200,6 +202,11 @@ def goal_clearance_description(goal_clearance: float) -> str:
 
 def noise_description(learner: LearnerOptions) -> str:
     """The exploration noise of every row, in words."""
+    if learner.head == "spatial":
+        return (
+            f"primitives sampled from the policy's heatmaps at temperature {learner.heatmap_temperature}, each "
+            f"replaced with probability {learner.random_waypoint_prob} by a uniformly random primitive in the workspace"
+        )
     per = "planned chunk" if learner.noise_mode == "chunk" else "action"
     text = f"N(0, {learner.noise_std}^2) drawn per {per}"
     probability = learner.random_waypoint_prob

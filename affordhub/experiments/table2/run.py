@@ -13,7 +13,7 @@ import affordhub.experiments.table2.rows as rows
 import affordhub.experiments.table2.stages as stages
 from affordhub.experiments.table2.budgets import BUDGETS, ExperimentError, resize_exploration
 from affordhub.experiments.table2.options import METHOD_ORDER, STATE_FILE, Table2Options
-from affordhub.exploration.options import PAPER, ExplorationSizes, LearnerOptions
+from affordhub.exploration.options import SPATIAL, ExplorationSizes, LearnerOptions
 from affordhub.utils.files import prepare_output_dir
 from affordhub.utils.stages import RunState, run_stage
 
@@ -21,7 +21,7 @@ from affordhub.utils.stages import RunState, run_stage
 def run_table2(
     out: str | Path,
     options: Table2Options | None = None,
-    learner: LearnerOptions = PAPER,
+    learner: LearnerOptions = SPATIAL,
     command: str = "",
 ) -> dict[str, Any]:
     """Run the experiment into `out` (`options`: default `Table2Options()`); returns the table2.json document.

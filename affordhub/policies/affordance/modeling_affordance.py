@@ -32,6 +32,7 @@ from .configuration_affordance import AffordanceConfig
 from .keypoint_head import KeypointActionHead, StateKeypointActionHead, StateKeypointEnsemble
 from .prior import AffordancePrior, PriorConfig
 from .prior_plan import change_plan, move_plan
+from .spatial_head import SpatialActionHead
 from .vqvae import VQVAE
 
 __all__ = ["ActionHead", "AffordancePolicy", "CheckpointError", "make_action_head"]
@@ -65,11 +66,17 @@ class ActionHead(nn.Module):
 
 
 def make_action_head(config: AffordanceConfig) -> nn.Module:
-    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead` or
-    `StateKeypointActionHead` ("keypoint_state"; `StateKeypointEnsemble` for `action_ensemble` > 1)."""
+    """The head `config.action_head_type` names: the paper's `ActionHead` ("mlp"), `KeypointActionHead`,
+    `StateKeypointActionHead` ("keypoint_state"; `StateKeypointEnsemble` for `action_ensemble` > 1) or
+    `SpatialActionHead` ("spatial": one primitive per plan, `spatial_head.py`)."""
     if config.action_ensemble > 1:
         return StateKeypointEnsemble(config)
-    heads = {"mlp": ActionHead, "keypoint": KeypointActionHead, "keypoint_state": StateKeypointActionHead}
+    heads = {
+        "mlp": ActionHead,
+        "keypoint": KeypointActionHead,
+        "keypoint_state": StateKeypointActionHead,
+        "spatial": SpatialActionHead,
+    }
     return heads[config.action_head_type](config)
 
 
@@ -368,6 +375,11 @@ class AffordancePolicy(PreTrainedPolicy):
             return loss, metrics
         if ACTION not in batch:
             raise KeyError(f"stage 'action' needs '{ACTION}' in the batch")
+        if getattr(self.action_head, "plans_primitives", False):
+            raise ValueError(
+                "the spatial action head learns from exploration primitives (affordhub explore), not from per-step "
+                "action batches"
+            )
         target = batch[ACTION].float().reshape(len(current), -1, self.config.action_dim)
         if self.action_head.takes_state:  # the head's own loss (several action hypotheses train winner-take-all)
             if OBS_STATE not in batch:
