@@ -2,8 +2,8 @@
 
 It is what a move prior reduces to when it learns nothing about where objects go: for each goal it picks one
 object of the input uniformly, then a displacement uniformly among the whole-pixel offsets of at most
-`radius` pixels each way (a quarter of the image side by default, the reach of the move prior of the `small`
-recipe: 8 cells of 4 px at 64 px) that keep the object inside the image, and paints it there rigidly, its old
+`radius` pixels each way (half the image side by default, the reach of the move prior of the `small` recipe:
+8 cells of 4 px at 64 px) that keep the object inside the image, and paints it there rigidly, its old
 place filled with the table's colour. It learns nothing and needs no weights.
 
 It reads the simulator's scenes only: an object is a connected blob of one of the palette colours that the
@@ -26,13 +26,13 @@ MIN_OBJECT_PIXELS = 4
 
 
 class RandomTranslationSampler:
-    """Moves one object of each input uniformly by at most `radius` px each way (default: a quarter of the side)."""
+    """Moves one object of each input uniformly by at most `radius` px each way (default: half the side)."""
 
     type = "random_translation"
 
     def __init__(self, image_size: int = 64, radius: int | None = None):
         self.image_size = image_size
-        self.radius = image_size // 4 if radius is None else radius
+        self.radius = image_size // 2 if radius is None else radius
         self.device = torch.device("cpu")
 
     def to(self, device) -> RandomTranslationSampler:
