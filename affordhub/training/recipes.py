@@ -6,7 +6,9 @@
 Both (docs/model.md, *Session 8: goals that move one object* and *Session 9*) train a VQ-VAE with cell-local codes
 on 4-px cells (16x16 codes at 64 px) and a codebook of 1024, then a prior whose goal is a move
 (`prior_move_radius`): it names one object's cells and how far they move, trained on (first frame, last frame)
-pairs.
+pairs; where it moves them is scored partly by a pointer over the cells the object would land on
+(`prior_move_pointer`, `prior_move_footprint`): on held-out pairs its moves cost 1.0-1.4 bits less than the plain
+offset head's and six times as many of its goals stack (docs/results/goal_metrics/README.md).
 
 Both use the `small` architecture, changed by the recipe's `vqvae_config` / `prior_config` fields; the ablations
 behind them are in docs/model.md (*Goal quality: the recipe* and the sessions after it).
@@ -56,9 +58,15 @@ class GoalRecipe:
 
 
 # Both recipes: cell-local codes on 4-px cells (16x16 codes) with a codebook of 1024, and a prior whose goal moves
-# one object by up to 8 cells (docs/model.md, *Session 8* and *Session 9*); only data and steps differ.
+# one object by up to 8 cells, its destination read by a pointer over the cells the object would cover
+# (`prior_move_footprint`; docs/results/goal_metrics/); only data and steps differ.
 MOVE_VQVAE = (("vq_local_codes", True), ("codebook_size", 1024), ("vq_num_downsamples", 2))
-MOVE_PRIOR = (("prior_plan_cells", 6), ("prior_move_radius", 8))
+MOVE_PRIOR = (
+    ("prior_plan_cells", 6),
+    ("prior_move_radius", 8),
+    ("prior_move_pointer", True),
+    ("prior_move_footprint", True),
+)
 
 _SMALL = GoalRecipe(
     "small",
