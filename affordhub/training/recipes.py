@@ -7,9 +7,11 @@ learns from.
 - `demo`: what `affordhub demo` trains, sized to its ~15-minute budget on a 2-core CPU: 400 episodes.
 - `cpu`: what `experiment table2 --budget full` trains: 1200 episodes and 400 prior steps.
 
-Both presets are one model, `small` with cell-local codes and a move goal (`configuration_affordance.MOVE_GOAL`): a VQ-VAE on 4-px cells
-(16x16 codes at 64 px) with a codebook of 1024, then a prior that names one object's cells and how far they move,
-trained on (first frame, last frame) pairs; only data and steps differ (docs/model.md measures them).
+Both presets are one model, `small` with cell-local codes and a move goal (`configuration_affordance.MOVE_GOAL`): a
+VQ-VAE on 4-px cells (16x16 codes at 64 px) with a codebook of 1024, then a prior that names one object's cells and
+how far they move, trained on (first frame, last frame) pairs; where it moves them is scored partly by a pointer over
+the cells the object would cover (`prior_move_pointer`, `prior_move_footprint`; docs/results/goal_metrics/). Only
+data and steps differ.
 `train_recipe` runs both stages; the same runs from the command line are printed by `recipe_commands`.
 """
 

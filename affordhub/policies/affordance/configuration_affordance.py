@@ -155,8 +155,17 @@ PRESETS: dict[str, dict] = {
     ),
 }
 # `small` with cell-local codes on 4-px cells (16x16 codes at 64 px) and a codebook of 1024, and a prior whose goal
-# moves one object (up to 6 of its cells named) by up to 8 cells each way.
-MOVE_GOAL = dict(vq_num_downsamples=2, vq_local_codes=True, codebook_size=1024, prior_plan_cells=6, prior_move_radius=8)
+# moves one object (up to 6 of its cells named) by up to 8 cells each way, its destination scored by a pointer over
+# the cells the object would cover.
+MOVE_GOAL = dict(
+    vq_num_downsamples=2,
+    vq_local_codes=True,
+    codebook_size=1024,
+    prior_plan_cells=6,
+    prior_move_radius=8,
+    prior_move_pointer=True,
+    prior_move_footprint=True,
+)
 PRESETS["demo"] = {**PRESETS["small"], **MOVE_GOAL}
 PRESETS["cpu"] = {**PRESETS["small"], **MOVE_GOAL}
 
@@ -193,10 +202,10 @@ class AffordanceConfig(PreTrainedConfig):
             `prior_plan_keeps_rest` do not apply. 0 (`paper`, `small`) off. Not in the paper.
         prior_move_pointer: with a move goal, the offset's logits also point at the current cell the move would
             put the object on (`prior_plan.py`, destination pointer), so "onto that object" (a stack) is easy to learn.
-            Off in every preset. Not in the paper.
+            On in `demo` and `cpu`. Not in the paper.
         prior_move_footprint: with the destination pointer, an offset's pointer score is the mean over every cell
             the moved object would cover of that cell's score, not the score of the one cell its first named cell
-            lands on, so "the whole object on that object" is what scores highest. Off in every preset.
+            lands on, so "the whole object on that object" is what scores highest. On in `demo` and `cpu`.
         action_code_channels: each code's (frozen) codebook vector is projected to this many channels before the
             MLP; with 2 images x 32x32 codes x 1 (paper) or 2 x 8x8 x 16 (small) the MLP input is 2048 wide.
         action_hidden_dims: hidden layers of the action MLP (paper: 256, 64).

@@ -1,20 +1,33 @@
 #!/bin/bash
-# Goal quality of the demo's prior and of the same prior with the destination pointer, on the 24 held-out scenes
-# of scene seed 1000 and the 48 of scene seed 2000, sampling seeds 0-2, 8 goals per scene. Writes OUT.
+# The goal-metrics table: the `small` recipe's data and VQ-VAE, the move prior with a plain offset head and with the
+# destination pointer (one landing cell, or the object's whole footprint: the recipe's), the random-translation
+# control, scored by `affordhub metrics`
+# on the 24 held-out scenes against their real pairs. Public CLI only.
+#   docs/results/goal_metrics/run.sh [OUT]      (default OUT: runs/goal_metrics)
+# VQ_STEPS (default 1500, the recipe's) and PRIOR_STEPS (default 100, the recipe's) resize the two training stages;
+# VQVAE=FOLDER trains the priors on that VQ-VAE (e.g. one of the VQ-VAE run's checkpoints/step-*/pretrained_model).
 set -euo pipefail
-OUT=${1:-goal_metrics_out}
+OUT=${1:-runs/goal_metrics}
+VQ_STEPS=${VQ_STEPS:-1500}
+PRIOR_STEPS=${PRIOR_STEPS:-100}
 mkdir -p "$OUT"
-affordhub demo --out "$OUT/demo" --workers 1
-affordhub train prior --vqvae "$OUT/demo/runs/vqvae" --dataset "$OUT/demo/data/sim" --preset small \
-    --steps 100 --batch-size 32 --start-goal 0 --hflip --set prior_plan_cells=6 --set prior_move_radius=8 \
-    --set prior_move_pointer=true --seed 0 --no-progress --out "$OUT/pointer_prior"
-for scene_seed in 1000 2000; do
-    scenes=24
-    if [ "$scene_seed" = 2000 ]; then scenes=48; fi
-    for seed in 0 1 2; do
-        affordhub metrics --scenes "$scenes" --scene-seed "$scene_seed" --seed "$seed" \
-            --model "demo prior=$OUT/demo/runs/prior/policy" \
-            --model "with the destination pointer=$OUT/pointer_prior/policy" \
-            --out "$OUT/scenes${scene_seed}_seed$seed"
-    done
+SECONDS=0
+[ -f "$OUT/data/sim/meta/info.json" ] || affordhub simdata "$OUT/data/sim" --episodes 400 --workers 2 \
+  --exclude-eval-objects --image-format png --no-progress
+[ -f "$OUT/vqvae/policy/model.safetensors" ] || affordhub train vqvae --dataset "$OUT/data/sim" --preset small \
+  --steps "$VQ_STEPS" --batch-size 16 --last-frame-goal --hflip --set vq_local_codes=true --set codebook_size=1024 \
+  --set vq_num_downsamples=2 --no-progress --out "$OUT/vqvae"
+VQVAE=${VQVAE:-$OUT/vqvae}
+for variant in plain pointer footprint; do
+  extra=()
+  [ "$variant" = pointer ] && extra=(--set prior_move_pointer=true)
+  [ "$variant" = footprint ] && extra=(--set prior_move_pointer=true --set prior_move_footprint=true)
+  [ -f "$OUT/priors/$variant/policy/model.safetensors" ] || affordhub train prior --vqvae "$VQVAE" \
+    --dataset "$OUT/data/sim" --preset small --steps "$PRIOR_STEPS" --batch-size 32 --start-goal 0 --hflip \
+    --set prior_plan_cells=6 --set prior_move_radius=8 "${extra[@]}" --seed 0 --no-progress --out "$OUT/priors/$variant"
 done
+affordhub metrics --model "plain offset head=$OUT/priors/plain/policy" \
+  --model "destination pointer=$OUT/priors/pointer/policy" \
+  --model "footprint pointer=$OUT/priors/footprint/policy" \
+  --model "random translation=written:random-translation" --scenes 24 --samples 8 --seed 0 --out "$OUT/metrics"
+echo "goal metrics: ${SECONDS}s -> $OUT/metrics/metrics.md"
