@@ -1,5 +1,5 @@
 #!/bin/bash
-# The goal-metrics table: the `small` recipe's data and VQ-VAE, the move prior with a plain offset head and with the
+# The goal-metrics table: the `demo` recipe's data and VQ-VAE, the move prior with a plain offset head and with the
 # destination pointer (one landing cell, or the object's whole footprint: the recipe's), the random-translation
 # control, scored by `affordhub metrics`
 # on the 24 held-out scenes against their real pairs. Public CLI only.
