@@ -3,11 +3,18 @@
 As MODELS.md specifies, with x = the current image o_c and y = the goal o_g:
 - posterior q(z | x, y) and prior p(z | x): conv 4x4 stride 2 trunks (32 -> 64 -> 128 -> 256 channels, GroupNorm,
   LeakyReLU) down to 4x4, then FC -> 2 z_dim (mean, log-variance);
-- decoder p(y | x, z): FC([z, h_x]) -> 4x4x256, transposed convs 4x4 stride 2 back to the image, sigmoid;
-  U-Net skips from x at the coarse levels only (`skip_levels`), so the decoder sees the scene's layout but
-  must take what changes from z;
+- decoder p(y | x, z): FC([z, h_x]) -> 4x4x256, transposed convs 4x4 stride 2 back to the image;
+  U-Net skips from x at the coarse levels (`skip_levels`), so the decoder sees the scene's layout.
 - loss: per-image summed squared error + beta * KL(q || p), beta warmed up linearly over `kl_warmup_steps`,
-  with `free_bits` nats per latent dimension (against posterior collapse, which makes samples copies of x).
+  with `free_bits` nats per latent dimension.
+
+Against posterior collapse (a decoder that ignores z returns a blurred copy of x whatever z is), two changes to
+the decoder, both on by default and documented in `CVAEConfig`:
+- `predict_difference`: the decoder outputs the goal's difference from x (tanh, added to x; clamped to [0, 1]
+  when sampling) instead of the goal itself, so the unchanged scene costs nothing and the loss is spent on what
+  moves, which only z tells;
+- `z_every_scale`: z is broadcast and concatenated to the input of every decoder level, not only to the 4x4
+  bottleneck, so it can place a change at the image's own resolution.
 Sampling draws z from the learned prior p(z | x) with its standard deviation times `temperature`.
 """
 
@@ -39,14 +46,19 @@ class CVAEConfig:
     channels: tuple[int, ...] = (32, 64, 128, 256)
     skip_levels: int = 2  # decoder levels (coarsest first) that get the current image's features
     beta: float = 1.0
-    kl_warmup_steps: int = 500
-    free_bits: float = 0.05
+    kl_warmup_steps: int = 500  # beta grows linearly from 0 over these steps (KL annealing)
+    free_bits: float = 0.05  # nats per latent dimension the KL term does not charge for
+    predict_difference: bool = True  # decode goal - current (added to the current image), not the goal itself
+    z_every_scale: bool = True  # concatenate z to every decoder level's input, not only the bottleneck's
     lr: float = 3e-4
 
     def __post_init__(self) -> None:
         """Refuse sizes and weights outside what a model can be built and trained from (config.json is input)."""
         check_int_fields(self, CVAE_INT_RANGES)
         check_float_fields(self, CVAE_FLOAT_RANGES)
+        for name in ("predict_difference", "z_every_scale"):
+            if type(getattr(self, name)) is not bool:
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         channels = self.channels
         if (
             not isinstance(channels, list | tuple)
@@ -90,6 +102,7 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         ups, widths = [], list(reversed(channels))
         for level, width in enumerate(widths):
             skip = widths[level] if level < config.skip_levels else 0
+            skip += config.z_dim if config.z_every_scale else 0
             out = widths[level + 1] if level + 1 < len(widths) else 32
             last = level == len(widths) - 1
             ups.append(
@@ -118,15 +131,21 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         mean, log_var = head(features.flatten(1)).chunk(2, dim=1)
         return mean, log_var.clamp(-10, 6)
 
-    def _decode(self, z: torch.Tensor, context: list[torch.Tensor]) -> torch.Tensor:
+    def _decode(self, z: torch.Tensor, context: list[torch.Tensor], current: torch.Tensor) -> torch.Tensor:
+        """The goal image for latent z; with `predict_difference`, current + the decoded difference (unclamped)."""
         h_x = F.leaky_relu(self.context_head(context[-1].flatten(1)), 0.2)
         x = self.decoder_input(torch.cat([z, h_x], 1)).view(len(z), self.config.channels[-1], 4, 4)
         skips = list(reversed(context))
         for level, up in enumerate(self.ups):
             if level < self.config.skip_levels:
                 x = torch.cat([x, skips[level]], 1)
+            if self.config.z_every_scale:
+                x = torch.cat([x, z[:, :, None, None].expand(-1, -1, *x.shape[-2:])], 1)
             x = up(x)
-        return torch.sigmoid(self.to_image(F.leaky_relu(x, 0.2)))
+        out = self.to_image(F.leaky_relu(x, 0.2))
+        if self.config.predict_difference:
+            return current + torch.tanh(out)
+        return torch.sigmoid(out)
 
     def loss(self, current: torch.Tensor, goal: torch.Tensor, step: int) -> tuple[torch.Tensor, dict]:
         """Negative ELBO of a batch (summed squared error per image + warmed-up beta * free-bits KL)."""
@@ -135,7 +154,7 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         post = self._run(self.posterior_trunk, torch.cat([current, goal], 1))[-1]
         mean, log_var = self._gaussian(self.posterior_head, post)
         z = mean + torch.randn_like(mean) * (0.5 * log_var).exp()
-        reconstruction = self._decode(z, context)
+        reconstruction = self._decode(z, context, current)
         recon = ((reconstruction - goal) ** 2).sum(dim=(1, 2, 3)).mean()
         kl = 0.5 * (prior_log_var - log_var + (log_var.exp() + (mean - prior_mean) ** 2) / prior_log_var.exp() - 1)
         kl_per_dim = kl.mean(0)
@@ -170,5 +189,5 @@ class CVAEGoalModel(nn.Module, GoalModelHubMixin, library_name="affordhub", tags
         else:
             noise = torch.randn_like(mean)
         z = mean + temperature * noise * (0.5 * log_var).exp()
-        goals = self._decode(z, context)
+        goals = self._decode(z, context, repeated).clamp(0, 1)
         return goals.view(b, num_samples, *goals.shape[1:])

@@ -2,7 +2,10 @@
 
 Following `junyanz/pytorch-CycleGAN-and-pix2pix` (`models/networks.py`, `models/pix2pix_model.py`):
 - generator `UnetGenerator(3, 3, num_downs=log2(image_size), ngf)`: nested skip blocks, 4x4 stride-2 convs,
-  BatchNorm, LeakyReLU 0.2 down / ReLU up, dropout 0.5 in the `ngf*8` blocks, tanh output;
+  BatchNorm, LeakyReLU 0.2 down / ReLU up, dropout 0.5, tanh output. The original puts dropout in the `ngf*8`
+  middle blocks, which `unet_256` has 3 of and a 64 px U-Net only 1 of (at 2x2): `dropout_blocks` (default 3)
+  puts it in the 3 innermost non-innermost blocks at any size (at 64 px: 2x2, 4x4 and 8x8), so the noise
+  reaches the scales where objects are;
 - discriminator `NLayerDiscriminator(6, ndf, n_layers=3)` on cat(o_c, o_g): the "70x70 PatchGAN" (at 64x64 a
   6x6 map of patch logits whose fields cover the whole image);
 - losses: vanilla GAN (BCE with logits), generator + lambda_L1 (100) * L1, discriminator loss x 0.5;
@@ -25,7 +28,13 @@ from affordhub.utils.bounds import check_float_fields, check_int_fields, check_s
 from affordhub.utils.generators import per_image_generators
 
 # Accepted ranges of the config fields that size memory or work (closed intervals).
-PIX2PIX_INT_RANGES = {"image_size": (32, 1024), "ngf": (1, 1024), "ndf": (1, 1024), "n_layers_d": (1, 8)}
+PIX2PIX_INT_RANGES = {
+    "image_size": (32, 1024),
+    "ngf": (1, 1024),
+    "ndf": (1, 1024),
+    "n_layers_d": (1, 8),
+    "dropout_blocks": (0, 16),
+}
 PIX2PIX_FLOAT_RANGES = {"lambda_l1": (0.0, 1e4), "dropout": (0.0, 1.0), "lr": (0.0, 10.0)}
 
 
@@ -40,6 +49,7 @@ class Pix2PixConfig:
     n_layers_d: int = 3
     lambda_l1: float = 100.0
     dropout: float = 0.5
+    dropout_blocks: int = 3  # U-Net blocks (innermost first, the bottleneck excluded) whose up path has dropout
     lr: float = 2e-4
 
     def __post_init__(self) -> None:
@@ -93,15 +103,16 @@ class UnetSkipBlock(nn.Module):
         return self.model(x) if self.outermost else torch.cat([x, self.model(x)], 1)
 
 
-def unet_generator(num_downs: int, ngf: int, dropout: float) -> nn.Module:
-    """pix2pix's `UnetGenerator(3, 3, num_downs, ngf, use_dropout=True)`."""
+def unet_generator(num_downs: int, ngf: int, dropout: float, dropout_blocks: int = 3) -> nn.Module:
+    """pix2pix's `UnetGenerator(3, 3, num_downs, ngf, use_dropout=True)`, dropout in `dropout_blocks` blocks.
+
+    Blocks are counted from the innermost one outwards (the innermost itself has none, as in pix2pix); with
+    `dropout_blocks` 0 the generator is deterministic and every sample of an image is the same.
+    """
     block = UnetSkipBlock(ngf * 8, ngf * 8, innermost=True)
-    for _ in range(num_downs - 5):
-        block = UnetSkipBlock(ngf * 8, ngf * 8, submodule=block, dropout=dropout)
-    # At 32x32 (5 downs) there is no ngf*8 middle block: its dropout goes one level up, so sampling stays noisy.
-    block = UnetSkipBlock(ngf * 4, ngf * 8, submodule=block, dropout=dropout if num_downs == 5 else 0.0)
-    block = UnetSkipBlock(ngf * 2, ngf * 4, submodule=block)
-    block = UnetSkipBlock(ngf, ngf * 2, submodule=block)
+    widths = [(ngf * 8, ngf * 8)] * (num_downs - 5) + [(ngf * 4, ngf * 8), (ngf * 2, ngf * 4), (ngf, ngf * 2)]
+    for index, (outer, inner) in enumerate(widths):
+        block = UnetSkipBlock(outer, inner, submodule=block, dropout=dropout if index < dropout_blocks else 0.0)
     return UnetSkipBlock(3, ngf, input_channels=3, submodule=block, outermost=True)
 
 
@@ -140,7 +151,7 @@ class Pix2PixGoalModel(
         if num_downs < 5:
             raise ValueError(f"pix2pix: image_size must be at least 32, got {config.image_size}")
         self.config = config
-        self.generator = unet_generator(num_downs, config.ngf, config.dropout)
+        self.generator = unet_generator(num_downs, config.ngf, config.dropout, config.dropout_blocks)
 
     @property
     def image_size(self) -> int:

@@ -1,7 +1,11 @@
 """Training of the CVAE / Pix2Pix goal models on (current, goal) frame pairs (`affordhub train cvae|pix2pix`).
 
-Same pairs as the affordance model's prior in the demo: any frame of an episode as o_c, the episode's last frame
-as o_g (`PairGap.last()`), mirrored left-right half of the time. Run folder:
+The pairs are the affordance prior's in its recipes (`affordhub.training.RECIPES`): each episode's first frame as
+o_c and its last frame as o_g (`pairs="first-last"`, `PairGap.first_last()`), mirrored left-right half of the
+time, so every pair shows an interaction's result; `pairs="last"` takes any frame of an episode as o_c instead,
+whose late frames already show the result (pairs that teach a model to copy its input). `config_overrides` sets
+fields of the model's config (`CVAEConfig`, `Pix2PixConfig`; `affordhub train cvae|pix2pix --set FIELD=VALUE`).
+Run folder:
     model/         the goal model (config.json + model.safetensors + README.md); load_goal_sampler(RUN/model)
     metrics.jsonl  training losses every `log_every` steps
     preview.png    a few held-out scenes, each followed by 4 sampled goals
@@ -10,6 +14,7 @@ as o_g (`PairGap.last()`), mirrored left-right half of the time. Run folder:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Sequence
@@ -21,6 +26,8 @@ import torch.nn.functional as F
 from affordhub.utils.files import fresh_staging_folder, publish_folder
 
 GOAL_MODELS = ("cvae", "pix2pix")
+PAIRS = {"first-last": "(the episode's first frame, its last frame)", "last": "(any frame, the episode's last frame)"}
+DEFAULT_PAIRS = "first-last"
 CARD = """---
 library_name: affordhub
 tags: [affordhub, goal-model, {kind}, robotics]
@@ -44,28 +51,46 @@ goals = sampler.sample_goals(images, num_samples=8)   # (B, 3, {size}, {size}) i
 | pairs | {pairs} |
 | datasets | {datasets} |
 | steps | {steps} (batch {batch_size}, lr {lr}, seed {seed}) |
+| config | {config} |
 | final losses | {losses} |
 """
 WHAT = {
     "cvae": "A conditional VAE: z is drawn from the learned prior p(z | o_c); see affordhub/baselines/cvae.py.",
-    "pix2pix": "A U-Net generator trained against a PatchGAN; dropout (kept on when sampling) is its only noise, so "
-    "its goals vary little; see affordhub/baselines/pix2pix.py.",
+    "pix2pix": "A U-Net generator trained against a PatchGAN; dropout (kept on when sampling) is its only noise; "
+    "see affordhub/baselines/pix2pix.py.",
 }
 
 
-def _build(kind: str, image_size: int):
-    from affordhub.baselines.cvae import CVAEConfig, CVAEGoalModel
-    from affordhub.baselines.pix2pix import Pix2PixConfig, Pix2PixGoalModel, patch_discriminator
+def config_class(kind: str) -> type:
+    """The config dataclass of the goal model `kind` (ValueError naming the known kinds otherwise)."""
+    from affordhub.baselines.cvae import CVAEConfig
+    from affordhub.baselines.pix2pix import Pix2PixConfig
 
+    classes = {"cvae": CVAEConfig, "pix2pix": Pix2PixConfig}
+    if kind not in classes:
+        raise ValueError(f"unknown goal model {kind!r}; choose one of {', '.join(GOAL_MODELS)}")
+    return classes[kind]
+
+
+def _build(kind: str, image_size: int, overrides: dict | None = None):
+    """The goal model (and Pix2Pix's discriminator) of `kind` at `image_size`, its config with `overrides`."""
+    from affordhub.baselines.cvae import CVAEGoalModel
+    from affordhub.baselines.pix2pix import Pix2PixGoalModel, patch_discriminator
+
+    overrides = dict(overrides or {})
+    for fixed in ("type", "image_size"):
+        if fixed in overrides:
+            raise ValueError(f"{fixed} is not a setting to override (use --image-size for the size)")
+    settings = {"image_size": image_size}
     if kind == "cvae":
         channels = {64: (32, 64, 128, 256), 32: (32, 64, 128), 128: (32, 64, 128, 256, 256)}.get(image_size)
         if channels is None:
             raise ValueError(f"cvae: image_size {image_size} not supported (32, 64 or 128)")
-        return CVAEGoalModel(CVAEConfig(image_size=image_size, channels=channels)), None
-    if kind == "pix2pix":
-        config = Pix2PixConfig(image_size=image_size)
-        return Pix2PixGoalModel(config), patch_discriminator(config.ndf, config.n_layers_d)
-    raise ValueError(f"unknown goal model {kind!r}; choose one of {', '.join(GOAL_MODELS)}")
+        settings["channels"] = channels
+    config = config_class(kind)(**{**settings, **overrides})
+    if kind == "cvae":
+        return CVAEGoalModel(config), None
+    return Pix2PixGoalModel(config), patch_discriminator(config.ndf, config.n_layers_d)
 
 
 def train_goal_model(
@@ -81,6 +106,8 @@ def train_goal_model(
     log_every: int = 25,
     weights: Sequence[float] | None = None,
     hflip: bool = True,
+    pairs: str = DEFAULT_PAIRS,
+    config_overrides: dict | None = None,
 ) -> Path:
     """Train a CVAE or Pix2Pix goal model; returns the model folder (RUN/model). An existing RUN/model is reused."""
     from tqdm import tqdm
@@ -93,24 +120,25 @@ def train_goal_model(
         return model_dir
     if steps < 1 or batch_size < 1:
         raise ValueError(f"--steps ({steps}) and --batch-size ({batch_size}) must be >= 1")
+    if pairs not in PAIRS:
+        raise ValueError(f"unknown pairs {pairs!r}; choose one of {', '.join(PAIRS)}")
+    gap = PairGap.first_last() if pairs == "first-last" else PairGap.last()
     torch.manual_seed(seed)
-    model, discriminator = _build(kind, image_size)
+    model, discriminator = _build(kind, image_size, config_overrides)
     lr = lr or model.config.lr
-    pairs = FramePairDataset(
+    training_pairs = FramePairDataset(
         [str(d) for d in datasets],
-        gap=PairGap.last(),
+        gap=gap,
         weights=weights,
         split="train",
         seed=seed,
         image_size=image_size,
         hflip=hflip,
     )
-    holdout = FramePairDataset(
-        [str(d) for d in datasets], gap=PairGap.last(), split="holdout", seed=seed, image_size=image_size
-    )
+    holdout = FramePairDataset([str(d) for d in datasets], gap=gap, split="holdout", seed=seed, image_size=image_size)
     generator = torch.Generator().manual_seed(seed)
     loader = torch.utils.data.DataLoader(
-        pairs, batch_size=batch_size, sampler=pairs.make_sampler(steps * batch_size, generator)
+        training_pairs, batch_size=batch_size, sampler=training_pairs.make_sampler(steps * batch_size, generator)
     )
     betas = (0.5, 0.999) if kind == "pix2pix" else (0.9, 0.999)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr, betas=betas)
@@ -141,7 +169,7 @@ def train_goal_model(
                 log.write(json.dumps({"step": step + 1, **logs}) + "\n")
     model.eval()
     elapsed = time.perf_counter() - started
-    _write_preview(model, holdout if len(holdout) else pairs, out_dir / "preview.png", seed)
+    _write_preview(model, holdout if len(holdout) else training_pairs, out_dir / "preview.png", seed)
     tmp = fresh_staging_folder(model_dir)
     model.save_pretrained(tmp)
     titles = {"cvae": "CVAE", "pix2pix": "Pix2Pix"}
@@ -151,9 +179,8 @@ def train_goal_model(
             title=titles[kind],
             what=WHAT[kind],
             size=image_size,
-            pairs="(any frame, the episode's last frame), left-right mirrored with probability 1/2"
-            if hflip
-            else "(any frame, the episode's last frame)",
+            pairs=PAIRS[pairs] + (", left-right mirrored with probability 1/2" if hflip else ""),
+            config=", ".join(f"{k} {v}" for k, v in dataclasses.asdict(model.config).items() if k != "type"),
             datasets=", ".join(f"`{d}`" for d in datasets),
             steps=steps,
             batch_size=batch_size,
@@ -165,7 +192,15 @@ def train_goal_model(
     publish_folder(tmp, model_dir)
     (out_dir / "summary.json").write_text(
         json.dumps(
-            {"kind": kind, "steps": steps, "elapsed_s": round(elapsed, 1), "final": logs, "model_dir": str(model_dir)},
+            {
+                "kind": kind,
+                "steps": steps,
+                "batch_size": batch_size,
+                "pairs": pairs,
+                "elapsed_s": round(elapsed, 1),
+                "final": logs,
+                "model_dir": str(model_dir),
+            },
             indent=2,
         )
     )

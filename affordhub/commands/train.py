@@ -2,7 +2,7 @@
 
     affordhub train vqvae --dataset SOURCE [SOURCE...] --preset small --steps 1500 --out RUN
     affordhub train prior --vqvae RUN --dataset SOURCE [SOURCE...] --preset small --steps 600 --out RUN2
-    affordhub train cvae|pix2pix --dataset DIR [DIR...] --steps 1500 --out RUN3
+    affordhub train cvae|pix2pix --dataset DIR [DIR...] --steps 1500 --out RUN3 [--set FIELD=VALUE ...]
 
 A SOURCE is a LeRobot dataset folder or a Hub repo id (`--camera-key` picks its camera). `--preset` names the
 model; `affordhub.training.recipes.recipe_commands("demo")` prints the runs that train the `demo` preset by its
@@ -111,15 +111,17 @@ def register(subparsers) -> None:
     prior.add_argument("--vqvae", required=True, help="VQ-VAE run folder, policy folder or Hub repo id")
     _add_common(prior)
     prior.set_defaults(func=run, user_errors=(ValueError, FileNotFoundError))
-    for kind, help_text in (
-        ("cvae", "baseline: conditional VAE goal model (Sohn et al. 2015)"),
-        ("pix2pix", "baseline: U-Net + PatchGAN goal model (Isola et al. 2017)"),
+    from affordhub.baselines.train import DEFAULT_PAIRS, PAIRS
+
+    for kind, help_text, config_name in (
+        ("cvae", "baseline: conditional VAE goal model (Sohn et al. 2015)", "CVAEConfig"),
+        ("pix2pix", "baseline: U-Net + PatchGAN goal model (Isola et al. 2017)", "Pix2PixConfig"),
     ):
         baseline = stages.add_parser(
             kind,
             help=help_text,
-            description=f"{help_text}; trained on (any frame, the "
-            "episode's last frame) pairs, mirrored left-right half of the time",
+            description=f"{help_text}; trained on the affordance prior's pairs (each episode's first and last "
+            "frames), mirrored left-right half of the time",
         )
         baseline.add_argument("--dataset", nargs="+", required=True, metavar="DIR", help="LeRobot dataset folder(s)")
         baseline.add_argument("--weights", nargs="+", type=float, help="mixing weight per dataset (default: by size)")
@@ -129,6 +131,22 @@ def register(subparsers) -> None:
         baseline.add_argument("--lr", type=float, help="learning rate (default: cvae 3e-4, pix2pix 2e-4)")
         baseline.add_argument("--seed", type=int, default=0)
         baseline.add_argument("--image-size", type=int, default=64, help="image side (default: 64)")
+        baseline.add_argument(
+            "--pairs",
+            choices=list(PAIRS),
+            default=DEFAULT_PAIRS,
+            help=f"training pairs: first-last {PAIRS['first-last']}, as the affordance prior's recipes, or last "
+            f"{PAIRS['last']} (default: {DEFAULT_PAIRS})",
+        )
+        baseline.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="FIELD=VALUE",
+            dest="overrides",
+            help=f"override one {config_name} field (JSON value), e.g. --set "
+            + ("free_bits=0.5" if kind == "cvae" else "lambda_l1=10"),
+        )
         baseline.add_argument("--no-progress", action="store_true", help="no progress bar")
         baseline.set_defaults(func=run_baseline, user_errors=(ValueError, FileNotFoundError))
 
@@ -136,7 +154,9 @@ def register(subparsers) -> None:
 def run_baseline(args: argparse.Namespace) -> int:
     """Train a CVAE or Pix2Pix goal model; returns the exit code."""
     from affordhub.baselines import train_goal_model
+    from affordhub.baselines.train import config_class
 
+    overrides = parse_overrides(args.overrides, config_class(args.stage))
     if (Path(args.out) / "model" / "config.json").exists():
         raise ValueError(f"{args.out}/model already exists; pick another --out")
     model_dir = train_goal_model(
@@ -150,25 +170,30 @@ def run_baseline(args: argparse.Namespace) -> int:
         image_size=args.image_size,
         progress=not args.no_progress,
         weights=args.weights,
+        pairs=args.pairs,
+        config_overrides=overrides,
     )
     print(f"trained {args.stage} for {args.steps} steps; goal model: {model_dir}")
     return 0
 
 
-def parse_overrides(entries: list[str]) -> dict:
-    """`FIELD=VALUE` entries -> {field: value}; VALUE is read as JSON (numbers, true/false, lists), else a string."""
+def parse_overrides(entries: list[str], config: type | None = None) -> dict:
+    """`FIELD=VALUE` entries -> {field: value} of the dataclass `config` (default: AffordanceConfig); VALUE is read
+    as JSON (numbers, true/false, lists), else a string."""
     import dataclasses
     import json
 
-    from affordhub.policies.affordance import AffordanceConfig
+    if config is None:
+        from affordhub.policies.affordance import AffordanceConfig
 
-    known = {f.name for f in dataclasses.fields(AffordanceConfig)}
+        config = AffordanceConfig
+    known = {f.name for f in dataclasses.fields(config)}
     overrides = {}
     for entry in entries:
         name, sep, value = entry.partition("=")
         if not sep or name not in known:
             raise ValueError(
-                f"--set {entry!r}: use FIELD=VALUE with an AffordanceConfig field (e.g. codebook_size=256)"
+                f"--set {entry!r}: use FIELD=VALUE with a {config.__name__} field ({', '.join(sorted(known))})"
             )
         try:
             overrides[name] = json.loads(value)
