@@ -27,6 +27,7 @@ RUNS=(
   "cvae_fb0.5 cvae --set free_bits=0.5"
   "pix2pix pix2pix"
   "pix2pix_l1_10 pix2pix --set lambda_l1=10"
+  "pix2pix_l1_1 pix2pix --set lambda_l1=1"
 )
 
 train() {
