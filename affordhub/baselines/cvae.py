@@ -38,7 +38,13 @@ CVAE_FLOAT_RANGES = {"beta": (0.0, 1e3), "free_bits": (0.0, 100.0), "lr": (0.0, 
 
 @dataclass
 class CVAEConfig:
-    """Hyper-parameters of the CVAE goal model (saved as its config.json; `type` says what loads it)."""
+    """Hyper-parameters of the CVAE goal model (saved as its config.json; `type` says what loads it).
+
+    Beyond MODELS.md's CVAE, against posterior collapse: KL annealing (`kl_warmup_steps`), free bits
+    (`free_bits`), a decoder of the goal's difference from the current image (`predict_difference`) and z at every
+    decoder level (`z_every_scale`); the module docstring says why. `free_bits` 0.05 is the sweep's choice
+    (docs/results/baselines_sweep: 0.5 kept fewer objects and moved none either).
+    """
 
     type: str = "cvae"
     image_size: int = 64

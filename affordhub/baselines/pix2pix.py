@@ -40,7 +40,12 @@ PIX2PIX_FLOAT_RANGES = {"lambda_l1": (0.0, 1e4), "dropout": (0.0, 1.0), "lr": (0
 
 @dataclass
 class Pix2PixConfig:
-    """Hyper-parameters of the Pix2Pix goal model (its config.json)."""
+    """Hyper-parameters of the Pix2Pix goal model (its config.json).
+
+    Beyond pix2pix's defaults: `dropout_blocks` (3, the number of dropout blocks of `unet_256`, at any image
+    size). `lambda_l1` stays pix2pix's 100: in docs/results/baselines_sweep, 10 and 1 change more goals (19 %
+    against 4 %) but invent an object in 65-81 % of them, and their valid changes stay at 1-3 %.
+    """
 
     type: str = "pix2pix"
     image_size: int = 64
