@@ -41,3 +41,11 @@ def test_table2_trains_the_budgets_recipe_at_its_sizes(tmp_path, monkeypatch, ca
     steps = {run["stage"]: run["steps"] for run in policy.training_metadata["training"]}
     assert steps == {"vqvae": toy.vqvae_steps, "prior": toy.prior_steps}
     assert stage["vqvae_metrics"] and stage["prior_metrics"]
+
+
+@pytest.mark.parametrize("budget", ["small", "full"])
+def test_every_goal_model_of_a_budget_trains_on_as_many_pairs(budget):
+    sizes = BUDGETS[budget]
+    recipe = RECIPES[sizes.goal_recipe]
+    affordance_pairs = sizes.vqvae_steps * recipe.vqvae_batch_size + sizes.prior_steps * recipe.prior_batch_size
+    assert sizes.baseline_steps * 16 == affordance_pairs  # stage_baseline trains at batch 16

@@ -21,7 +21,7 @@ class Budget:
     sim_episodes: int
     vqvae_steps: int
     prior_steps: int
-    baseline_steps: int
+    baseline_steps: int  # at batch 16: as many training pairs as the VQ-VAE (batch 16) and prior (batch 32) see
     explore_episodes: int
     episode_steps: int
     episodes_per_round: int
@@ -40,7 +40,7 @@ BUDGETS = {
         sim_episodes=120,
         vqvae_steps=500,
         prior_steps=100,
-        baseline_steps=200,
+        baseline_steps=700,  # 500 x 16 + 100 x 32 pairs
         explore_episodes=40,
         episode_steps=25,
         episodes_per_round=10,
@@ -74,7 +74,7 @@ BUDGETS = {
         sim_episodes=1200,
         vqvae_steps=1500,
         prior_steps=400,
-        baseline_steps=1500,
+        baseline_steps=2300,  # 1500 x 16 + 400 x 32 pairs
         explore_episodes=300,
         episode_steps=25,
         episodes_per_round=20,
