@@ -261,17 +261,21 @@ class AffordancePrior(PlanAndMove, nn.Module):
         x = self._embed(tokens, positions, sequence)
         # position j predicts token j + 1: a plan slot for n - 1 <= j < n + p - 1, then goal cell j + 1 - n - p
         # (or, for a move, the offset at j = n + p - 1, and no goal cell)
-        move = self.config.move_radius > 0
-        goal_cells = positions[positions >= n + p - 1] + 1 - n - p if not move else positions[:0]
-        predicts_goal = slice(t - len(goal_cells), t)
-        if len(goal_cells):
+        # (positions run start..start+t-1, so the goal-predicting ones are a suffix, found without a device sync)
+        first_goal = t if self.config.move_radius else min(t, max(0, n + p - 1 - start))
+        predicts_goal = slice(first_goal, t)
+        goal_cells = torch.arange(start + first_goal + 1 - n - p, start + t + 1 - n - p, device=tokens.device)
+        if len(goal_cells) and (self.config.copy_current or p):
             hints = 0
             if self.config.copy_current:
                 current = sequence[:, goal_cells]  # the current code of each predicted goal cell (B, t_goal)
                 hints = hints + self.aligned_embedding(current)
             if p:
                 hints = hints + self._planned_hints(sequence, goal_cells)
-            x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + hints], 1)
+            if predicts_goal.start:
+                x = torch.cat([x[:, : predicts_goal.start], x[:, predicts_goal] + hints], 1)
+            else:
+                x = x + hints
         x = self.drop(x)
         for layer, block in enumerate(self.blocks):
             x = block(x, cache.data[layer] if cache is not None else None, start)
@@ -281,6 +285,8 @@ class AffordancePrior(PlanAndMove, nn.Module):
         goal_logits = self.head(h[:, predicts_goal]).float()
         if self.config.copy_current and len(goal_cells):
             goal_logits = self._mix_copy(goal_logits, h[:, predicts_goal], current, copy_bias)
+        if predicts_goal.start == 0:  # every position predicts a goal code: each decoding step of the goal
+            return self._pad(goal_logits)
         other = h[:, : predicts_goal.start]  # positions that predict a current code or a plan token
         other_logits = self._pad(self.head(other).float())
         if p:

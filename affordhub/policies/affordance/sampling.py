@@ -23,7 +23,8 @@ def sample_from_logits(
         return logits.argmax(-1)
     if temperature < 0:
         raise ValueError(f"temperature must be >= 0, got {temperature}")
-    logits = logits / temperature
+    if temperature != 1:  # dividing by 1 would only copy the logits
+        logits = logits / temperature
     if top_k is not None:
         if top_k < 1:
             raise ValueError(f"top_k must be >= 1, got {top_k}")
