@@ -122,15 +122,16 @@ def write_only(root: Path, out: Path, num_videos: int, size: int) -> tuple[int, 
     return sum(len(c) for c in clips), time.perf_counter() - start
 
 
-def convert_run(root: Path, out: Path, workers: int, size: int, tasks: int = 0) -> tuple[int, float]:
-    """affordhub: `convert` with `workers` processes, or the local datatrove pipeline with `tasks` ranks."""
+def convert_run(root: Path, out: Path, workers: int, size: int, tasks: int = 0) -> tuple[int, float, int]:
+    """affordhub: `convert` with `workers` processes, or the local datatrove pipeline with `tasks` ranks; returns
+    frames, seconds and the processes that ran at once (fewer than asked for when fewer cores are free)."""
     shutil.rmtree(out, ignore_errors=True)
     source, options = SSv2Source(root), ConvertOptions(size=size, workers=workers, progress=False)
     start = time.perf_counter()
     report = (
         run_pipeline(source, out, options, ExecutorOptions(tasks=tasks)) if tasks else convert(source, out, options)
     )
-    return report.frames_written, time.perf_counter() - start
+    return report.frames_written, time.perf_counter() - start, report.workers_used
 
 
 def main() -> None:
@@ -146,10 +147,14 @@ def main() -> None:
             "decode-only (PyAV)": decode_only(root, args.videos),
             "lerobot write only": write_only(root, Path(tmp) / "write", args.videos, args.size),
             "plain LeRobot loop": plain_loop(root, Path(tmp) / "plain", args.videos, args.size),
+        }
+        affordhub = {
             "affordhub, 1 worker": convert_run(root, Path(tmp) / "out1", 1, args.size),
             "affordhub, 2 workers": convert_run(root, Path(tmp) / "out2", 2, args.size),
             "affordhub, local x2 tasks": convert_run(root, Path(tmp) / "local2", 1, args.size, tasks=2),
         }
+    runs.update({name: (count, seconds) for name, (count, seconds, _) in affordhub.items()})
+    ran = {name: used for name, (_, _, used) in affordhub.items()}
     frames = {name: count for name, (count, _) in runs.items()}
     assert len(set(frames.values())) == 1, frames
     fps = {name: count / seconds for name, (count, seconds) in runs.items()}
@@ -174,9 +179,13 @@ def main() -> None:
         f"(write-only - decode-only) and affordhub {gap - lerobot_part:.2f}"
     )
     print(
-        f"local x2 tasks / 1 worker               {fps['affordhub, local x2 tasks'] / one:.2f}x  (target >= 1.6x = 0.8 x 2 on 2 free cores)"
+        f"local x2 tasks / 1 worker               {fps['affordhub, local x2 tasks'] / one:.2f}x  (target >= 1.6x = 0.8 x 2 on 2 free cores; "
+        f"{ran['affordhub, local x2 tasks']} ran at once)"
     )
-    print(f"2 workers / 1 worker                    {fps['affordhub, 2 workers'] / one:.2f}x")
+    print(
+        f"2 workers / 1 worker                    {fps['affordhub, 2 workers'] / one:.2f}x  "
+        f"({ran['affordhub, 2 workers']} ran at once: at most one per free core)"
+    )
 
 
 if __name__ == "__main__":

@@ -95,6 +95,8 @@ class ConversionReport:
     parts: int = 0
     resumed: bool = False
     fingerprint: dict = field(default_factory=dict)  # what a later --resume into this OUT must match
+    workers_used: int = 1  # processes that wrote parts at once (`workers.plan_workers`: at most the free cores)
+    workers_note: str = ""  # why fewer workers ran than --workers asked for, if they did
     elapsed_s: float = 0.0
     finished_at: str = ""
 

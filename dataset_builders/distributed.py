@@ -35,6 +35,7 @@ from typing import Literal
 from datatrove.pipeline.base import PipelineStep
 
 from affordhub.utils.files import write_json_atomic
+from affordhub.utils.threads import usable_cores
 from dataset_builders.base import Source
 from dataset_builders.conversion import (
     MAX_CPUS_PER_TASK,
@@ -48,6 +49,7 @@ from dataset_builders.conversion import (
 )
 from dataset_builders.parts import quiet_libraries
 from dataset_builders.planning import contiguous_shard, conversion_fingerprint, listed_items, prepare_out
+from dataset_builders.workers import WorkerPlan, plan_workers
 from dataset_builders.writer import convert
 
 PIPELINE_FILE = "pipeline.json"
@@ -179,8 +181,14 @@ def aggregate_shards(out: Path, tasks: int, repo_id: str) -> ConversionReport:
     shards = work / "shards"
     if not assembled.is_dir() and shards.is_dir():
         merged = merge_datasets([shard_dir(out, rank, tasks) for rank in range(tasks)], assembled, repo_id=repo_id)
-        started = json.loads((work / PIPELINE_FILE).read_text())["started"]
-        merged = dataclasses.replace(merged, out=str(out), elapsed_s=round(time.time() - started, 3))
+        pipeline = json.loads((work / PIPELINE_FILE).read_text())
+        merged = dataclasses.replace(
+            merged,
+            out=str(out),
+            elapsed_s=round(time.time() - pipeline["started"], 3),
+            workers_used=pipeline.get("workers_used", 1),  # ranks at once (`local_rank_plan`); 1 on Slurm
+            workers_note=pipeline.get("workers_note", ""),
+        )
         merged.save(assembled / "meta" / REPORT_FILE)
     if assembled.is_dir():
         for entry in sorted(assembled.iterdir()):
@@ -237,6 +245,12 @@ def _prepare_pipeline(
     return None, items
 
 
+def local_rank_plan(executor: ExecutorOptions) -> WorkerPlan:
+    """How many local ranks run at once: `--workers` (default: one per usable core), at most one per free core and
+    one per task (`plan_workers`)."""
+    return plan_workers(executor.workers or usable_cores(), executor.tasks)
+
+
 def make_executors(source: Source, out: Path, options: ConvertOptions, executor: ExecutorOptions):
     """The two datatrove executors (convert stage, aggregate stage depending on it), local or Slurm."""
     out = Path(out)
@@ -247,9 +261,11 @@ def make_executors(source: Source, out: Path, options: ConvertOptions, executor:
     if executor.executor == "local":
         from datatrove.executor import LocalPipelineExecutor
 
-        workers = min(executor.workers or os.cpu_count() or 1, executor.tasks)
         converting = LocalPipelineExecutor(
-            [convert_step], tasks=executor.tasks, workers=workers, logging_dir=str(logs / "convert")
+            [convert_step],
+            tasks=executor.tasks,
+            workers=local_rank_plan(executor).workers,
+            logging_dir=str(logs / "convert"),
         )
         aggregating = LocalPipelineExecutor(
             [aggregate_step], tasks=1, workers=1, logging_dir=str(logs / "aggregate"), depends=converting
@@ -306,6 +322,17 @@ def run_pipeline(
     if executor.executor == "slurm":
         aggregating.run()  # launches the convert array first, then the aggregation depending on it
         return SlurmSubmission(out, _job_id(converting), _job_id(aggregating), out / WORK_DIR / "logs")
+    if not (out / "meta" / REPORT_FILE).is_file():  # a finished pipeline is left as it is
+        plan = local_rank_plan(executor)
+        if plan.note:
+            print(plan.note, file=sys.stderr)
+        pipeline_file = out / WORK_DIR / PIPELINE_FILE
+        record = {
+            **json.loads(pipeline_file.read_text()),
+            "workers_used": plan.workers,
+            "workers_note": plan.note or "",
+        }
+        write_json_atomic(pipeline_file, record, indent=2)
     with _ProgressWatcher(
         out, len(items), executor.tasks, f"convert {type(source).name} ({executor.tasks} tasks)", options.progress
     ):

@@ -255,7 +255,11 @@ def exclusive_lock(path: Path, wait: bool = True):
 
 
 def write_part(
-    source: Source, spec: PartSpec, on_item: Callable[[], None] | None = None, in_worker: bool = False
+    source: Source,
+    spec: PartSpec,
+    on_item: Callable[[], None] | None = None,
+    in_worker: bool = False,
+    encoder_threads: int | None = None,
 ) -> dict:
     """Write the episodes of `spec.items` as one complete LeRobot dataset in `spec.directory` (atomically).
 
@@ -269,10 +273,12 @@ def write_part(
         if spec.summary_file.is_file():
             return json.loads(spec.summary_file.read_text())
         with ReadingJournal(spec.directory.with_name(spec.directory.name + ".reading")) as journal:
-            return _write_part_locked(source, spec, on_item, in_worker, journal)
+            return _write_part_locked(source, spec, on_item, in_worker, journal, encoder_threads)
 
 
-def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool, journal: ReadingJournal) -> dict:
+def _write_part_locked(
+    source: Source, spec: PartSpec, on_item, in_worker: bool, journal: ReadingJournal, encoder_threads: int | None
+) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     source_cls = type(source)
@@ -299,6 +305,7 @@ def _write_part_locked(source: Source, spec: PartSpec, on_item, in_worker: bool,
                     root=tmp / "dataset",
                     robot_type=source_cls.robot_type,
                     use_videos=spec.image_format == "video",
+                    encoder_threads=encoder_threads,
                 )
             for t in range(len(episode.frames)):
                 frame = {IMAGE_KEY: episode.frames[t], "task": episode.task}

@@ -93,7 +93,8 @@ def convert(source: Source, out: Path, options: ConvertOptions) -> ConversionRep
             report.fps, report.items_total, report.parts = state["fps"], state["items_total"], len(state["parts"])
             report.fingerprint = state["fingerprint"]
             specs = part_specs(state, work, repo_id, options)
-            summaries = run_parts(source, specs, options.workers, options.progress)
+            summaries, worker_plan = run_parts(source, specs, options.workers, options.progress)
+            report.workers_used, report.workers_note = worker_plan.workers, worker_plan.note or ""
             assemble_parts(work, summaries, report, started, options.progress)
         publish(work, out)
     report = ConversionReport.from_dict(json.loads((out / "meta" / REPORT_FILE).read_text()))

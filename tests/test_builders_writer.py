@@ -190,10 +190,11 @@ def test_resume_with_other_options_is_refused(tmp_path, monkeypatch):
         convert(toy(), tmp_path / "toy", ConvertOptions(**{**OPTIONS, "size": 32}, resume=True))
 
 
-def test_two_workers_give_the_same_dataset(reference, tmp_path):
+def test_two_workers_give_the_same_dataset(reference, tmp_path, monkeypatch):
+    monkeypatch.setattr("dataset_builders.workers.free_cores", lambda: 2)  # two workers run however busy the machine
     out = tmp_path / "toy"
     report = convert(toy(), out, ConvertOptions(**OPTIONS, workers=2))
-    assert report.episodes_written == 6
+    assert report.episodes_written == 6 and report.workers_used == 2
     assert dataset_content(out) == reference[2]
 
 
