@@ -30,6 +30,7 @@ class WorkerPlan:
     workers: int
     encoder_threads: int | None  # None: the codec's own default (one process, nothing to share the cores with)
     free_cores: int
+    parts: int  # parts left to write
 
     @property
     def note(self) -> str | None:
@@ -38,7 +39,7 @@ class WorkerPlan:
             return None
         return (
             f"running {self.workers} of the {self.requested} workers asked for (free cores: {self.free_cores}, "
-            f"video encoder threads per worker: {self.encoder_threads or 'codec default'})"
+            f"parts to write: {self.parts}, video encoder threads per worker: {self.encoder_threads or 'codec default'})"
         )
 
 
@@ -47,7 +48,7 @@ def plan_workers(requested: int, parts: int, cores: int | None = None) -> Worker
     `free_cores()`) and one per part; with more than one, each encoder gets its share of the free cores."""
     cores = free_cores() if cores is None else cores
     workers = max(1, min(requested, cores, parts))
-    return WorkerPlan(requested, workers, max(1, cores // workers) if workers > 1 else None, cores)
+    return WorkerPlan(requested, workers, max(1, cores // workers) if workers > 1 else None, cores, parts)
 
 
 def run_parts(
@@ -64,7 +65,7 @@ def run_parts(
             summaries[spec.index] = json.loads(spec.summary_file.read_text())
         else:
             todo.append(spec)
-    plan = plan_workers(workers, len(todo)) if workers > 1 else WorkerPlan(1, 1, None, 0)
+    plan = plan_workers(workers, len(todo)) if workers > 1 and todo else WorkerPlan(1, 1, None, 0, len(todo))
     if plan.note:
         print(plan.note, file=sys.stderr)
     total = sum(len(s.items) for s in specs)
