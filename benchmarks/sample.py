@@ -29,13 +29,19 @@ extrapolated ones say so. The last lines (`result: ...`) are what `benchmarks/ru
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
-import torch
+# Waiting OpenMP threads sleep instead of spinning, as under the `affordhub` command (affordhub/utils/threads.py):
+# on a loaded machine a spinning thread that loses its core holds up every step of the others, for ours and the
+# GPT-2 peer alike. Read when torch is imported, so it is set first.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from affordhub.policies.affordance import AffordanceConfig
-from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, sample_from_logits
+import torch  # noqa: E402
+
+from affordhub.policies.affordance import AffordanceConfig  # noqa: E402
+from affordhub.policies.affordance.prior import AffordancePrior, KVCache, PriorConfig, sample_from_logits  # noqa: E402
 
 RATIO_TARGET = 0.5  # ours / GPT-2 time at batch 8, median over repeats
 LIMIT_TARGET = 1.5  # ours' decode step / the memory-read limit
@@ -193,7 +199,7 @@ def main() -> None:
         transformers = None
     bandwidth = memory_bandwidth()
     print(
-        f"torch {torch.__version__}, transformers {transformers.__version__ if transformers else '(not installed)'}, "
+        f"OMP_WAIT_POLICY {os.environ['OMP_WAIT_POLICY']}, torch {torch.__version__}, transformers {transformers.__version__ if transformers else '(not installed)'}, "
         f"{args.threads} CPU thread(s), fp32; {args.decode_steps} decode steps per measurement, {args.repeats} "
         f"repeats, ours and GPT-2 interleaved; memory bandwidth (copy) {bandwidth / 1e9:.1f} GB/s; per-goal times "
         "are extrapolated to the full goal; median (min - max) over repeats"
