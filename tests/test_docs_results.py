@@ -121,7 +121,8 @@ def test_every_result_folder_has_readme_and_run_script():
 def test_run_scripts_use_only_the_public_interface(script: Path):
     text = script.read_text()
     assert shell_commands(text), f"{script} runs nothing"
-    bad = [cmd for words in shell_commands(text) if (cmd := disallowed_command(words))]
+    functions = set(re.findall(r"^\s*([A-Za-z_]\w*)\s*\(\)\s*\{", text, re.MULTILINE))  # their bodies are checked
+    bad = [cmd for words in shell_commands(text) if words[0] not in functions and (cmd := disallowed_command(words))]
     assert not bad, f"{script.relative_to(ROOT)} runs more than affordhub, make or shell tools: {bad}"
 
 

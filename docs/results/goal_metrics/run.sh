@@ -19,12 +19,12 @@ SECONDS=0
   --set vq_num_downsamples=2 --no-progress --out "$OUT/vqvae"
 VQVAE=${VQVAE:-$OUT/vqvae}
 for variant in plain pointer footprint; do
-  extra=()
-  [ "$variant" = pointer ] && extra=(--set prior_move_pointer=true)
-  [ "$variant" = footprint ] && extra=(--set prior_move_pointer=true --set prior_move_footprint=true)
+  extra=""
+  [ "$variant" = pointer ] && extra="--set prior_move_pointer=true"
+  [ "$variant" = footprint ] && extra="--set prior_move_pointer=true --set prior_move_footprint=true"
   [ -f "$OUT/priors/$variant/policy/model.safetensors" ] || affordhub train prior --vqvae "$VQVAE" \
     --dataset "$OUT/data/sim" --preset small --steps "$PRIOR_STEPS" --batch-size 32 --start-goal 0 --hflip \
-    --set prior_plan_cells=6 --set prior_move_radius=8 "${extra[@]}" --seed 0 --no-progress --out "$OUT/priors/$variant"
+    --set prior_plan_cells=6 --set prior_move_radius=8 $extra --seed 0 --no-progress --out "$OUT/priors/$variant"
 done
 affordhub metrics --model "plain offset head=$OUT/priors/plain/policy" \
   --model "destination pointer=$OUT/priors/pointer/policy" \
