@@ -109,7 +109,18 @@ def test_exploration_plans_chunks_and_saves_the_option(models, tmp_path):  # noq
     from affordhub.exploration.rollout import ExploreConfig, RolloutContext
 
     out = tmp_path / "run"
-    args = ["explore", "--goals", "oracle", "--encoder", str(models / "ours"), "--out", str(out), *TOY]
+    args = [
+        "explore",
+        "--goals",
+        "oracle",
+        "--encoder",
+        str(models / "ours"),
+        "--out",
+        str(out),
+        *TOY,
+        "--learner",
+        "paper",
+    ]
     assert cli_main([*args, "--no-dataset", "--head", "keypoint_state", "--action-chunk", "3"]) == 0
     assert json.loads((out / "run.json").read_text())["action_chunk"] == 3
     directory = out / "policy"

@@ -128,6 +128,19 @@ def test_table2_gives_every_method_the_same_shift(models, tmp_path, monkeypatch,
     config = table2_explore_config(out, models, monkeypatch, "--head", "keypoint", "--bc-shift", "3")
     assert config.bc_shift == 3
     assert json.loads((out / "table2_state.json").read_text())["stages"]["settings"]["bc_shift"] == 3
-    code = cli_main(["experiment", "table2", "--out", str(tmp_path / "bad"), "--budget", "toy", "--bc-shift", "2"])
+    code = cli_main(
+        [
+            "experiment",
+            "table2",
+            "--out",
+            str(tmp_path / "bad"),
+            "--budget",
+            "toy",
+            "--learner",
+            "paper",
+            "--bc-shift",
+            "2",
+        ]
+    )
     assert code != 0 and "bc_shift needs a pixel head" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()

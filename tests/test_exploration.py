@@ -259,9 +259,16 @@ def test_head_ensemble_acts_on_the_mean_of_independent_members():
         AffordanceConfig.from_preset("small", action_head_type="keypoint_state", action_modes=2, action_ensemble=2)
 
 
+def paper_unless_named(extra) -> list[str]:
+    """`--learner paper` unless `extra` names a learner: these tests vary the paper's learner flag by flag."""
+    return [] if "--learner" in extra else ["--learner", "paper"]
+
+
 def run_explore(out: Path, goals: str, models: Path, *extra: str) -> int:
     encoder = ["--encoder", str(models / "ours")] if not goals.startswith("ours") else []
-    return cli_main(["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *extra])
+    return cli_main(
+        ["explore", "--goals", goals, *encoder, "--out", str(out), *TOY, *paper_unless_named(extra), *extra]
+    )
 
 
 def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str, methods: str = "none"):
@@ -281,7 +288,7 @@ def table2_explore_config(out: Path, models: Path, monkeypatch, *extra: str, met
     monkeypatch.setattr(loop, "explore", fake_explore)
     args = ["experiment", "table2", "--out", str(out), "--budget", "toy", "--model", str(models / "ours")]
     with pytest.raises(Stop):
-        cli_main([*args, "--methods", methods, "--workers", "1", "--no-progress", *extra])
+        cli_main([*args, "--methods", methods, "--workers", "1", "--no-progress", *paper_unless_named(extra), *extra])
     (config,) = configs
     return config
 
@@ -380,6 +387,8 @@ def test_results_do_not_depend_on_workers(models, tmp_path, head):
 )
 def test_sigkill_then_resume_gives_the_uninterrupted_run(models, tmp_path, head, workers):
     args = [
+        "--learner",
+        "paper",
         "--workers",
         str(workers),
         "--head",

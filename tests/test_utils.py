@@ -65,6 +65,9 @@ def test_learner_recipes_are_valid_and_both_clis_take_them():
         assert from_arguments(LearnerOptions, args, base=LEARNERS[args.learner]) == ablation
         args = parser.parse_args([*command, "--out", "x", "--learner", "push-rule-ablation", "--bc-tuples", "all"])
         assert from_arguments(LearnerOptions, args, base=LEARNERS[args.learner]).bc_tuples == "all"
+        default = parser.parse_args([*command, "--out", "x"])  # the spatial learner unless another is named
+        assert from_arguments(LearnerOptions, default, base=LEARNERS[default.learner]) == LEARNERS["spatial"]
+        assert LEARNERS["spatial"].head == "spatial"
 
 
 def test_every_source_declares_typed_options():
