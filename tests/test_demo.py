@@ -52,9 +52,11 @@ def test_quick_demo_produces_every_artefact(quick_demo):
     assert metadata["exploration"]["method"] == "ours"
     assert metadata["exploration"]["episodes"] == QUICK.explore_episodes
     assert Path(metadata["exploration"]["encoder"]) == Path(stages["prior"]["policy_dir"])
-    from affordhub.exploration.learner import reset_parameters
+    from affordhub.exploration.learner import reset_parameters, use_action_head
     from affordhub.exploration.loop import hash_seed
 
+    assert explored.config.action_head_type == "spatial"  # the demo explores with the default learner
+    use_action_head(policy, "spatial")
     reset_parameters(policy.action_head, hash_seed(0, 7))  # the untrained head exploration started from (seed 0)
     untrained, trained = policy.action_head.state_dict(), explored.action_head.state_dict()
     assert any(not torch.equal(trained[k], untrained[k]) for k in trained), "BC updates changed the head"
