@@ -277,7 +277,9 @@ def push_successes(head, size: int, trials: int) -> int:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="300 random pushes and 1,500 updates measured 0 successes: not yet learnt at this size")
+@pytest.mark.xfail(
+    reason="after 300 random pushes and 900 updates 0 of 6 test pushes succeeded: not yet learnt at this size"
+)
 def test_a_policy_trained_on_relabelled_random_pushes_reaches_push_goals_an_untrained_one_does_not():
     size = 32
     policy = spatial_policy(action_conv_channels=16)
