@@ -309,7 +309,7 @@ class RolloutContext:
         if getattr(self.policy.action_head, "plans_primitives", False):
             from affordhub.exploration.spatial import explore_primitives
 
-            arrays = explore_primitives(self, index, first, goal_image, metadata)
+            arrays = explore_primitives(self, first, goal_image, metadata, episode_rng(config.seed, index, 2))
             return EpisodeRecord(
                 index=index,
                 codes=self._encode_frames(list(arrays["frames"])).numpy().astype(np.int16),

@@ -64,13 +64,13 @@ def primitive_encoding(plan: Primitives, size: int) -> torch.Tensor:
 
 
 @torch.no_grad()
-def explore_primitives(context, index: int, first: np.ndarray, goal_image: np.ndarray, metadata: dict) -> dict:
-    """Run episode `index` from its first frame `first` toward `goal_image`, one primitive at a time; returns the
-    arrays of its `EpisodeRecord` (frames, states, actions, object positions) and completes `metadata`."""
-    from affordhub.exploration.rollout import episode_rng
-
+def explore_primitives(
+    context, first: np.ndarray, goal_image: np.ndarray, metadata: dict, noise: np.random.Generator
+) -> dict:
+    """Run an episode from its first frame `first` toward `goal_image`, one primitive at a time, drawing its
+    exploration noise from `noise` (the episode's action-noise stream); returns the arrays of its `EpisodeRecord`
+    (frames, states, actions, object positions) and completes `metadata`."""
     config, world, head = context.config, context.world, context.policy.action_head
-    noise = episode_rng(config.seed, index, 2)
     sampling = torch.Generator().manual_seed(int(noise.integers(2**62)))
     size = config.image_size
     goal = to_float(goal_image[None])
