@@ -576,7 +576,7 @@ def test_table2_resumes_with_the_settings_it_was_started_with(models, tmp_path, 
 def test_learner_options_refuse_an_unknown_head():
     from affordhub.exploration.options import LearnerOptions
 
-    with pytest.raises(ValueError, match="head must be one of mlp, keypoint, keypoint_state, got 'cnn'"):
+    with pytest.raises(ValueError, match="head must be one of mlp, keypoint, keypoint_state, spatial, got 'cnn'"):
         LearnerOptions(head="cnn")
 
 
