@@ -715,6 +715,20 @@ def test_an_answer_sooner_than_the_display_is_refused(tmp_path):
     assert stored.elapsed_ms >= 550
 
 
+def test_a_question_served_again_may_be_answered_at_once(tmp_path):
+    """A reload shows no goals, so the display time is not waited for: the answer is kept with its measured time."""
+    out = tmp_path / "reload"
+    args = ["study", "create", "--models", "a=copy", "b=copy", "--sim-scenes", "1", "--questions", "1"]
+    assert cli_main([*args, "--initial-seconds", "0.2", "--display-seconds", "5", "--out", str(out)]) == 0
+    with TestClient(create_app(Study.open(out))) as client:
+        qid = client.get("/api/workers/again/next").json()["question"]["id"]
+        reloaded = client.get("/api/workers/again/next").json()["question"]
+        assert reloaded["id"] == qid and reloaded["served_before"] is True and "left" not in reloaded
+        assert answer(client, "again", qid).json()["recorded"] is True
+    (stored,) = AnswerStore(out / "answers.sqlite").answers()
+    assert stored.elapsed_ms < 5000
+
+
 def test_completion_code_and_redirect(study_dir, tmp_path):
     import shutil
 

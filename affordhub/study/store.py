@@ -186,7 +186,8 @@ class AnswerStore:
         """Store an answer durably; returns (newly recorded, the stored choice). A repeat changes nothing.
 
         A new answer must be to the question `serve_next` served last (the first unanswered one of the worker's
-        `order`), at least `shortest_answer_s` after it was first served; otherwise AnswerRefused."""
+        `order`), at least `shortest_answer_s` after it was first served unless it was served again (a reload, which
+        shows no goals); otherwise AnswerRefused."""
         now = time.time()
         with self._transaction() as connection:
             stored = connection.execute(
@@ -197,7 +198,7 @@ class AnswerStore:
             answered = self._answered_ids(connection, worker_id)
             current = next((q for q in order if q not in answered), None)
             served = connection.execute(
-                "SELECT served_at FROM served WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
+                "SELECT served_at, times FROM served WHERE worker_id = ? AND question_id = ?", (worker_id, question_id)
             ).fetchone()
             if question_id != current or served is None:
                 raise AnswerRefused(
@@ -205,7 +206,9 @@ class AnswerStore:
                     "ask for the next question again"
                 )
             elapsed = now - served[0]
-            if elapsed < shortest_answer_s:
+            # A question served again (a reload) shows no goals, so its answer may come at once: it is kept with its
+            # measured time, and the report shows who answered how fast.
+            if served[1] == 1 and elapsed < shortest_answer_s:
                 raise AnswerRefused(
                     f"answer to {question_id} came {elapsed:.2f} s after it was served, sooner than the "
                     f"{shortest_answer_s:.2f} s the scene and the goals are shown"
