@@ -8,7 +8,7 @@ python benchmarks/interaction.py --episodes 200 --sigma 0.3 --workers 2 --scenes
     --out "$OUT/interaction.jsonl" --summary "$OUT/interaction.json"
 python benchmarks/interaction.py --episodes 200 --sigma 0.3 --workers 2 --scenes explore \
     --out "$OUT/interaction.jsonl" --summary "$OUT/interaction.json"
-# experiment table2's rows side by side vs one at a time: the paper's learner, the measured learner, 120 episodes.
+# experiment table2's rows side by side vs one at a time: the paper's learner, the push-rule ablation, 120 episodes.
 python benchmarks/table2_rows.py | tee "$OUT/table2_rows_paper.txt"
-python benchmarks/table2_rows.py --learner measured --updates-per-round 20 | tee "$OUT/table2_rows_measured.txt"
+python benchmarks/table2_rows.py --learner push-rule-ablation --updates-per-round 20 | tee "$OUT/table2_rows_push_rule_ablation.txt"
 python benchmarks/table2_rows.py --episodes 120 --seeds 1 | tee "$OUT/table2_rows_paper120.txt"
