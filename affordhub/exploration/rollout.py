@@ -256,7 +256,7 @@ class RolloutContext:
 
         `goal`: the episode's goal-model goal from `round_goals` (sampled here with its round when not given).
         """
-        from affordhub.exploration.world import draw_oracle_goal, draw_scene
+        from affordhub.exploration.world import draw_oracle_goal, draw_scene, step_and_record
 
         config, world = self.config, self.world
         if config.method in GOAL_MODEL_METHODS and goal is None:  # before the reset: it resets the scene
@@ -330,6 +330,7 @@ class RolloutContext:
         # and its episode's frames are encoded after it, a few per call (`_encode_frames`).
         encode_each_step = not self.policy.action_head.takes_pixels
         positions = [world.object_positions()]
+        arrays = {"frames": frames, "states": states, "actions": actions, "positions": positions}
         image = first
         unstable = ""
         planned: list[np.ndarray] = []  # the rest of the current action chunk, executed open loop (plus noise)
@@ -376,15 +377,9 @@ class RolloutContext:
                 action = np.clip(mean + chunk_noise, -1.0, 1.0)
             else:
                 action = self._noisy_action(image, mean, noise)
-            actions.append(action.astype(np.float32))
-            image = world.step(action)
-            positions.append(world.object_positions())
-            unstable = world.unstable()
+            image, unstable = step_and_record(world, action, arrays, config.episode_steps)
             if unstable:
                 break
-            if len(actions) < config.episode_steps:
-                frames.append(image)
-                states.append(world.state())
         # Frames, states (and codes, step by step) now hold o_1 .. o_T (fewer if the simulation went unstable); then
         # the final frame.
         if not unstable:

@@ -70,11 +70,14 @@ def explore_primitives(
     """Run an episode from its first frame `first` toward `goal_image`, one primitive at a time, drawing its
     exploration noise from `noise` (the episode's action-noise stream); returns the arrays of its `EpisodeRecord`
     (frames, states, actions, object positions) and completes `metadata`."""
+    from affordhub.exploration.world import step_and_record
+
     config, world, head = context.config, context.world, context.policy.action_head
     sampling = torch.Generator().manual_seed(int(noise.integers(2**62)))
     size = config.image_size
     goal = to_float(goal_image[None])
     frames, states, actions, positions = [first], [world.state()], [], [world.object_positions()]
+    arrays = {"frames": frames, "states": states, "actions": actions, "positions": positions}
     primitives: list[dict] = []
     image, unstable = first, ""
     while len(actions) < config.episode_steps and not unstable:
@@ -96,15 +99,9 @@ def explore_primitives(
             plan, source = head.plan(current, goal, config.heatmap_temperature, sampling), "policy"
         primitives.append({"t": len(actions), **plan.row(0), "source": source})
         for action in waypoint_tensor(plan, size)[0].numpy()[: config.episode_steps - len(actions)]:
-            actions.append(action.astype(np.float32))
-            image = world.step(action)
-            positions.append(world.object_positions())
-            unstable = world.unstable()
+            image, unstable = step_and_record(world, action, arrays, config.episode_steps)
             if unstable:
                 break
-            if len(actions) < config.episode_steps:
-                frames.append(image)
-                states.append(world.state())
     final = image
     if not unstable:
         final = world.finish()

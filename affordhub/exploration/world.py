@@ -160,3 +160,16 @@ class ExplorationWorld:
         for sim in self._sims.values():
             sim.close()
         self._sims.clear()
+
+
+def step_and_record(world: ExplorationWorld, action: np.ndarray, arrays: dict[str, list], steps: int):
+    """Take `action` in `world`, appending it and the object positions to `arrays` (and, before the episode's last of
+    `steps` steps, the new frame and state); returns (the new frame, why the simulation went unstable or "")."""
+    arrays["actions"].append(action.astype(np.float32))
+    image = world.step(action)
+    arrays["positions"].append(world.object_positions())
+    unstable = world.unstable()
+    if not unstable and len(arrays["actions"]) < steps:
+        arrays["frames"].append(image)
+        arrays["states"].append(world.state())
+    return image, unstable
